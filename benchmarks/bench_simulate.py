@@ -1,0 +1,63 @@
+"""Microseconds per RK4 step: compiled trajectory vs a per-step Python loop (same casadi step).
+
+Run: python benchmarks/bench_simulate.py
+Prints figures for this machine; not a test (machines are shared and noisy: compare
+the ratio within one run).
+"""
+
+import importlib
+import time
+from pathlib import Path
+
+import numpy as np
+
+import remus_control as rc
+
+sim = importlib.import_module("remus_control.simulate")
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def best_of(fn, repeat=7):
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main():
+    sc = rc.load_scenario(ROOT / "designs/scenarios/horizontal_plane.toml")
+    v = sc.make_vehicle()
+    t, u = sc.times(), sc.inputs(v)
+    n = len(t) - 1
+    rc.simulate(v, sc.x0, t, u)  # warm up: compile / load the library
+    compiled = best_of(lambda: rc.simulate(v, sc.x0, t, u)) / n * 1e6
+
+    step = sim._compiled_step()
+    p = sim.model_parameters(v)
+    vc = np.zeros(3)
+
+    def loop():
+        x = sc.x0
+        for k in range(n):
+            x = step(x, u[k], u[k + 1], p, vc, sc.dt)
+
+    python_loop = best_of(loop, repeat=3) / n * 1e6
+    vm_step = sim._step_function()
+
+    def loop_vm():
+        x = sc.x0
+        for k in range(n):
+            x = vm_step(x, u[k], u[k + 1], p, vc, sc.dt)
+
+    vm_loop = best_of(loop_vm, repeat=3) / n * 1e6
+    print(f"scenario: {sc.name}, {n} RK4 steps of {sc.dt} s")
+    print(f"compiled trajectory (mapaccum over the C step): {compiled:8.2f} us/step")
+    print(f"Python loop over the same compiled step:        {python_loop:8.2f} us/step  (ratio {python_loop / compiled:.1f}x)")
+    print(f"Python loop over the casadi VM step:            {vm_loop:8.2f} us/step  (ratio {vm_loop / compiled:.1f}x)")
+    print("target: <= 1.5 us/step compiled")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,259 @@
+"""Fixed-step RK4 simulation (seed eqs. 10-12) and the :class:`Trajectory` it returns.
+
+The scheme, with the typo of the printed eq. (10) corrected::
+
+    k1 = f(x_n, u_n)
+    k2 = f(x_n + dt/2 k1, u_{n+1/2})      u_{n+1/2} = (u_n + u_{n+1}) / 2   (eq. 11)
+    k3 = f(x_n + dt/2 k2, u_{n+1/2})
+    k4 = f(x_n + dt k3,   u_{n+1})
+    x_{n+1} = x_n + dt/6 (k1 + 2 k2 + 2 k3 + k4)                            (eq. 12)
+
+The whole trajectory runs in compiled code: the step is generated as C by casadi,
+compiled once (see :mod:`remus_control.codegen`) and iterated by casadi's
+``mapaccum``; no Python runs per step.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from functools import cache, lru_cache
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .codegen import compiled
+from .errors import SimulationError
+from .model import INPUT_NAMES, NPARAM, STATE_INDEX, STATE_NAMES, model_parameters, symbolic
+from .vehicle import Vehicle
+
+__all__ = ["rk4_step", "simulate", "Trajectory", "check_trajectory", "THETA_LIMIT"]
+
+#: Pitch beyond which a run is stopped (rad): the zyx Euler angles are singular at 90 deg.
+THETA_LIMIT = math.radians(85.0)
+_ANGLES = ("p", "q", "r", "phi", "theta", "psi")
+
+
+def rk4_step(f, x, u0, u1, dt, *args):
+    """One RK4 step of seed eqs. (10)-(12) for any (symbolic or numeric) ``f(x, u, *args)``."""
+    uh = 0.5 * (u0 + u1)
+    k1 = f(x, u0, *args)
+    k2 = f(x + 0.5 * dt * k1, uh, *args)
+    k3 = f(x + 0.5 * dt * k2, uh, *args)
+    k4 = f(x + dt * k3, u1, *args)
+    return x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+@cache
+def _step_function() -> ca.Function:
+    f = symbolic()["f"]
+    x, u0, u1 = ca.SX.sym("x", 12), ca.SX.sym("u0", 4), ca.SX.sym("u1", 4)
+    p, vc, dt = ca.SX.sym("p", NPARAM), ca.SX.sym("vc", 3), ca.SX.sym("dt")
+    xn = ca.cse(rk4_step(f, x, u0, u1, dt, p, vc))
+    return ca.Function("remus_rk4_step", [x, u0, u1, p, vc, dt], [xn])
+
+
+@cache
+def _compiled_step() -> ca.Function:
+    return compiled(_step_function())
+
+
+@lru_cache(maxsize=64)
+def _trajectory_function(n: int) -> ca.Function:
+    return _compiled_step().mapaccum(n)
+
+
+def check_trajectory(t: np.ndarray, x: np.ndarray, theta_limit: float = THETA_LIMIT) -> None:
+    """Raise :class:`SimulationError` at the first non-finite sample or |theta| > limit.
+
+    Parameters
+    ----------
+    t : numpy.ndarray, shape (n,)
+    x : numpy.ndarray, shape (n, 12)
+    """
+    bad_nan = ~np.all(np.isfinite(x), axis=1)
+    bad_theta = np.zeros(len(t), bool)
+    finite = ~bad_nan
+    bad_theta[finite] = np.abs(x[finite, STATE_INDEX["theta"]]) > theta_limit
+    bad = bad_nan | bad_theta
+    if not bad.any():
+        return
+    k = int(np.argmax(bad))
+    last = x[max(k - 1, 0)]
+    state = ", ".join(f"{n}={v:.4g}" for n, v in zip(STATE_NAMES, last))
+    if bad_nan[k]:
+        why = "the state became NaN/Inf"
+    else:
+        why = (
+            f"pitch reached {math.degrees(x[k, STATE_INDEX['theta']]):.1f} deg, beyond "
+            f"{math.degrees(theta_limit):.0f} deg (Euler-angle singularity at 90 deg)"
+        )
+    raise SimulationError(
+        f"simulation diverged at t = {t[k]:.3f} s: {why}; last good state (t = {t[max(k - 1, 0)]:.3f} s): {state}",
+        time=float(t[k]),
+        state=last.copy(),
+    )
+
+
+def _time_step(t: np.ndarray) -> float:
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or len(t) < 2:
+        raise SimulationError("t must be a 1-D array of at least two times")
+    d = np.diff(t)
+    dt = float(d.mean())
+    if dt <= 0 or np.max(np.abs(d - dt)) > 1e-9 * max(1.0, abs(t[-1])):
+        raise SimulationError("t must be equally spaced and increasing")
+    return dt
+
+
+def simulate(vehicle: Vehicle, x0, t, u, current=None, theta_limit: float = THETA_LIMIT) -> Trajectory:
+    """Simulate the nonlinear model open loop with fixed-step RK4.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    x0 : array_like, shape (12,)
+        Initial state ``[u v w p q r x y z phi theta psi]`` (SI, rad).
+    t : array_like, shape (n,)
+        Equally spaced times (s); the RK4 step is their spacing.
+    u : array_like, shape (n, 4) or (4,)
+        Inputs ``[delta_s delta_r X_prop K_prop]`` at those times (rad, N, N m);
+        a single row is held constant.
+    current : array_like, shape (3,), optional
+        Constant current, earth frame (m/s).
+    theta_limit : float
+        Pitch (rad) at which the run stops with :class:`SimulationError`.
+
+    Returns
+    -------
+    Trajectory
+
+    Raises
+    ------
+    SimulationError
+        NaN/Inf or |theta| beyond ``theta_limit``; the message gives time and state.
+    """
+    t = np.asarray(t, dtype=float)
+    dt = _time_step(t)
+    n = len(t)
+    u = np.asarray(u, dtype=float)
+    if u.ndim == 1:
+        u = np.tile(u, (n, 1))
+    if u.shape != (n, 4):
+        raise SimulationError(f"u must have shape ({n}, 4), got {u.shape}")
+    x0 = np.asarray(x0, dtype=float).reshape(12)
+    vc = np.zeros(3) if current is None else np.asarray(current, float).reshape(3)
+    F = _trajectory_function(n - 1)
+    X = np.array(F(x0, u[:-1].T, u[1:].T, model_parameters(vehicle), vc, dt)).T
+    x = np.vstack([x0, X])
+    check_trajectory(t, x, theta_limit)
+    return Trajectory(t=t, x=x, u=u, vehicle=vehicle.name)
+
+
+@dataclass
+class Trajectory:
+    """A simulated run: times, states and inputs, with named access.
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (n,)
+        Time (s).
+    x : numpy.ndarray, shape (n, 12)
+        States ``u v w p q r x y z phi theta psi`` (SI, rad).
+    u : numpy.ndarray, shape (n, 4)
+        Inputs applied to the plant ``delta_s delta_r X_prop K_prop``.
+    vehicle : str
+        Name of the parameter set.
+    extra : dict[str, numpy.ndarray]
+        Further signals of a closed-loop run (``delta_s_cmd``, ``delta_r_cmd``,
+        ``z_ref``, ``psi_ref``, ...), each shape (n,).
+
+    Examples
+    --------
+    >>> traj.theta            # rad          # doctest: +SKIP
+    >>> traj.deg("theta")     # degrees      # doctest: +SKIP
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    vehicle: str = ""
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def signals(self) -> dict[str, np.ndarray]:
+        """All signals by name: states, inputs, extras."""
+        out = {n: self.x[:, i] for i, n in enumerate(STATE_NAMES)}
+        out.update({n: self.u[:, i] for i, n in enumerate(INPUT_NAMES)})
+        out.update(self.extra)
+        return out
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        if name.startswith("_") or name in ("t", "x", "u", "vehicle", "extra"):
+            raise AttributeError(name)
+        sig = self.signals
+        if name in sig:
+            return sig[name]
+        raise AttributeError(f"Trajectory has no signal {name!r}")
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.signals[name]
+
+    def deg(self, name: str) -> np.ndarray:
+        """A signal in degrees (or deg/s for rates)."""
+        return np.degrees(self.signals[name])
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write every signal as CSV (SI units and radians; header names them), atomically."""
+        from .fileio import atomic_write
+
+        names = list(self.signals)
+        cols = [self.t] + [self.signals[n] for n in names]
+        header = ["t"] + names
+
+        def write(fh):
+            w = csv.writer(fh)
+            w.writerow(header)
+            for row in np.column_stack(cols):
+                w.writerow([f"{v:.10g}" for v in row])
+
+        return atomic_write(Path(path), write, mode="w")
+
+    def plot(self, fig=None):
+        """Matplotlib figure of depth, attitude, rates and fins (degrees)."""
+        import matplotlib.pyplot as plt
+
+        fig = fig or plt.figure(figsize=(10, 8))
+        axs = fig.subplots(2, 2, sharex=True)
+        sig = self.signals
+        axs[0, 0].plot(self.t, sig["z"], label="z")
+        if "z_ref" in sig:
+            axs[0, 0].plot(self.t, sig["z_ref"], "--", label="z_ref")
+        axs[0, 0].invert_yaxis()
+        axs[0, 0].set_ylabel("depth z (m, down)")
+        for n in ("phi", "theta", "psi"):
+            axs[0, 1].plot(self.t, self.deg(n), label=n)
+        if "psi_ref" in sig:
+            axs[0, 1].plot(self.t, self.deg("psi_ref"), "--", label="psi_ref")
+        axs[0, 1].set_ylabel("attitude (deg)")
+        for n in ("p", "q", "r"):
+            axs[1, 0].plot(self.t, self.deg(n), label=n)
+        axs[1, 0].set_ylabel("body rates (deg/s)")
+        for n in ("delta_s", "delta_r"):
+            axs[1, 1].plot(self.t, self.deg(n), label=n)
+            if f"{n}_cmd" in sig:
+                axs[1, 1].plot(self.t, self.deg(f"{n}_cmd"), ":", label=f"{n} command")
+        axs[1, 1].set_ylabel("fin angle (deg)")
+        for ax in axs.flat:
+            ax.grid(True)
+            ax.legend(loc="best", fontsize="small")
+        for ax in axs[1]:
+            ax.set_xlabel("time (s)")
+        fig.suptitle(f"REMUS {self.vehicle}")
+        fig.tight_layout()
+        return fig
