@@ -34,7 +34,7 @@ def main():
     rc.simulate(v, sc.x0, t, u)  # warm up: compile / load the library
     compiled = best_of(lambda: rc.simulate(v, sc.x0, t, u)) / n * 1e6
 
-    step = sim._compiled_step()
+    step = sim._step_function()
     p = sim.model_parameters(v)
     vc = np.zeros(3)
 
@@ -44,18 +44,9 @@ def main():
             x = step(x, u[k], u[k + 1], p, vc, sc.dt)
 
     python_loop = best_of(loop, repeat=3) / n * 1e6
-    vm_step = sim._step_function()
-
-    def loop_vm():
-        x = sc.x0
-        for k in range(n):
-            x = vm_step(x, u[k], u[k + 1], p, vc, sc.dt)
-
-    vm_loop = best_of(loop_vm, repeat=3) / n * 1e6
     print(f"scenario: {sc.name}, {n} RK4 steps of {sc.dt} s")
-    print(f"compiled trajectory (mapaccum over the C step): {compiled:8.2f} us/step")
-    print(f"Python loop over the same compiled step:        {python_loop:8.2f} us/step  (ratio {python_loop / compiled:.1f}x)")
-    print(f"Python loop over the casadi VM step:            {vm_loop:8.2f} us/step  (ratio {vm_loop / compiled:.1f}x)")
+    print(f"compiled trajectory (generated C loop): {compiled:8.2f} us/step  (native: {sim._open_loop().is_compiled})")
+    print(f"Python loop over the same casadi step:  {python_loop:8.2f} us/step  (ratio {python_loop / compiled:.0f}x)")
     print("target: <= 1.5 us/step compiled")
 
 

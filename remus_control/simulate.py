@@ -24,7 +24,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .codegen import compiled
+from .codegen import Loop
 from .errors import SimulationError
 from .model import INPUT_NAMES, NPARAM, STATE_INDEX, STATE_NAMES, model_parameters, symbolic
 from .vehicle import Vehicle
@@ -48,6 +48,7 @@ def rk4_step(f, x, u0, u1, dt, *args):
 
 @cache
 def _step_function() -> ca.Function:
+    """The RK4 step of the one model: ``(x, u_n, u_{n+1}, p, vc, dt) -> x_{n+1}``."""
     f = symbolic()["f"]
     x, u0, u1 = ca.SX.sym("x", 12), ca.SX.sym("u0", 4), ca.SX.sym("u1", 4)
     p, vc, dt = ca.SX.sym("p", NPARAM), ca.SX.sym("vc", 3), ca.SX.sym("dt")
@@ -56,13 +57,11 @@ def _step_function() -> ca.Function:
 
 
 @cache
-def _compiled_step() -> ca.Function:
-    return compiled(_step_function())
-
-
-@lru_cache(maxsize=64)
-def _trajectory_function(n: int) -> ca.Function:
-    return _compiled_step().mapaccum(n)
+def _open_loop() -> Loop:
+    """Loop body of an open-loop run: state x, per-step inputs [u_n; u_{n+1}], fixed [p; vc; dt]."""
+    x, seq, fixed = ca.SX.sym("x", 12), ca.SX.sym("seq", 8), ca.SX.sym("fixed", NPARAM + 4)
+    xn = _step_function()(x, seq[:4], seq[4:], fixed[:NPARAM], fixed[NPARAM : NPARAM + 3], fixed[NPARAM + 3])
+    return Loop(ca.Function("remus_open_loop", [x, seq, fixed], [xn, ca.SX(0, 1)]))
 
 
 def check_trajectory(t: np.ndarray, x: np.ndarray, theta_limit: float = THETA_LIMIT) -> None:
@@ -145,9 +144,11 @@ def simulate(vehicle: Vehicle, x0, t, u, current=None, theta_limit: float = THET
         raise SimulationError(f"u must have shape ({n}, 4), got {u.shape}")
     x0 = np.asarray(x0, dtype=float).reshape(12)
     vc = np.zeros(3) if current is None else np.asarray(current, float).reshape(3)
-    F = _trajectory_function(n - 1)
-    X = np.array(F(x0, u[:-1].T, u[1:].T, model_parameters(vehicle), vc, dt)).T
+    fixed = np.concatenate([model_parameters(vehicle), vc, [dt]])
+    X, _, done = _open_loop().run(x0, np.hstack([u[:-1], u[1:]]), fixed)
     x = np.vstack([x0, X])
+    if done < n - 1:
+        x[done + 2 :] = np.nan  # the loop stopped at the first non-finite state
     check_trajectory(t, x, theta_limit)
     return Trajectory(t=t, x=x, u=u, vehicle=vehicle.name)
 

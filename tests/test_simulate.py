@@ -93,25 +93,20 @@ def test_open_loop_zero_fins_does_not_run_straight(vehicle):
     assert np.max(np.abs(traj.deg("theta"))) > 5.0
 
 
-def test_compiled_and_virtual_machine_agree(neutral, monkeypatch):
-    """The compiled path gives the same numbers as casadi's virtual machine."""
+def test_compiled_and_virtual_machine_agree(neutral):
+    """The compiled loop gives the same numbers as casadi's virtual machine on the same body."""
     sim = __import__("importlib").import_module("remus_control.simulate")
+    codegen = __import__("importlib").import_module("remus_control.codegen")
 
     t = np.arange(0, 5 + 1e-9, 0.01)
     u = np.array([0.05, 0.05, 3.86, -0.543])
     fast = rc.simulate(neutral, thesis_x0(), t, u).x
-    F = sim._step_function().mapaccum(len(t) - 1)
-    slow = np.array(
-        F(
-            thesis_x0(),
-            np.tile(u, (len(t) - 1, 1)).T,
-            np.tile(u, (len(t) - 1, 1)).T,
-            sim.model_parameters(neutral),
-            np.zeros(3),
-            0.01,
-        )
-    ).T
-    np.testing.assert_allclose(fast[1:], slow, rtol=1e-10, atol=1e-12)
+    assert sim._open_loop().is_compiled  # the CI machine has gcc: the fast path must really be used
+    n = len(t) - 1
+    seq = np.tile(np.concatenate([u, u]), (n, 1))
+    fixed = np.concatenate([sim.model_parameters(neutral), np.zeros(3), [0.01]])
+    S, _ = codegen._vm_loop(sim._open_loop().body, n)(thesis_x0(), seq.T, fixed)
+    np.testing.assert_allclose(fast[1:], np.array(S).T, rtol=1e-10, atol=1e-12)
 
 
 def test_divergence_stops_with_time_and_state(vehicle):
@@ -142,3 +137,20 @@ def test_trajectory_named_access_and_csv(neutral, tmp_path):
     np.testing.assert_allclose(data["z"], traj.z, rtol=1e-9, atol=1e-12)
     fig = traj.plot()
     assert len(fig.axes) == 4
+
+
+def test_fallback_without_compiler_gives_same_result(neutral, monkeypatch):
+    """With no C compiler the same loop body runs in casadi's VM, same numbers."""
+    sim = __import__("importlib").import_module("remus_control.simulate")
+    codegen = __import__("importlib").import_module("remus_control.codegen")
+    monkeypatch.setenv("REMUS_CONTROL_NO_COMPILE", "1")
+    vm = codegen.Loop(sim._open_loop().body)
+    assert not vm.is_compiled
+    n = 300
+    u = np.array([0.05, 0.05, 3.86, -0.543])
+    seq = np.tile(np.concatenate([u, u]), (n, 1))
+    fixed = np.concatenate([sim.model_parameters(neutral), np.zeros(3), [0.01]])
+    S_vm, _, done_vm = vm.run(thesis_x0(), seq, fixed)
+    S_c, _, done_c = sim._open_loop().run(thesis_x0(), seq, fixed)
+    assert done_vm == done_c == n
+    np.testing.assert_allclose(S_vm, S_c, rtol=1e-10, atol=1e-12)
