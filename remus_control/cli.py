@@ -7,6 +7,8 @@ Every error of the package's hierarchy becomes one line on stderr and exit code 
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import sys
 from pathlib import Path
 
@@ -63,6 +65,122 @@ def _parse_speeds(text: str) -> np.ndarray:
         raise ParameterError(f"--speeds: expected START:STOP:STEP or a comma list, got {text!r}") from None
 
 
+def _vehicle(args):
+    from .vehicle import load_vehicle
+
+    return load_vehicle(args.vehicle)
+
+
+def cmd_trim(args) -> int:
+    from .trim import trim
+
+    tp = trim(
+        _vehicle(args),
+        args.speed,
+        thrust=args.thrust,
+        depth_rate=args.depth_rate,
+        yaw_rate=math.radians(args.yaw_rate),
+        depth=args.depth,
+    )
+    print(tp.to_json() if args.json else tp.summary())
+    return 0
+
+
+def _system_dict(sys) -> dict:
+    import control
+
+    zeros = {}
+    for j, i in enumerate(sys.input_labels):
+        for k, o in enumerate(sys.output_labels):
+            if o in ("z", "theta", "psi", "r"):
+                zeros[f"{i}->{o}"] = [[float(z.real), float(z.imag)] for z in control.zeros(sys[k, j])]
+    poles = np.linalg.eigvals(sys.A)
+    return {
+        "states": list(sys.state_labels),
+        "inputs": list(sys.input_labels),
+        "outputs": list(sys.output_labels),
+        "A": sys.A.tolist(),
+        "B": sys.B.tolist(),
+        "C": sys.C.tolist(),
+        "D": sys.D.tolist(),
+        "poles": [[float(p.real), float(p.imag)] for p in sorted(poles, key=lambda p: (p.real, p.imag))],
+        "zeros": zeros,
+    }
+
+
+def _matrix_text(name, M, rows, cols) -> str:
+    out = [f"{name} (rows: {' '.join(rows)}; columns: {' '.join(cols)})"]
+    out.append("  " + " " * 8 + "".join(f"{c:>12}" for c in cols))
+    for r, row in zip(rows, M):
+        out.append(f"  {r:<8}" + "".join(f"{v:>12.5g}" for v in row))
+    return "\n".join(out)
+
+
+def cmd_linearize(args) -> int:
+    from .fileio import atomic_write
+    from .linearize import decouple, linearize
+    from .trim import trim
+
+    v = _vehicle(args)
+    tp = trim(v, args.speed)
+    sys = linearize(v, tp)
+    if args.subsystem != "full":
+        pitch, yaw = decouple(sys)
+        sys = pitch if args.subsystem == "pitch" else yaw
+    d = _system_dict(sys)
+    d["trim"] = tp.to_dict()
+    if args.format == "json":
+        text = json.dumps(d, indent=2, sort_keys=True)
+        if args.out:
+            atomic_write(Path(args.out), lambda fh: fh.write(text))
+            print(f"wrote {args.out}")
+        else:
+            print(text)
+    elif args.format == "npz":
+        out = Path(args.out or f"remus_{args.subsystem}_{args.speed:g}.npz")
+
+        def write(fh):
+            np.savez(
+                fh,
+                A=sys.A,
+                B=sys.B,
+                C=sys.C,
+                D=sys.D,
+                states=np.array(d["states"]),
+                inputs=np.array(d["inputs"]),
+                outputs=np.array(d["outputs"]),
+                x_trim=tp.x,
+                u_trim=tp.u,
+            )
+
+        atomic_write(out, write, mode="wb")
+        print(f"wrote {out}")
+    else:
+        print(tp.summary())
+        print(f"\n{args.subsystem} linear model about the trim (deviation variables, SI units and radians)")
+        print(_matrix_text("A", sys.A, d["states"], d["states"]))
+        print(_matrix_text("B", sys.B, d["states"], d["inputs"]))
+        print(_matrix_text("C", sys.C, d["outputs"], d["states"]))
+        print(_matrix_text("D", sys.D, d["outputs"], d["inputs"]))
+        print("poles: " + ", ".join(f"{p[0]:+.4f}{p[1]:+.4f}j" for p in d["poles"]))
+        for k, zs in d["zeros"].items():
+            print(f"zeros {k}: " + (", ".join(f"{z[0]:+.4f}{z[1]:+.4f}j" for z in zs) or "none"))
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from .linearize import sweep
+
+    table = sweep(_vehicle(args), _parse_speeds(args.speeds))
+    print(table.text())
+    if args.out:
+        out = Path(args.out)
+        csv_path = table.to_csv(out / "sweep.csv")
+        png = _save_figure(table.plot(), out / "sweep.png")
+        print(f"wrote {csv_path} and {png}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="remus-control", description="REMUS 100 control-design workbench")
     sub = p.add_subparsers(dest="command", required=True)
@@ -72,17 +190,31 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--vehicle", default=None, help="parameter set name or TOML path (default: the scenario's)")
     s.add_argument("--out", default="out", help="output folder (default: out/)")
     s.set_defaults(func=cmd_simulate)
-    _add_later_commands(sub)
+
+    s = sub.add_parser("trim", help="trim the nonlinear model")
+    s.add_argument("--speed", type=float, default=None, help="surge speed u (m/s); default: the 1500 rpm thrust")
+    s.add_argument("--thrust", type=float, default=None, help="propeller thrust (N), instead of --speed")
+    s.add_argument("--vehicle", default="prestero2001", help="parameter set name or TOML path")
+    s.add_argument("--yaw-rate", type=float, default=0.0, help="steady turn rate (deg/s)")
+    s.add_argument("--depth-rate", type=float, default=0.0, help="steady depth rate (m/s, positive down)")
+    s.add_argument("--depth", type=float, default=20.0, help="depth of the trim state (m)")
+    s.add_argument("--json", action="store_true", help="print JSON")
+    s.set_defaults(func=cmd_trim)
+
+    s = sub.add_parser("linearize", help="linear model about a trim point")
+    s.add_argument("--speed", type=float, default=1.5, help="trim speed (m/s)")
+    s.add_argument("--vehicle", default="prestero2001")
+    s.add_argument("--subsystem", choices=("full", "pitch", "yaw"), default="full")
+    s.add_argument("--format", choices=("text", "json", "npz"), default="text")
+    s.add_argument("--out", default=None, help="file for json/npz output")
+    s.set_defaults(func=cmd_linearize)
+
+    s = sub.add_parser("sweep", help="trim and linearise over a range of speeds")
+    s.add_argument("--speeds", default="0.5:2.0:0.25", help="START:STOP:STEP or a comma list (m/s)")
+    s.add_argument("--vehicle", default="prestero2001")
+    s.add_argument("--out", default=None, help="folder for sweep.csv and sweep.png")
+    s.set_defaults(func=cmd_sweep)
     return p
-
-
-def _add_later_commands(sub) -> None:
-    """Commands of the trim/linearise, autopilot, report and verify layers."""
-    for register in _REGISTRY:
-        register(sub)
-
-
-_REGISTRY: list = []
 
 
 def main(argv: list[str] | None = None) -> int:
