@@ -181,6 +181,41 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def _fmt_value(v) -> str:
+    if isinstance(v, bool):
+        return str(v)
+    if isinstance(v, float):
+        return "never" if math.isnan(v) else f"{v:.4g}"
+    return str(v)
+
+
+def cmd_run(args) -> int:
+    from .designs import load_design
+    from .manoeuvre import check_requirements, margin_metrics, run_manoeuvre
+
+    d = load_design(args.design)
+    res = run_manoeuvre(d)
+    m = dict(res.metrics)
+    m.update({k: v for k, v in margin_metrics(d, res.autopilot).items() if not isinstance(v, dict)})
+    out = Path(args.out) / d.name
+    csv_path = res.trajectory.to_csv(out / f"{d.name}.csv")
+    png = _save_figure(res.trajectory.plot(), out / f"{d.name}.png")
+    print(
+        f"design {d.name}: {d.method} {d.loop} autopilot at {d.speed} m/s, sample time {d.sample_time} s; "
+        f"manoeuvre: depth step {res.depth_step:+g} m, heading step {math.degrees(res.heading_step):+g} deg, "
+        f"{d.manoeuvre['duration_s']:g} s on the nonlinear 6-DOF model"
+    )
+    for k, v in m.items():
+        print(f"  {k:<26} {_fmt_value(v)}")
+    rows = check_requirements(d, m)
+    failed = [r for r in rows if not r["passed"]]
+    for r in rows:
+        op = "<=" if r["kind"] == "max" else ">="
+        print(f"  {'PASS' if r['passed'] else 'FAIL'}  {r['metric']} = {_fmt_value(r['value'])} {op} {r['bound']:g} {r['unit']}")
+    print(f"wrote {csv_path} and {png}")
+    return 1 if failed else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="remus-control", description="REMUS 100 control-design workbench")
     sub = p.add_subparsers(dest="command", required=True)
@@ -214,6 +249,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--vehicle", default="prestero2001")
     s.add_argument("--out", default=None, help="folder for sweep.csv and sweep.png")
     s.set_defaults(func=cmd_sweep)
+
+    s = sub.add_parser("run", help="fly a design's manoeuvre on the nonlinear model")
+    s.add_argument("design")
+    s.add_argument("--out", default="out", help="output folder (default: out/)")
+    s.set_defaults(func=cmd_run)
     return p
 
 

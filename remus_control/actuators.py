@@ -1,0 +1,86 @@
+"""Fin actuator, sensor and environment models of the closed-loop simulation.
+
+The actuator is written symbolically (casadi) so that it runs inside the compiled
+closed loop; :class:`Actuator`, :class:`Sensors` and :class:`Environment` hold the
+numbers (SI units and radians).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["Actuator", "Sensors", "Environment", "fin_servo"]
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """Stern-plane and rudder servos.
+
+    Attributes
+    ----------
+    limit : float
+        Deflection limit (rad), applied to the command and to the fin.
+    rate_limit : float
+        Largest fin rate (rad/s); ``inf`` for none.
+    time_constant : float
+        First-order servo lag (s); 0 for an instantaneous servo.
+    offset : tuple of float
+        Constant misalignment of (stern plane, rudder) (rad): the water sees
+        ``fin + offset`` (seed section 8: up to 5 deg).
+    """
+
+    limit: float = math.radians(13.6)
+    rate_limit: float = math.inf
+    time_constant: float = 0.0
+    offset: tuple = (0.0, 0.0)
+
+    def vector(self) -> np.ndarray:
+        """Numbers for the compiled loop: [limit, rate (1e9 for none), lag, offset_s, offset_r]."""
+        rate = self.rate_limit if math.isfinite(self.rate_limit) else 1e9
+        return np.array([self.limit, rate, self.time_constant, self.offset[0], self.offset[1]], float)
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """Gaussian measurement noise (standard deviations; SI units, rad) and its seed."""
+
+    depth: float = 0.0
+    pitch: float = 0.0
+    heading: float = 0.0
+    seed: int = 0
+
+    def noise(self, n: int) -> np.ndarray:
+        """(n, 12) noise to add to the state at n controller samples (reproducible by seed)."""
+        out = np.zeros((n, 12))
+        if self.depth or self.pitch or self.heading:
+            rng = np.random.default_rng(self.seed)
+            out[:, 8] = self.depth * rng.standard_normal(n)
+            out[:, 10] = self.pitch * rng.standard_normal(n)
+            out[:, 11] = self.heading * rng.standard_normal(n)
+        return out
+
+
+@dataclass(frozen=True)
+class Environment:
+    """Constant ocean current, earth frame (north, east, down), m/s."""
+
+    current: tuple = (0.0, 0.0, 0.0)
+
+    def vector(self) -> np.ndarray:
+        return np.asarray(self.current, float).reshape(3)
+
+
+def fin_servo(fins, cmd, act, dt):
+    """One plant step of the servo (symbolic): saturate, first-order lag, rate limit, saturate.
+
+    ``act`` is :meth:`Actuator.vector`; returns the fin angles after ``dt``.
+    """
+    limit, rate, tau = act[0], act[1], act[2]
+    target = ca.fmin(ca.fmax(cmd, -limit), limit)
+    alpha = ca.if_else(tau > 0, 1 - ca.exp(-dt / ca.fmax(tau, 1e-12)), 1.0)
+    move = ca.fmin(ca.fmax(alpha * (target - fins), -rate * dt), rate * dt)
+    return ca.fmin(ca.fmax(fins + move, -limit), limit)

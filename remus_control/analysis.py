@@ -1,0 +1,169 @@
+"""Linear analysis of an autopilot on the decoupled plant: loop transfers, margins, closed loop.
+
+The plant is the decoupled model of the design's trim discretised by zero-order
+hold at the autopilot's sample time; the controller is the autopilot's own
+``linear()`` model (the Jacobian of the step that runs, or the unconstrained
+equivalent of an MPC). Loops are broken at the plant input (the fin): with
+``u = K_r r + K_y y``, the loop transfer is ``L = -K_y P``.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import control
+import numpy as np
+
+from .linearize import decouple, linearize
+
+__all__ = ["LoopAnalysis", "analyse_loop", "closed_loop_linear"]
+
+LOOP_FIN = {
+    "depth": ("delta_s", ("w", "q", "z", "theta"), "z_ref", "z"),
+    "heading": ("delta_r", ("v", "r", "psi"), "psi_ref", "psi"),
+}
+
+
+class LoopAnalysis(dict):
+    """Margins and transfer functions of one loop (a dict of numbers plus ``.L``, ``.S``, ``.T``, ``.P``, ``.K``)."""
+
+
+def _plant(vehicle, autopilot, loop):
+    sys = linearize(vehicle, autopilot.trim)
+    pitch, yaw = decouple(sys)
+    return pitch if loop == "depth" else yaw
+
+
+def analyse_loop(vehicle, autopilot, loop: str) -> LoopAnalysis:
+    """Margins at the plant input of ``loop`` (python-control ``stability_margins``, ``disk_margins``).
+
+    Returns
+    -------
+    LoopAnalysis
+        ``gain_margin_db``, ``phase_margin_deg``, ``gain_crossover_rad_s``,
+        ``phase_crossover_rad_s``, ``delay_margin_s``, ``disk_margin`` (alpha),
+        ``disk_gain_margin_db``, ``disk_phase_margin_deg``, ``Ms``, ``Mt``,
+        ``bandwidth_rad_s`` (where |T| falls below -3 dB), ``closed_loop_stable``.
+    """
+    fin, states, ref, out = LOOP_FIN[loop]
+    h = autopilot.dt
+    P = control.c2d(_plant(vehicle, autopilot, loop), h, method="zoh")
+    K = autopilot.linear()
+    row = 0 if fin == "delta_s" else 1
+    cols = [list(K.input_labels).index(s) for s in states]
+    Ky = control.ss(K.A, K.B[:, cols], K.C[row : row + 1], K.D[row : row + 1, cols], h)
+    L = control.ss(-Ky * P)
+    # python-control's polynomial margin method returns spurious crossings on these
+    # high-order discrete loops (it warns and falls back to a coarse grid), so the loop
+    # is evaluated exactly on a dense grid up to the Nyquist frequency and handed to
+    # stability_margins as frequency-response data, which it interpolates.
+    w = frequency_grid(h)
+    Lw = frequency_response(L, w, h)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        gms, pms, _, wpcs, wgcs, _ = (
+            np.atleast_1d(np.asarray(v, float)) for v in control.stability_margins(control.frd(Lw, w, dt=h), returnall=True)
+        )
+    # an open-loop unstable plant has gain crossings on both sides of 1 and several gain
+    # crossovers: the margin is the smallest change, either way, that destabilises
+    ok = (gms > 0) & np.isfinite(gms)
+    gm_db = np.abs(20 * np.log10(gms[ok]))
+    pm_abs = np.abs((pms + 180) % 360 - 180)
+    k_gm = int(np.argmin(gm_db)) if len(gm_db) else None
+    k_pm = int(np.argmin(pm_abs)) if len(pm_abs) else None
+    wpc = wpcs[ok][k_gm] if k_gm is not None else math.nan
+    wgc = wgcs[k_pm] if k_pm is not None else math.nan
+    delays = [math.radians(pa) / wc for pa, wc in zip(pm_abs, wgcs) if wc > 0]
+    upper = gms[gms > 1]
+    lower = gms[ok & (gms < 1)]
+    S = control.feedback(control.ss([], [], [], [[1.0]], h), L)
+    T = control.ss([], [], [], [[1.0]], h) - S
+    Sm = np.abs(1 / (1 + Lw))
+    Tm = np.abs(Lw / (1 + Lw))
+    dm = control.disk_margins(L, w)
+    alpha = float(np.min(dm[0]))
+    dgm = float(np.min(dm[1]))
+    dpm = float(np.min(dm[2]))
+    stable = _stable(S)
+    below = np.flatnonzero(Tm < Tm[0] / math.sqrt(2))
+    res = LoopAnalysis(
+        gain_margin_db=float(gm_db[k_gm]) if k_gm is not None else math.inf,
+        upper_gain_margin_db=float(20 * np.log10(upper.min())) if len(upper) else math.inf,
+        lower_gain_margin_db=float(20 * np.log10(lower.max())) if len(lower) else -math.inf,
+        phase_margin_deg=float(pm_abs[k_pm]) if k_pm is not None else math.inf,
+        gain_crossover_rad_s=float(wgc),
+        phase_crossover_rad_s=float(wpc),
+        delay_margin_s=float(min(delays)) if delays else math.inf,
+        disk_margin=alpha,
+        disk_gain_margin_db=dgm,
+        disk_phase_margin_deg=dpm,
+        Ms=float(np.max(Sm)),
+        Mt=float(np.max(Tm)),
+        bandwidth_rad_s=float(w[below[0]]) if len(below) else math.nan,
+        closed_loop_stable=stable,
+    )
+    res.L, res.S, res.T, res.P, res.K, res.w, res.Lw = L, S, T, P, Ky, w, Lw
+    return res
+
+
+def frequency_grid(h: float, n: int = 2000) -> np.ndarray:
+    """Log-spaced frequencies (rad/s) from 1e-4 to the Nyquist frequency pi/h, which is included."""
+    nyquist = math.pi / h * (1 - 1e-9)
+    return np.unique(np.concatenate([np.logspace(-4, math.log10(nyquist), n), [nyquist]]))
+
+
+def frequency_response(sys: control.StateSpace, w: np.ndarray, h: float) -> np.ndarray:
+    """Exact SISO response ``C (zI - A)^-1 B + D`` at ``z = exp(j w h)``, through an eigendecomposition."""
+    A, B, C, D = sys.A, sys.B, sys.C, sys.D
+    if A.shape[0] == 0:
+        return np.full(len(w), complex(D[0, 0]))
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) < 1e10:
+        Bt = np.linalg.solve(V, B)[:, 0]
+        Ct = (C @ V)[0]
+        z = np.exp(1j * w * h)
+        return (Ct * Bt / (z[:, None] - lam[None, :])).sum(axis=1) + D[0, 0]
+    I = np.eye(A.shape[0])
+    return np.array([(C @ np.linalg.solve(zz * I - A, B) + D)[0, 0] for zz in np.exp(1j * w * h)])
+
+
+def _stable(sys) -> bool:
+    """Discrete closed loop stable in every mode that the input reaches and the output sees.
+
+    A mode on or outside the unit circle counts only when it passes the PBH test
+    (controllable and observable); e.g. the integrator of an unused integral gain
+    is a hidden mode at z = 1 and does not make the loop unstable.
+    """
+    n = sys.nstates
+    for lam in np.linalg.eigvals(sys.A):
+        if abs(lam) < 1 - 1e-9:
+            continue
+        M = lam * np.eye(n) - sys.A
+        ctrb = np.linalg.matrix_rank(np.hstack([M, sys.B]), tol=1e-8) == n
+        obsv = np.linalg.matrix_rank(np.vstack([M, sys.C]), tol=1e-8) == n
+        if ctrb and obsv:
+            return False
+    return True
+
+
+def closed_loop_linear(vehicle, autopilot, loop: str) -> control.StateSpace:
+    """Discrete linear closed loop from the reference of ``loop`` to the plant states and the fin."""
+    fin, states, ref, out = LOOP_FIN[loop]
+    h = autopilot.dt
+    P = control.c2d(_plant(vehicle, autopilot, loop), h, method="zoh")
+    P = control.ss(P.A, P.B, P.C, P.D, h, inputs=[fin], outputs=list(states), states=[f"p_{s}" for s in states], name="plant")
+    K = autopilot.linear()
+    row = 0 if fin == "delta_s" else 1
+    cols = [list(K.input_labels).index(ref)] + [list(K.input_labels).index(s) for s in states]
+    Kc = control.ss(
+        K.A,
+        K.B[:, cols],
+        K.C[row : row + 1],
+        K.D[row : row + 1, cols],
+        h,
+        inputs=[ref] + list(states),
+        outputs=[fin],
+        name="autopilot",
+    )
+    return control.interconnect([P, Kc], inputs=[ref], outputs=list(states) + [fin], name="closed_loop")

@@ -1,0 +1,326 @@
+"""Linear MPC autopilots: condensed QP built once, solved each sample through casadi's conic interface.
+
+Prediction model: the ZOH-discretised decoupled model plus the integral of the
+tracked error (offset-free, as the LQR). Decision variables: the N fin deviations
+from trim and one slack of the soft state limit (pitch for depth, yaw rate for
+heading). Hard limits: fin angle (bounds) and fin rate (linear constraints on
+successive moves, the first against the last command). Cost: state weights Q, fin
+weight R, fin-move weight S, terminal weight from the DARE, and a quadratic plus
+linear penalty on the slack. The Hessian and constraint matrix are constant; each
+sample only the linear term and the bounds change, and the solver starts warm.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import casadi as ca
+import control
+import numpy as np
+import scipy.linalg
+
+from ..errors import DesignError, SolverError
+from ..model import STATE_NAMES
+from ..trim import TrimPoint
+from .base import FIN_NAMES, REF_NAMES, Autopilot, wrap
+from .lqr import augmented_model
+
+__all__ = ["LinearMPC", "MPCDepth", "MPCHeading"]
+
+
+class LinearMPC:
+    """A condensed linear MPC: ``min`` over U of the cost above, for ``x+ = A x + B u``.
+
+    Parameters
+    ----------
+    A, B : numpy.ndarray
+        Discrete model (n x n, n x 1).
+    Q : sequence of float
+        Diagonal state weights (n).
+    R, S : float
+        Input and input-move weights.
+    N : int
+        Horizon (steps).
+    u_min, u_max : float
+        Hard input bounds (deviation coordinates).
+    du_max : float
+        Hard bound on |u_k - u_{k-1}| (inf: none).
+    soft_index : int or None
+        State with the soft limit ``|x_i| <= soft_max`` (None: none).
+    soft_weight : float
+        Penalty rho of the slack (rho s^2 + rho s).
+    hard : bool
+        Make the state limit hard (no slack): then the QP may be infeasible.
+    solver : str
+        casadi conic plugin: ``daqp`` (default: no failures and the best tails measured here) or ``qpoases``.
+    """
+
+    def __init__(
+        self,
+        A,
+        B,
+        Q,
+        R,
+        S,
+        N,
+        u_min,
+        u_max,
+        du_max=math.inf,
+        soft_index=None,
+        soft_max=math.inf,
+        soft_weight=1e4,
+        hard=False,
+        solver="daqp",
+    ):
+        n = A.shape[0]
+        self.n, self.N, self.solver_name = n, int(N), solver
+        Qm = np.diag(Q)
+        P = scipy.linalg.solve_discrete_are(A, B, Qm, np.atleast_2d(R))
+        # predictions X = Phi x0 + Gamma U, X = [x_1 .. x_N]
+        Phi = np.vstack([np.linalg.matrix_power(A, k + 1) for k in range(N)])
+        Gam = np.zeros((N * n, N))
+        for k in range(N):
+            for j in range(k + 1):
+                Gam[k * n : (k + 1) * n, j] = (np.linalg.matrix_power(A, k - j) @ B).ravel()
+        Qbar = scipy.linalg.block_diag(*([Qm] * (N - 1) + [P]))
+        D = np.eye(N) - np.eye(N, k=-1)  # moves: D U - e1 u_prev
+        e1 = np.zeros(N)
+        e1[0] = 1.0
+        H_u = Gam.T @ Qbar @ Gam + R * np.eye(N) + S * D.T @ D
+        nv = N + 1  # U and the slack
+        H = np.zeros((nv, nv))
+        H[:N, :N] = H_u
+        H[N, N] = soft_weight
+        self.H = 2 * 0.5 * (H + H.T)
+        self.Gx = 2 * Gam.T @ Qbar @ Phi  # g_U = Gx x0 + Gu u_prev
+        self.Gu = -2 * S * D.T @ e1
+        self.soft_weight = soft_weight
+        rows = []
+        self.has_rate = math.isfinite(du_max)
+        if self.has_rate:
+            rows.append(np.hstack([D, np.zeros((N, 1))]))
+        self.soft_index = soft_index
+        if soft_index is not None:
+            sel = np.zeros((N, N * n))
+            for k in range(N):
+                sel[k, k * n + soft_index] = 1.0
+            self.soft_Gam, self.soft_Phi = sel @ Gam, sel @ Phi
+            slack = np.zeros((N, 1)) if hard else np.ones((N, 1))
+            rows.append(np.hstack([self.soft_Gam, -slack]))  # x_i - s <= max
+            rows.append(np.hstack([self.soft_Gam, slack]))  # x_i + s >= -max
+        self.Acon = np.vstack(rows) if rows else np.zeros((0, nv))
+        self.du_max, self.soft_max, self.hard = du_max, soft_max, hard
+        self.lbx = np.concatenate([np.full(N, u_min), [0.0]])
+        self.ubx = np.concatenate([np.full(N, u_max), [0.0 if hard or soft_index is None else np.inf]])
+        opts = {"printLevel": "none", "error_on_fail": False} if solver == "qpoases" else {"error_on_fail": False}
+        self.solver = ca.conic("mpc", solver, {"h": ca.DM(self.H).sparsity(), "a": ca.DM(self.Acon).sparsity()}, opts)
+        self._H, self._A = ca.DM(self.H), ca.DM(self.Acon)
+        self.warm = np.zeros(nv)
+        self.solve_times: list[float] = []
+
+    def gain(self) -> tuple[np.ndarray, float]:
+        """Unconstrained first move ``u0 = -Kx x0 - Ku u_prev``."""
+        Hinv = np.linalg.inv(self.H[: self.N, : self.N])
+        Kx = (Hinv @ self.Gx)[0]
+        Ku = float((Hinv @ self.Gu)[0])
+        return Kx, Ku
+
+    def solve(self, x0: np.ndarray, u_prev: float) -> float:
+        """First fin deviation of the optimal plan; raises SolverError when the QP fails."""
+        N = self.N
+        g = np.concatenate([self.Gx @ x0 + self.Gu * u_prev, [self.soft_weight]])
+        lba, uba = [], []
+        if self.has_rate:
+            lo = np.full(N, -self.du_max)
+            hi = np.full(N, self.du_max)
+            lo[0] += u_prev
+            hi[0] += u_prev
+            lba.append(lo)
+            uba.append(hi)
+        if self.soft_index is not None:
+            free = self.soft_Phi @ x0
+            lba += [np.full(N, -np.inf), -self.soft_max - free]
+            uba += [self.soft_max - free, np.full(N, np.inf)]
+        lba = np.concatenate(lba) if lba else np.zeros(0)
+        uba = np.concatenate(uba) if uba else np.zeros(0)
+        t0 = time.perf_counter()
+        sol = self.solver(h=self._H, g=g, a=self._A, lba=lba, uba=uba, lbx=self.lbx, ubx=self.ubx, x0=self.warm)
+        self.solve_times.append(time.perf_counter() - t0)
+        stats = self.solver.stats()
+        if not stats.get("success", False):
+            raise SolverError(f"MPC QP ({self.solver_name}) failed: {stats.get('return_status', 'unknown status')}")
+        z = np.array(sol["x"]).ravel()
+        self.warm = np.concatenate([z[1:N], [z[N - 1]], [z[N]]])
+        return float(z[0])
+
+
+class _MPCBase(Autopilot):
+    method = "mpc"
+    casadi_step = None
+
+    def _setup(self, sys, tracked, Q, R, S, N, fin_rate, soft_index, soft_max, soft_weight, hard, solver, where, fin_trim):
+        A, B = augmented_model(sys, self.dt, tracked)
+        if len(Q) != A.shape[0]:
+            raise DesignError(f"{where}: Q needs {A.shape[0]} weights, got {len(Q)}")
+        du = fin_rate * self.dt if math.isfinite(fin_rate) else math.inf
+        self.mpc = LinearMPC(
+            A,
+            B,
+            Q,
+            R,
+            S,
+            N,
+            -self.fin_limit - fin_trim,
+            self.fin_limit - fin_trim,
+            du,
+            soft_index,
+            soft_max,
+            soft_weight,
+            hard,
+            solver,
+        )
+        self.fin_trim = fin_trim
+        self.settings = dict(
+            Q=list(Q), R=R, S=S, N=N, fin_rate=fin_rate, soft_max=soft_max, soft_weight=soft_weight, hard=hard, solver=solver
+        )
+        self.xc0 = np.zeros(2)  # integrator, last command deviation
+
+    def reset(self) -> None:
+        super().reset()
+        self.mpc.warm[:] = 0.0
+
+    def step(self, y, ref) -> np.ndarray:
+        if self.xc is None:
+            self.reset()
+        y = np.asarray(y, float)
+        xa, e = self._state(y, ref)
+        du = self.mpc.solve(xa, self.xc[1])
+        lim = self.fin_limit
+        u = min(max(du + self.fin_trim, -lim), lim)
+        if abs(e) <= self.integral_band:
+            self.xc[0] += self.dt * e
+        self.xc[1] = u - self.fin_trim
+        return self._cmd(u)
+
+    def linear(self) -> control.StateSpace:
+        """The unconstrained linear equivalent (integrator and last move as controller states)."""
+        Kx, Ku = self.mpc.gain()
+        n = len(Kx) - 1  # plant states (the last entry is the integrator)
+        sel = self._selector()  # maps [refs, 12 states] -> plant deviation states (n) and error
+        E = np.zeros(14)
+        E[:] = sel[-1]
+        Xs = sel[:-1]
+        # u = -Kx[:n] Xs y - Kx[n] I - Ku u_prev ; I+ = I + h e ; u_prev+ = u
+        Du = -(Kx[:n] @ Xs)
+        A = np.array([[1.0, 0.0], [-Kx[n], -Ku]])
+        B = np.vstack([self.dt * E, Du])
+        Cu = np.array([[-Kx[n], -Ku]])
+        C = np.zeros((2, 2))
+        D = np.zeros((2, 14))
+        row = 0 if self.loops == ("depth",) else 1
+        C[row] = Cu
+        D[row] = Du
+        return control.ss(A, B, C, D, self.dt, inputs=list(REF_NAMES + STATE_NAMES), outputs=list(FIN_NAMES), name="mpc")
+
+    def parameters(self) -> dict:
+        s = dict(self.settings)
+        s["fin_rate_deg_s"] = math.degrees(s.pop("fin_rate")) if math.isfinite(s["fin_rate"]) else None
+        return s
+
+
+class MPCDepth(_MPCBase):
+    """Depth MPC on ``w q z theta`` + depth integral; soft pitch limit ``theta_max`` about trim."""
+
+    loops = ("depth",)
+
+    def __init__(
+        self,
+        trim: TrimPoint,
+        dt: float,
+        fin_limit: float,
+        *,
+        pitch,
+        Q,
+        R,
+        S=0.0,
+        N=30,
+        fin_rate=math.inf,
+        theta_max=math.radians(20),
+        soft_weight=1e4,
+        hard=False,
+        solver="daqp",
+        integral_band=1.0,
+        where="MPC",
+    ):
+        super().__init__(trim, dt, fin_limit)
+        self.integral_band = integral_band
+        self._setup(pitch, "z", Q, R, S, N, fin_rate, 3, theta_max, soft_weight, hard, solver, where, trim.u[0])
+
+    def _state(self, y, ref):
+        t = self.trim.x
+        e = y[8] - ref[0]
+        return np.array([y[2] - t[2], y[4] - t[4], e, y[10] - t[10], self.xc[0]]), e
+
+    def _selector(self):
+        M = np.zeros((5, 14))
+        t = 2
+        M[0, t + 2] = 1
+        M[1, t + 4] = 1
+        M[2, t + 8] = 1
+        M[2, 0] = -1
+        M[3, t + 10] = 1
+        M[4, t + 8] = 1
+        M[4, 0] = -1
+        return M
+
+    def _cmd(self, u):
+        return np.array([u, self.trim.u[1]])
+
+
+class MPCHeading(_MPCBase):
+    """Heading MPC on ``v r psi`` + heading integral; soft yaw-rate limit ``r_max``."""
+
+    loops = ("heading",)
+
+    def __init__(
+        self,
+        trim: TrimPoint,
+        dt: float,
+        fin_limit: float,
+        *,
+        yaw,
+        Q,
+        R,
+        S=0.0,
+        N=30,
+        fin_rate=math.inf,
+        r_max=math.radians(10),
+        soft_weight=1e4,
+        hard=False,
+        solver="daqp",
+        integral_band=math.radians(5),
+        where="MPC",
+    ):
+        super().__init__(trim, dt, fin_limit)
+        self.integral_band = integral_band
+        self._setup(yaw, "psi", Q, R, S, N, fin_rate, 1, r_max, soft_weight, hard, solver, where, trim.u[1])
+
+    def _state(self, y, ref):
+        t = self.trim.x
+        e = float(wrap(y[11] - ref[1]))
+        return np.array([y[1] - t[1], y[5] - t[5], e, self.xc[0]]), e
+
+    def _selector(self):
+        M = np.zeros((4, 14))
+        t = 2
+        M[0, t + 1] = 1
+        M[1, t + 5] = 1
+        M[2, t + 11] = 1
+        M[2, 1] = -1
+        M[3, t + 11] = 1
+        M[3, 1] = -1
+        return M
+
+    def _cmd(self, u):
+        return np.array([self.trim.u[0], u])

@@ -1,0 +1,461 @@
+"""Autopilot design files (``designs/*.toml``): schema, validation, building the autopilot.
+
+See ``designs/README.md`` for the annotated schema. Units in the file are the ones
+a person writes (m, s, degrees); they are converted to SI and radians here, once.
+Every error names the file, the key and the allowed range.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import DesignError, ParameterError, TrimError
+from .vehicle import Vehicle, load_vehicle, tomllib
+
+__all__ = ["Design", "load_design", "SCHEMA", "REQUIREMENTS", "METHODS"]
+
+INF = math.inf
+DEG = math.pi / 180
+
+# key -> (kind, low, high, default); kind: "float", "int", "bool", "str:<choices>", "list:<n>"
+TOP = {
+    "name": ("str", None, None, None),
+    "description": ("str", None, None, ""),
+    "vehicle": ("str", None, None, "prestero2001"),
+    "speed": ("float", 0.3, 3.0, None),
+    "loop": ("str:depth|heading|both", None, None, None),
+    "method": ("str:pid|lqr|mpc|prestero-pd", None, None, None),
+    "sample_time": ("float", 0.01, 2.0, None),
+    "plant_dt": ("float", 0.001, 0.1, 0.01),
+    "depth": ("table", None, None, None),
+    "heading": ("table", None, None, None),
+    "actuator": ("table", None, None, None),
+    "manoeuvre": ("table", None, None, None),
+    "requirements": ("table", None, None, None),
+    "tune": ("table", None, None, None),
+}
+ACTUATOR = {
+    "fin_limit_deg": ("float", 0.5, None, None),  # high bound: the vehicle's limit
+    "fin_rate_limit_deg_s": ("float", 1.0, INF, INF),
+    "servo_time_constant_s": ("float", 0.0, 2.0, 0.0),
+}
+MANOEUVRE = {
+    "depth_step_m": ("float", -50.0, 50.0, 0.0),
+    "heading_step_deg": ("float", -180.0, 180.0, 0.0),
+    "initial_heading_deg": ("float", -360.0, 360.0, 0.0),
+    "duration_s": ("float", 1.0, 1800.0, 60.0),
+    "settling_band_pct": ("float", 0.1, 50.0, 5.0),
+    "large_depth_step_m": ("float", -50.0, 50.0, 20.0),
+    "large_heading_step_deg": ("float", -180.0, 180.0, 150.0),
+}
+#: Parameters of each method and loop, in file units; converted by the factor.
+SCHEMA: dict[tuple[str, str], dict[str, tuple]] = {
+    ("pid", "depth"): {
+        "kp_z_deg_per_m": ("float", 0.0, 90.0, None),
+        "ki_z_deg_per_m_s": ("float", 0.0, 20.0, 0.0),
+        "kd_z_deg_per_m_per_s": ("float", 0.0, 200.0, 0.0),
+        "derivative_filter_s": ("float", 0.01, 10.0, 0.5),
+        "theta_max_deg": ("float", 1.0, 45.0, 20.0),
+        "kp_theta": ("float", 0.0, 50.0, None),
+        "ki_theta_per_s": ("float", 0.0, 20.0, 0.0),
+        "kq_s": ("float", 0.0, 50.0, 0.0),
+    },
+    ("pid", "heading"): {
+        "kp": ("float", 0.0, 50.0, None),
+        "ki_per_s": ("float", 0.0, 10.0, 0.0),
+        "kr_s": ("float", 0.0, 50.0, 0.0),
+        "error_max_deg": ("float", 1.0, 180.0, 180.0),
+    },
+    ("prestero-pd", "depth"): {
+        "Kp": ("float", 0.0, 100.0, 10.345),
+        "Td_s": ("float", 0.0, 10.0, 0.210),
+        "gamma_rad_per_m": ("float", -10.0, 0.0, -0.772),
+        "feedforward_trim": ("bool", None, None, False),
+    },
+    ("lqr", "depth"): {
+        "Q": ("list:5", 0.0, None, None),
+        "R": ("float", 0.0, None, None),
+        "error_max_m": ("float", 0.1, 100.0, 2.0),
+    },
+    ("lqr", "heading"): {
+        "Q": ("list:4", 0.0, None, None),
+        "R": ("float", 0.0, None, None),
+        "error_max_deg": ("float", 1.0, 180.0, 30.0),
+    },
+    ("mpc", "depth"): {
+        "horizon": ("int", 2, 200, 30),
+        "Q": ("list:5", 0.0, None, None),
+        "R": ("float", 0.0, None, None),
+        "S": ("float", 0.0, None, 0.0),
+        "theta_max_deg": ("float", 1.0, 45.0, 20.0),
+        "pitch_limit": ("str:soft|hard", None, None, "soft"),
+        "soft_weight": ("float", 0.0, None, 1e4),
+        "solver": ("str:daqp|qpoases", None, None, "daqp"),
+        "integral_band_m": ("float", 0.0, 100.0, 1.0),
+    },
+    ("mpc", "heading"): {
+        "horizon": ("int", 2, 200, 30),
+        "Q": ("list:4", 0.0, None, None),
+        "R": ("float", 0.0, None, None),
+        "S": ("float", 0.0, None, 0.0),
+        "r_max_deg_s": ("float", 0.5, 45.0, 10.0),
+        "soft_weight": ("float", 0.0, None, 1e4),
+        "solver": ("str:daqp|qpoases", None, None, "daqp"),
+        "integral_band_deg": ("float", 0.0, 180.0, 5.0),
+    },
+}
+METHODS = sorted({m for m, _ in SCHEMA})
+#: Requirement name -> (metric, "max"|"min", unit).
+REQUIREMENTS = {}
+for _metric, _unit in [
+    ("depth_overshoot_pct", "%"),
+    ("depth_settling_time_s", "s"),
+    ("depth_rise_time_s", "s"),
+    ("depth_error_m", "m"),
+    ("heading_overshoot_pct", "%"),
+    ("heading_settling_time_s", "s"),
+    ("heading_rise_time_s", "s"),
+    ("heading_error_deg", "deg"),
+    ("fin_angle_deg", "deg"),
+    ("fin_saturated_time_s", "s"),
+    ("fin_rate_deg_s", "deg/s"),
+    ("heading_excursion_deg", "deg"),
+    ("depth_excursion_m", "m"),
+    ("roll_excursion_deg", "deg"),
+    ("pitch_deg", "deg"),
+]:
+    REQUIREMENTS[f"{_metric}_max"] = (_metric, "max", _unit)
+for _metric, _unit in [("gain_margin_db", "dB"), ("phase_margin_deg", "deg"), ("disk_margin", ""), ("delay_margin_s", "s")]:
+    REQUIREMENTS[f"{_metric}_min"] = (_metric, "min", _unit)
+
+
+def _check(where: str, table: dict, schema: dict, section: str) -> dict:
+    out = {}
+    prefix = f"{section}." if section else ""
+    for key in table:
+        if key not in schema:
+            raise DesignError(f"{where}: unknown key {prefix}{key!r} (allowed: {', '.join(sorted(schema))})")
+    for key, (kind, lo, hi, default) in schema.items():
+        if key not in table:
+            if default is None and kind != "table":
+                raise DesignError(f"{where}: missing key {prefix}{key!r}")
+            out[key] = default
+            continue
+        val = table[key]
+        name = f"{prefix}{key}"
+        if kind == "table":
+            if not isinstance(val, dict):
+                raise DesignError(f"{where}: {name!r} must be a table")
+        elif kind.startswith("str"):
+            if not isinstance(val, str):
+                raise DesignError(f"{where}: key {name!r} must be a string, got {val!r}")
+            if ":" in kind and val not in kind.split(":")[1].split("|"):
+                raise DesignError(f"{where}: key {name!r} = {val!r}; allowed: {kind.split(':')[1].replace('|', ', ')}")
+        elif kind == "bool":
+            if not isinstance(val, bool):
+                raise DesignError(f"{where}: key {name!r} must be true or false, got {val!r}")
+        elif kind.startswith("list"):
+            n = int(kind.split(":")[1])
+            if not isinstance(val, list) or len(val) != n or not all(_is_num(v) for v in val):
+                raise DesignError(f"{where}: key {name!r} must be a list of {n} numbers, got {val!r}")
+            if any(not v > lo for v in val):
+                raise DesignError(f"{where}: key {name!r}: weights must be positive (> 0), got {val!r}")
+            val = [float(v) for v in val]
+        else:
+            if kind == "int" and not (isinstance(val, int) and not isinstance(val, bool)):
+                raise DesignError(f"{where}: key {name!r} must be an integer, got {val!r}")
+            if not _is_num(val):
+                raise DesignError(f"{where}: key {name!r} must be a number, got {val!r}")
+            val = float(val) if kind == "float" else int(val)
+            lo_ok = val > lo if (lo == 0.0 and key in ("R",)) else (lo is None or val >= lo)
+            if not lo_ok or (hi is not None and val > hi) or (isinstance(val, float) and math.isnan(val)):
+                rng = f"{'(' if key == 'R' else '['}{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]"
+                raise DesignError(f"{where}: key {name!r} = {val} is out of range {rng}")
+        out[key] = val
+    return out
+
+
+def _is_num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+@dataclass
+class Design:
+    """A validated design (file units kept in ``params``; SI conversions by the builders).
+
+    Attributes
+    ----------
+    name, description, path : str
+    vehicle_ref : str
+        Parameter set name or path (relative paths are resolved against the file).
+    speed : float
+        Trim speed (m/s).
+    loop : str
+        ``depth``, ``heading`` or ``both``.
+    method : str
+    sample_time, plant_dt : float
+        s.
+    params : dict
+        ``{"depth": {...}, "heading": {...}}``: method parameters in file units.
+    actuator, manoeuvre, requirements, tune : dict
+    digest : str
+        SHA-256 of the file's bytes.
+    """
+
+    name: str
+    description: str
+    path: str
+    vehicle_ref: str
+    speed: float
+    loop: str
+    method: str
+    sample_time: float
+    plant_dt: float
+    params: dict
+    actuator: dict
+    manoeuvre: dict
+    requirements: dict
+    tune: dict = field(default_factory=dict)
+    digest: str = ""
+    raw: dict = field(default_factory=dict)
+
+    @property
+    def loops(self) -> tuple:
+        return ("depth", "heading") if self.loop == "both" else (self.loop,)
+
+    def vehicle(self) -> Vehicle:
+        """The design's vehicle parameter set."""
+        ref = self.vehicle_ref
+        p = Path(ref)
+        if ref.endswith(".toml") and not p.is_absolute():
+            p = Path(self.path).parent / p
+            ref = str(p)
+        try:
+            return load_vehicle(ref)
+        except ParameterError as exc:
+            raise DesignError(f"{self.path}: key 'vehicle': {exc}") from None
+
+    def trim_point(self, vehicle: Vehicle | None = None):
+        """Level trim at the design speed."""
+        from .trim import trim
+
+        v = vehicle or self.vehicle()
+        try:
+            return trim(v, self.speed)
+        except TrimError as exc:
+            raise DesignError(f"{self.path}: key 'speed' = {self.speed} m/s: {exc}") from None
+
+    def actuator_model(self, vehicle: Vehicle | None = None, offset=(0.0, 0.0)):
+        from .actuators import Actuator
+
+        a = self.actuator
+        return Actuator(
+            limit=a["fin_limit_deg"] * DEG,
+            rate_limit=a["fin_rate_limit_deg_s"] * DEG,
+            time_constant=a["servo_time_constant_s"],
+            offset=tuple(offset),
+        )
+
+    def build(self, vehicle: Vehicle | None = None, trim_point=None):
+        """The autopilot, designed on the decoupled linear models at the design's trim.
+
+        Parameters
+        ----------
+        vehicle : Vehicle, optional
+            Design vehicle (default: the file's).
+        trim_point : TrimPoint, optional
+            Trim to design at (default: level flight at ``speed``).
+        """
+        from .autopilots import Combined, LQRDepth, LQRHeading, MPCDepth, MPCHeading, PIDDepth, PIDHeading, PresteroPD
+        from .linearize import decouple, linearize
+
+        v = vehicle or self.vehicle()
+        tp = trim_point or self.trim_point(v)
+        pitch, yaw = decouple(linearize(v, tp))
+        h, lim = self.sample_time, self.actuator["fin_limit_deg"] * DEG
+        rate = self.actuator["fin_rate_limit_deg_s"] * DEG
+        where = self.path
+        built = {}
+        for loop in self.loops:
+            p = self.params[loop]
+            m = self.method
+            if (m, loop) == ("pid", "depth"):
+                built[loop] = PIDDepth(
+                    tp,
+                    h,
+                    lim,
+                    kp_z=p["kp_z_deg_per_m"] * DEG,
+                    ki_z=p["ki_z_deg_per_m_s"] * DEG,
+                    kd_z=p["kd_z_deg_per_m_per_s"] * DEG,
+                    tf=p["derivative_filter_s"],
+                    theta_max=p["theta_max_deg"] * DEG,
+                    kp_theta=p["kp_theta"],
+                    ki_theta=p["ki_theta_per_s"],
+                    kq=p["kq_s"],
+                )
+            elif (m, loop) == ("pid", "heading"):
+                built[loop] = PIDHeading(
+                    tp, h, lim, kp=p["kp"], ki=p["ki_per_s"], kr=p["kr_s"], error_max=p["error_max_deg"] * DEG
+                )
+            elif (m, loop) == ("prestero-pd", "depth"):
+                built[loop] = PresteroPD(
+                    tp, h, lim, kp=p["Kp"], td=p["Td_s"], gamma=p["gamma_rad_per_m"], feedforward_trim=p["feedforward_trim"]
+                )
+            elif (m, loop) == ("lqr", "depth"):
+                built[loop] = LQRDepth(tp, h, lim, pitch=pitch, Q=p["Q"], R=p["R"], error_max=p["error_max_m"], where=where)
+            elif (m, loop) == ("lqr", "heading"):
+                built[loop] = LQRHeading(tp, h, lim, yaw=yaw, Q=p["Q"], R=p["R"], error_max=p["error_max_deg"] * DEG, where=where)
+            elif (m, loop) == ("mpc", "depth"):
+                built[loop] = MPCDepth(
+                    tp,
+                    h,
+                    lim,
+                    pitch=pitch,
+                    Q=p["Q"],
+                    R=p["R"],
+                    S=p["S"],
+                    N=p["horizon"],
+                    fin_rate=rate,
+                    theta_max=p["theta_max_deg"] * DEG,
+                    soft_weight=p["soft_weight"],
+                    hard=p["pitch_limit"] == "hard",
+                    solver=p["solver"],
+                    integral_band=p["integral_band_m"],
+                    where=where,
+                )
+            elif (m, loop) == ("mpc", "heading"):
+                built[loop] = MPCHeading(
+                    tp,
+                    h,
+                    lim,
+                    yaw=yaw,
+                    Q=p["Q"],
+                    R=p["R"],
+                    S=p["S"],
+                    N=p["horizon"],
+                    fin_rate=rate,
+                    r_max=p["r_max_deg_s"] * DEG,
+                    soft_weight=p["soft_weight"],
+                    solver=p["solver"],
+                    integral_band=p["integral_band_deg"] * DEG,
+                    where=where,
+                )
+        if len(built) == 2:
+            return Combined(built["depth"], built["heading"])
+        return built[self.loops[0]]
+
+    def with_params(self, changes: dict[str, float]) -> Design:
+        """A copy with method parameters changed: keys ``"depth.kp_theta"``, ``"heading.Q[2]"`` ..."""
+        import copy
+
+        raw = copy.deepcopy(self.raw)
+        for key, value in changes.items():
+            loop, _, name = key.partition(".")
+            if name.endswith("]"):
+                base, idx = name[:-1].split("[")
+                raw[loop][base][int(idx)] = value
+            else:
+                raw[loop][name] = value
+        return _from_dict(raw, self.path, self.digest)
+
+
+def load_design(path: str | Path) -> Design:
+    """Load and validate a design file.
+
+    Raises
+    ------
+    DesignError
+        Unknown keys, wrong types, out-of-range values (negative sample time,
+        non-positive weights, a fin limit above the vehicle's); the message names
+        the file and the key.
+    """
+    path = Path(path)
+    try:
+        blob = path.read_bytes()
+        data = tomllib.loads(blob.decode())
+    except FileNotFoundError:
+        raise DesignError(f"{path}: no such design file") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise DesignError(f"{path}: not valid TOML: {exc}") from None
+    return _from_dict(data, str(path), hashlib.sha256(blob).hexdigest())
+
+
+def _from_dict(data: dict[str, Any], where: str, digest: str) -> Design:
+    top = _check(where, data, TOP, "")
+    d = Design(
+        name=top["name"],
+        description=top["description"],
+        path=where,
+        vehicle_ref=top["vehicle"],
+        speed=top["speed"],
+        loop=top["loop"],
+        method=top["method"],
+        sample_time=top["sample_time"],
+        plant_dt=top["plant_dt"],
+        params={},
+        actuator={},
+        manoeuvre={},
+        requirements={},
+        digest=digest,
+        raw=data,
+    )
+    ratio = d.sample_time / d.plant_dt
+    if abs(ratio - round(ratio)) > 1e-9:
+        raise DesignError(f"{where}: key 'sample_time' = {d.sample_time} s must be a multiple of plant_dt = {d.plant_dt} s")
+    vehicle = d.vehicle()
+    vlim = math.degrees(vehicle.delta_max)
+    act = data.get("actuator", {})
+    schema = dict(ACTUATOR, fin_limit_deg=("float", 0.5, round(vlim, 9), round(vlim, 9)))
+    d.actuator = _check(where, act, schema, "actuator")
+    for loop in ("depth", "heading"):
+        if loop in d.loops:
+            key = (d.method, loop)
+            if key not in SCHEMA:
+                raise DesignError(f"{where}: method {d.method!r} has no {loop} loop (methods: {', '.join(METHODS)})")
+            if loop not in data:
+                raise DesignError(f"{where}: missing table [{loop}] of the {d.method} {loop} loop")
+            d.params[loop] = _check(where, data[loop], SCHEMA[key], loop)
+        elif loop in data:
+            raise DesignError(f"{where}: table [{loop}] given but loop = {d.loop!r}")
+    d.manoeuvre = _check(where, data.get("manoeuvre", {}), MANOEUVRE, "manoeuvre")
+    req = data.get("requirements", {})
+    for key, value in req.items():
+        if key not in REQUIREMENTS:
+            raise DesignError(f"{where}: unknown key 'requirements.{key}' (allowed: {', '.join(sorted(REQUIREMENTS))})")
+        if not _is_num(value) or (value < 0 and not key.endswith("_min")):
+            raise DesignError(f"{where}: key 'requirements.{key}' must be a number >= 0, got {value!r}")
+    d.requirements = {k: float(v) for k, v in req.items()}
+    d.tune = _check_tune(where, data.get("tune", {}), d)
+    return d
+
+
+def _check_tune(where: str, table: dict, d: Design) -> dict:
+    if not table:
+        return {}
+    allowed = {"free", "objective", "max_evaluations"}
+    for key in table:
+        if key not in allowed:
+            raise DesignError(f"{where}: unknown key 'tune.{key}' (allowed: {', '.join(sorted(allowed))})")
+    free = table.get("free", {})
+    if not isinstance(free, dict) or not free:
+        raise DesignError(f"{where}: 'tune.free' must be a table of parameter = [low, high]")
+    out = {}
+    for key, rng in free.items():
+        loop, _, name = key.partition(".")
+        base = name.split("[")[0]
+        if loop not in d.params or base not in d.params[loop]:
+            raise DesignError(f"{where}: 'tune.free.{key}': no such parameter of this design")
+        if not (isinstance(rng, list) and len(rng) == 2 and all(_is_num(v) for v in rng) and rng[0] < rng[1]):
+            raise DesignError(f"{where}: 'tune.free.{key}' must be [low, high] with low < high, got {rng!r}")
+        out[key] = (float(rng[0]), float(rng[1]))
+    objective = table.get("objective", "settling_time")
+    if objective not in ("settling_time", "overshoot", "fin_usage"):
+        raise DesignError(f"{where}: 'tune.objective' = {objective!r}; allowed: settling_time, overshoot, fin_usage")
+    n = table.get("max_evaluations", 60)
+    if not (isinstance(n, int) and 5 <= n <= 5000):
+        raise DesignError(f"{where}: 'tune.max_evaluations' must be an integer in [5, 5000], got {n!r}")
+    return {"free": out, "objective": objective, "max_evaluations": n}
