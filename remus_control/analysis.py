@@ -17,7 +17,7 @@ import numpy as np
 
 from .linearize import decouple, linearize
 
-__all__ = ["LoopAnalysis", "analyse_loop", "closed_loop_linear"]
+__all__ = ["LoopAnalysis", "analyse_loop", "closed_loop_linear", "closed_loop_linear_full"]
 
 LOOP_FIN = {
     "depth": ("delta_s", ("w", "q", "z", "theta"), "z_ref", "z"),
@@ -167,3 +167,30 @@ def closed_loop_linear(vehicle, autopilot, loop: str) -> control.StateSpace:
         name="autopilot",
     )
     return control.interconnect([P, Kc], inputs=[ref], outputs=list(states) + [fin], name="closed_loop")
+
+
+def closed_loop_linear_full(vehicle, autopilot) -> control.StateSpace:
+    """Discrete closed loop of a depth + heading autopilot on the full 12-state linear model.
+
+    Inputs ``z_ref psi_ref``; outputs the 12 states and both fins. Only meaningful
+    with both loops closed: the open-loop plant is unstable in pitch and yaw.
+    """
+    h = autopilot.dt
+    full = linearize(vehicle, autopilot.trim)
+    P = control.c2d(full, h, method="zoh")
+    P = control.ss(
+        P.A,
+        P.B[:, :2],
+        P.C,
+        P.D[:, :2],
+        h,
+        inputs=["delta_s", "delta_r"],
+        outputs=list(full.output_labels),
+        states=[f"p_{s}" for s in full.state_labels],
+        name="plant",
+    )
+    K = autopilot.linear()
+    K = control.ss(K.A, K.B, K.C, K.D, h, inputs=list(K.input_labels), outputs=["delta_s", "delta_r"], name="autopilot")
+    return control.interconnect(
+        [P, K], inputs=["z_ref", "psi_ref"], outputs=list(full.output_labels) + ["delta_s", "delta_r"], name="closed_loop_full"
+    )

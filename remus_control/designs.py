@@ -138,7 +138,7 @@ def _check(where: str, table: dict, schema: dict, section: str) -> dict:
     prefix = f"{section}." if section else ""
     for key in table:
         if key not in schema:
-            raise DesignError(f"{where}: unknown key {prefix}{key!r} (allowed: {', '.join(sorted(schema))})")
+            raise DesignError(f"{where}: unknown key '{prefix}{key}' (allowed: {', '.join(sorted(schema))})")
     for key, (kind, lo, hi, default) in schema.items():
         if key not in table:
             if default is None and kind != "table":

@@ -1,0 +1,324 @@
+"""Autopilots on the nonlinear 6-DOF model: convergence, trim holding, linear agreement, MPC constraints."""
+
+import math
+import warnings
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+
+import remus_control as rc
+from remus_control.analysis import closed_loop_linear
+from remus_control.closedloop import Reference, simulate_closed_loop
+from remus_control.designs import load_design
+from remus_control.manoeuvre import run_manoeuvre
+
+ROOT = Path(__file__).resolve().parents[1]
+DESIGNS = sorted(p.stem for p in (ROOT / "designs").glob("*.toml"))
+OURS = [d for d in DESIGNS if d != "prestero_ch9_pd"]
+
+
+def test_shipped_designs_cover_the_issue():
+    need = {"depth_pid", "heading_pid", "depth_lqr", "heading_lqr", "depth_mpc", "heading_mpc", "prestero_ch9_pd"}
+    assert need <= set(DESIGNS)
+    assert any(load_design(ROOT / f"designs/{d}.toml").loop == "both" for d in DESIGNS)
+
+
+@pytest.fixture(scope="module")
+def runs():
+    out = {}
+    for name in DESIGNS:
+        d = load_design(ROOT / f"designs/{name}.toml")
+        out[name] = run_manoeuvre(d)
+    return out
+
+
+@pytest.mark.parametrize("name", OURS)
+def test_design_manoeuvre_converges_on_nonlinear_model(runs, name):
+    """At 1.5 m/s the design's step ends within 5 cm / 0.5 deg of the reference, fins within the limit."""
+    r = runs[name]
+    tr = r.trajectory
+    d = r.design
+    if "depth" in d.loops:
+        assert abs(tr.z[-1] - tr.z_ref[-1]) < 0.05, (name, tr.z[-1] - tr.z_ref[-1])
+    if "heading" in d.loops:
+        err = math.degrees(abs(math.remainder(tr.psi[-1] - tr.psi_ref[-1], 2 * math.pi)))
+        assert err < 0.5, (name, err)
+    limit = d.actuator["fin_limit_deg"]
+    assert np.max(np.abs(tr.deg("delta_s_servo"))) <= limit + 1e-9
+    assert np.max(np.abs(tr.deg("delta_r_servo"))) <= limit + 1e-9
+
+
+@pytest.mark.parametrize("name", OURS)
+def test_design_holds_trim_with_zero_error(name):
+    """No step, the default 7 N buoyant vehicle: the autopilot holds the trim depth and heading."""
+    d = load_design(ROOT / f"designs/{name}.toml")
+    r = run_manoeuvre(d, depth_step=0.0, heading_step=0.0, duration=30.0)
+    tr = r.trajectory
+    if "depth" in d.loops:
+        assert np.max(np.abs(tr.z - tr.z[0])) < 1e-3
+    if "heading" in d.loops:
+        assert np.max(np.abs(tr.psi - tr.psi[0])) < math.radians(0.01)
+
+
+def test_prestero_baseline_is_reproduced_and_beaten(runs):
+    """On the 5 m step the published PD never settles (see the limit-cycle test below);
+    our designs beat it on final error and on pitch."""
+    base = runs["prestero_ch9_pd"].metrics
+    assert base["depth_error_m"] > 0.1
+    for name in ("depth_pid", "depth_lqr", "depth_mpc"):
+        m = runs[name].metrics
+        assert m["depth_error_m"] < 0.1 * base["depth_error_m"]
+        assert m["pitch_deg"] < base["pitch_deg"]
+
+
+def test_prestero_baseline_small_step_offset_and_large_step_limit_cycle(runs):
+    """Reproduce the published law. A 0.1 m step: at neutral buoyancy it settles without
+    error; with 7 N of buoyancy it keeps the steady offset the law itself predicts (no
+    integral, no trim): delta_s = -Kp (gamma e_z - theta) at the trim gives
+    e_z = (theta_trim - delta_s_trim / Kp) / gamma. A 5 m step saturates the fins into a
+    bang-bang limit cycle on the nonlinear model (its linear loop is stable)."""
+    d = load_design(ROOT / "designs/prestero_ch9_pd.toml")
+    neutral = d.vehicle().replace(B=299.0)
+    r0 = run_manoeuvre(d, autopilot=d.build(vehicle=neutral), vehicle=neutral, depth_step=0.1, duration=60.0)
+    assert abs(r0.trajectory.z_ref[-1] - r0.trajectory.z[-1]) < 0.005
+    ap = d.build()
+    r7 = run_manoeuvre(d, autopilot=ap, depth_step=0.1, duration=60.0)
+    tp = ap.trim
+    predicted = (tp.x[10] - tp.u[0] / 10.345) / -0.772
+    assert predicted > 0.02
+    assert r7.trajectory.z_ref[-1] - r7.trajectory.z[-1] == pytest.approx(predicted, rel=0.25)
+    big = runs["prestero_ch9_pd"].trajectory
+    assert np.ptp(big.z[big.t > big.t[-1] - 10]) > 0.5  # still oscillating after 50 s
+    from remus_control.manoeuvre import margin_metrics
+
+    assert margin_metrics(d, ap)["depth"]["closed_loop_stable"]
+
+
+def _with_other_axis_held(name):
+    """The design's autopilot; a single-loop one gets the other axis from the combined LQR design."""
+    from remus_control.autopilots import Combined
+
+    d = load_design(ROOT / f"designs/{name}.toml")
+    ap = d.build()
+    if len(d.loops) == 1:
+        other = load_design(ROOT / "designs/depth_heading_lqr.toml").build()
+        ap = Combined(ap, other.heading) if d.loops == ("depth",) else Combined(other.depth, ap)
+    return d, ap
+
+
+def _step_pair(d, ap, loop, step, full: bool):
+    from remus_control.analysis import closed_loop_linear_full
+
+    r = run_manoeuvre(
+        d,
+        autopilot=ap,
+        duration=30.0,
+        depth_step=step if loop == "depth" else 0.0,
+        heading_step=step if loop == "heading" else 0.0,
+    )
+    n = int(round(30.0 / ap.dt)) + 1
+    t = np.arange(n) * ap.dt
+    out = "z" if loop == "depth" else "psi"
+    if full:
+        cl = closed_loop_linear_full(d.vehicle(), ap)
+        U = np.zeros((2, n))
+        U[0 if loop == "depth" else 1] = step
+    else:
+        cl = closed_loop_linear(d.vehicle(), getattr(ap, loop), loop)
+        U = np.full(n, step)
+    y_lin = np.asarray(control.forced_response(cl, t, U).outputs[list(cl.output_labels).index(out)])
+    k = 8 if loop == "depth" else 11
+    y_nl = r.trajectory.x[:: int(round(ap.dt / d.plant_dt)), k][:n] - r.trajectory.x[0, k]
+    return float(np.max(np.abs(y_nl - y_lin)) / step)
+
+
+@pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_pid", "heading_pid", "depth_mpc", "heading_mpc"])
+def test_linear_closed_loop_agrees_with_nonlinear(name):
+    """Tiny steps (2 cm, 0.2 deg), 30 s: the python-control closed loop on the full 12-state
+    linear model and the nonlinear closed loop agree within 2 % of the step, and the
+    error grows with the step (x4): it is the nonlinearity (the quadratic drag Mqq q|q|,
+    Yvv v|v| that the linearisation at zero rates drops; fin saturation), not a wrong
+    model. On the decoupled design model the floor is higher and does not shrink with
+    the step: the coupling at the -5.3 deg rolled trim (cross blocks 4-7 % of the kept
+    ones, see the coupling report), so it gets 8 %. A single-loop design flies with the
+    other axis held by the combined LQR: left free, that open-loop-unstable axis drifts."""
+    warnings.simplefilter("ignore")
+    d, ap = _with_other_axis_held(name)
+    for loop in d.loops:
+        small = 0.02 if loop == "depth" else math.radians(0.2)
+        e_full = _step_pair(d, ap, loop, small, full=True)
+        e_full_big = _step_pair(d, ap, loop, 4 * small, full=True)
+        e_dec = _step_pair(d, ap, loop, small, full=False)
+        assert e_full < 0.02, (loop, e_full)
+        assert e_full_big > e_full, (loop, e_full, e_full_big)
+        assert e_dec < 0.08, (loop, e_dec)
+
+
+def test_heading_wraps_the_short_way():
+    """350 deg -> 10 deg is a 20 deg turn to starboard, not 340 deg to port."""
+    d = load_design(ROOT / "designs/heading_pid.toml")
+    r = run_manoeuvre(d, initial_heading=math.radians(350), heading_step=math.radians(20), duration=40.0)
+    psi = np.degrees(np.unwrap(r.trajectory.psi))
+    assert psi.min() > 349.0 and psi.max() < 350 + 20 * 1.15
+    assert abs(math.remainder(math.radians(psi[-1] - 10.0), 2 * math.pi)) < math.radians(0.5)
+
+
+@pytest.mark.parametrize("name", ["depth_pid", "depth_lqr", "depth_mpc"])
+def test_anti_windup_large_depth_step(name):
+    """A 20 m step saturates the fins and the pitch limit: it must not overshoot wildly (< 10 %)."""
+    d = load_design(ROOT / f"designs/{name}.toml")
+    r = run_manoeuvre(d, depth_step=20.0, duration=120.0)
+    assert r.metrics["fin_saturated_time_s"] > 0 or r.metrics["pitch_deg"] > 14
+    assert r.metrics["depth_overshoot_pct"] < 10.0
+    assert abs(r.trajectory.z[-1] - r.trajectory.z_ref[-1]) < 0.1
+
+
+def test_pid_without_conditional_integration_would_wind_up():
+    """The anti-windup test can fail: disable it (integrate always) and the same step overshoots more."""
+    import casadi as ca
+
+    from remus_control.autopilots import pid
+
+    d = load_design(ROOT / "designs/depth_pid.toml")
+    ap = d.build()
+    f = ap.casadi_step
+    xc, y, r_, g = ca.SX.sym("xc", 5), ca.SX.sym("y", 12), ca.SX.sym("r", 2), ca.SX.sym("g", 13)
+    xn, u = f(xc, y, r_, g)
+    e = r_[0] - y[8]
+    xn_windup = ca.vertcat(xc[0] + g[0] * e, xn[1:])
+    ap.casadi_step = ca.Function("ap_pid_depth_windup", [xc, y, r_, g], [xn_windup, u])
+    bad = run_manoeuvre(d, autopilot=ap, depth_step=20.0, duration=120.0).metrics["depth_overshoot_pct"]
+    good = run_manoeuvre(d, depth_step=20.0, duration=120.0).metrics["depth_overshoot_pct"]
+    assert bad > good + 5.0
+    assert pid  # the module whose law is replaced here
+
+
+@pytest.mark.parametrize("name", ["depth_pid", "depth_lqr", "depth_mpc", "heading_pid", "heading_lqr", "heading_mpc"])
+def test_reset_really_resets(name):
+    d = load_design(ROOT / f"designs/{name}.toml")
+    ap = d.build()
+    y = ap.trim.x.copy()
+    ref = np.array([y[8] + 0.05, y[11] + 0.01])  # small: integrators move, nothing saturates
+    first = [ap.step(y, ref) for _ in range(20)]
+    ap.reset()
+    again = [ap.step(y, ref) for _ in range(20)]
+    np.testing.assert_array_equal(np.array(first), np.array(again))
+    assert not np.allclose(first[0], first[-1])  # the internal state did change
+
+
+def test_casadi_step_and_compiled_loop_agree():
+    """The Python step() and the compiled closed loop run the same law: same trajectory."""
+    d = load_design(ROOT / "designs/depth_lqr.toml")
+    ap = d.build()
+    v = d.vehicle()
+    x0 = ap.trim.x
+    ref = Reference(x0[8] + 2.0, 0.0)
+    fast = simulate_closed_loop(v, ap, x0, 10.0, ref)
+
+    class PythonOnly:
+        """The same autopilot seen through its Python step() only."""
+
+        def __init__(self, inner):
+            self.inner, self.dt, self.trim, self.casadi_step = inner, inner.dt, inner.trim, None
+
+        def reset(self):
+            self.inner.reset()
+
+        def step(self, y, r):
+            return self.inner.step(y, r)
+
+    slow = simulate_closed_loop(v, PythonOnly(ap), x0, 10.0, ref)
+    np.testing.assert_allclose(fast.x, slow.x, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", ["depth_mpc", "heading_mpc"])
+def test_mpc_respects_fin_angle_and_rate(name):
+    """At every sample of a large step the commanded fin is within its angle limit and moves
+    at most rate x sample time from the previous command (hard QP constraints)."""
+    d = load_design(ROOT / f"designs/{name}.toml").with_params({"actuator.fin_limit_deg": 10.0})
+    kw = {"depth_step": 15.0} if "depth" in name else {"heading_step": math.radians(120)}
+    r = run_manoeuvre(d, duration=40.0, **kw)
+    tr = r.trajectory
+    fin = "delta_s_cmd" if "depth" in name else "delta_r_cmd"
+    cmd = tr[fin][:: int(round(d.sample_time / d.plant_dt))]
+    lim = math.radians(d.actuator["fin_limit_deg"])
+    du = math.radians(d.actuator["fin_rate_limit_deg_s"]) * d.sample_time
+    assert np.max(np.abs(cmd)) <= lim + 1e-7
+    assert np.max(np.abs(np.diff(cmd))) <= du + 1e-6
+    assert np.max(np.abs(np.diff(cmd))) > 0.9 * du  # the rate limit is really active in this step
+    assert np.max(np.abs(cmd)) > lim - 1e-3  # and so is the angle limit
+
+
+def test_mpc_infeasible_problem_is_reported():
+    """A hard pitch limit violated at the start makes the QP infeasible: SolverError, not a silent command."""
+    d = load_design(ROOT / "designs/depth_mpc.toml").with_params({"depth.pitch_limit": "hard", "depth.theta_max_deg": 2.0})
+    x0 = np.zeros(12)
+    x0[10] = math.radians(25)
+    with pytest.raises(rc.SolverError, match="infeasible|failed"):
+        run_manoeuvre(d, x0_offset=x0, duration=5.0)
+
+
+def test_mpc_matches_python_control_unconstrained():
+    """Cross-check: with no active constraint, the MPC's first move equals the unconstrained
+    finite-horizon LQ solution computed independently with python-control's dlqr-style recursion."""
+    import scipy.linalg
+
+    d = load_design(ROOT / "designs/depth_mpc.toml")
+    ap = d.build()
+    mpc = ap.mpc
+    x = np.array([0.001, 0.0005, 0.02, 0.001, 0.0])
+    u = mpc.solve(x, 0.0)
+    Kx, Ku = mpc.gain()
+    assert u == pytest.approx(-(Kx @ x), rel=1e-6, abs=1e-9)
+    # the DARE terminal weight makes the infinite-horizon LQR (with move weight S = 0) the limit
+    d0 = d.with_params({"depth.S": 0.0})
+    mpc0 = d0.build().mpc
+    A, B = __import__("remus_control.autopilots.lqr", fromlist=["x"]).augmented_model(
+        __import__("remus_control.linearize", fromlist=["x"]).decouple(rc_lin(d0))[0], d0.sample_time, "z"
+    )
+    K, _, _ = control.dlqr(A, B, np.diag(d0.params["depth"]["Q"]), d0.params["depth"]["R"])
+    np.testing.assert_allclose(mpc0.gain()[0], np.asarray(K).ravel(), rtol=1e-6)
+    assert scipy.linalg  # noqa
+
+
+def rc_lin(d):
+    from remus_control.linearize import linearize
+
+    return linearize(d.vehicle(), d.trim_point())
+
+
+BAD = [
+    ("sample_time = 0.1", "sample_time = -0.1", "'sample_time' = -0.1 is out of range"),
+    ("fin_limit_deg = 13.6", "fin_limit_deg = 20.0", "'actuator.fin_limit_deg' = 20.0 is out of range"),
+    ("R = 7.0", "R = 0.0", "'depth.R' = 0.0 is out of range"),
+    ("Q = [2.0, 60.0, 5.0, 2.0, 0.03]", "Q = [2.0, -60.0, 5.0, 2.0, 0.03]", "weights must be positive"),
+    ("Q = [2.0, 60.0, 5.0, 2.0, 0.03]", "Q = [2.0, 60.0]", "must be a list of 5 numbers"),
+    ('method = "lqr"', 'method = "fuzzy"', "'method' = 'fuzzy'; allowed"),
+    ("error_max_m = 1.4", "error_max_m = 1.4\ncolour = 3", "unknown key 'depth.colour'"),
+    ("speed = 1.5", 'speed = "fast"', "'speed' must be a number"),
+    ("speed = 1.5", "speed = 1.0", "'speed' = 1.0 m/s: no trim"),
+    ("depth_error_m_max = 0.05", "depth_error_m_max = 0.05\nbeauty_max = 1", "unknown key 'requirements.beauty_max'"),
+]
+
+
+@pytest.mark.parametrize("old, new, match", BAD)
+def test_bad_design_files(tmp_path, old, new, match):
+    text = (ROOT / "designs/depth_lqr.toml").read_text()
+    assert old in text
+    p = tmp_path / "bad.toml"
+    p.write_text(text.replace(old, new))
+    with pytest.raises(rc.DesignError) as err:
+        load_design(p).build()
+    assert match in str(err.value) and str(p) in str(err.value)
+
+
+def test_run_cli(tmp_path, capsys):
+    from remus_control.cli import main
+
+    assert main(["run", str(ROOT / "designs/heading_lqr.toml"), "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "PASS" in out and "FAIL" not in out
+    assert (tmp_path / "heading_lqr" / "heading_lqr.csv").exists()
+    assert main(["run", str(ROOT / "designs/prestero_ch9_pd.toml"), "--out", str(tmp_path)]) == 1
