@@ -128,6 +128,22 @@ def frequency_response(sys: control.StateSpace, w: np.ndarray, h: float) -> np.n
     return np.array([(C @ np.linalg.solve(zz * I - A, B) + D)[0, 0] for zz in np.exp(1j * w * h)])
 
 
+def _hidden(sys, lam: complex) -> bool:
+    """PBH test: is the mode ``lam`` uncontrollable from the input or unobservable at the output?"""
+    n = sys.nstates
+    M = lam * np.eye(n) - sys.A
+    ctrb = np.linalg.matrix_rank(np.hstack([M, sys.B]), tol=1e-8) == n
+    obsv = np.linalg.matrix_rank(np.vstack([M, sys.C]), tol=1e-8) == n
+    return not (ctrb and obsv)
+
+
+def minimal_poles(sys) -> tuple[np.ndarray, int]:
+    """Poles of the modes the input reaches and the output sees, and how many hidden modes were dropped."""
+    lam = np.linalg.eigvals(sys.A)
+    keep = np.array([not _hidden(sys, p) for p in lam], bool)
+    return lam[keep], int(np.sum(~keep))
+
+
 def _stable(sys) -> bool:
     """Discrete closed loop stable in every mode that the input reaches and the output sees.
 
@@ -135,16 +151,7 @@ def _stable(sys) -> bool:
     (controllable and observable); e.g. the integrator of an unused integral gain
     is a hidden mode at z = 1 and does not make the loop unstable.
     """
-    n = sys.nstates
-    for lam in np.linalg.eigvals(sys.A):
-        if abs(lam) < 1 - 1e-9:
-            continue
-        M = lam * np.eye(n) - sys.A
-        ctrb = np.linalg.matrix_rank(np.hstack([M, sys.B]), tol=1e-8) == n
-        obsv = np.linalg.matrix_rank(np.vstack([M, sys.C]), tol=1e-8) == n
-        if ctrb and obsv:
-            return False
-    return True
+    return all(abs(lam) < 1 - 1e-9 or _hidden(sys, lam) for lam in np.linalg.eigvals(sys.A))
 
 
 def closed_loop_linear(vehicle, autopilot, loop: str) -> control.StateSpace:

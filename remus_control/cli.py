@@ -216,6 +216,23 @@ def cmd_run(args) -> int:
     return 1 if failed else 0
 
 
+def cmd_report(args) -> int:
+    from .report import build_all, build_report
+
+    target = Path(args.target)
+    if target.is_dir():
+        results = build_all(target, args.out)
+        failed = [r for r in results if r.error]
+        for r in results:
+            status = "FAILED: " + r.error if r.error else ("PASS" if r.metrics["passed"] else "FAIL (requirements)")
+            print(f"  {r.name:<22} {status}")
+        print(f"wrote {len(results) - len(failed)} report(s) and {Path(args.out) / 'index.html'}")
+        return 1 if failed else 0
+    r = build_report(target, args.out)
+    print(f"wrote {r.path} ({'PASS' if r.metrics['passed'] else 'FAIL'} on its requirements)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="remus-control", description="REMUS 100 control-design workbench")
     sub = p.add_subparsers(dest="command", required=True)
@@ -254,6 +271,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("design")
     s.add_argument("--out", default="out", help="output folder (default: out/)")
     s.set_defaults(func=cmd_run)
+
+    s = sub.add_parser("report", help="design report(s): HTML, Markdown, metrics.json")
+    s.add_argument("target", help="a design file, or a folder of designs (adds the comparison page)")
+    s.add_argument("--out", default="reports", help="output folder (default: reports/)")
+    s.set_defaults(func=cmd_report)
     return p
 
 

@@ -46,6 +46,9 @@ class atomic_dir:
         if exc_type is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
             return False
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(self.tmp, 0o777 & ~umask)  # mkdtemp makes it private; a report folder is not
         old = None
         if self.target.exists():
             old = self.target.with_name(f".{self.target.name}.old.{os.getpid()}")

@@ -1,0 +1,186 @@
+"""Every number of a design report, computed (nothing typed in): the data behind the pages."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import casadi
+import control
+import numpy as np
+import scipy
+
+from .. import __version__
+from ..analysis import LOOP_FIN, analyse_loop, closed_loop_linear, frequency_response, minimal_poles
+from ..designs import Design
+from ..linearize import coupling_report, decouple, linearize
+from ..manoeuvre import check_requirements, margin_metrics, run_manoeuvre
+from ..metrics import step_figures
+
+__all__ = ["compute_report"]
+
+
+def _c(z) -> list:
+    return [float(np.real(z)), float(np.imag(z))]
+
+
+def _clean(obj):
+    """JSON-safe: floats rounded to 12 significant digits (stable across runs), inf/nan as strings."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return float(f"{v:.12g}")
+    return obj
+
+
+def output_loop(L_parts: dict, out: str, w: np.ndarray, h: float) -> dict:
+    """Margins with the loop broken at the measured output ``out`` (the tracked depth or heading).
+
+    ``L_parts`` maps each measured state to the response of ``K_i P_i`` on ``w``;
+    with ``u = sum K_i y_i`` the loop at output j is ``-K_j P_j / (1 - sum_{i != j} K_i P_i)``.
+    """
+    rest = sum(v for k, v in L_parts.items() if k != out)
+    Lo = -L_parts[out] / (1 - rest)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        gms, pms, _, wpcs, wgcs, _ = (np.atleast_1d(np.asarray(v, float))
+                                      for v in control.stability_margins(control.frd(Lo, w, dt=h), returnall=True))
+    ok = (gms > 0) & np.isfinite(gms)
+    gm = np.abs(20 * np.log10(gms[ok]))
+    pm = np.abs((pms + 180) % 360 - 180)
+    return {"gain_margin_db": float(gm.min()) if len(gm) else math.inf,
+            "phase_margin_deg": float(pm.min()) if len(pm) else math.inf,
+            "gain_crossover_rad_s": float(wgcs[np.argmin(pm)]) if len(pm) else math.nan,
+            "response": Lo}
+
+
+def compute_report(design: Design) -> dict:
+    """Run everything a report shows; returns ``{"metrics": JSON-ready numbers, "data": arrays for figures}``."""
+    vehicle = design.vehicle()
+    ap = design.build(vehicle)
+    tp = ap.trim
+    full = linearize(vehicle, tp)
+    pitch, yaw = decouple(full)
+    run = run_manoeuvre(design, autopilot=ap)
+    m = design.manoeuvre
+    big = run_manoeuvre(design, autopilot=ap, depth_step=m["large_depth_step_m"] if "depth" in design.loops else 0.0,
+                        heading_step=math.radians(m["large_heading_step_deg"]) if "heading" in design.loops else 0.0,
+                        duration=max(m["duration_s"], 120.0))
+    margins = margin_metrics(design, ap, vehicle)
+    metrics_all = dict(run.metrics)
+    metrics_all.update({k: v for k, v in margins.items() if not isinstance(v, dict)})
+    requirements = check_requirements(design, metrics_all)
+    coupling = coupling_report(full)
+
+    plant = {}
+    for loop in design.loops:
+        sys = pitch if loop == "depth" else yaw
+        fin, states, ref, out = LOOP_FIN[loop]
+        k = list(sys.output_labels).index(out)
+        zeros = control.zeros(sys[k, 0])
+        poles = np.linalg.eigvals(sys.A)
+        plant[loop] = {
+            "states": list(sys.state_labels), "input": fin, "A": sys.A.tolist(), "B": sys.B.ravel().tolist(),
+            "poles": [_c(p) for p in sorted(poles, key=lambda p: (p.real, p.imag))],
+            "zeros_to_" + out: [_c(z) for z in sorted(zeros, key=lambda p: (p.real, p.imag))],
+            "open_loop_stable": bool(np.all(poles.real < -1e-9)),
+            "unstable_poles": int(np.sum(poles.real > 1e-9)),
+        }
+
+    freq, time_dom, cl_poles, data = {}, {}, {}, {"loops": {}}
+    h = ap.dt
+    for loop in design.loops:
+        sub = ap if len(design.loops) == 1 else getattr(ap, loop)
+        a = analyse_loop(vehicle, sub, loop)
+        fin, states, ref, out = LOOP_FIN[loop]
+        parts = {}
+        for i, s in enumerate(states):
+            Ki = control.ss(a.K.A, a.K.B[:, i : i + 1], a.K.C, a.K.D[:, i : i + 1], h)
+            Pi = control.ss(a.P.A, a.P.B, a.P.C[i : i + 1], a.P.D[i : i + 1], h)
+            parts[s] = frequency_response(control.ss(Ki * Pi), a.w, h)
+        outer = output_loop(parts, out, a.w, h)
+        freq[loop] = {k: v for k, v in a.items()}
+        freq[loop]["output_loop"] = {k: v for k, v in outer.items() if k != "response"}
+        freq[loop]["break_points"] = {"input": fin, "output": out}
+        cl = closed_loop_linear(vehicle, sub, loop)
+        cl_p, hidden = minimal_poles(control.ss(cl.A, cl.B, cl.C[[list(cl.output_labels).index(out)]], 0 * cl.D[:1], h))
+        cl_poles[loop] = {"poles": [_c(p) for p in sorted(cl_p, key=lambda p: (abs(p), p.imag))], "hidden_modes": hidden,
+                          "max_abs": float(np.max(np.abs(cl_p))) if len(cl_p) else 0.0,
+                          "zeros": [_c(z) for z in control.zeros(cl[list(cl.output_labels).index(out), 0])]}
+        # time domain: linear closed loop vs nonlinear, design step and large step
+        step = run.depth_step if loop == "depth" else run.heading_step
+        big_step = big.depth_step if loop == "depth" else big.heading_step
+        idx = 8 if loop == "depth" else 11
+        entry = {}
+        curves = {}
+        for label, res, st in (("design_step", run, step), ("large_step", big, big_step)):
+            tr = res.trajectory
+            sub_n = int(round(h / design.plant_dt))
+            tk = tr.t[::sub_n]
+            y_nl = np.unwrap(tr.x[::sub_n, idx]) if loop == "heading" else tr.x[::sub_n, idx]
+            resp = control.forced_response(cl, tk, np.full(len(tk), st))
+            y_lin = np.asarray(resp.outputs[list(cl.output_labels).index(out)]) + y_nl[0]
+            fin_lin = np.asarray(resp.outputs[list(cl.output_labels).index(fin)]) + (tp.u[0] if loop == "depth" else tp.u[1])
+            scale = 1.0 if loop == "depth" else 180 / math.pi
+            band_abs = 0.05 if loop == "depth" else math.radians(0.5)
+            f_nl = step_figures(tk, y_nl, y_nl[0], y_nl[0] + st, m["settling_band_pct"], band_abs)
+            f_lin = step_figures(tk, y_lin, y_nl[0], y_nl[0] + st, m["settling_band_pct"], band_abs)
+            unit = "m" if loop == "depth" else "deg"
+            fix = lambda f: {  # noqa: E731
+                "rise_time_s": f["rise_time_s"], "settling_time_s": f["settling_time_s"],
+                "overshoot_pct": f["overshoot_pct"], f"steady_state_error_{unit}": f["final_error"] * scale,
+            }
+            entry[label] = {
+                "step": st * scale, "unit": unit, "nonlinear": fix(f_nl), "linear": fix(f_lin),
+                "max_difference": float(np.max(np.abs(y_nl - y_lin))) * scale,
+                "max_difference_pct_of_step": float(np.max(np.abs(y_nl - y_lin)) / abs(st) * 100) if st else 0.0,
+            }
+            curves[label] = {"t": tk, "nl": y_nl * scale, "lin": y_lin * scale, "ref": (y_nl[0] + st) * scale,
+                             "fin_lin": np.degrees(fin_lin), "traj": tr}
+        time_dom[loop] = entry
+        data["loops"][loop] = {"analysis": a, "outer": outer, "curves": curves, "cl": cl}
+
+    tr = run.trajectory
+    fins = {
+        "fin_limit_deg": design.actuator["fin_limit_deg"],
+        "fin_rate_limit_deg_s": design.actuator["fin_rate_limit_deg_s"],
+        "peak_fin_deg": run.metrics["fin_angle_deg"],
+        "peak_fin_rate_deg_s": run.metrics["fin_rate_deg_s"],
+        "saturated_time_s": run.metrics["fin_saturated_time_s"],
+    }
+    off_axis = {k: v for k, v in run.metrics.items() if k in ("heading_excursion_deg", "depth_excursion_m", "roll_excursion_deg",
+                                                               "pitch_deg")}
+    settings = ap.parameters()
+    metrics = {
+        "versions": {"remus_control": __version__, "numpy": np.__version__, "scipy": scipy.__version__,
+                     "control": control.__version__, "casadi": casadi.__version__},
+        "design": {"name": design.name, "file_sha256": design.digest, "method": design.method, "loop": design.loop,
+                   "description": design.description},
+        "vehicle": {"name": vehicle.name, "parameters_sha256": vehicle.digest(),
+                    "net_buoyancy_N": vehicle.B - vehicle.W},
+        "summary": {"trim": tp.to_dict(), "sample_time_s": design.sample_time, "plant_dt_s": design.plant_dt,
+                    "parameters": settings, "actuator": dict(design.actuator), "manoeuvre": dict(design.manoeuvre)},
+        "plant": plant,
+        "coupling": coupling,
+        "frequency": freq,
+        "time": time_dom,
+        "fins": fins,
+        "off_axis": off_axis,
+        "manoeuvre_metrics": run.metrics,
+        "closed_loop": cl_poles,
+        "requirements": requirements,
+        "passed": all(r["passed"] for r in requirements),
+    }
+    data.update(run=run, big=big, design=design, autopilot=ap, vehicle=vehicle)
+    return {"metrics": _clean(metrics), "data": data}
