@@ -85,7 +85,7 @@ def analyse_loop(vehicle, autopilot, loop: str) -> LoopAnalysis:
     alpha = float(np.min(dm[0]))
     dgm = float(np.min(dm[1]))
     dpm = float(np.min(dm[2]))
-    stable = _stable(S)
+    stable = internally_stable(closed_loop_linear(vehicle, autopilot, loop))
     below = np.flatnonzero(Tm < Tm[0] / math.sqrt(2))
     res = LoopAnalysis(
         gain_margin_db=float(gm_db[k_gm]) if k_gm is not None else math.inf,
@@ -128,30 +128,30 @@ def frequency_response(sys: control.StateSpace, w: np.ndarray, h: float) -> np.n
     return np.array([(C @ np.linalg.solve(zz * I - A, B) + D)[0, 0] for zz in np.exp(1j * w * h)])
 
 
-def _hidden(sys, lam: complex) -> bool:
-    """PBH test: is the mode ``lam`` uncontrollable from the input or unobservable at the output?"""
+def _unobservable(sys, lam: complex) -> bool:
+    """PBH test: does no output see the mode ``lam``?"""
     n = sys.nstates
-    M = lam * np.eye(n) - sys.A
-    ctrb = np.linalg.matrix_rank(np.hstack([M, sys.B]), tol=1e-8) == n
-    obsv = np.linalg.matrix_rank(np.vstack([M, sys.C]), tol=1e-8) == n
-    return not (ctrb and obsv)
+    return np.linalg.matrix_rank(np.vstack([lam * np.eye(n) - sys.A, sys.C]), tol=1e-8) < n
 
 
 def minimal_poles(sys) -> tuple[np.ndarray, int]:
-    """Poles of the modes the input reaches and the output sees, and how many hidden modes were dropped."""
+    """Poles of the closed loop that its outputs see, and how many unseen modes were dropped.
+
+    With all plant states and the fin as outputs, a dropped mode is a controller
+    state that acts on nothing (e.g. the integrator of a zero integral gain).
+    """
     lam = np.linalg.eigvals(sys.A)
-    keep = np.array([not _hidden(sys, p) for p in lam], bool)
+    keep = np.array([not _unobservable(sys, p) for p in lam], bool)
     return lam[keep], int(np.sum(~keep))
 
 
-def _stable(sys) -> bool:
-    """Discrete closed loop stable in every mode that the input reaches and the output sees.
+def internally_stable(sys) -> bool:
+    """Every closed-loop mode that the plant states or the fin see lies inside the unit circle.
 
-    A mode on or outside the unit circle counts only when it passes the PBH test
-    (controllable and observable); e.g. the integrator of an unused integral gain
-    is a hidden mode at z = 1 and does not make the loop unstable.
+    Internal stability: an unstable plant mode counts even when the reference does
+    not reach it; only controller states that act on nothing are left out.
     """
-    return all(abs(lam) < 1 - 1e-9 or _hidden(sys, lam) for lam in np.linalg.eigvals(sys.A))
+    return all(abs(lam) < 1 - 1e-9 or _unobservable(sys, lam) for lam in np.linalg.eigvals(sys.A))
 
 
 def closed_loop_linear(vehicle, autopilot, loop: str) -> control.StateSpace:

@@ -53,9 +53,12 @@ def _complex_list(values) -> str:
 
 
 def _env() -> jinja2.Environment:
-    env = jinja2.Environment(loader=jinja2.PackageLoader("remus_control.report", "templates"),
-                             autoescape=jinja2.select_autoescape(["html"]), undefined=jinja2.StrictUndefined,
-                             keep_trailing_newline=True)
+    env = jinja2.Environment(
+        loader=jinja2.PackageLoader("remus_control.report", "templates"),
+        autoescape=jinja2.select_autoescape(["html"]),
+        undefined=jinja2.StrictUndefined,
+        keep_trailing_newline=True,
+    )
     env.filters["f"] = _fmt
     env.filters["r"] = lambda v: _fmt(v, 6)
     env.filters["cl"] = _complex_list
@@ -98,10 +101,16 @@ def _figures(result: dict) -> dict[str, list[dict]]:
         ]
         figs[f"time_{loop}"] = [(f"step_{loop}", f"{loop} step: linear vs nonlinear", figures.steps(name, loop, curves, unit))]
         c = m["closed_loop"][loop]
-        figs["poles"].append((f"poles_{loop}", f"closed-loop poles and zeros, {loop}", figures.pole_zero(name, loop, c["poles"], c["zeros"])))
+        figs["poles"].append(
+            (f"poles_{loop}", f"closed-loop poles and zeros, {loop}", figures.pole_zero(name, loop, c["poles"], c["zeros"]))
+        )
     tr = data["run"].trajectory
     figs["fins"] = [
-        ("fins", "fin angles and rates vs limits", figures.fins(name, tr, m["fins"]["fin_limit_deg"], _num(m["fins"]["fin_rate_limit_deg_s"]))),
+        (
+            "fins",
+            "fin angles and rates vs limits",
+            figures.fins(name, tr, m["fins"]["fin_limit_deg"], _num(m["fins"]["fin_rate_limit_deg_s"])),
+        ),
         ("off_axis", "all axes during the manoeuvre", figures.off_axis(name, tr, data["design"].loops)),
     ]
     out = {}
@@ -156,17 +165,32 @@ def _row(res: ReportResult) -> dict:
     t = m["time"]
     join = lambda key: " / ".join(_fmt(_num(t[lp]["design_step"]["nonlinear"][key])) for lp in loops)  # noqa: E731
     sse = " / ".join(
-        f"{_fmt(_num(v))} {t[lp]['design_step']['unit']}" for lp in loops
-        for k, v in t[lp]["design_step"]["nonlinear"].items() if k.startswith("steady_state_error")
+        f"{_fmt(_num(v))} {t[lp]['design_step']['unit']}"
+        for lp in loops
+        for k, v in t[lp]["design_step"]["nonlinear"].items()
+        if k.startswith("steady_state_error")
     )
     reqs = m["requirements"]
     return {
-        "name": res.name, "error": "", "colour": _hex(res.name), "method": m["design"]["method"], "loop": m["design"]["loop"],
-        "gm": worst("gain_margin_db"), "pm": worst("phase_margin_deg"), "disk": worst("disk_margin"),
-        "delay": worst("delay_margin_s"), "bandwidth": min(_num(freq[lp]["bandwidth_rad_s"]) for lp in loops),
-        "rise": join("rise_time_s"), "settling": join("settling_time_s"), "overshoot": join("overshoot_pct"),
-        "error_ss": sse, "fin": m["fins"]["peak_fin_deg"], "sat": m["fins"]["saturated_time_s"],
-        "passed": m["passed"], "n_pass": sum(r["passed"] for r in reqs), "n_req": len(reqs),
+        "name": res.name,
+        "error": "",
+        "colour": _hex(res.name),
+        "method": m["design"]["method"],
+        "loop": m["design"]["loop"],
+        "gm": worst("gain_margin_db"),
+        "pm": worst("phase_margin_deg"),
+        "disk": worst("disk_margin"),
+        "delay": worst("delay_margin_s"),
+        "bandwidth": min(_num(freq[lp]["bandwidth_rad_s"]) for lp in loops),
+        "rise": join("rise_time_s"),
+        "settling": join("settling_time_s"),
+        "overshoot": join("overshoot_pct"),
+        "error_ss": sse,
+        "fin": m["fins"]["peak_fin_deg"],
+        "sat": m["fins"]["saturated_time_s"],
+        "passed": m["passed"],
+        "n_pass": sum(r["passed"] for r in reqs),
+        "n_req": len(reqs),
     }
 
 
@@ -184,6 +208,7 @@ def build_all(folder: str | Path, out: str | Path = "reports", progress: bool | 
     from tqdm import tqdm
 
     files = sorted(Path(folder).glob("*.toml"))
+    figures.set_designs(f.stem for f in files)
     if progress is None:
         progress = sys.stderr.isatty()
     results = []
@@ -198,7 +223,9 @@ def build_all(folder: str | Path, out: str | Path = "reports", progress: bool | 
         entries = [(r.name, r.curves[loop]) for r in results if r.curves and loop in r.curves]
         if entries:
             png = figures.png_bytes(figures.comparison(loop, entries))
-            comp.append({"title": f"{loop} steps", "alt": f"overlaid {loop} step responses", "b64": base64.b64encode(png).decode()})
+            comp.append(
+                {"title": f"{loop} steps", "alt": f"overlaid {loop} step responses", "b64": base64.b64encode(png).decode()}
+            )
     generated = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     html = _env().get_template("index.html.j2").render(rows=rows, figs=comp, generated=generated, version=__version__)
     atomic_write(Path(out) / "index.html", lambda fh: fh.write(html))

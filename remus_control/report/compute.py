@@ -13,6 +13,7 @@ import scipy
 from .. import __version__
 from ..analysis import LOOP_FIN, analyse_loop, closed_loop_linear, frequency_response, minimal_poles
 from ..designs import Design
+from ..errors import DesignError
 from ..linearize import coupling_report, decouple, linearize
 from ..manoeuvre import check_requirements, margin_metrics, run_manoeuvre
 from ..metrics import step_figures
@@ -54,15 +55,18 @@ def output_loop(L_parts: dict, out: str, w: np.ndarray, h: float) -> dict:
     Lo = -L_parts[out] / (1 - rest)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        gms, pms, _, wpcs, wgcs, _ = (np.atleast_1d(np.asarray(v, float))
-                                      for v in control.stability_margins(control.frd(Lo, w, dt=h), returnall=True))
+        gms, pms, _, wpcs, wgcs, _ = (
+            np.atleast_1d(np.asarray(v, float)) for v in control.stability_margins(control.frd(Lo, w, dt=h), returnall=True)
+        )
     ok = (gms > 0) & np.isfinite(gms)
     gm = np.abs(20 * np.log10(gms[ok]))
     pm = np.abs((pms + 180) % 360 - 180)
-    return {"gain_margin_db": float(gm.min()) if len(gm) else math.inf,
-            "phase_margin_deg": float(pm.min()) if len(pm) else math.inf,
-            "gain_crossover_rad_s": float(wgcs[np.argmin(pm)]) if len(pm) else math.nan,
-            "response": Lo}
+    return {
+        "gain_margin_db": float(gm.min()) if len(gm) else math.inf,
+        "phase_margin_deg": float(pm.min()) if len(pm) else math.inf,
+        "gain_crossover_rad_s": float(wgcs[np.argmin(pm)]) if len(pm) else math.nan,
+        "response": Lo,
+    }
 
 
 def compute_report(design: Design) -> dict:
@@ -72,12 +76,22 @@ def compute_report(design: Design) -> dict:
     tp = ap.trim
     full = linearize(vehicle, tp)
     pitch, yaw = decouple(full)
+    margins = margin_metrics(design, ap, vehicle)
+    unstable = [lp for lp in design.loops if not margins[lp]["closed_loop_stable"]]
+    if unstable:
+        raise DesignError(
+            f"{design.path}: the linear closed loop of the {' and '.join(unstable)} loop is unstable "
+            "at the design trim; no report for an unstable design"
+        )
     run = run_manoeuvre(design, autopilot=ap)
     m = design.manoeuvre
-    big = run_manoeuvre(design, autopilot=ap, depth_step=m["large_depth_step_m"] if "depth" in design.loops else 0.0,
-                        heading_step=math.radians(m["large_heading_step_deg"]) if "heading" in design.loops else 0.0,
-                        duration=max(m["duration_s"], 120.0))
-    margins = margin_metrics(design, ap, vehicle)
+    big = run_manoeuvre(
+        design,
+        autopilot=ap,
+        depth_step=m["large_depth_step_m"] if "depth" in design.loops else 0.0,
+        heading_step=math.radians(m["large_heading_step_deg"]) if "heading" in design.loops else 0.0,
+        duration=max(m["duration_s"], 120.0),
+    )
     metrics_all = dict(run.metrics)
     metrics_all.update({k: v for k, v in margins.items() if not isinstance(v, dict)})
     requirements = check_requirements(design, metrics_all)
@@ -91,7 +105,10 @@ def compute_report(design: Design) -> dict:
         zeros = control.zeros(sys[k, 0])
         poles = np.linalg.eigvals(sys.A)
         plant[loop] = {
-            "states": list(sys.state_labels), "input": fin, "A": sys.A.tolist(), "B": sys.B.ravel().tolist(),
+            "states": list(sys.state_labels),
+            "input": fin,
+            "A": sys.A.tolist(),
+            "B": sys.B.ravel().tolist(),
             "poles": [_c(p) for p in sorted(poles, key=lambda p: (p.real, p.imag))],
             "zeros_to_" + out: [_c(z) for z in sorted(zeros, key=lambda p: (p.real, p.imag))],
             "open_loop_stable": bool(np.all(poles.real < -1e-9)),
@@ -114,10 +131,13 @@ def compute_report(design: Design) -> dict:
         freq[loop]["output_loop"] = {k: v for k, v in outer.items() if k != "response"}
         freq[loop]["break_points"] = {"input": fin, "output": out}
         cl = closed_loop_linear(vehicle, sub, loop)
-        cl_p, hidden = minimal_poles(control.ss(cl.A, cl.B, cl.C[[list(cl.output_labels).index(out)]], 0 * cl.D[:1], h))
-        cl_poles[loop] = {"poles": [_c(p) for p in sorted(cl_p, key=lambda p: (abs(p), p.imag))], "hidden_modes": hidden,
-                          "max_abs": float(np.max(np.abs(cl_p))) if len(cl_p) else 0.0,
-                          "zeros": [_c(z) for z in control.zeros(cl[list(cl.output_labels).index(out), 0])]}
+        cl_p, hidden = minimal_poles(cl)
+        cl_poles[loop] = {
+            "poles": [_c(p) for p in sorted(cl_p, key=lambda p: (abs(p), p.imag))],
+            "hidden_modes": hidden,
+            "max_abs": float(np.max(np.abs(cl_p))) if len(cl_p) else 0.0,
+            "zeros": [_c(z) for z in control.zeros(cl[list(cl.output_labels).index(out), 0])],
+        }
         # time domain: linear closed loop vs nonlinear, design step and large step
         step = run.depth_step if loop == "depth" else run.heading_step
         big_step = big.depth_step if loop == "depth" else big.heading_step
@@ -137,17 +157,28 @@ def compute_report(design: Design) -> dict:
             f_nl = step_figures(tk, y_nl, y_nl[0], y_nl[0] + st, m["settling_band_pct"], band_abs)
             f_lin = step_figures(tk, y_lin, y_nl[0], y_nl[0] + st, m["settling_band_pct"], band_abs)
             unit = "m" if loop == "depth" else "deg"
-            fix = lambda f: {  # noqa: E731
-                "rise_time_s": f["rise_time_s"], "settling_time_s": f["settling_time_s"],
-                "overshoot_pct": f["overshoot_pct"], f"steady_state_error_{unit}": f["final_error"] * scale,
+            fix = lambda f, unit=unit, scale=scale: {  # noqa: E731
+                "rise_time_s": f["rise_time_s"],
+                "settling_time_s": f["settling_time_s"],
+                "overshoot_pct": f["overshoot_pct"],
+                f"steady_state_error_{unit}": f["final_error"] * scale,
             }
             entry[label] = {
-                "step": st * scale, "unit": unit, "nonlinear": fix(f_nl), "linear": fix(f_lin),
+                "step": st * scale,
+                "unit": unit,
+                "nonlinear": fix(f_nl),
+                "linear": fix(f_lin),
                 "max_difference": float(np.max(np.abs(y_nl - y_lin))) * scale,
                 "max_difference_pct_of_step": float(np.max(np.abs(y_nl - y_lin)) / abs(st) * 100) if st else 0.0,
             }
-            curves[label] = {"t": tk, "nl": y_nl * scale, "lin": y_lin * scale, "ref": (y_nl[0] + st) * scale,
-                             "fin_lin": np.degrees(fin_lin), "traj": tr}
+            curves[label] = {
+                "t": tk,
+                "nl": y_nl * scale,
+                "lin": y_lin * scale,
+                "ref": (y_nl[0] + st) * scale,
+                "fin_lin": np.degrees(fin_lin),
+                "traj": tr,
+            }
         time_dom[loop] = entry
         data["loops"][loop] = {"analysis": a, "outer": outer, "curves": curves, "cl": cl}
 
@@ -159,18 +190,36 @@ def compute_report(design: Design) -> dict:
         "peak_fin_rate_deg_s": run.metrics["fin_rate_deg_s"],
         "saturated_time_s": run.metrics["fin_saturated_time_s"],
     }
-    off_axis = {k: v for k, v in run.metrics.items() if k in ("heading_excursion_deg", "depth_excursion_m", "roll_excursion_deg",
-                                                               "pitch_deg")}
+    off_axis = {
+        k: v
+        for k, v in run.metrics.items()
+        if k in ("heading_excursion_deg", "depth_excursion_m", "roll_excursion_deg", "pitch_deg")
+    }
     settings = ap.parameters()
     metrics = {
-        "versions": {"remus_control": __version__, "numpy": np.__version__, "scipy": scipy.__version__,
-                     "control": control.__version__, "casadi": casadi.__version__},
-        "design": {"name": design.name, "file_sha256": design.digest, "method": design.method, "loop": design.loop,
-                   "description": design.description},
-        "vehicle": {"name": vehicle.name, "parameters_sha256": vehicle.digest(),
-                    "net_buoyancy_N": vehicle.B - vehicle.W},
-        "summary": {"trim": tp.to_dict(), "sample_time_s": design.sample_time, "plant_dt_s": design.plant_dt,
-                    "parameters": settings, "actuator": dict(design.actuator), "manoeuvre": dict(design.manoeuvre)},
+        "versions": {
+            "remus_control": __version__,
+            "numpy": np.__version__,
+            "scipy": scipy.__version__,
+            "control": control.__version__,
+            "casadi": casadi.__version__,
+        },
+        "design": {
+            "name": design.name,
+            "file_sha256": design.digest,
+            "method": design.method,
+            "loop": design.loop,
+            "description": design.description,
+        },
+        "vehicle": {"name": vehicle.name, "parameters_sha256": vehicle.digest(), "net_buoyancy_N": vehicle.B - vehicle.W},
+        "summary": {
+            "trim": tp.to_dict(),
+            "sample_time_s": design.sample_time,
+            "plant_dt_s": design.plant_dt,
+            "parameters": settings,
+            "actuator": dict(design.actuator),
+            "manoeuvre": dict(design.manoeuvre),
+        },
         "plant": plant,
         "coupling": coupling,
         "frequency": freq,

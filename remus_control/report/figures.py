@@ -7,7 +7,6 @@ a design keeps its colour on every page (chosen from its name).
 from __future__ import annotations
 
 import io
-import math
 import zlib
 
 import matplotlib
@@ -21,8 +20,18 @@ __all__ = ["colour", "png_bytes", "bode", "sensitivity", "nyquist", "steps", "fi
 PALETTE = plt.get_cmap("tab10").colors
 
 
+_ORDER: list[str] = []
+
+
+def set_designs(names) -> None:
+    """Fix the colours of a set of designs (sorted names take the palette in order)."""
+    _ORDER[:] = sorted(names)
+
+
 def colour(name: str):
-    """The colour of a design, the same on every page."""
+    """The colour of a design, the same on every page of one build (a lone design: from its name)."""
+    if name in _ORDER:
+        return PALETTE[_ORDER.index(name) % len(PALETTE)]
     return PALETTE[zlib.crc32(name.encode()) % len(PALETTE)]
 
 
@@ -43,7 +52,10 @@ def bode(name, loop, a, outer, fin="fin", out="output"):
     w = a.w
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     c = colour(name)
-    for resp, label, style in ((a.Lw, f"L at the plant input ({fin})", "-"), (outer["response"], f"L at the measured output ({out})", "--")):
+    for resp, label, style in (
+        (a.Lw, f"L at the plant input ({fin})", "-"),
+        (outer["response"], f"L at the measured output ({out})", "--"),
+    ):
         ax1.semilogx(w, _db(resp), style, color=c, label=label)
         ax2.semilogx(w, np.degrees(np.unwrap(np.angle(resp))), style, color=c, label=label)
     ax1.axhline(0, color="k", lw=0.8)
@@ -53,12 +65,22 @@ def bode(name, loop, a, outer, fin="fin", out="output"):
     if np.isfinite(wgc):
         ax1.axvline(wgc, color="tab:green", lw=0.8)
         ax2.axvline(wgc, color="tab:green", lw=0.8)
-        ax2.annotate(f"PM = {a['phase_margin_deg']:.1f} deg at {wgc:.3g} rad/s", (wgc, 0.05), xycoords=("data", "axes fraction"),
-                     fontsize=8, color="tab:green")
+        ax2.annotate(
+            f"PM = {a['phase_margin_deg']:.1f} deg at {wgc:.3g} rad/s",
+            (wgc, 0.05),
+            xycoords=("data", "axes fraction"),
+            fontsize=8,
+            color="tab:green",
+        )
     if np.isfinite(wpc):
         ax1.axvline(wpc, color="tab:red", lw=0.8)
-        ax1.annotate(f"GM = {a['gain_margin_db']:.1f} dB at {wpc:.3g} rad/s", (wpc, 0.05), xycoords=("data", "axes fraction"),
-                     fontsize=8, color="tab:red")
+        ax1.annotate(
+            f"GM = {a['gain_margin_db']:.1f} dB at {wpc:.3g} rad/s",
+            (wpc, 0.05),
+            xycoords=("data", "axes fraction"),
+            fontsize=8,
+            color="tab:red",
+        )
     ax1.set_title(f"{name}: {loop} loop, disk margin {a['disk_margin']:.2f}, delay margin {a['delay_margin_s']:.3g} s")
     ax1.set_ylabel("magnitude (dB)")
     ax2.set_ylabel("phase (deg)")
@@ -75,12 +97,12 @@ def sensitivity(name, loop, a):
     S = 1 / (1 + a.Lw)
     T = a.Lw / (1 + a.Lw)
     fig, ax = plt.subplots(figsize=(8, 3.8))
-    ax.semilogx(w, _db(S), color=colour(name), label=f"S (Ms = {a['Ms']:.2f}, {20 * math.log10(a['Ms']):.1f} dB)")
-    ax.semilogx(w, _db(T), "--", color=colour(name), label=f"T (Mt = {a['Mt']:.2f}, {20 * math.log10(a['Mt']):.1f} dB)")
+    ax.semilogx(w, _db(S), color=colour(name), label=f"S (Ms = {a['Ms']:.2f}, {float(_db(a['Ms'])):.1f} dB)")
+    ax.semilogx(w, _db(T), "--", color=colour(name), label=f"T (Mt = {a['Mt']:.2f}, {float(_db(a['Mt'])):.1f} dB)")
     ax.axhline(0, color="k", lw=0.8)
     ax.set_xlabel("frequency (rad/s)")
     ax.set_ylabel("magnitude (dB)")
-    ax.set_title(f"{name}: sensitivity and complementary sensitivity at the plant input ({loop})")
+    ax.set_title(f"{name}: S and T at the plant input, {loop} loop")
     ax.grid(True, which="both", alpha=0.4)
     ax.legend(fontsize=8)
     fig.tight_layout()

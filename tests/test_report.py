@@ -1,0 +1,182 @@
+"""Design reports: sections, numbers equal to metrics.json, margins equal python-control's,
+self-contained HTML, failures listed, atomic and deterministic output."""
+
+import json
+import math
+import re
+import shutil
+import warnings
+from html.parser import HTMLParser
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+
+from remus_control.cli import main
+from remus_control.designs import load_design
+from remus_control.report import build_report
+
+ROOT = Path(__file__).resolve().parents[1]
+SECTIONS = ["1. Design summary", "2. Plant", "3. Frequency domain", "4. Time domain", "5. Pole-zero map", "6. Requirements"]
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reports")
+    r = build_report(ROOT / "designs/depth_heading_lqr.toml", out)
+    return r
+
+
+class _Page(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.imgs, self.links, self.scripts, self.tables, self._row, self._cell, self._in_req = [], [], [], [], None, None, False
+        self.req_rows = []
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "img":
+            self.imgs.append(a.get("src", ""))
+        if tag in ("link", "iframe", "object", "embed"):
+            self.links.append(a)
+        if tag == "script":
+            self.scripts.append(a)
+        if tag == "table" and a.get("id") == "requirements-table":
+            self._in_req = True
+        if self._in_req and tag == "tr":
+            self._row = []
+        if self._in_req and tag in ("td", "th"):
+            self._cell = ""
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell += data
+
+    def handle_endtag(self, tag):
+        if self._in_req and tag in ("td", "th") and self._row is not None:
+            self._row.append(self._cell.strip())
+            self._cell = None
+        if self._in_req and tag == "tr":
+            self.req_rows.append(self._row)
+            self._row = None
+        if tag == "table":
+            self._in_req = False
+
+
+def _parse(path):
+    p = _Page()
+    p.feed(path.read_text(encoding="utf-8"))
+    p.close()
+    return p
+
+
+def test_every_section_present(report):
+    html = (report.path / "index.html").read_text()
+    md = (report.path / "report.md").read_text()
+    for s in SECTIONS:
+        assert s in html and s in md, s
+    for f in re.findall(r"\]\(([^)]+\.png)\)", md):
+        assert (report.path / f).stat().st_size > 1000  # the Markdown's figures lie beside it
+
+
+def test_html_is_self_contained(report):
+    page = _parse(report.path / "index.html")
+    assert not page.links and not page.scripts
+    assert page.imgs and all(src.startswith("data:image/png;base64,") for src in page.imgs)
+    text = (report.path / "index.html").read_text()
+    assert "http://" not in text and "https://" not in text
+    pngs = list(report.path.glob("*.png"))
+    assert len(page.imgs) == len(pngs)  # every figure is embedded
+
+
+def test_requirements_table_equals_metrics_json(report):
+    m = json.loads((report.path / "metrics.json").read_text())
+    page = _parse(report.path / "index.html")
+    rows = [r for r in page.req_rows if r and r[0] != "requirement"]
+    assert len(rows) == len(m["requirements"]) > 0
+    for row, req in zip(rows, m["requirements"]):
+        assert row[0] == req["requirement"]
+        assert float(row[1]) == pytest.approx(req["bound"], rel=1e-5)
+        assert float(row[2]) == pytest.approx(req["value"], rel=1e-5, abs=1e-12)
+        assert row[4] == ("PASS" if req["passed"] else "FAIL")
+
+
+def test_metrics_json_provenance(report):
+    m = json.loads((report.path / "metrics.json").read_text())
+    assert set(m["versions"]) == {"remus_control", "numpy", "scipy", "control", "casadi"}
+    assert m["versions"]["control"] == control.__version__
+    d = load_design(ROOT / "designs/depth_heading_lqr.toml")
+    assert m["design"]["file_sha256"] == d.digest
+    assert m["vehicle"]["name"] == "prestero2001" and m["vehicle"]["parameters_sha256"] == d.vehicle().digest()
+
+
+def test_margins_equal_python_control(report):
+    """Build the loop transfer independently (ZOH plant, the autopilot's linear model) and ask
+    python-control's stability_margins; the report must say the same."""
+    from remus_control.linearize import decouple, linearize
+
+    warnings.simplefilter("ignore")
+    m = json.loads((report.path / "metrics.json").read_text())
+    d = load_design(ROOT / "designs/depth_heading_lqr.toml")
+    ap = d.build()
+    pitch, yaw = decouple(linearize(d.vehicle(), ap.trim))
+    for loop, plant, fin_row, states in (("depth", pitch, 0, ["w", "q", "z", "theta"]), ("heading", yaw, 1, ["v", "r", "psi"])):
+        sub = getattr(ap, loop)
+        P = control.c2d(plant, d.sample_time)
+        K = sub.linear()
+        cols = [list(K.input_labels).index(s) for s in states]
+        Ky = control.ss(K.A, K.B[:, cols], K.C[fin_row : fin_row + 1], K.D[fin_row : fin_row + 1, cols], d.sample_time)
+        L = -Ky * P
+        w = np.logspace(-4, np.log10(np.pi / d.sample_time * 0.999999), 4000)
+        gm, pm, _, _, _, _ = control.stability_margins(control.frd(L, w), returnall=True)
+        gm_db = np.min(np.abs(20 * np.log10(np.asarray(gm)[np.asarray(gm) > 0])))
+        pm_deg = np.min(np.abs((np.asarray(pm) + 180) % 360 - 180))
+        f = m["frequency"][loop]
+        assert f["gain_margin_db"] == pytest.approx(gm_db, rel=1e-3)
+        assert f["phase_margin_deg"] == pytest.approx(pm_deg, rel=1e-3)
+        dm = control.disk_margins(L, w)
+        assert f["disk_margin"] == pytest.approx(float(np.min(dm[0])), rel=1e-3)
+
+
+def test_rerun_gives_identical_metrics_json(report, tmp_path):
+    again = build_report(ROOT / "designs/depth_heading_lqr.toml", tmp_path)
+    assert (again.path / "metrics.json").read_bytes() == (report.path / "metrics.json").read_bytes()
+    for png in report.path.glob("*.png"):
+        assert (again.path / png.name).read_bytes() == png.read_bytes()
+
+
+def test_failing_design_listed_no_half_written_folder(tmp_path, capsys):
+    designs = tmp_path / "designs"
+    designs.mkdir()
+    shutil.copy(ROOT / "designs/heading_pid.toml", designs)
+    text = (ROOT / "designs/depth_pid.toml").read_text()
+    # no pitch-rate damping: the inner loop around the open-loop-unstable pitch is unstable
+    bad = text.replace('name = "depth_pid"', 'name = "unstable_pid"').replace("kq_s = 3.5", "kq_s = 0.0")
+    (designs / "unstable_pid.toml").write_text(bad)
+    out = tmp_path / "reports"
+    assert main(["report", str(designs), "--out", str(out)]) == 1
+    index = (out / "index.html").read_text()
+    assert "unstable_pid" in index and "FAILED" in index and "closed loop of the depth loop is unstable" in index
+    assert (out / "heading_pid" / "index.html").exists()
+    assert not (out / "unstable_pid").exists()
+    assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []  # no temporary folders left
+    assert "FAILED" in capsys.readouterr().out
+
+
+def test_existing_report_survives_a_failed_rebuild(tmp_path, monkeypatch):
+    """Atomic: a failure while writing leaves the previous report as it was."""
+    from remus_control import report as rep
+
+    r = build_report(ROOT / "designs/heading_pid.toml", tmp_path)
+    before = (r.path / "metrics.json").read_bytes()
+
+    def broken(*a, **k):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(rep.figures, "png_bytes", broken)
+    with pytest.raises(RuntimeError):
+        build_report(ROOT / "designs/heading_pid.toml", tmp_path)
+    assert (r.path / "metrics.json").read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["heading_pid"]
+    assert math.isfinite(json.loads(before)["frequency"]["heading"]["gain_margin_db"])
