@@ -38,10 +38,15 @@ class Actuator:
     time_constant: float = 0.0
     offset: tuple = (0.0, 0.0)
 
-    def vector(self) -> np.ndarray:
-        """Numbers for the compiled loop: [limit, rate (1e9 for none), lag, offset_s, offset_r]."""
+    def vector(self, dt: float) -> np.ndarray:
+        """Numbers for the compiled loop at plant step ``dt``: [limit, rate (1e9 for none), lag factor, offsets].
+
+        The lag factor ``1 - exp(-dt / tau)`` (1 without lag) is the exact discretisation
+        of the first-order servo over one plant step.
+        """
         rate = self.rate_limit if math.isfinite(self.rate_limit) else 1e9
-        return np.array([self.limit, rate, self.time_constant, self.offset[0], self.offset[1]], float)
+        alpha = 1.0 - math.exp(-dt / self.time_constant) if self.time_constant > 0 else 1.0
+        return np.array([self.limit, rate, alpha, self.offset[0], self.offset[1]], float)
 
 
 @dataclass(frozen=True)
@@ -79,8 +84,7 @@ def fin_servo(fins, cmd, act, dt):
 
     ``act`` is :meth:`Actuator.vector`; returns the fin angles after ``dt``.
     """
-    limit, rate, tau = act[0], act[1], act[2]
+    limit, rate, alpha = act[0], act[1], act[2]
     target = ca.fmin(ca.fmax(cmd, -limit), limit)
-    alpha = ca.if_else(tau > 0, 1 - ca.exp(-dt / ca.fmax(tau, 1e-12)), 1.0)
     move = ca.fmin(ca.fmax(alpha * (target - fins), -rate * dt), rate * dt)
     return ca.fmin(ca.fmax(fins + move, -limit), limit)

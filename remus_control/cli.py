@@ -233,6 +233,117 @@ def cmd_report(args) -> int:
     return 0
 
 
+def _figures_line(result: dict, loops) -> str:
+    m = result["metrics"]
+    parts = []
+    for loop, unit in (("depth", "m"), ("heading", "deg")):
+        if loop in loops and f"{loop}_settling_time_s" in m:
+            parts.append(
+                f"{loop}: settle {_fmt_value(m[f'{loop}_settling_time_s'])} s, "
+                f"overshoot {_fmt_value(m[f'{loop}_overshoot_pct'])} %, "
+                f"error {_fmt_value(m[f'{loop}_error_{unit}'])} {unit}"
+            )
+    if m:
+        parts.append(f"fin {_fmt_value(m['fin_angle_deg'])} deg")
+    return "; ".join(parts)
+
+
+def cmd_verify(args) -> int:
+    from .designs import load_design
+    from .fileio import atomic_write
+    from .verify import design_margins, failed_requirements, run_campaign, sample_scenario, scenario_set, summarize
+
+    d = load_design(args.design)
+    if args.jobs < 1:
+        raise BAD_INPUT[2](f"--jobs must be >= 1, got {args.jobs}")
+    if args.replay is not None:
+        scenarios = [sample_scenario(d, args.seed, args.replay)]
+    elif args.monte_carlo:
+        if args.monte_carlo < 1:
+            raise BAD_INPUT[2](f"--monte-carlo must be >= 1, got {args.monte_carlo}")
+        scenarios = [sample_scenario(d, args.seed, k) for k in range(args.monte_carlo)]
+    else:
+        scenarios = scenario_set(d, args.scenarios)
+    progress = sys.stderr.isatty() and not args.quiet
+    results = run_campaign(
+        args.design, scenarios, jobs=args.jobs, executor=args.executor, scheduler=args.scheduler, progress=progress
+    )
+    margins = design_margins(d, d.build())
+    summary = summarize(results, margins)
+    label = (
+        f"monte carlo, {len(scenarios)} runs, seed {args.seed}"
+        if args.monte_carlo
+        else (
+            f"replay of monte carlo run {args.replay}, seed {args.seed}"
+            if args.replay is not None
+            else f"scenario set {args.scenarios}"
+        )
+    )
+    print(f"verify {d.name} ({d.method} {d.loop}) on the nonlinear 6-DOF model: {label}")
+    show = results if not args.monte_carlo else [r for r in results if not r["passed"]][:20]
+    for r in show:
+        status = "PASS" if r["passed"] else "FAIL"
+        why = r["error"] or ", ".join(failed_requirements(r))
+        print(f"  {status}  {r['scenario']:<44} {_figures_line(r, d.loops)}{'  <- ' + why if why else ''}")
+    for r in margins:
+        op = ">=" if r["kind"] == "min" else "<="
+        verdict = "PASS" if r["passed"] else "FAIL"
+        print(f"  {verdict}  linear margin {r['metric']} = {_fmt_value(r['value'])} {op} {r['bound']:g} {r['unit']}")
+    lo, hi = summary["pass_rate_ci95"]
+    print(
+        f"{summary['passed']}/{summary['runs']} runs passed (pass rate {summary['pass_rate']:.3f}, 95 % CI {lo:.3f}-{hi:.3f}); "
+        f"margins {'PASS' if summary['margins_passed'] else 'FAIL'}"
+    )
+    if args.monte_carlo:
+        print("worst runs (replay with --replay K --seed S):")
+        for w in summary["worst"][:5]:
+            print(f"  K={w['index']}  slack {w['slack']:.3g}  {w['error'] or ', '.join(w['failed']) or 'all met'}")
+    payload = {
+        "design": d.name,
+        "design_sha256": d.digest,
+        "scenario_set": None if args.monte_carlo else args.scenarios,
+        "seed": args.seed,
+        "monte_carlo": args.monte_carlo,
+        "replay": args.replay,
+        "results": [{**r, "passed": bool(r["passed"])} for r in results],
+        "margins": margins,
+        "summary": summary,
+    }
+    if args.json:
+        from .report.compute import _clean
+
+        atomic_write(Path(args.json), lambda fh: fh.write(json.dumps(_clean(payload), indent=2, sort_keys=True) + "\n"))
+        print(f"wrote {args.json}")
+    if args.out:
+        from .verify import write_campaign_figures
+
+        for path in write_campaign_figures(d, scenarios, results, Path(args.out), replay=args.replay is not None):
+            print(f"wrote {path}")
+    return 0 if summary["all_passed"] else 1
+
+
+def cmd_tune(args) -> int:
+    from .tune import tune
+
+    res = tune(
+        args.design, args.out, max_evaluations=args.max_evaluations, seed=args.seed, scenarios=args.scenarios, force=args.force
+    )
+    d = res.design
+    print(f"tune {d.name}: objective {d.tune['objective']}, {res.evaluations} linear evaluations")
+    if not res.passed:
+        print(f"  no candidate met every requirement on the nonlinear model; binding: {', '.join(res.binding[:5])}")
+        return 1
+    for k, v in res.values.items():
+        print(f"  {k:<32} -> {v:.6g}")
+    keys = [k for k in res.before if k in res.after]
+    print(f"  {'figure':<32} {'before':>12} {'after':>12}")
+    for k in keys:
+        print(f"  {k:<32} {_fmt_value(res.before[k]):>12} {_fmt_value(res.after[k]):>12}")
+    print(f"  objective {_fmt_value(res.objective_before)} -> {_fmt_value(res.objective_after)}")
+    print(f"wrote {res.path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="remus-control", description="REMUS 100 control-design workbench")
     sub = p.add_subparsers(dest="command", required=True)
@@ -276,6 +387,29 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("target", help="a design file, or a folder of designs (adds the comparison page)")
     s.add_argument("--out", default="reports", help="output folder (default: reports/)")
     s.set_defaults(func=cmd_report)
+
+    s = sub.add_parser("verify", help="closed-loop verification campaign on the nonlinear model (exit 0: all pass)")
+    s.add_argument("design")
+    s.add_argument("--scenarios", default="default", help="scenario set: nominal, steps, default, seed")
+    s.add_argument("--monte-carlo", type=int, default=0, metavar="N", help="N random draws instead of the scenario set")
+    s.add_argument("--seed", type=int, default=0, help="seed of the Monte Carlo draws")
+    s.add_argument("--replay", type=int, default=None, metavar="K", help="fly Monte Carlo run K of --seed again")
+    s.add_argument("--jobs", type=int, default=1, help="worker processes")
+    s.add_argument("--executor", choices=("process", "dask"), default="process")
+    s.add_argument("--scheduler", default=None, help="dask scheduler address (with --executor dask)")
+    s.add_argument("--json", default=None, metavar="PATH", help="write the results as JSON")
+    s.add_argument("--out", default=None, metavar="DIR", help="write histograms (Monte Carlo) or the replayed run")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_verify)
+
+    s = sub.add_parser("tune", help="tune a design's free parameters against its requirements")
+    s.add_argument("design")
+    s.add_argument("--out", default=None, help="new design file (default: <design>_tuned.toml beside it)")
+    s.add_argument("--max-evaluations", type=int, default=None, help="linear-model evaluations (default: the file's)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--scenarios", default="steps", help="scenario set of the nonlinear confirmation")
+    s.add_argument("--force", action="store_true", help="replace an existing output file")
+    s.set_defaults(func=cmd_tune)
     return p
 
 

@@ -90,6 +90,12 @@ def _loop(ctrl: ca.Function | None, nc: int, ng: int) -> Loop:
     return Loop(_body(ctrl, nc, ng))
 
 
+def prepare(autopilot) -> Loop:
+    """Build (or load) the compiled closed loop of an autopilot now; forked workers then inherit it."""
+    ctrl = autopilot.casadi_step
+    return _loop(ctrl, autopilot.n_state if ctrl is not None else 0, len(autopilot.gains) if ctrl is not None else 0)
+
+
 def simulate_closed_loop(
     vehicle: Vehicle,
     autopilot,
@@ -156,15 +162,13 @@ def simulate_closed_loop(
     refs = reference(t)
     noise = sensors.noise(n_samples)
     ctrl = autopilot.casadi_step
-    nc = autopilot.n_state if ctrl is not None else 0
-    ng = len(autopilot.gains) if ctrl is not None else 0
-    loop = _loop(ctrl, nc, ng)
+    loop = prepare(autopilot)
     fixed = np.concatenate(
         [
             model_parameters(vehicle),
             environment.vector(),
             [dt, X_prop, K_prop],
-            actuator.vector(),
+            actuator.vector(dt),
             autopilot.gains if ctrl is not None else [],
         ]
     )

@@ -355,6 +355,7 @@ class Design:
         raw = copy.deepcopy(self.raw)
         for key, value in changes.items():
             loop, _, name = key.partition(".")
+            raw.setdefault(loop, {})
             if name.endswith("]"):
                 base, idx = name[:-1].split("[")
                 raw[loop][base][int(idx)] = value

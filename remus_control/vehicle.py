@@ -19,6 +19,7 @@ import hashlib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
@@ -307,6 +308,20 @@ def _parse_file(path: Path, seen: tuple[str, ...] = ()) -> Vehicle:
 
 def _load_named_or_path(name_or_path: str | Path, seen=(), relative_to: Path | None = None) -> Vehicle:
     text = str(name_or_path)
+    if not seen and relative_to is None:
+        path = Path(text)
+        stamp = path.stat().st_mtime_ns if path.is_file() else None
+        return _cached_load(text, stamp)
+    return _load_uncached(text, seen, relative_to)
+
+
+@lru_cache(maxsize=64)
+def _cached_load(text: str, stamp) -> Vehicle:
+    """Loads are cached by name (shipped sets) or by path and modification time (user files)."""
+    return _load_uncached(text, (), None)
+
+
+def _load_uncached(text: str, seen, relative_to) -> Vehicle:
     if text in available_vehicles():
         with resources.as_file(resources.files("remus_control") / "vehicles" / f"{text}.toml") as p:
             return _parse_file(Path(p), seen)

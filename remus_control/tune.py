@@ -1,0 +1,278 @@
+"""Automatic gain tuning against a design's requirements (scipy.optimize.differential_evolution).
+
+Stage 1 searches the free parameters on the linear model (python-control): the
+decoupled closed loop's step response and the loop margins at the plant input,
+with each requirement a penalty. Stage 2 flies the best distinct candidates on the
+nonlinear 6-DOF model over verification scenarios and keeps the best one that
+meets every requirement there. The result is a new design file (never written
+over an existing one) whose header says how it was found.
+"""
+
+from __future__ import annotations
+
+import datetime
+import math
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import control
+import numpy as np
+from scipy.optimize import differential_evolution
+
+from .analysis import LOOP_FIN, closed_loop_linear, frequency_grid, frequency_response, internally_stable
+from .designs import REQUIREMENTS, Design, load_design
+from .errors import DesignError, RemusControlError
+from .metrics import step_figures
+
+__all__ = ["tune", "TuneResult", "linear_figures"]
+
+MARGINS = ("gain_margin_db", "phase_margin_deg", "delay_margin_s")
+
+
+@dataclass
+class TuneResult:
+    """Outcome of a tuning run."""
+
+    design: Design
+    values: dict
+    before: dict
+    after: dict
+    objective_before: float
+    objective_after: float
+    evaluations: int
+    passed: bool
+    binding: list = field(default_factory=list)
+    path: Path | None = None
+
+
+def linear_figures(design: Design, autopilot=None) -> dict:
+    """Step figures of the decoupled linear closed loop and margins at the plant input, per loop, flat."""
+    ap = autopilot or design.build()
+    v = design.vehicle()
+    out: dict = {}
+    for loop in design.loops:
+        sub = ap if len(design.loops) == 1 else getattr(ap, loop)
+        cl = closed_loop_linear(v, sub, loop)
+        if not internally_stable(cl):
+            out[f"{loop}_unstable"] = True
+            continue
+        fin, states, ref, o = LOOP_FIN[loop]
+        step = design.manoeuvre["depth_step_m"] if loop == "depth" else math.radians(design.manoeuvre["heading_step_deg"])
+        n = int(round(design.manoeuvre["duration_s"] / ap.dt)) + 1
+        t = np.arange(n) * ap.dt
+        resp = control.forced_response(cl, t, np.full(n, step))
+        y = np.asarray(resp.outputs[list(cl.output_labels).index(o)])
+        u = np.asarray(resp.outputs[list(cl.output_labels).index(fin)])
+        scale = 1.0 if loop == "depth" else 180 / math.pi
+        f = step_figures(t, y * scale, 0.0, step * scale, design.manoeuvre["settling_band_pct"], 0.05 if loop == "depth" else 0.5)
+        out[f"{loop}_settling_time_s"] = f["settling_time_s"]
+        out[f"{loop}_rise_time_s"] = f["rise_time_s"]
+        out[f"{loop}_overshoot_pct"] = f["overshoot_pct"]
+        trim_fin = sub.trim.u[0 if loop == "depth" else 1]
+        out["fin_angle_deg"] = max(out.get("fin_angle_deg", 0.0), float(np.degrees(np.max(np.abs(u + trim_fin)))))
+        # margins from frequency-response data (as analysis.analyse_loop, without the disk margin)
+        P = control.c2d(cl_plant(v, sub, loop), ap.dt)
+        K = sub.linear()
+        row = 0 if loop == "depth" else 1
+        cols = [list(K.input_labels).index(s) for s in states]
+        L = control.ss(-control.ss(K.A, K.B[:, cols], K.C[row : row + 1], K.D[row : row + 1, cols], ap.dt) * P)
+        w = frequency_grid(ap.dt, 800)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            gms, pms, _, _, wgcs, _ = (
+                np.atleast_1d(np.asarray(x, float))
+                for x in control.stability_margins(control.frd(frequency_response(L, w, ap.dt), w, dt=ap.dt), returnall=True)
+            )
+        ok = (gms > 0) & np.isfinite(gms)
+        gm = float(np.min(np.abs(20 * np.log10(gms[ok])))) if ok.any() else math.inf
+        pm_abs = np.abs((pms + 180) % 360 - 180)
+        pm = float(pm_abs.min()) if len(pm_abs) else math.inf
+        delay = min([math.radians(p) / wc for p, wc in zip(pm_abs, wgcs) if wc > 0], default=math.inf)
+        for key, val in (("gain_margin_db", gm), ("phase_margin_deg", pm), ("delay_margin_s", delay)):
+            out[key] = min(out.get(key, math.inf), val)
+    return out
+
+
+def cl_plant(vehicle, autopilot, loop):
+    from .linearize import decouple, linearize
+
+    pitch, yaw = decouple(linearize(vehicle, autopilot.trim))
+    return pitch if loop == "depth" else yaw
+
+
+def _objective_value(design: Design, m: dict) -> float:
+    obj = design.tune.get("objective", "settling_time")
+    if obj == "settling_time":
+        vals = [m.get(f"{lp}_settling_time_s", math.nan) for lp in design.loops]
+        return sum(design.manoeuvre["duration_s"] * 2 if (v is None or math.isnan(v)) else v for v in vals)
+    if obj == "overshoot":
+        return sum(m.get(f"{lp}_overshoot_pct", 100.0) for lp in design.loops)
+    return m.get("fin_angle_deg", 90.0) + m.get("fin_saturated_time_s", 0.0)
+
+
+#: What the linear stage judges: the unsaturated loop's step shape and margins. Fin usage is
+#: left to the nonlinear stage: a linear response to the design step ignores the saturation
+#: and anti-windup that the real loop relies on.
+LINEAR_JUDGES = ("overshoot_pct", "settling_time_s", "rise_time_s") + MARGINS
+
+
+def _penalty(design: Design, m: dict) -> tuple[float, list]:
+    """Sum of normalised requirement violations that the linear figures can judge, and which."""
+    pen, names = 0.0, []
+    for key, bound in design.requirements.items():
+        metric, kind, _ = REQUIREMENTS[key]
+        if metric not in m or not metric.endswith(LINEAR_JUDGES):
+            continue
+        v = m[metric]
+        if v is None or (isinstance(v, float) and math.isnan(v)):
+            pen += 10.0
+            names.append(key)
+            continue
+        scale = abs(bound) if bound else 1.0
+        viol = (v - bound) / scale if kind == "max" else (bound - v) / scale
+        if viol > 0:
+            pen += 10.0 * viol + 1.0
+            names.append(key)
+    return pen, names
+
+
+def _space(free: dict):
+    keys = list(free)
+    logs = [lo > 0 for lo, hi in free.values()]
+    bounds = [(math.log(lo), math.log(hi)) if lg else (lo, hi) for (lo, hi), lg in zip(free.values(), logs)]
+    to_values = lambda z: {k: float(math.exp(x) if lg else x) for k, x, lg in zip(keys, z, logs)}  # noqa: E731
+    return keys, bounds, to_values
+
+
+def tune(
+    design_file: str | Path,
+    out: str | Path | None = None,
+    *,
+    max_evaluations: int | None = None,
+    seed: int = 0,
+    scenarios: str = "steps",
+    confirm: int = 4,
+    force: bool = False,
+) -> TuneResult:
+    """Tune the free parameters of a design (``[tune]`` section of its file).
+
+    Parameters
+    ----------
+    design_file : path
+    out : path, optional
+        New design file (default ``<design>_tuned.toml`` beside it). An existing
+        file is an error unless ``force``.
+    max_evaluations : int, optional
+        Linear-model evaluations (default the file's ``tune.max_evaluations``).
+    seed : int
+        Seed of the evolutionary search (results are reproducible).
+    scenarios : str
+        Verification scenario set of the nonlinear confirmation.
+    confirm : int
+        Best distinct linear candidates flown on the nonlinear model.
+    """
+    from .verify import design_margins, fly, scenario_set
+
+    design = load_design(design_file)
+    if not design.tune:
+        raise DesignError(f"{design.path}: no [tune] section: say which parameters are free and their ranges")
+    path_out = Path(out) if out else Path(design.path).with_name(f"{Path(design.path).stem}_tuned.toml")
+    if path_out.exists() and not force:
+        raise DesignError(f"{path_out}: exists; choose another --out or pass --force to replace it")
+    free = design.tune["free"]
+    keys, bounds, to_values = _space(free)
+    budget = max_evaluations or design.tune["max_evaluations"]
+    history: list[tuple[float, dict]] = []
+
+    def linear_cost(z):
+        values = to_values(z)
+        try:
+            d = design.with_params(values)
+            m = linear_figures(d)
+        except RemusControlError:
+            return 1e6
+        if any(k.endswith("_unstable") for k in m):
+            return 1e5
+        pen, _ = _penalty(d, m)
+        cost = _objective_value(d, m) + 100.0 * pen
+        history.append((cost, values))
+        return cost
+
+    popsize = max(2, min(8, budget // (4 * len(keys)) or 2))
+    maxiter = max(1, budget // (popsize * len(keys)) - 1)
+    differential_evolution(
+        linear_cost,
+        bounds,
+        seed=seed,
+        popsize=popsize,
+        maxiter=maxiter,
+        polish=False,
+        tol=0,
+        init="sobol" if popsize * len(keys) >= 4 else "latinhypercube",
+        updating="immediate",
+    )
+    history.sort(key=lambda h: h[0])
+    candidates, seen = [], set()
+    for _cost, values in history:
+        sig = tuple(round(values[k], 3) for k in keys)
+        if sig not in seen:
+            seen.add(sig)
+            candidates.append(values)
+        if len(candidates) >= confirm:
+            break
+
+    def nonlinear(d: Design):
+        ap = d.build()
+        results = [fly(d, ap, sc) for sc in scenario_set(d, scenarios)]
+        margins = design_margins(d, ap)
+        nominal = results[0]["metrics"]
+        failed = [r["requirement"] for res in results for r in res["rows"] if not r["passed"]]
+        failed += [f"{res['scenario']}: {res['error']}" for res in results if res["error"]]
+        failed += [r["requirement"] for r in margins if not r["passed"]]
+        return nominal, failed
+
+    before_m, before_failed = nonlinear(design)
+    obj_before = _objective_value(design, before_m)
+    best = None
+    binding_count: dict[str, int] = {}
+    for values in candidates:
+        d = design.with_params(values)
+        m, failed = nonlinear(d)
+        for f in failed:
+            binding_count[f] = binding_count.get(f, 0) + 1
+        score = _objective_value(d, m)
+        if not failed and (best is None or score < best[0]):
+            best = (score, values, m)
+    if best is None:
+        binding = sorted(binding_count, key=lambda k: -binding_count[k])
+        return TuneResult(design, {}, before_m, {}, obj_before, math.nan, len(history), False, binding)
+    score, values, m = best
+    tuned = design.with_params(values)
+    _write(design, tuned, values, path_out, len(history), seed, scenarios, obj_before, score)
+    return TuneResult(tuned, values, before_m, m, obj_before, score, len(history), True, [], path_out)
+
+
+def _write(
+    design: Design, tuned: Design, values: dict, path: Path, n: int, seed: int, scenarios: str, before: float, after: float
+) -> None:
+    import tomli_w
+
+    from .fileio import atomic_write
+
+    raw = dict(tuned.raw)
+    raw["name"] = f"{design.name}_tuned"
+    stamp = datetime.date.today().isoformat()
+    lines = [
+        f"# Tuned by `remus-control tune` from {Path(design.path).name} on {stamp}.",
+        f"# Stage 1: scipy differential_evolution (seed {seed}) over {', '.join(values)} on the linear",
+        f"# decoupled model, {n} evaluations, requirements as penalties; stage 2: the best candidates flown",
+        f"# on the nonlinear 6-DOF model over the '{scenarios}' scenarios, every requirement met.",
+        f"# Objective ({design.tune['objective']}): {before:.4g} before, {after:.4g} after (nonlinear, nominal manoeuvre).",
+        "# Tuned values: " + ", ".join(f"{k} = {v:.6g}" for k, v in values.items()),
+        "",
+    ]
+    text = "\n".join(lines) + tomli_w.dumps(raw)
+    load_check = text  # the file must load back as a valid design
+    atomic_write(path, lambda fh: fh.write(load_check))
+    load_design(path)

@@ -1,0 +1,172 @@
+"""Verification campaigns, Monte Carlo reproducibility, executors, tuning."""
+
+import json
+import math
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+
+from remus_control.cli import main
+from remus_control.designs import load_design
+from remus_control.verify import Scenario, run_campaign, sample_scenario, scenario_set
+
+ROOT = Path(__file__).resolve().parents[1]
+HEADING_LQR = str(ROOT / "designs/heading_lqr.toml")
+
+
+def test_verify_exit_0_for_a_design_that_meets_its_requirements(capsys, tmp_path):
+    out = tmp_path / "v.json"
+    assert main(["verify", HEADING_LQR, "--scenarios", "steps", "--json", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    data = json.loads(out.read_text())
+    # the JSON matches the printed table: one line per scenario with the same verdict
+    lines = [ln for ln in printed.splitlines() if re.match(r"\s+(PASS|FAIL)\s{2}", ln) and "linear margin" not in ln]
+    assert len(lines) == len(data["results"]) == len(scenario_set(load_design(HEADING_LQR), "steps"))
+    for ln, r in zip(lines, data["results"]):
+        assert ln.split()[0] == ("PASS" if r["passed"] else "FAIL")
+        assert r["scenario"] in ln
+    margin_lines = [ln for ln in printed.splitlines() if "linear margin" in ln]
+    assert len(margin_lines) == len(data["margins"]) == 2
+    assert f"{data['summary']['passed']}/{data['summary']['runs']} runs passed" in printed
+
+
+def test_verify_exit_1_for_a_detuned_copy(tmp_path, capsys):
+    text = Path(HEADING_LQR).read_text().replace("R = 3.0", "R = 3000.0")
+    p = tmp_path / "detuned.toml"
+    p.write_text(text)
+    assert main(["verify", str(p), "--scenarios", "nominal", "--quiet"]) == 1
+    assert "FAIL" in capsys.readouterr().out
+
+
+def test_verify_exit_2_for_a_malformed_file(tmp_path, capsys):
+    p = tmp_path / "bad.toml"
+    p.write_text(Path(HEADING_LQR).read_text().replace("sample_time = 0.1", "sample_time = -1"))
+    assert main(["verify", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert "sample_time" in err and "Traceback" not in err
+
+
+def _mc(n, seed, jobs=1, executor="process", scheduler=None):
+    d = load_design(HEADING_LQR)
+    return run_campaign(
+        HEADING_LQR, [sample_scenario(d, seed, k) for k in range(n)], jobs=jobs, executor=executor, scheduler=scheduler
+    )
+
+
+def _key(results):
+    return json.dumps([(r["scenario"], r["passed"], r["error"], r["metrics"]) for r in results], sort_keys=True)
+
+
+def test_monte_carlo_same_seed_same_results_and_jobs_agree():
+    a = _mc(6, seed=3, jobs=1)
+    b = _mc(6, seed=3, jobs=2)
+    assert _key(a) == _key(b)  # bit for bit: the same floats, whatever the number of workers
+    c = _mc(6, seed=4, jobs=1)
+    assert _key(c) != _key(a)
+
+
+def test_sample_is_reproducible_and_covers_the_ranges():
+    d = load_design(HEADING_LQR)
+    s1, s2 = sample_scenario(d, 7, 5), sample_scenario(d, 7, 5)
+    assert s1 == s2 and s1 != sample_scenario(d, 7, 6)
+    draws = [sample_scenario(d, 0, k) for k in range(200)]
+    speeds = [s.speed for s in draws]
+    assert 1.25 <= min(speeds) < 1.35 and 1.9 < max(speeds) <= 2.0
+    factors = [f for s in draws for _, f in s.scales]
+    assert 0.8 <= min(factors) < 0.81 and 1.19 < max(factors) <= 1.2
+
+
+def test_replay_flies_the_same_run(tmp_path, capsys):
+    res = _mc(3, seed=5)
+    k = 2
+    assert main(
+        [
+            "verify",
+            HEADING_LQR,
+            "--replay",
+            str(k),
+            "--seed",
+            "5",
+            "--json",
+            str(tmp_path / "r.json"),
+            "--quiet",
+            "--out",
+            str(tmp_path),
+        ]
+    ) in (0, 1)
+    replay = json.loads((tmp_path / "r.json").read_text())["results"][0]
+    assert replay["scenario"] == res[k]["scenario"]
+    assert replay["metrics"]["heading_error_deg"] == pytest.approx(res[k]["metrics"]["heading_error_deg"], rel=1e-12)
+    assert (tmp_path / f"heading_lqr_run{k}.csv").exists()
+
+
+def test_dask_local_cluster_equals_process_pool():
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        dask_res = _mc(4, seed=11, executor="dask", scheduler=cluster.scheduler_address)
+    pool_res = _mc(4, seed=11, jobs=2)
+    assert _key(dask_res) == _key(pool_res)
+
+
+def test_diverging_scenario_is_reported_and_campaign_continues():
+    d = load_design(HEADING_LQR)
+    absurd = Scenario("absurd Muw x40", "coefficients", scales=(("Muw", 40.0),))
+    results = run_campaign(HEADING_LQR, [absurd, Scenario("nominal")])
+    assert not results[0]["passed"] and results[0]["error"]
+    assert "diverged" in results[0]["error"] or "trim" in results[0]["error"]
+    assert results[1]["passed"]
+    assert d.name == "heading_lqr"
+
+
+def test_monte_carlo_cli_summary_and_histograms(tmp_path, capsys):
+    assert main(
+        [
+            "verify",
+            HEADING_LQR,
+            "--monte-carlo",
+            "8",
+            "--seed",
+            "2",
+            "--jobs",
+            "2",
+            "--out",
+            str(tmp_path),
+            "--json",
+            str(tmp_path / "mc.json"),
+            "--quiet",
+        ]
+    ) in (0, 1)
+    out = capsys.readouterr().out
+    data = json.loads((tmp_path / "mc.json").read_text())
+    s = data["summary"]
+    assert s["runs"] == 8 and 0 <= s["pass_rate_ci95"][0] <= s["pass_rate"] <= s["pass_rate_ci95"][1] <= 1
+    assert "95 % CI" in out and "--replay K" in out
+    assert (tmp_path / "heading_lqr_histograms.png").stat().st_size > 5000
+
+
+def test_tune_improves_a_poor_design_and_it_passes_verify(tmp_path, capsys):
+    poor = tmp_path / "heading_pid_poor.toml"
+    shutil.copy(ROOT / "tests/data/heading_pid_poor.toml", poor)
+    assert main(["verify", str(poor), "--scenarios", "nominal", "--quiet"]) == 1  # poor indeed
+    out = tmp_path / "tuned.toml"
+    assert main(["tune", str(poor), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    m = re.search(r"objective (\S+) -> (\S+)", printed)
+    before = math.inf if m.group(1) in ("never", "inf") else float(m.group(1))
+    assert float(m.group(2)) < before
+    assert out.read_text().startswith("# Tuned by `remus-control tune`")
+    assert main(["verify", str(out), "--scenarios", "steps", "--quiet"]) == 0
+    # never overwrites silently
+    assert main(["tune", str(poor), "--out", str(out)]) == 2
+    assert "exists" in capsys.readouterr().err
+
+
+def test_tune_says_which_requirement_binds(tmp_path, capsys):
+    text = (ROOT / "tests/data/heading_pid_poor.toml").read_text()
+    text = text.replace("heading_settling_time_s_max = 30.0", "heading_settling_time_s_max = 0.5")
+    p = tmp_path / "impossible.toml"
+    p.write_text(text.replace("max_evaluations = 40", "max_evaluations = 12"))
+    assert main(["tune", str(p), "--out", str(tmp_path / "x.toml")]) == 1
+    assert "binding: heading_settling_time_s_max" in capsys.readouterr().out
