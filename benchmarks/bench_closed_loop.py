@@ -4,25 +4,16 @@ Run: python benchmarks/bench_closed_loop.py
 Target: a linear autopilot's closed loop within 2x the open-loop cost per step.
 """
 
-import time
 from pathlib import Path
 
 import numpy as np
+from _timing import best_of
 
 import remus_control as rc
 from remus_control.closedloop import Reference, simulate_closed_loop
 from remus_control.designs import load_design
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def best_of(fn, repeat=7):
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def main():

@@ -6,24 +6,15 @@ the ratio within one run).
 """
 
 import importlib
-import time
 from pathlib import Path
 
 import numpy as np
+from _timing import best_of
 
 import remus_control as rc
 
 sim = importlib.import_module("remus_control.simulate")
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def best_of(fn, repeat=7):
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def main():

@@ -6,19 +6,11 @@ Run: python benchmarks/bench_trim.py
 import time
 
 import numpy as np
+from _timing import best_of
 
 import remus_control as rc
 from remus_control.linearize import linearize, sweep
 from remus_control.trim import trim
-
-
-def best_of(fn, repeat=20):
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def main():

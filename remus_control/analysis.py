@@ -60,23 +60,7 @@ def analyse_loop(vehicle, autopilot, loop: str) -> LoopAnalysis:
     # stability_margins as frequency-response data, which it interpolates.
     w = frequency_grid(h)
     Lw = frequency_response(L, w, h)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        gms, pms, _, wpcs, wgcs, _ = (
-            np.atleast_1d(np.asarray(v, float)) for v in control.stability_margins(control.frd(Lw, w, dt=h), returnall=True)
-        )
-    # an open-loop unstable plant has gain crossings on both sides of 1 and several gain
-    # crossovers: the margin is the smallest change, either way, that destabilises
-    ok = (gms > 0) & np.isfinite(gms)
-    gm_db = np.abs(20 * np.log10(gms[ok]))
-    pm_abs = np.abs((pms + 180) % 360 - 180)
-    k_gm = int(np.argmin(gm_db)) if len(gm_db) else None
-    k_pm = int(np.argmin(pm_abs)) if len(pm_abs) else None
-    wpc = wpcs[ok][k_gm] if k_gm is not None else math.nan
-    wgc = wgcs[k_pm] if k_pm is not None else math.nan
-    delays = [math.radians(pa) / wc for pa, wc in zip(pm_abs, wgcs) if wc > 0]
-    upper = gms[gms > 1]
-    lower = gms[ok & (gms < 1)]
+    mg = margins_from_response(Lw, w, h)
     S = control.feedback(control.ss([], [], [], [[1.0]], h), L)
     T = control.ss([], [], [], [[1.0]], h) - S
     Sm = np.abs(1 / (1 + Lw))
@@ -88,13 +72,7 @@ def analyse_loop(vehicle, autopilot, loop: str) -> LoopAnalysis:
     stable = internally_stable(closed_loop_linear(vehicle, autopilot, loop))
     below = np.flatnonzero(Tm < Tm[0] / math.sqrt(2))
     res = LoopAnalysis(
-        gain_margin_db=float(gm_db[k_gm]) if k_gm is not None else math.inf,
-        upper_gain_margin_db=float(20 * np.log10(upper.min())) if len(upper) else math.inf,
-        lower_gain_margin_db=float(20 * np.log10(lower.max())) if len(lower) else -math.inf,
-        phase_margin_deg=float(pm_abs[k_pm]) if k_pm is not None else math.inf,
-        gain_crossover_rad_s=float(wgc),
-        phase_crossover_rad_s=float(wpc),
-        delay_margin_s=float(min(delays)) if delays else math.inf,
+        **mg,
         disk_margin=alpha,
         disk_gain_margin_db=dgm,
         disk_phase_margin_deg=dpm,
@@ -105,6 +83,38 @@ def analyse_loop(vehicle, autopilot, loop: str) -> LoopAnalysis:
     )
     res.L, res.S, res.T, res.P, res.K, res.w, res.Lw = L, S, T, P, Ky, w, Lw
     return res
+
+
+def margins_from_response(Lw: np.ndarray, w: np.ndarray, h: float) -> dict:
+    """Gain, phase and delay margins of a loop from its frequency response (python-control ``stability_margins``).
+
+    An open-loop unstable plant has gain crossings on both sides of 1 and several gain
+    crossovers: the gain margin is the smallest change, up or down, that destabilises
+    (``upper_``/``lower_gain_margin_db`` give both); the phase margin is the smallest
+    distance of the phase from -180 deg at any crossover; the delay margin the smallest
+    phase margin over its crossover frequency.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # python-control notes when it interpolates response data
+        gms, pms, _, wpcs, wgcs, _ = (
+            np.atleast_1d(np.asarray(v, float)) for v in control.stability_margins(control.frd(Lw, w, dt=h), returnall=True)
+        )
+    ok = (gms > 0) & np.isfinite(gms)
+    gm_db = np.abs(20 * np.log10(gms[ok]))
+    pm_abs = np.abs((pms + 180) % 360 - 180)
+    k_gm = int(np.argmin(gm_db)) if len(gm_db) else None
+    k_pm = int(np.argmin(pm_abs)) if len(pm_abs) else None
+    delays = [math.radians(pa) / wc for pa, wc in zip(pm_abs, wgcs) if wc > 0]
+    upper, lower = gms[gms > 1], gms[ok & (gms < 1)]
+    return {
+        "gain_margin_db": float(gm_db[k_gm]) if k_gm is not None else math.inf,
+        "upper_gain_margin_db": float(20 * np.log10(upper.min())) if len(upper) else math.inf,
+        "lower_gain_margin_db": float(20 * np.log10(lower.max())) if len(lower) else -math.inf,
+        "phase_margin_deg": float(pm_abs[k_pm]) if k_pm is not None else math.inf,
+        "gain_crossover_rad_s": float(wgcs[k_pm]) if k_pm is not None else math.nan,
+        "phase_crossover_rad_s": float(wpcs[ok][k_gm]) if k_gm is not None else math.nan,
+        "delay_margin_s": float(min(delays)) if delays else math.inf,
+    }
 
 
 def frequency_grid(h: float, n: int = 2000) -> np.ndarray:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import datetime
 import math
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,7 +19,7 @@ import control
 import numpy as np
 from scipy.optimize import differential_evolution
 
-from .analysis import LOOP_FIN, closed_loop_linear, frequency_grid, frequency_response, internally_stable
+from .analysis import LOOP_FIN, closed_loop_linear, frequency_grid, frequency_response, internally_stable, margins_from_response
 from .designs import REQUIREMENTS, Design, load_design
 from .errors import DesignError, RemusControlError
 from .metrics import step_figures
@@ -78,19 +77,9 @@ def linear_figures(design: Design, autopilot=None) -> dict:
         cols = [list(K.input_labels).index(s) for s in states]
         L = control.ss(-control.ss(K.A, K.B[:, cols], K.C[row : row + 1], K.D[row : row + 1, cols], ap.dt) * P)
         w = frequency_grid(ap.dt, 800)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            gms, pms, _, _, wgcs, _ = (
-                np.atleast_1d(np.asarray(x, float))
-                for x in control.stability_margins(control.frd(frequency_response(L, w, ap.dt), w, dt=ap.dt), returnall=True)
-            )
-        ok = (gms > 0) & np.isfinite(gms)
-        gm = float(np.min(np.abs(20 * np.log10(gms[ok])))) if ok.any() else math.inf
-        pm_abs = np.abs((pms + 180) % 360 - 180)
-        pm = float(pm_abs.min()) if len(pm_abs) else math.inf
-        delay = min([math.radians(p) / wc for p, wc in zip(pm_abs, wgcs) if wc > 0], default=math.inf)
-        for key, val in (("gain_margin_db", gm), ("phase_margin_deg", pm), ("delay_margin_s", delay)):
-            out[key] = min(out.get(key, math.inf), val)
+        mg = margins_from_response(frequency_response(L, w, ap.dt), w, ap.dt)
+        for key in MARGINS:
+            out[key] = min(out.get(key, math.inf), mg[key])
     return out
 
 

@@ -195,6 +195,37 @@ def _scaled_requirements(design: Design, sc: Scenario) -> dict:
     return req, max(f_depth, f_head)
 
 
+def fly_run(design: Design, autopilot, sc: Scenario):
+    """Build the scenario's plant, actuator, sensors and current and fly it (a :class:`RunResult`)."""
+    base = load_vehicle(sc.vehicle) if sc.vehicle else design.vehicle()
+    changes = dict(sc.overrides)
+    for c, f in sc.scales:
+        changes[c] = base.params[c] * f
+    plant = base.replace(**changes) if changes else base
+    act = design.actuator_model(plant)
+    act = Actuator(
+        act.limit,
+        sc.rate_limit if sc.rate_limit is not None else act.rate_limit,
+        sc.servo_lag if sc.servo_lag is not None else act.time_constant,
+        tuple(sc.fin_offset),
+    )
+    _, factor = _scaled_requirements(design, sc)
+    return run_manoeuvre(
+        design,
+        autopilot=autopilot,
+        vehicle=plant,
+        depth_step=sc.depth_step,
+        heading_step=sc.heading_step,
+        initial_heading=sc.initial_heading,
+        speed=sc.speed,
+        x0_offset=sc.x0_offset,
+        actuator=act,
+        sensors=Sensors(*sc.noise, seed=sc.noise_seed),
+        environment=Environment(tuple(sc.current)),
+        duration=design.manoeuvre["duration_s"] * factor,
+    )
+
+
 def fly(design: Design, autopilot, sc: Scenario) -> dict:
     """Fly one scenario; returns its figures and requirement rows (``error`` when the run failed)."""
     out = {"scenario": sc.name, "group": sc.group, "index": sc.index, "error": "", "metrics": {}, "rows": [], "passed": False}
@@ -436,31 +467,10 @@ def write_campaign_figures(
     out = Path(out)
     if replay:
         sc = scenarios[0]
-        ap = design.build()
-        res = fly(design, ap, sc)  # figures again, for the record
-        base = load_vehicle(sc.vehicle) if sc.vehicle else design.vehicle()
-        changes = dict(sc.overrides)
-        for c, f in sc.scales:
-            changes[c] = base.params[c] * f
-        plant = base.replace(**changes)
-        act = design.actuator_model(plant)
-        act = Actuator(
-            act.limit, act.rate_limit, sc.servo_lag if sc.servo_lag is not None else act.time_constant, tuple(sc.fin_offset)
-        )
-        run = run_manoeuvre(
-            design,
-            autopilot=ap,
-            vehicle=plant,
-            speed=sc.speed,
-            x0_offset=sc.x0_offset,
-            actuator=act,
-            sensors=Sensors(*sc.noise, seed=sc.noise_seed),
-            environment=Environment(tuple(sc.current)),
-        )
+        run = fly_run(design, design.build(), sc)
         stem = f"{design.name}_run{sc.index}"
         csv = run.trajectory.to_csv(out / f"{stem}.csv")
         png = atomic_write(out / f"{stem}.png", lambda fh: fh.write(figures.png_bytes(run.trajectory.plot())), mode="wb")
-        assert res["scenario"] == sc.name
         return [csv, png]
     import matplotlib.pyplot as plt
 

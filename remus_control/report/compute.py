@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import warnings
 
 import casadi
 import control
@@ -11,7 +10,7 @@ import numpy as np
 import scipy
 
 from .. import __version__
-from ..analysis import LOOP_FIN, analyse_loop, closed_loop_linear, frequency_response, minimal_poles
+from ..analysis import LOOP_FIN, analyse_loop, closed_loop_linear, frequency_response, margins_from_response, minimal_poles
 from ..designs import Design
 from ..errors import DesignError
 from ..linearize import coupling_report, decouple, linearize
@@ -53,20 +52,9 @@ def output_loop(L_parts: dict, out: str, w: np.ndarray, h: float) -> dict:
     """
     rest = sum(v for k, v in L_parts.items() if k != out)
     Lo = -L_parts[out] / (1 - rest)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        gms, pms, _, wpcs, wgcs, _ = (
-            np.atleast_1d(np.asarray(v, float)) for v in control.stability_margins(control.frd(Lo, w, dt=h), returnall=True)
-        )
-    ok = (gms > 0) & np.isfinite(gms)
-    gm = np.abs(20 * np.log10(gms[ok]))
-    pm = np.abs((pms + 180) % 360 - 180)
-    return {
-        "gain_margin_db": float(gm.min()) if len(gm) else math.inf,
-        "phase_margin_deg": float(pm.min()) if len(pm) else math.inf,
-        "gain_crossover_rad_s": float(wgcs[np.argmin(pm)]) if len(pm) else math.nan,
-        "response": Lo,
-    }
+    m = margins_from_response(Lo, w, h)
+    keys = ("gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s")
+    return {**{k: m[k] for k in keys}, "response": Lo}
 
 
 def compute_report(design: Design) -> dict:
