@@ -230,33 +230,8 @@ def fly(design: Design, autopilot, sc: Scenario) -> dict:
     """Fly one scenario; returns its figures and requirement rows (``error`` when the run failed)."""
     out = {"scenario": sc.name, "group": sc.group, "index": sc.index, "error": "", "metrics": {}, "rows": [], "passed": False}
     try:
-        base = load_vehicle(sc.vehicle) if sc.vehicle else design.vehicle()
-        changes = dict(sc.overrides)
-        for c, f in sc.scales:
-            changes[c] = base.params[c] * f
-        plant = base.replace(**changes) if changes else base
-        act = design.actuator_model(plant)
-        act = Actuator(
-            act.limit,
-            sc.rate_limit if sc.rate_limit is not None else act.rate_limit,
-            sc.servo_lag if sc.servo_lag is not None else act.time_constant,
-            tuple(sc.fin_offset),
-        )
-        req, factor = _scaled_requirements(design, sc)
-        res = run_manoeuvre(
-            design,
-            autopilot=autopilot,
-            vehicle=plant,
-            depth_step=sc.depth_step,
-            heading_step=sc.heading_step,
-            initial_heading=sc.initial_heading,
-            speed=sc.speed,
-            x0_offset=sc.x0_offset,
-            actuator=act,
-            sensors=Sensors(*sc.noise, seed=sc.noise_seed),
-            environment=Environment(tuple(sc.current)),
-            duration=design.manoeuvre["duration_s"] * factor,
-        )
+        req, _ = _scaled_requirements(design, sc)
+        res = fly_run(design, autopilot, sc)
         out["metrics"] = res.metrics
         d = Design(**{**design.__dict__, "requirements": req})
         out["rows"] = check_requirements(d, res.metrics)
