@@ -233,11 +233,13 @@ def test_casadi_step_and_compiled_loop_agree():
     np.testing.assert_allclose(fast.x, slow.x, rtol=1e-9, atol=1e-9)
 
 
+@pytest.mark.parametrize("solver", ["daqp", "qpoases"])
 @pytest.mark.parametrize("name", ["depth_mpc", "heading_mpc"])
-def test_mpc_respects_fin_angle_and_rate(name):
+def test_mpc_respects_fin_angle_and_rate(name, solver):
     """At every sample of a large step the commanded fin is within its angle limit and moves
     at most rate x sample time from the previous command (hard QP constraints)."""
-    d = load_design(ROOT / f"designs/{name}.toml").with_params({"actuator.fin_limit_deg": 10.0})
+    loop = "depth" if "depth" in name else "heading"
+    d = load_design(ROOT / f"designs/{name}.toml").with_params({"actuator.fin_limit_deg": 10.0, f"{loop}.solver": solver})
     kw = {"depth_step": 15.0} if "depth" in name else {"heading_step": math.radians(120)}
     r = run_manoeuvre(d, duration=40.0, **kw)
     tr = r.trajectory

@@ -12,7 +12,10 @@ sample only the linear term and the bounds change, and the solver starts warm.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import sys
 import time
 
 import casadi as ca
@@ -27,6 +30,24 @@ from .base import FIN_NAMES, REF_NAMES, Autopilot, wrap
 from .lqr import augmented_model
 
 __all__ = ["LinearMPC", "MPCDepth", "MPCHeading"]
+
+
+@contextlib.contextmanager
+def _quiet_c_stdout(active: bool):
+    """Silence what C code writes to file descriptor 1 (not Python's sys.stdout) inside the block."""
+    if not active:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(devnull)
+        os.close(saved)
 
 
 class LinearMPC:
@@ -114,7 +135,8 @@ class LinearMPC:
         self.lbx = np.concatenate([np.full(N, u_min), [0.0]])
         self.ubx = np.concatenate([np.full(N, u_max), [0.0 if hard or soft_index is None else np.inf]])
         opts = {"printLevel": "none", "error_on_fail": False} if solver == "qpoases" else {"error_on_fail": False}
-        self.solver = ca.conic("mpc", solver, {"h": ca.DM(self.H).sparsity(), "a": ca.DM(self.Acon).sparsity()}, opts)
+        with _quiet_c_stdout(solver == "qpoases"):  # qpOASES prints its licence banner when it is created
+            self.solver = ca.conic("mpc", solver, {"h": ca.DM(self.H).sparsity(), "a": ca.DM(self.Acon).sparsity()}, opts)
         self._H, self._A = ca.DM(self.H), ca.DM(self.Acon)
         self.warm = np.zeros(nv)
         self.solve_times: list[float] = []
