@@ -329,7 +329,10 @@ def cmd_tune(args) -> int:
         args.design, args.out, max_evaluations=args.max_evaluations, seed=args.seed, scenarios=args.scenarios, force=args.force
     )
     d = res.design
-    print(f"tune {d.name}: objective {d.tune['objective']}, {res.evaluations} linear evaluations")
+    print(
+        f"tune {d.name}: objective {d.tune['objective']}, {res.evaluations} linear and "
+        f"{res.nonlinear_evaluations} nonlinear evaluations"
+    )
     if not res.passed:
         print(f"  no candidate met every requirement on the nonlinear model; binding: {', '.join(res.binding[:5])}")
         return 1

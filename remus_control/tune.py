@@ -3,8 +3,9 @@
 Stage 1 searches the free parameters on the linear model (python-control): the
 decoupled closed loop's step response and the loop margins at the plant input,
 with each requirement a penalty. Stage 2 flies the best distinct candidates on the
-nonlinear 6-DOF model over verification scenarios and keeps the best one that
-meets every requirement there. The result is a new design file (never written
+nonlinear 6-DOF model over verification scenarios, refines the best of them there
+(Nelder-Mead, requirements as penalties), and keeps the best candidate that meets
+every requirement in every scenario. The result is a new design file (never written
 over an existing one) whose header says how it was found.
 """
 
@@ -17,7 +18,7 @@ from pathlib import Path
 
 import control
 import numpy as np
-from scipy.optimize import differential_evolution
+from scipy.optimize import differential_evolution, minimize
 
 from .analysis import LOOP_FIN, closed_loop_linear, frequency_grid, frequency_response, internally_stable, margins_from_response
 from .designs import REQUIREMENTS, Design, load_design
@@ -43,6 +44,7 @@ class TuneResult:
     passed: bool
     binding: list = field(default_factory=list)
     path: Path | None = None
+    nonlinear_evaluations: int = 0
 
 
 def linear_figures(design: Design, autopilot=None) -> dict:
@@ -141,7 +143,8 @@ def tune(
     max_evaluations: int | None = None,
     seed: int = 0,
     scenarios: str = "steps",
-    confirm: int = 4,
+    confirm: int = 6,
+    refine: int = 30,
     force: bool = False,
 ) -> TuneResult:
     """Tune the free parameters of a design (``[tune]`` section of its file).
@@ -160,6 +163,8 @@ def tune(
         Verification scenario set of the nonlinear confirmation.
     confirm : int
         Best distinct linear candidates flown on the nonlinear model.
+    refine : int
+        Nonlinear evaluations of the Nelder-Mead refinement from the best of them.
     """
     from .verify import design_margins, fly, scenario_set
 
@@ -212,6 +217,7 @@ def tune(
             break
 
     def nonlinear(d: Design):
+        """Nominal figures, failed requirements, and a cost: objective + weighted violations."""
         ap = d.build()
         results = [fly(d, ap, sc) for sc in scenario_set(d, scenarios)]
         margins = design_margins(d, ap)
@@ -219,31 +225,74 @@ def tune(
         failed = [r["requirement"] for res in results for r in res["rows"] if not r["passed"]]
         failed += [f"{res['scenario']}: {res['error']}" for res in results if res["error"]]
         failed += [r["requirement"] for r in margins if not r["passed"]]
-        return nominal, failed
+        violation = sum(10.0 for res in results if res["error"])
+        for row in [r for res in results for r in res["rows"]] + margins:
+            v, bnd = row["value"], row["bound"]
+            if isinstance(v, float) and math.isnan(v):
+                violation += 10.0
+            elif not row["passed"]:
+                scale = abs(bnd) if bnd else 1.0
+                violation += 1.0 + 10.0 * ((v - bnd) if row["kind"] == "max" else (bnd - v)) / scale
+        return nominal, failed, _objective_value(d, nominal) + 100.0 * violation
 
-    before_m, before_failed = nonlinear(design)
+    before_m, _, _ = nonlinear(design)
     obj_before = _objective_value(design, before_m)
-    best = None
+    best = None  # (objective, values, metrics) of the best candidate meeting every requirement
     binding_count: dict[str, int] = {}
-    for values in candidates:
-        d = design.with_params(values)
-        m, failed = nonlinear(d)
+    evaluated: list[tuple[float, dict]] = []
+
+    def consider(values: dict) -> float:
+        nonlocal best
+        try:
+            d = design.with_params(values)
+            m, failed, cost = nonlinear(d)
+        except RemusControlError:
+            return 1e6
         for f in failed:
             binding_count[f] = binding_count.get(f, 0) + 1
         score = _objective_value(d, m)
         if not failed and (best is None or score < best[0]):
             best = (score, values, m)
+        evaluated.append((cost, values))
+        return cost
+
+    for values in candidates:
+        consider(values)
+    # refine the best nonlinear candidate on the nonlinear scenarios themselves (Nelder-Mead)
+    if evaluated and refine > 0:
+        start = min(evaluated, key=lambda e: e[0])[1]
+        lo = np.array([b[0] for b in bounds])
+        hi = np.array([b[1] for b in bounds])
+        z0 = np.array([math.log(start[k]) if free[k][0] > 0 else start[k] for k in keys])
+        minimize(
+            lambda z: consider(to_values(np.clip(z, lo, hi))),
+            z0,
+            method="Nelder-Mead",
+            options={"maxfev": refine, "xatol": 1e-3, "fatol": 1e-3, "initial_simplex": None},
+        )
+    n_nonlinear = len(evaluated)
     if best is None:
         binding = sorted(binding_count, key=lambda k: -binding_count[k])
-        return TuneResult(design, {}, before_m, {}, obj_before, math.nan, len(history), False, binding)
+        return TuneResult(
+            design, {}, before_m, {}, obj_before, math.nan, len(history), False, binding, nonlinear_evaluations=n_nonlinear
+        )
     score, values, m = best
     tuned = design.with_params(values)
-    _write(design, tuned, values, path_out, len(history), seed, scenarios, obj_before, score)
-    return TuneResult(tuned, values, before_m, m, obj_before, score, len(history), True, [], path_out)
+    _write(design, tuned, values, path_out, len(history), n_nonlinear, seed, scenarios, obj_before, score)
+    return TuneResult(tuned, values, before_m, m, obj_before, score, len(history), True, [], path_out, n_nonlinear)
 
 
 def _write(
-    design: Design, tuned: Design, values: dict, path: Path, n: int, seed: int, scenarios: str, before: float, after: float
+    design: Design,
+    tuned: Design,
+    values: dict,
+    path: Path,
+    n: int,
+    n_nl: int,
+    seed: int,
+    scenarios: str,
+    before: float,
+    after: float,
 ) -> None:
     import tomli_w
 
@@ -256,7 +305,8 @@ def _write(
         f"# Tuned by `remus-control tune` from {Path(design.path).name} on {stamp}.",
         f"# Stage 1: scipy differential_evolution (seed {seed}) over {', '.join(values)} on the linear",
         f"# decoupled model, {n} evaluations, requirements as penalties; stage 2: the best candidates flown",
-        f"# on the nonlinear 6-DOF model over the '{scenarios}' scenarios, every requirement met.",
+        f"# on the nonlinear 6-DOF model over the '{scenarios}' scenarios and refined there by Nelder-Mead",
+        f"# ({n_nl} nonlinear evaluations); this one meets every requirement in every scenario.",
         f"# Objective ({design.tune['objective']}): {before:.4g} before, {after:.4g} after (nonlinear, nominal manoeuvre).",
         "# Tuned values: " + ", ".join(f"{k} = {v:.6g}" for k, v in values.items()),
         "",

@@ -307,7 +307,7 @@ BAD = [
 
 @pytest.mark.parametrize("old, new, match", BAD)
 def test_bad_design_files(tmp_path, old, new, match):
-    text = (ROOT / "designs/depth_lqr.toml").read_text()
+    text = (ROOT / "tests/data/depth_lqr_fixture.toml").read_text()  # frozen: tuning the shipped design moves its numbers
     assert old in text
     p = tmp_path / "bad.toml"
     p.write_text(text.replace(old, new))

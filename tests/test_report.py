@@ -152,7 +152,8 @@ def test_failing_design_listed_no_half_written_folder(tmp_path, capsys):
     shutil.copy(ROOT / "designs/heading_pid.toml", designs)
     text = (ROOT / "designs/depth_pid.toml").read_text()
     # no pitch-rate damping: the inner loop around the open-loop-unstable pitch is unstable
-    bad = text.replace('name = "depth_pid"', 'name = "unstable_pid"').replace("kq_s = 3.5", "kq_s = 0.0")
+    bad, n = re.subn(r"\nkq_s = [0-9.]+", "\nkq_s = 0.0", text.replace('name = "depth_pid"', 'name = "unstable_pid"'))
+    assert n == 1
     (designs / "unstable_pid.toml").write_text(bad)
     out = tmp_path / "reports"
     assert main(["report", str(designs), "--out", str(out)]) == 1
