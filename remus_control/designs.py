@@ -96,6 +96,7 @@ SCHEMA: dict[tuple[str, str], dict[str, tuple]] = {
         "soft_weight": ("float", 0.0, None, 1e4),
         "solver": ("str:daqp|qpoases", None, None, "daqp"),
         "integral_band_m": ("float", 0.0, 100.0, 1.0),
+        "error_max_m": ("float", 0.1, 1000.0, 1000.0),
     },
     ("mpc", "heading"): {
         "horizon": ("int", 2, 200, 30),
@@ -106,6 +107,7 @@ SCHEMA: dict[tuple[str, str], dict[str, tuple]] = {
         "soft_weight": ("float", 0.0, None, 1e4),
         "solver": ("str:daqp|qpoases", None, None, "daqp"),
         "integral_band_deg": ("float", 0.0, 180.0, 5.0),
+        "error_max_deg": ("float", 1.0, 180.0, 180.0),
     },
 }
 METHODS = sorted({m for m, _ in SCHEMA})
@@ -325,6 +327,7 @@ class Design:
                     hard=p["pitch_limit"] == "hard",
                     solver=p["solver"],
                     integral_band=p["integral_band_m"],
+                    error_max=p["error_max_m"],
                     where=where,
                 )
             elif (m, loop) == ("mpc", "heading"):
@@ -342,6 +345,7 @@ class Design:
                     soft_weight=p["soft_weight"],
                     solver=p["solver"],
                     integral_band=p["integral_band_deg"] * DEG,
+                    error_max=p["error_max_deg"] * DEG,
                     where=where,
                 )
         if len(built) == 2:

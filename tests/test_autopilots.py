@@ -167,10 +167,12 @@ def test_heading_wraps_the_short_way():
 
 @pytest.mark.parametrize("name", ["depth_pid", "depth_lqr", "depth_mpc"])
 def test_anti_windup_large_depth_step(name):
-    """A 20 m step saturates the fins and the pitch limit: it must not overshoot wildly (< 10 %)."""
+    """A 20 m step keeps a large error for tens of seconds (fins or pitch command at their limits):
+    an integrator left running would wind up; it must not overshoot wildly (< 10 %)."""
     d = load_design(ROOT / f"designs/{name}.toml")
-    r = run_manoeuvre(d, depth_step=20.0, duration=120.0)
-    assert r.metrics["fin_saturated_time_s"] > 0 or r.metrics["pitch_deg"] > 14
+    r = run_manoeuvre(d, depth_step=20.0, duration=240.0)
+    tr = r.trajectory
+    assert np.sum(np.abs(tr.z - tr.z_ref) > 2.0) * d.plant_dt > 20.0
     assert r.metrics["depth_overshoot_pct"] < 10.0
     assert abs(r.trajectory.z[-1] - r.trajectory.z_ref[-1]) < 0.1
 

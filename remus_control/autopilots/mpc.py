@@ -273,16 +273,19 @@ class MPCDepth(_MPCBase):
         hard=False,
         solver="daqp",
         integral_band=1.0,
+        error_max=math.inf,
         where="MPC",
     ):
         super().__init__(trim, dt, fin_limit)
         self.integral_band = integral_band
+        self.error_max = error_max
         self._setup(pitch, "z", Q, R, S, N, fin_rate, 3, theta_max, soft_weight, hard, solver, where, trim.u[0])
 
     def _state(self, y, ref):
         t = self.trim.x
         e = y[8] - ref[0]
-        return np.array([y[2] - t[2], y[4] - t[4], e, y[10] - t[10], self.xc[0]]), e
+        ez = min(max(e, -self.error_max), self.error_max)  # as the LQR: a large step flies at the limit
+        return np.array([y[2] - t[2], y[4] - t[4], ez, y[10] - t[10], self.xc[0]]), e
 
     def _selector(self):
         M = np.zeros((5, 14))
@@ -322,16 +325,19 @@ class MPCHeading(_MPCBase):
         hard=False,
         solver="daqp",
         integral_band=math.radians(5),
+        error_max=math.inf,
         where="MPC",
     ):
         super().__init__(trim, dt, fin_limit)
         self.integral_band = integral_band
+        self.error_max = error_max
         self._setup(yaw, "psi", Q, R, S, N, fin_rate, 1, r_max, soft_weight, hard, solver, where, trim.u[1])
 
     def _state(self, y, ref):
         t = self.trim.x
         e = float(wrap(y[11] - ref[1]))
-        return np.array([y[1] - t[1], y[5] - t[5], e, self.xc[0]]), e
+        ez = min(max(e, -self.error_max), self.error_max)
+        return np.array([y[1] - t[1], y[5] - t[5], ez, self.xc[0]]), e
 
     def _selector(self):
         M = np.zeros((4, 14))
