@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 import os
 from concurrent.futures import Executor, ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from functools import lru_cache
 from pathlib import Path
 
@@ -418,18 +418,6 @@ def summarize(results: list[dict], margin_rows: list[dict]) -> dict:
 
 def failed_requirements(result: dict) -> list[str]:
     return [r["requirement"] for r in result["rows"] if not r["passed"]]
-
-
-@dataclass
-class CampaignReport:
-    """What ``remus-control verify`` prints and writes."""
-
-    design: str
-    scenario_set: str
-    seed: int | None
-    results: list
-    margins: list
-    summary: dict = field(default_factory=dict)
 
 
 def write_campaign_figures(
