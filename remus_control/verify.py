@@ -417,6 +417,7 @@ def summarize(results: list[dict], margin_rows: list[dict]) -> dict:
 
 
 def failed_requirements(result: dict) -> list[str]:
+    """Names of the requirements a run failed."""
     return [r["requirement"] for r in result["rows"] if not r["passed"]]
 
 
@@ -435,31 +436,39 @@ def write_campaign_figures(
         csv = run.trajectory.to_csv(out / f"{stem}.csv")
         png = atomic_write(out / f"{stem}.png", lambda fh: fh.write(figures.png_bytes(run.trajectory.plot())), mode="wb")
         return [csv, png]
+    fig = _histograms(design, results)
+    png = figures.png_bytes(fig)
+    return [atomic_write(out / f"{design.name}_histograms.png", lambda fh: fh.write(png), mode="wb")]
+
+
+KEY_FIGURES = (
+    "depth_settling_time_s",
+    "depth_overshoot_pct",
+    "depth_error_m",
+    "heading_settling_time_s",
+    "heading_overshoot_pct",
+    "heading_error_deg",
+    "fin_angle_deg",
+    "fin_saturated_time_s",
+    "pitch_deg",
+    "roll_excursion_deg",
+)
+
+
+def _histograms(design: Design, results: list[dict]):
+    """Distributions of the key figures over the runs, with the requirement bounds."""
     import matplotlib.pyplot as plt
 
-    keys = [
-        k
-        for k in (
-            "depth_settling_time_s",
-            "depth_overshoot_pct",
-            "depth_error_m",
-            "heading_settling_time_s",
-            "heading_overshoot_pct",
-            "heading_error_deg",
-            "fin_angle_deg",
-            "fin_saturated_time_s",
-            "pitch_deg",
-            "roll_excursion_deg",
-        )
-        if any(k in r["metrics"] for r in results)
-    ]
+    keys = [k for k in KEY_FIGURES if any(k in r["metrics"] for r in results)]
     ncol = 3
-    nrow = math.ceil(len(keys) / ncol)
+    nrow = max(1, math.ceil(len(keys) / ncol))
     fig, axs = plt.subplots(nrow, ncol, figsize=(12, 3 * nrow), squeeze=False)
     for ax, k in zip(axs.flat, keys):
         vals = np.array([r["metrics"][k] for r in results if k in r["metrics"]], float)
         vals = vals[np.isfinite(vals)]
-        ax.hist(vals, bins=30, color="tab:blue", alpha=0.8)
+        ax.hist(
+            vals, bins=30 if len(vals) and np.ptp(vals) > 1e-9 * max(1.0, abs(vals).max()) else 1, color="tab:blue", alpha=0.8
+        )
         bound = design.requirements.get(f"{k}_max")
         if bound is not None:
             ax.axvline(bound, color="r", ls="--", label=f"requirement {bound:g}")
@@ -471,5 +480,47 @@ def write_campaign_figures(
         ax.set_visible(False)
     fig.suptitle(f"{design.name}: {len(results)} runs on the nonlinear 6-DOF model")
     fig.tight_layout()
-    png = figures.png_bytes(fig)
-    return [atomic_write(out / f"{design.name}_histograms.png", lambda fh: fh.write(png), mode="wb")]
+    return fig
+
+
+def write_campaign_page(
+    design: Design, results: list[dict], margins: list[dict], summary: dict, label: str, out: Path, monte_carlo: bool
+) -> Path:
+    """The campaign as one self-contained HTML page (jinja2): summary, histograms, scenario table."""
+    import base64
+    import datetime
+
+    from . import __version__
+    from .fileio import atomic_write
+    from .report import _env, figures
+
+    figs = []
+    if monte_carlo:
+        b64 = base64.b64encode(figures.png_bytes(_histograms(design, results))).decode()
+        figs.append({"alt": "distributions of the key figures", "b64": b64})
+    if monte_carlo:
+        worst = {w["index"] for w in summary["worst"]}
+        rows = [r for r in results if r["index"] in worst]
+        rows.sort(key=slack)
+    else:
+        rows = results
+    rows = [{**r, "failed": failed_requirements(r)} for r in rows]
+    keys = [k for k in KEY_FIGURES if any(k in r["metrics"] for r in results)]
+    generated = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    html = (
+        _env()
+        .get_template("verify.html.j2")
+        .render(
+            design=design.name,
+            rows=rows,
+            keys=keys,
+            margins=margins,
+            summary=summary,
+            label=label,
+            figs=figs,
+            monte_carlo=monte_carlo,
+            generated=generated,
+            version=__version__,
+        )
+    )
+    return atomic_write(Path(out) / f"{design.name}_verify.html", lambda fh: fh.write(html))

@@ -144,6 +144,8 @@ def test_monte_carlo_cli_summary_and_histograms(tmp_path, capsys):
     assert s["runs"] == 8 and 0 <= s["pass_rate_ci95"][0] <= s["pass_rate"] <= s["pass_rate_ci95"][1] <= 1
     assert "95 % CI" in out and "--replay K" in out
     assert (tmp_path / "heading_lqr_histograms.png").stat().st_size > 5000
+    page = (tmp_path / "heading_lqr_verify.html").read_text()
+    assert "data:image/png;base64," in page and "Worst runs" in page and "http" not in page
 
 
 def test_tune_improves_a_poor_design_and_it_passes_verify(tmp_path, capsys):
