@@ -172,3 +172,22 @@ def test_tune_says_which_requirement_binds(tmp_path, capsys):
     p.write_text(text.replace("max_evaluations = 40", "max_evaluations = 12"))
     assert main(["tune", str(p), "--out", str(tmp_path / "x.toml")]) == 1
     assert "binding: heading_settling_time_s_max" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "name", ["depth_pid", "depth_lqr", "depth_mpc", "heading_pid", "heading_lqr", "heading_mpc", "depth_heading_lqr"]
+)
+def test_shipped_designs_meet_requirements_for_every_step_size(name):
+    """README claim: every shipped design of ours passes `verify --scenarios steps`."""
+    from remus_control.verify import design_margins
+
+    path = ROOT / f"designs/{name}.toml"
+    d = load_design(path)
+    results = run_campaign(path, scenario_set(d, "steps"))
+    failed = [
+        (r["scenario"], r["error"] or [x["requirement"] for x in r["rows"] if not x["passed"]])
+        for r in results
+        if not r["passed"]
+    ]
+    assert not failed
+    assert all(r["passed"] for r in design_margins(d, d.build()))
