@@ -21,7 +21,8 @@ __all__ = ["Design", "load_design", "SCHEMA", "REQUIREMENTS", "METHODS"]
 INF = math.inf
 DEG = math.pi / 180
 
-# key -> (kind, low, high, default); kind: "float", "int", "bool", "str:<choices>", "list:<n>"
+# key -> (kind, low, high, default); kind: "float", "float>" (low bound excluded), "int", "bool",
+# "str:<choices>", "list:<n>" (n weights, each > low)
 TOP = {
     "name": ("str", None, None, None),
     "description": ("str", None, None, ""),
@@ -78,18 +79,18 @@ SCHEMA: dict[tuple[str, str], dict[str, tuple]] = {
     },
     ("lqr", "depth"): {
         "Q": ("list:5", 0.0, None, None),
-        "R": ("float", 0.0, None, None),
+        "R": ("float>", 0.0, None, None),
         "error_max_m": ("float", 0.1, 100.0, 2.0),
     },
     ("lqr", "heading"): {
         "Q": ("list:4", 0.0, None, None),
-        "R": ("float", 0.0, None, None),
+        "R": ("float>", 0.0, None, None),
         "error_max_deg": ("float", 1.0, 180.0, 30.0),
     },
     ("mpc", "depth"): {
         "horizon": ("int", 2, 200, 30),
         "Q": ("list:5", 0.0, None, None),
-        "R": ("float", 0.0, None, None),
+        "R": ("float>", 0.0, None, None),
         "S": ("float", 0.0, None, 0.0),
         "theta_max_deg": ("float", 1.0, 45.0, 20.0),
         "pitch_limit": ("str:soft|hard", None, None, "soft"),
@@ -101,7 +102,7 @@ SCHEMA: dict[tuple[str, str], dict[str, tuple]] = {
     ("mpc", "heading"): {
         "horizon": ("int", 2, 200, 30),
         "Q": ("list:4", 0.0, None, None),
-        "R": ("float", 0.0, None, None),
+        "R": ("float>", 0.0, None, None),
         "S": ("float", 0.0, None, 0.0),
         "r_max_deg_s": ("float", 0.5, 45.0, 10.0),
         "soft_weight": ("float", 0.0, None, 1e4),
@@ -172,10 +173,11 @@ def _check(where: str, table: dict, schema: dict, section: str) -> dict:
                 raise DesignError(f"{where}: key {name!r} must be an integer, got {val!r}")
             if not _is_num(val):
                 raise DesignError(f"{where}: key {name!r} must be a number, got {val!r}")
-            val = float(val) if kind == "float" else int(val)
-            lo_ok = val > lo if (lo == 0.0 and key in ("R",)) else (lo is None or val >= lo)
+            val = int(val) if kind == "int" else float(val)
+            open_low = kind.endswith(">")  # "float>": the lower bound itself is excluded (a weight > 0)
+            lo_ok = lo is None or (val > lo if open_low else val >= lo)
             if not lo_ok or (hi is not None and val > hi) or (isinstance(val, float) and math.isnan(val)):
-                rng = f"{'(' if key == 'R' else '['}{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]"
+                rng = f"{'(' if open_low else '['}{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]"
                 raise DesignError(f"{where}: key {name!r} = {val} is out of range {rng}")
         out[key] = val
     return out
