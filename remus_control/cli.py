@@ -255,12 +255,12 @@ def cmd_verify(args) -> int:
 
     d = load_design(args.design)
     if args.jobs < 1:
-        raise BAD_INPUT[2](f"--jobs must be >= 1, got {args.jobs}")
+        raise DesignError(f"--jobs must be >= 1, got {args.jobs}")
     if args.replay is not None:
         scenarios = [sample_scenario(d, args.seed, args.replay)]
     elif args.monte_carlo:
         if args.monte_carlo < 1:
-            raise BAD_INPUT[2](f"--monte-carlo must be >= 1, got {args.monte_carlo}")
+            raise DesignError(f"--monte-carlo must be >= 1, got {args.monte_carlo}")
         scenarios = [sample_scenario(d, args.seed, k) for k in range(args.monte_carlo)]
     else:
         scenarios = scenario_set(d, args.scenarios)
