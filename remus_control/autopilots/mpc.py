@@ -178,14 +178,51 @@ class LinearMPC:
 
 
 class _MPCBase(Autopilot):
+    """An MPC loop described by data: which measured states its prediction model uses.
+
+    Subclasses set ``plant_states`` (indices into the 12-state measurement, in the
+    decoupled model's order), ``tracked`` (index of the tracked state), ``ref_index``
+    (0: z_ref, 1: psi_ref), ``fin`` (0: stern plane, 1: rudder), ``soft_state`` (the
+    state with the soft limit) and ``wraps`` (the tracked error is an angle).
+    """
+
     method = "mpc"
     casadi_step = None
+    plant_states: tuple = ()
+    tracked: int = 0
+    ref_index: int = 0
+    fin: int = 0
+    soft_state: int = 0
+    wraps: bool = False
 
-    def _setup(self, sys, tracked, Q, R, S, N, fin_rate, soft_index, soft_max, soft_weight, hard, solver, where, fin_trim):
-        A, B = augmented_model(sys, self.dt, tracked)
+    def __init__(
+        self,
+        trim: TrimPoint,
+        dt: float,
+        fin_limit: float,
+        *,
+        model,
+        Q,
+        R,
+        S,
+        N,
+        fin_rate,
+        soft_max,
+        soft_weight,
+        hard,
+        solver,
+        integral_band,
+        error_max,
+        where,
+    ):
+        super().__init__(trim, dt, fin_limit)
+        self.integral_band = integral_band
+        self.error_max = error_max
+        A, B = augmented_model(model, dt, STATE_NAMES[self.tracked])
         if len(Q) != A.shape[0]:
             raise DesignError(f"{where}: Q needs {A.shape[0]} weights, got {len(Q)}")
-        du = fin_rate * self.dt if math.isfinite(fin_rate) else math.inf
+        fin_trim = trim.u[self.fin]
+        du = fin_rate * dt if math.isfinite(fin_rate) else math.inf
         self.mpc = LinearMPC(
             A,
             B,
@@ -193,10 +230,10 @@ class _MPCBase(Autopilot):
             R,
             S,
             N,
-            -self.fin_limit - fin_trim,
-            self.fin_limit - fin_trim,
+            -fin_limit - fin_trim,
+            fin_limit - fin_trim,
             du,
-            soft_index,
+            self.plant_states.index(self.soft_state),
             soft_max,
             soft_weight,
             hard,
@@ -207,6 +244,31 @@ class _MPCBase(Autopilot):
             Q=list(Q), R=R, S=S, N=N, fin_rate=fin_rate, soft_max=soft_max, soft_weight=soft_weight, hard=hard, solver=solver
         )
         self.xc0 = np.zeros(2)  # integrator, last command deviation
+
+    def _state(self, y, ref):
+        """Prediction-model state (deviations from trim, tracked error limited) and the raw tracked error."""
+        e = y[self.tracked] - ref[self.ref_index]
+        if self.wraps:
+            e = float(wrap(e))
+        ez = min(max(e, -self.error_max), self.error_max)  # as the LQR: a large step flies at the limit
+        t = self.trim.x
+        dev = [ez if i == self.tracked else y[i] - t[i] for i in self.plant_states]
+        return np.array(dev + [self.xc[0]]), e
+
+    def _selector(self) -> np.ndarray:
+        """Linear map from ``[z_ref, psi_ref, 12 states]`` to the plant deviation states and the tracked error."""
+        rows = list(self.plant_states) + [self.tracked]
+        M = np.zeros((len(rows), 14))
+        for k, i in enumerate(rows):
+            M[k, 2 + i] = 1.0
+            if i == self.tracked:
+                M[k, self.ref_index] = -1.0
+        return M
+
+    def _cmd(self, u):
+        cmd = np.array(self.trim.u[:2], float)
+        cmd[self.fin] = u
+        return cmd
 
     def reset(self) -> None:
         super().reset()
@@ -240,9 +302,8 @@ class _MPCBase(Autopilot):
         Cu = np.array([[-Kx[n], -Ku]])
         C = np.zeros((2, 2))
         D = np.zeros((2, 14))
-        row = 0 if self.loops == ("depth",) else 1
-        C[row] = Cu
-        D[row] = Du
+        C[self.fin] = Cu
+        D[self.fin] = Du
         return control.ss(A, B, C, D, self.dt, inputs=list(REF_NAMES + STATE_NAMES), outputs=list(FIN_NAMES), name="mpc")
 
     def parameters(self) -> dict:
@@ -255,6 +316,8 @@ class MPCDepth(_MPCBase):
     """Depth MPC on ``w q z theta`` + depth integral; soft pitch limit ``theta_max`` about trim."""
 
     loops = ("depth",)
+    plant_states = (2, 4, 8, 10)  # w q z theta
+    tracked, ref_index, fin, soft_state = 8, 0, 0, 10
 
     def __init__(
         self,
@@ -276,37 +339,32 @@ class MPCDepth(_MPCBase):
         error_max=math.inf,
         where="MPC",
     ):
-        super().__init__(trim, dt, fin_limit)
-        self.integral_band = integral_band
-        self.error_max = error_max
-        self._setup(pitch, "z", Q, R, S, N, fin_rate, 3, theta_max, soft_weight, hard, solver, where, trim.u[0])
-
-    def _state(self, y, ref):
-        t = self.trim.x
-        e = y[8] - ref[0]
-        ez = min(max(e, -self.error_max), self.error_max)  # as the LQR: a large step flies at the limit
-        return np.array([y[2] - t[2], y[4] - t[4], ez, y[10] - t[10], self.xc[0]]), e
-
-    def _selector(self):
-        M = np.zeros((5, 14))
-        t = 2
-        M[0, t + 2] = 1
-        M[1, t + 4] = 1
-        M[2, t + 8] = 1
-        M[2, 0] = -1
-        M[3, t + 10] = 1
-        M[4, t + 8] = 1
-        M[4, 0] = -1
-        return M
-
-    def _cmd(self, u):
-        return np.array([u, self.trim.u[1]])
+        super().__init__(
+            trim,
+            dt,
+            fin_limit,
+            model=pitch,
+            Q=Q,
+            R=R,
+            S=S,
+            N=N,
+            fin_rate=fin_rate,
+            soft_max=theta_max,
+            soft_weight=soft_weight,
+            hard=hard,
+            solver=solver,
+            integral_band=integral_band,
+            error_max=error_max,
+            where=where,
+        )
 
 
 class MPCHeading(_MPCBase):
     """Heading MPC on ``v r psi`` + heading integral; soft yaw-rate limit ``r_max``."""
 
     loops = ("heading",)
+    plant_states = (1, 5, 11)  # v r psi
+    tracked, ref_index, fin, soft_state, wraps = 11, 1, 1, 5, True
 
     def __init__(
         self,
@@ -328,27 +386,21 @@ class MPCHeading(_MPCBase):
         error_max=math.inf,
         where="MPC",
     ):
-        super().__init__(trim, dt, fin_limit)
-        self.integral_band = integral_band
-        self.error_max = error_max
-        self._setup(yaw, "psi", Q, R, S, N, fin_rate, 1, r_max, soft_weight, hard, solver, where, trim.u[1])
-
-    def _state(self, y, ref):
-        t = self.trim.x
-        e = float(wrap(y[11] - ref[1]))
-        ez = min(max(e, -self.error_max), self.error_max)
-        return np.array([y[1] - t[1], y[5] - t[5], ez, self.xc[0]]), e
-
-    def _selector(self):
-        M = np.zeros((4, 14))
-        t = 2
-        M[0, t + 1] = 1
-        M[1, t + 5] = 1
-        M[2, t + 11] = 1
-        M[2, 1] = -1
-        M[3, t + 11] = 1
-        M[3, 1] = -1
-        return M
-
-    def _cmd(self, u):
-        return np.array([self.trim.u[0], u])
+        super().__init__(
+            trim,
+            dt,
+            fin_limit,
+            model=yaw,
+            Q=Q,
+            R=R,
+            S=S,
+            N=N,
+            fin_rate=fin_rate,
+            soft_max=r_max,
+            soft_weight=soft_weight,
+            hard=hard,
+            solver=solver,
+            integral_band=integral_band,
+            error_max=error_max,
+            where=where,
+        )
