@@ -35,6 +35,21 @@ def _plant(vehicle, autopilot, loop):
     return pitch if loop == "depth" else yaw
 
 
+def loop_transfer(vehicle, autopilot, loop: str):
+    """``(L, P, Ky)``: the loop broken at the plant input, the ZOH plant, the feedback part of the autopilot.
+
+    With ``u = K_r r + K_y y`` (``y``: the decoupled model's states), ``L = -K_y P``.
+    """
+    fin, states, ref, out = LOOP_FIN[loop]
+    h = autopilot.dt
+    P = control.c2d(_plant(vehicle, autopilot, loop), h, method="zoh")
+    K = autopilot.linear()
+    row = 0 if fin == "delta_s" else 1
+    cols = [list(K.input_labels).index(s) for s in states]
+    Ky = control.ss(K.A, K.B[:, cols], K.C[row : row + 1], K.D[row : row + 1, cols], h)
+    return control.ss(-Ky * P), P, Ky
+
+
 def analyse_loop(vehicle, autopilot, loop: str) -> LoopAnalysis:
     """Margins at the plant input of ``loop`` (python-control ``stability_margins``, ``disk_margins``).
 
@@ -46,14 +61,8 @@ def analyse_loop(vehicle, autopilot, loop: str) -> LoopAnalysis:
         ``disk_gain_margin_db``, ``disk_phase_margin_deg``, ``Ms``, ``Mt``,
         ``bandwidth_rad_s`` (where |T| falls below -3 dB), ``closed_loop_stable``.
     """
-    fin, states, ref, out = LOOP_FIN[loop]
     h = autopilot.dt
-    P = control.c2d(_plant(vehicle, autopilot, loop), h, method="zoh")
-    K = autopilot.linear()
-    row = 0 if fin == "delta_s" else 1
-    cols = [list(K.input_labels).index(s) for s in states]
-    Ky = control.ss(K.A, K.B[:, cols], K.C[row : row + 1], K.D[row : row + 1, cols], h)
-    L = control.ss(-Ky * P)
+    L, P, Ky = loop_transfer(vehicle, autopilot, loop)
     # python-control's polynomial margin method returns spurious crossings on these
     # high-order discrete loops (it warns and falls back to a coarse grid), so the loop
     # is evaluated exactly on a dense grid up to the Nyquist frequency and handed to

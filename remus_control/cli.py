@@ -310,18 +310,17 @@ def cmd_verify(args) -> int:
         "summary": summary,
     }
     if args.json:
-        from .report.compute import _clean
+        from .fileio import json_ready
 
-        atomic_write(Path(args.json), lambda fh: fh.write(json.dumps(_clean(payload), indent=2, sort_keys=True) + "\n"))
+        atomic_write(Path(args.json), lambda fh: fh.write(json.dumps(json_ready(payload), indent=2, sort_keys=True) + "\n"))
         print(f"wrote {args.json}")
     if args.out:
-        from .verify import write_campaign_figures, write_campaign_page
+        from .verify import write_campaign_outputs
 
-        for path in write_campaign_figures(d, scenarios, results, Path(args.out), replay=args.replay is not None):
+        for path in write_campaign_outputs(
+            d, scenarios, results, margins, summary, label, Path(args.out), bool(args.monte_carlo), args.replay is not None
+        ):
             print(f"wrote {path}")
-        if args.replay is None:
-            page = write_campaign_page(d, results, margins, summary, label, Path(args.out), bool(args.monte_carlo))
-            print(f"wrote {page}")
     return 0 if summary["all_passed"] else 1
 
 

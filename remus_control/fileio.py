@@ -1,14 +1,17 @@
-"""Small file helpers: atomic writes (no half-written output is ever left behind)."""
+"""Small file helpers: atomic writes (no half-written output is ever left behind), JSON-ready numbers."""
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["atomic_write", "atomic_dir"]
+import numpy as np
+
+__all__ = ["atomic_write", "atomic_dir", "json_ready"]
 
 
 def atomic_write(path: Path, writer: Callable, mode: str = "w") -> Path:
@@ -57,3 +60,23 @@ class atomic_dir:
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
         return False
+
+
+def json_ready(obj):
+    """JSON-safe: floats rounded to 12 significant digits (stable across runs), inf/nan as strings."""
+    if isinstance(obj, dict):
+        return {str(k): json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_ready(v) for v in obj]
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return float(f"{v:.12g}")
+    return obj

@@ -20,7 +20,15 @@ import control
 import numpy as np
 from scipy.optimize import differential_evolution, minimize
 
-from .analysis import LOOP_FIN, closed_loop_linear, frequency_grid, frequency_response, internally_stable, margins_from_response
+from .analysis import (
+    LOOP_FIN,
+    closed_loop_linear,
+    frequency_grid,
+    frequency_response,
+    internally_stable,
+    loop_transfer,
+    margins_from_response,
+)
 from .designs import REQUIREMENTS, Design, load_design
 from .errors import DesignError, RemusControlError
 from .metrics import step_figures
@@ -72,24 +80,13 @@ def linear_figures(design: Design, autopilot=None) -> dict:
         out[f"{loop}_overshoot_pct"] = f["overshoot_pct"]
         trim_fin = sub.trim.u[0 if loop == "depth" else 1]
         out["fin_angle_deg"] = max(out.get("fin_angle_deg", 0.0), float(np.degrees(np.max(np.abs(u + trim_fin)))))
-        # margins from frequency-response data (as analysis.analyse_loop, without the disk margin)
-        P = control.c2d(cl_plant(v, sub, loop), ap.dt)
-        K = sub.linear()
-        row = 0 if loop == "depth" else 1
-        cols = [list(K.input_labels).index(s) for s in states]
-        L = control.ss(-control.ss(K.A, K.B[:, cols], K.C[row : row + 1], K.D[row : row + 1, cols], ap.dt) * P)
+        # margins from frequency-response data (as analysis.analyse_loop, coarser grid, no disk margin)
+        L, _, _ = loop_transfer(v, sub, loop)
         w = frequency_grid(ap.dt, 800)
         mg = margins_from_response(frequency_response(L, w, ap.dt), w, ap.dt)
         for key in MARGINS:
             out[key] = min(out.get(key, math.inf), mg[key])
     return out
-
-
-def cl_plant(vehicle, autopilot, loop):
-    from .linearize import decouple, linearize
-
-    pitch, yaw = decouple(linearize(vehicle, autopilot.trim))
-    return pitch if loop == "depth" else yaw
 
 
 def _objective_value(design: Design, m: dict) -> float:
@@ -312,6 +309,5 @@ def _write(
         "",
     ]
     text = "\n".join(lines) + tomli_w.dumps(raw)
-    load_check = text  # the file must load back as a valid design
-    atomic_write(path, lambda fh: fh.write(load_check))
-    load_design(path)
+    atomic_write(path, lambda fh: fh.write(text))
+    load_design(path)  # the file must load back as a valid design

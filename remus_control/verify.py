@@ -421,10 +421,18 @@ def failed_requirements(result: dict) -> list[str]:
     return [r["requirement"] for r in result["rows"] if not r["passed"]]
 
 
-def write_campaign_figures(
-    design: Design, scenarios: list[Scenario], results: list[dict], out: Path, replay: bool = False
+def write_campaign_outputs(
+    design: Design,
+    scenarios: list[Scenario],
+    results: list[dict],
+    margins: list[dict],
+    summary: dict,
+    label: str,
+    out: Path,
+    monte_carlo: bool,
+    replay: bool,
 ) -> list[Path]:
-    """Histograms of the key figures of a campaign, or the trajectory of a replayed run."""
+    """What ``verify --out`` writes: a replayed run's CSV and plot, or the histograms and the HTML page."""
     from .fileio import atomic_write
     from .report import figures
 
@@ -436,9 +444,10 @@ def write_campaign_figures(
         csv = run.trajectory.to_csv(out / f"{stem}.csv")
         png = atomic_write(out / f"{stem}.png", lambda fh: fh.write(figures.png_bytes(run.trajectory.plot())), mode="wb")
         return [csv, png]
-    fig = _histograms(design, results)
-    png = figures.png_bytes(fig)
-    return [atomic_write(out / f"{design.name}_histograms.png", lambda fh: fh.write(png), mode="wb")]
+    hist = figures.png_bytes(_histograms(design, results))
+    paths = [atomic_write(out / f"{design.name}_histograms.png", lambda fh: fh.write(hist), mode="wb")]
+    paths.append(_campaign_page(design, results, margins, summary, label, out, monte_carlo, hist if monte_carlo else None))
+    return paths
 
 
 KEY_FIGURES = (
@@ -483,8 +492,15 @@ def _histograms(design: Design, results: list[dict]):
     return fig
 
 
-def write_campaign_page(
-    design: Design, results: list[dict], margins: list[dict], summary: dict, label: str, out: Path, monte_carlo: bool
+def _campaign_page(
+    design: Design,
+    results: list[dict],
+    margins: list[dict],
+    summary: dict,
+    label: str,
+    out: Path,
+    monte_carlo: bool,
+    histograms: bytes | None,
 ) -> Path:
     """The campaign as one self-contained HTML page (jinja2): summary, histograms, scenario table."""
     import base64
@@ -492,12 +508,11 @@ def write_campaign_page(
 
     from . import __version__
     from .fileio import atomic_write
-    from .report import _env, figures
+    from .report import _env
 
     figs = []
-    if monte_carlo:
-        b64 = base64.b64encode(figures.png_bytes(_histograms(design, results))).decode()
-        figs.append({"alt": "distributions of the key figures", "b64": b64})
+    if histograms is not None:
+        figs.append({"alt": "distributions of the key figures", "b64": base64.b64encode(histograms).decode()})
     if monte_carlo:
         worst = {w["index"] for w in summary["worst"]}
         rows = [r for r in results if r["index"] in worst]

@@ -13,6 +13,7 @@ from .. import __version__
 from ..analysis import LOOP_FIN, analyse_loop, closed_loop_linear, frequency_response, margins_from_response, minimal_poles
 from ..designs import Design
 from ..errors import DesignError
+from ..fileio import json_ready
 from ..linearize import coupling_report, decouple, linearize
 from ..manoeuvre import check_requirements, margin_metrics, run_manoeuvre
 from ..metrics import step_figures
@@ -22,26 +23,6 @@ __all__ = ["compute_report"]
 
 def _c(z) -> list:
     return [float(np.real(z)), float(np.imag(z))]
-
-
-def _clean(obj):
-    """JSON-safe: floats rounded to 12 significant digits (stable across runs), inf/nan as strings."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        v = float(obj)
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return float(f"{v:.12g}")
-    return obj
 
 
 def output_loop(L_parts: dict, out: str, w: np.ndarray, h: float) -> dict:
@@ -220,4 +201,4 @@ def compute_report(design: Design) -> dict:
         "passed": all(r["passed"] for r in requirements),
     }
     data.update(run=run, big=big, design=design, autopilot=ap, vehicle=vehicle)
-    return {"metrics": _clean(metrics), "data": data}
+    return {"metrics": json_ready(metrics), "data": data}
