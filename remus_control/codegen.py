@@ -14,21 +14,40 @@ and cached in ``$REMUS_CONTROL_CACHE`` (default ``~/.cache/remus_control``) unde
 hash of its source. Without a C compiler, or with ``REMUS_CONTROL_NO_COMPILE=1``,
 casadi's ``mapaccum`` evaluates the same body in its virtual machine (slower, same
 numbers up to rounding).
+
+The cache is trusted only as far as it can be checked: the folder must belong to
+the user and be private (mode 700); every library is written atomically with its
+SHA-256 beside it, checked before it is loaded, and rebuilt (with one warning)
+when it is missing, truncated, foreign or lacks the driver's symbols. Entries are
+built under a lock, so concurrent processes never race. An unusable cache compiles
+into a temporary folder instead; no compiler falls back to the virtual machine,
+saying so once (:class:`~remus_control.errors.SlowFallbackWarning`).
 """
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import ctypes
 import hashlib
 import os
 import shutil
+import stat
 import subprocess
 import tempfile
+import warnings
 from functools import lru_cache
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
+
+from .errors import SlowFallbackWarning
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - Windows: no advisory locks
+    fcntl = None
 
 __all__ = ["Loop", "cache_dir", "compiler_available"]
 
@@ -65,7 +84,7 @@ int remus_loop_work(casadi_int* sz_w, casadi_int* sz_iw) {
 
 
 def cache_dir() -> Path:
-    """Folder of the compiled libraries."""
+    """Folder of the compiled libraries (``$REMUS_CONTROL_CACHE``, default ``~/.cache/remus_control``)."""
     root = os.environ.get("REMUS_CONTROL_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "remus_control")
     return Path(root)
 
@@ -80,7 +99,108 @@ def compiler_available() -> str | None:
     return None
 
 
+#: Version of the cache entry format (library + checksum file); older entries are ignored, not trusted.
+_FORMAT = "checked-v2"
+_VM_COST = "simulations run in casadi's virtual machine instead, about 100x slower"
+
+
+def _warn(message: str) -> None:
+    warnings.warn(message, SlowFallbackWarning, stacklevel=4)
+
+
+def _usable_cache() -> tuple[Path | None, str]:
+    """The cache folder if it is a private, writable folder of this user; else None and why not."""
+    root = cache_dir()
+    try:
+        root.mkdir(parents=True, mode=0o700, exist_ok=True)
+        st = root.stat()
+        if not stat.S_ISDIR(st.st_mode):
+            return None, "it is not a folder"
+        if hasattr(os, "getuid") and st.st_uid != os.getuid():
+            return None, "it belongs to another user"
+        if st.st_mode & 0o077:
+            os.chmod(root, 0o700)  # the user's own cache: make it private
+        fd, probe = tempfile.mkstemp(prefix=".probe.", dir=root)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        return None, exc.strerror or str(exc)
+    return root, ""
+
+
+@lru_cache(maxsize=1)
+def _session_folder() -> Path:
+    """A private temporary folder for this process's libraries when the cache cannot be used (removed at exit)."""
+    folder = Path(tempfile.mkdtemp(prefix="remus_control_"))
+    atexit.register(shutil.rmtree, folder, True)
+    return folder
+
+
+@lru_cache(maxsize=1)
+def _library_folder() -> Path:
+    root, why = _usable_cache()
+    if root is not None:
+        return root
+    _warn(
+        f"the compiled-loop cache {cache_dir()} cannot be used ({why}); "
+        "compiling into a temporary folder for this run only (about 1 s per loop)"
+    )
+    return _session_folder()
+
+
+@contextlib.contextmanager
+def _locked(path: Path):
+    """Exclusive advisory lock on ``path`` (a lock file in the private cache), released on exit."""
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o600)
+    try:
+        if fcntl is not None:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
+
+
+def _digest_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _intact(lib: Path, check: Path) -> bool:
+    """The library is a regular file of this user, not writable by others, with the checksum recorded beside it."""
+    try:
+        st = lib.lstat()
+        if not stat.S_ISREG(st.st_mode) or st.st_mode & 0o022:
+            return False
+        if hasattr(os, "getuid") and st.st_uid != os.getuid():
+            return False
+        recorded = check.read_text(encoding="ascii").split()
+        return len(recorded) == 2 and recorded[0] == "sha256" and recorded[1] == _digest_file(lib)
+    except (OSError, ValueError):
+        return False
+
+
+def _compile(source: str, cc: str, target: Path) -> None:
+    """Compile ``source`` and move the library into place atomically, its checksum beside it."""
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(tmp) / "loop.c"
+        src.write_text(source)
+        out = Path(tmp) / "loop.so"
+        subprocess.run([cc, "-O2", "-fPIC", "-shared", str(src), "-o", str(out), "-lm"], check=True, capture_output=True)
+        partial = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+        shutil.copyfile(out, partial)
+        os.chmod(partial, 0o700)
+        digest = _digest_file(partial)
+        check_tmp = target.with_name(f".{target.name}.{os.getpid()}.sha256")
+        check_tmp.write_text(f"sha256 {digest}\n", encoding="ascii")
+        os.replace(partial, target)  # atomic: a reader never maps half a file
+        os.replace(check_tmp, _check_path(target))
+
+
 def _generate(body: ca.Function) -> str:
+    """C source of a loop body (casadi's code generator) followed by the driver."""
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("remus_loop.c", {"with_header": False, "casadi_int": "long long int"})
         cg.add(body)
@@ -93,21 +213,36 @@ def _generate(body: ca.Function) -> str:
         return (Path(tmp) / "remus_loop.c").read_text() + _DRIVER
 
 
-def _build(source: str, cc: str) -> Path:
-    digest = hashlib.sha256((source + ca.__version__).encode()).hexdigest()[:20]
-    target = cache_dir() / f"remus_loop_{digest}.so"
-    if target.exists():
-        return target
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory() as tmp:
-        src = Path(tmp) / "loop.c"
-        src.write_text(source)
-        out = Path(tmp) / "loop.so"
-        subprocess.run([cc, "-O2", "-fPIC", "-shared", str(src), "-o", str(out), "-lm"], check=True, capture_output=True)
-        partial = target.with_name(f".{target.name}.{os.getpid()}.tmp")
-        shutil.copyfile(out, partial)
-        os.replace(partial, target)  # atomic: concurrent processes never load half a file
-    return target
+def _check_path(lib: Path) -> Path:
+    return lib.with_name(lib.name + ".sha256")
+
+
+def _load(source: str, cc: str) -> ctypes.CDLL:
+    """The compiled library of ``source``: taken from the cache if intact, else (re)built, then loaded.
+
+    Everything happens under a lock on the entry, so processes compiling the same
+    loop at once wait for one another instead of racing.
+    """
+    digest = hashlib.sha256((source + ca.__version__ + _FORMAT).encode()).hexdigest()[:20]
+    folder = _library_folder()
+    target = folder / f"remus_loop_{digest}.so"
+    with _locked(folder / f"remus_loop_{digest}.lock"):
+        for attempt in (1, 2):
+            if not _intact(target, _check_path(target)):
+                if target.exists() or target.is_symlink():
+                    _warn(f"cache entry {target} is damaged or not ours (checksum mismatch); rebuilding it")
+                    target.unlink()
+                _compile(source, cc, target)
+            lib = ctypes.CDLL(str(target))
+            try:
+                lib.remus_loop, lib.remus_loop_work  # noqa: B018 - the symbols the driver needs
+                return lib
+            except AttributeError:
+                if attempt == 2:
+                    raise OSError(f"{target} lacks the loop symbols even after a rebuild") from None
+                _warn(f"cache entry {target} lacks the loop symbols; rebuilding it")
+                target.unlink()
+    raise AssertionError("unreachable")
 
 
 class Loop:
@@ -133,16 +268,22 @@ class Loop:
         if cc is not None:
             renamed = ca.Function("remus_loop_body", body.sx_in(), body.call(body.sx_in())) if body.is_a("SXFunction") else body
             try:
-                so = _build(_generate(renamed), cc)
-                lib = ctypes.CDLL(str(so))
+                lib = _load(_generate(renamed), cc)
                 lib.remus_loop.restype = ctypes.c_int
                 szw, sziw = ctypes.c_longlong(0), ctypes.c_longlong(0)
                 lib.remus_loop_work(ctypes.byref(szw), ctypes.byref(sziw))
                 self._w = np.zeros(max(int(szw.value), 1))
                 self._iw = np.zeros(max(int(sziw.value), 1), dtype=np.int64)
                 self._lib = lib
-            except (OSError, subprocess.CalledProcessError, RuntimeError):
+            except subprocess.CalledProcessError as exc:
+                first = (exc.stderr or b"").decode(errors="replace").strip().splitlines()[:1]
+                _warn(f"compiling a loop with {cc} failed ({first[0] if first else exc}); {_VM_COST}")
                 self._lib = None
+            except OSError as exc:
+                _warn(f"a compiled loop could not be built or loaded ({exc}); {_VM_COST}")
+                self._lib = None
+        elif not os.environ.get("REMUS_CONTROL_NO_COMPILE"):
+            _warn_no_compiler()
 
     @property
     def is_compiled(self) -> bool:
@@ -185,6 +326,11 @@ class Loop:
             self._iw.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)),
         )
         return S, Y, int(done)
+
+
+@lru_cache(maxsize=1)
+def _warn_no_compiler() -> None:
+    _warn(f"no C compiler found ($CC, gcc or cc); {_VM_COST} (install gcc for speed)")
 
 
 @lru_cache(maxsize=32)
