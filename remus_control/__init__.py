@@ -7,7 +7,9 @@ The public API: parameters -> model -> simulate / trim / linearise -> autopilots
 from .closedloop import Reference, simulate_closed_loop
 from .designs import Design, load_design
 from .errors import (
+    ArgumentError,
     DesignError,
+    OutputError,
     ParameterError,
     RemusControlError,
     ScenarioError,
@@ -28,6 +30,8 @@ __version__ = "0.1.0"
 __all__ = [
     "__version__",
     "RemusControlError",
+    "ArgumentError",
+    "OutputError",
     "ParameterError",
     "ScenarioError",
     "DesignError",

@@ -21,6 +21,7 @@ import casadi as ca
 import numpy as np
 
 from .actuators import Actuator, Environment, Sensors, fin_servo
+from .arguments import number, vector
 from .codegen import Loop
 from .errors import SimulationError
 from .model import NPARAM, model_parameters
@@ -145,6 +146,9 @@ def simulate_closed_loop(
     Trajectory
         With ``extra`` signals ``delta_s_cmd, delta_r_cmd, z_ref, psi_ref``.
     """
+    x0 = vector(x0, "x0", (12,))
+    t_final = number(t_final, "t_final", 0.0, 1e6, open_low=True)
+    dt = number(dt, "dt", 0.0, 1.0, open_low=True)
     actuator = actuator or Actuator(limit=vehicle.delta_max, rate_limit=vehicle.delta_rate_max)
     sensors = sensors or Sensors()
     environment = environment or Environment()
@@ -157,8 +161,8 @@ def simulate_closed_loop(
     t = np.arange(n + 1) * dt
     autopilot.reset()
     trim = autopilot.trim
-    X_prop, K_prop = thrust if thrust is not None else (trim.u[2], vehicle.K_prop)
-    fins = np.asarray(trim.u[:2] if fins0 is None else fins0, float)
+    X_prop, K_prop = vector(thrust, "thrust", (2,)) if thrust is not None else (trim.u[2], vehicle.K_prop)
+    fins = np.asarray(trim.u[:2], float) if fins0 is None else vector(fins0, "fins0", (2,))
     refs = reference(t)
     noise = sensors.noise(n_samples)
     ctrl = autopilot.casadi_step
@@ -176,7 +180,6 @@ def simulate_closed_loop(
     seq[::n_sub, 0] = 1.0
     seq[:, 1:3] = refs[:-1]
     seq[::n_sub, 3:15] = noise
-    x0 = np.asarray(x0, float).reshape(12)
     s0 = np.concatenate([x0, fins, autopilot.xc0 if ctrl is not None else [], fins])
     if ctrl is not None:
         S, _, done = loop.run(s0, seq, fixed)

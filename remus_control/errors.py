@@ -1,8 +1,12 @@
 """The package's exception hierarchy.
 
 Every error the package raises on purpose derives from :class:`RemusControlError`,
-so a user can catch them all with one ``except`` clause; the CLI maps them to a
-one-line message and a non-zero exit code.
+so a user can catch them all with one ``except`` clause; the CLI maps them to one
+line, ``remus-control: <what> (<where>): <why>``, and exit code 2.
+
+Each error may carry ``where`` (the file, key, flag or argument at fault) apart from
+``why`` (what is wrong and what is allowed); ``str(error)`` joins them as
+``"<where>: <why>"``.
 """
 
 from __future__ import annotations
@@ -12,26 +16,75 @@ __all__ = [
     "ParameterError",
     "ScenarioError",
     "DesignError",
+    "ArgumentError",
+    "UsageError",
+    "OutputError",
     "SimulationError",
     "TrimError",
     "SolverError",
+    "RemusControlWarning",
+    "NotEquilibriumWarning",
+    "SlowFallbackWarning",
 ]
 
 
 class RemusControlError(Exception):
-    """Base class of every error raised by remus_control."""
+    """Base class of every error raised by remus_control.
+
+    Parameters
+    ----------
+    why : str
+        What is wrong, and what would be allowed.
+    where : str, optional
+        The file (and key), command-line flag or argument at fault.
+    """
+
+    #: What kind of failure this is, as the CLI names it.
+    what = "error"
+
+    def __init__(self, why: str, *args, where: str | None = None):
+        super().__init__(why, *args)
+        self.why = str(why)
+        self.where = where
+
+    def __str__(self) -> str:
+        return f"{self.where}: {self.why}" if self.where else self.why
 
 
 class ParameterError(RemusControlError, ValueError):
     """A vehicle parameter file or override is invalid (names file and key)."""
 
+    what = "bad vehicle parameters"
+
 
 class ScenarioError(RemusControlError, ValueError):
     """An open-loop scenario file is invalid (names file and key)."""
 
+    what = "bad scenario file"
+
 
 class DesignError(RemusControlError, ValueError):
     """An autopilot design file is invalid, or the design cannot be built."""
+
+    what = "bad design"
+
+
+class ArgumentError(RemusControlError, ValueError):
+    """A Python API argument has the wrong shape, type or value (names the argument)."""
+
+    what = "bad argument"
+
+
+class UsageError(RemusControlError, ValueError):
+    """A command-line flag or argument is invalid (names the flag)."""
+
+    what = "bad command line"
+
+
+class OutputError(RemusControlError, OSError):
+    """An output cannot be written, or writing it would replace or escape what it must not."""
+
+    what = "cannot write output"
 
 
 class SimulationError(RemusControlError, RuntimeError):
@@ -45,8 +98,10 @@ class SimulationError(RemusControlError, RuntimeError):
         The last finite state before the failure (12,).
     """
 
-    def __init__(self, message: str, time: float | None = None, state=None):
-        super().__init__(message)
+    what = "simulation failed"
+
+    def __init__(self, message: str, time: float | None = None, state=None, *, where: str | None = None):
+        super().__init__(message, where=where)
         self.time = time
         self.state = state
 
@@ -62,11 +117,27 @@ class TrimError(RemusControlError, RuntimeError):
         The closest point found (a :class:`~remus_control.trim.TrimPoint`), or None.
     """
 
-    def __init__(self, message: str, condition: str = "", closest=None):
-        super().__init__(message)
+    what = "no trim"
+
+    def __init__(self, message: str, condition: str = "", closest=None, *, where: str | None = None):
+        super().__init__(message, where=where)
         self.condition = condition
         self.closest = closest
 
 
 class SolverError(RemusControlError, RuntimeError):
     """An optimisation solver (e.g. the MPC's QP) failed or was infeasible."""
+
+    what = "solver failed"
+
+
+class RemusControlWarning(UserWarning):
+    """Base class of the package's warnings (the CLI prints each as one line)."""
+
+
+class NotEquilibriumWarning(RemusControlWarning):
+    """A model was linearised about a point that is not an equilibrium (the residual is given)."""
+
+
+class SlowFallbackWarning(RemusControlWarning):
+    """Compiled code is unavailable (no compiler, unusable cache): casadi's virtual machine runs instead."""

@@ -7,7 +7,9 @@ The Jacobians come from casadi's algorithmic differentiation of the one model
 from __future__ import annotations
 
 import csv
+import io
 import math
+import warnings
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -16,8 +18,9 @@ import casadi as ca
 import control
 import numpy as np
 
-from .errors import RemusControlError, TrimError
-from .model import INPUT_NAMES, STATE_INDEX, STATE_NAMES, model_parameters, symbolic
+from .arguments import vector
+from .errors import ArgumentError, NotEquilibriumWarning, RemusControlError, TrimError
+from .model import INPUT_NAMES, STATE_INDEX, STATE_NAMES, model_parameters, state_derivative, symbolic
 from .trim import TrimPoint, trim
 from .vehicle import Vehicle
 
@@ -46,6 +49,25 @@ def _jacobians() -> ca.Function:
     )
 
 
+#: Largest residual (SI) of the trim derivatives at which a point counts as an equilibrium.
+EQUILIBRIUM_TOL = 1e-6
+#: Most speeds one sweep may trim.
+MAX_SWEEP_POINTS = 1000
+
+
+def equilibrium_residual(vehicle: Vehicle, trim_point: TrimPoint) -> float:
+    """Norm of the derivatives that must take their trim values.
+
+    The body accelerations, z' - depth rate, phi', theta' and psi' - yaw rate (SI).
+    """
+    xd = state_derivative(vehicle, trim_point.x, trim_point.u)
+    i = STATE_INDEX
+    r = np.concatenate(
+        [xd[:6], [xd[i["z"]] - trim_point.depth_rate, xd[i["phi"]], xd[i["theta"]], xd[i["psi"]] - trim_point.yaw_rate]]
+    )
+    return float(np.linalg.norm(r))
+
+
 def jacobians(vehicle: Vehicle, x, u, current=None) -> tuple[np.ndarray, np.ndarray]:
     """Exact ``(df/dx, df/du)`` of the model at any state and input."""
     vc = np.zeros(3) if current is None else np.asarray(current, float)
@@ -63,7 +85,22 @@ def linearize(vehicle: Vehicle, trim_point: TrimPoint) -> control.StateSpace:
 
     At a turning or diving trim the positions and heading advance along the trim
     path; the deviation model describes motion relative to that path.
+
+    Warns
+    -----
+    NotEquilibriumWarning
+        When the point is not an equilibrium of this vehicle (residual of the
+        derivatives that must vanish above :data:`EQUILIBRIUM_TOL`), e.g. a trim of
+        another parameter set: the linear model is then not a deviation model.
     """
+    res = equilibrium_residual(vehicle, trim_point)
+    if res > EQUILIBRIUM_TOL:
+        warnings.warn(
+            f"linearising {vehicle.name} about a point that is not its equilibrium (residual {res:.3g} > "
+            f"{EQUILIBRIUM_TOL:g}); trim this vehicle first",
+            NotEquilibriumWarning,
+            stacklevel=2,
+        )
     A, B = jacobians(vehicle, trim_point.x, trim_point.u)
     sys = control.ss(
         A,
@@ -196,18 +233,22 @@ class SweepTable:
                     cols.append(k)
         return cols
 
+    def csv_text(self) -> str:
+        """The table as CSV text (one row per speed)."""
+        cols = self.columns()
+        buf = io.StringIO(newline="")
+        w = csv.writer(buf)
+        w.writerow(cols)
+        for r in self.rows:
+            w.writerow([_fmt(r.get(c, "")) for c in cols])
+        return buf.getvalue()
+
     def to_csv(self, path: str | Path) -> Path:
+        """Write :meth:`csv_text` to ``path``, atomically."""
         from .fileio import atomic_write
 
-        cols = self.columns()
-
-        def write(fh):
-            w = csv.writer(fh)
-            w.writerow(cols)
-            for r in self.rows:
-                w.writerow([_fmt(r.get(c, "")) for c in cols])
-
-        return atomic_write(Path(path), write)
+        text = self.csv_text()
+        return atomic_write(Path(path), lambda fh: fh.write(text))
 
     def text(self) -> str:
         cols = [
@@ -263,7 +304,18 @@ def _fmt(v):
 
 
 def sweep(vehicle: Vehicle, speeds, **trim_kwargs) -> SweepTable:
-    """Trim and linearise over ``speeds`` (m/s); a speed with no trim gets a row with ``error``."""
+    """Trim and linearise over ``speeds`` (m/s); a speed with no trim gets a row with ``error``.
+
+    Raises
+    ------
+    ArgumentError
+        No speeds, more than :data:`MAX_SWEEP_POINTS`, or a speed that is not a finite number > 0.
+    """
+    speeds = vector(speeds, "speeds", (-1,))
+    if not 1 <= len(speeds) <= MAX_SWEEP_POINTS:
+        raise ArgumentError(f"needs 1 to {MAX_SWEEP_POINTS} speeds, got {len(speeds)}", where="speeds")
+    if np.any(speeds <= 0):
+        raise ArgumentError(f"speeds must be > 0 m/s, got {float(np.min(speeds)):g}", where="speeds")
     rows = []
     for s in speeds:
         s = float(s)

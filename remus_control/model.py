@@ -33,6 +33,7 @@ from functools import cache, lru_cache
 import casadi as ca
 import numpy as np
 
+from .arguments import vector
 from .vehicle import PARAMETERS, Vehicle
 
 __all__ = [
@@ -233,7 +234,7 @@ def model_parameters(vehicle: Vehicle) -> np.ndarray:
 
 
 def _current(current) -> np.ndarray:
-    return np.zeros(3) if current is None else np.asarray(current, dtype=float).reshape(3)
+    return np.zeros(3) if current is None else vector(current, "current", (3,))
 
 
 def state_derivative(vehicle: Vehicle, x, u, current=None) -> np.ndarray:
@@ -254,7 +255,7 @@ def state_derivative(vehicle: Vehicle, x, u, current=None) -> np.ndarray:
     numpy.ndarray, shape (12,)
     """
     f = symbolic()["f"]
-    return np.array(f(np.asarray(x, float), np.asarray(u, float), model_parameters(vehicle), _current(current))).ravel()
+    return np.array(f(vector(x, "x", (12,)), vector(u, "u", (4,)), model_parameters(vehicle), _current(current))).ravel()
 
 
 def forces(vehicle: Vehicle, x, u, current=None) -> dict[str, np.ndarray]:
@@ -269,7 +270,7 @@ def forces(vehicle: Vehicle, x, u, current=None) -> dict[str, np.ndarray]:
     """
     fg = symbolic()["forces"]
     p = model_parameters(vehicle)
-    out = fg(np.asarray(x, float), np.asarray(u, float), p, _current(current))
+    out = fg(vector(x, "x", (12,)), vector(u, "u", (4,)), p, _current(current))
     result = {name: np.array(v).ravel() for name, v in zip(FORCE_GROUPS, out)}
     result["total"] = sum(result[n] for n in FORCE_GROUPS)
     result["acceleration"] = np.asarray(p[NP:]).reshape(6, 6) @ result["total"]

@@ -16,6 +16,7 @@ compiled once (see :mod:`remus_control.codegen`) and iterated by casadi's
 from __future__ import annotations
 
 import csv
+import io
 import math
 from dataclasses import dataclass, field
 from functools import cache
@@ -24,8 +25,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from .arguments import vector
 from .codegen import Loop
-from .errors import SimulationError
+from .errors import ArgumentError, SimulationError
 from .model import INPUT_NAMES, NPARAM, STATE_INDEX, STATE_NAMES, model_parameters, symbolic
 from .vehicle import Vehicle
 
@@ -97,13 +99,13 @@ def check_trajectory(t: np.ndarray, x: np.ndarray, theta_limit: float = THETA_LI
 
 
 def _time_step(t: np.ndarray) -> float:
-    t = np.asarray(t, dtype=float)
-    if t.ndim != 1 or len(t) < 2:
-        raise SimulationError("t must be a 1-D array of at least two times")
+    t = vector(t, "t", (-1,))
+    if len(t) < 2:
+        raise ArgumentError("must hold at least two times", where="t")
     d = np.diff(t)
     dt = float(d.mean())
     if dt <= 0 or np.max(np.abs(d - dt)) > 1e-9 * max(1.0, abs(t[-1])):
-        raise SimulationError("t must be equally spaced and increasing")
+        raise ArgumentError("must be equally spaced and increasing", where="t")
     return dt
 
 
@@ -133,17 +135,18 @@ def simulate(vehicle: Vehicle, x0, t, u, current=None, theta_limit: float = THET
     ------
     SimulationError
         NaN/Inf or |theta| beyond ``theta_limit``; the message gives time and state.
+    ArgumentError
+        An argument of the wrong shape, or not finite.
     """
-    t = np.asarray(t, dtype=float)
     dt = _time_step(t)
+    t = np.asarray(t, dtype=float)
     n = len(t)
-    u = np.asarray(u, dtype=float)
+    u = np.asarray(u, dtype=float) if not isinstance(u, (str, bytes)) else u
+    u = vector(u, "u", (4,)) if np.ndim(u) == 1 else vector(u, "u", (n, 4))
     if u.ndim == 1:
         u = np.tile(u, (n, 1))
-    if u.shape != (n, 4):
-        raise SimulationError(f"u must have shape ({n}, 4), got {u.shape}")
-    x0 = np.asarray(x0, dtype=float).reshape(12)
-    vc = np.zeros(3) if current is None else np.asarray(current, float).reshape(3)
+    x0 = vector(x0, "x0", (12,))
+    vc = np.zeros(3) if current is None else vector(current, "current", (3,))
     fixed = np.concatenate([model_parameters(vehicle), vc, [dt]])
     X, _, done = _open_loop().run(x0, np.hstack([u[:-1], u[1:]]), fixed)
     x = np.vstack([x0, X])
@@ -209,21 +212,23 @@ class Trajectory:
     def __len__(self) -> int:
         return len(self.t)
 
-    def to_csv(self, path: str | Path) -> Path:
-        """Write every signal as CSV (SI units and radians; header names them), atomically."""
-        from .fileio import atomic_write
-
+    def csv_text(self) -> str:
+        """Every signal as CSV text (SI units and radians; the header names them)."""
         names = list(self.signals)
         cols = [self.t] + [self.signals[n] for n in names]
-        header = ["t"] + names
+        buf = io.StringIO(newline="")
+        w = csv.writer(buf)
+        w.writerow(["t"] + names)
+        for row in np.column_stack(cols):
+            w.writerow([f"{v:.10g}" for v in row])
+        return buf.getvalue()
 
-        def write(fh):
-            w = csv.writer(fh)
-            w.writerow(header)
-            for row in np.column_stack(cols):
-                w.writerow([f"{v:.10g}" for v in row])
+    def to_csv(self, path: str | Path) -> Path:
+        """Write :meth:`csv_text` to ``path``, atomically."""
+        from .fileio import atomic_write
 
-        return atomic_write(Path(path), write, mode="w")
+        text = self.csv_text()
+        return atomic_write(Path(path), lambda fh: fh.write(text), mode="w")
 
     def plot(self, fig=None):
         """Matplotlib figure of depth, attitude, rates and fins (degrees)."""

@@ -24,7 +24,8 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
-from .errors import TrimError
+from .arguments import number
+from .errors import ArgumentError, TrimError
 from .model import INPUT_NAMES, NPARAM, STATE_NAMES, model_parameters, symbolic
 from .vehicle import Vehicle
 
@@ -33,6 +34,8 @@ __all__ = ["TrimPoint", "trim"]
 #: Unknowns of the trim problem, in order (the first is u or X_prop by mode).
 UNKNOWNS = ("u_or_X_prop", "v", "w", "phi", "theta", "delta_s", "delta_r")
 TOL = 1e-9
+#: Largest speed (and depth rate) a trim is asked for, m/s: beyond any AUV (REMUS 100: 2.6 m/s).
+MAX_SPEED = 10.0
 
 
 @dataclass(frozen=True)
@@ -203,17 +206,25 @@ def trim(
 
     Raises
     ------
+    ArgumentError
+        Both speed and thrust given, or a value that is not finite or out of range
+        (speed in (0, 10] m/s, thrust in (0, X_prop_max], |depth_rate| <= 10 m/s,
+        |yaw_rate| <= pi rad/s).
     TrimError
         No admissible trim: fins beyond their limit, thrust beyond what the
         propeller gives, or no solution at all; ``.condition`` says which and
         ``.closest`` holds the closest admissible point found.
     """
     if speed is not None and thrust is not None:
-        raise TrimError("give speed or thrust, not both", condition="arguments")
+        raise ArgumentError("give speed or thrust, not both", where="speed, thrust")
     mode = "speed" if speed is not None else "thrust"
-    given = float(speed) if speed is not None else float(vehicle.X_prop if thrust is None else thrust)
-    if mode == "speed" and not given > 0:
-        raise TrimError(f"speed must be > 0 m/s, got {given}", condition="arguments")
+    if mode == "speed":
+        given = number(speed, "speed", 0.0, MAX_SPEED, open_low=True)
+    else:
+        given = vehicle.X_prop if thrust is None else number(thrust, "thrust", 0.0, vehicle.X_prop_max, open_low=True)
+    depth_rate = number(depth_rate, "depth_rate", -MAX_SPEED, MAX_SPEED)
+    yaw_rate = number(yaw_rate, "yaw_rate", -math.pi, math.pi)
+    depth = number(depth, "depth", -1e4, 1e4)
     p = model_parameters(vehicle)
     par = np.concatenate([p, [given, depth_rate, yaw_rate, depth]])
     prob = _problem(mode)

@@ -121,10 +121,24 @@ def test_divergence_stops_with_time_and_state(vehicle):
 
 
 def test_nan_stops_the_run(vehicle):
+    """A state that overflows to Inf/NaN inside the compiled loop stops the run with SimulationError."""
     x0 = thesis_x0()
-    x0[0] = np.nan
+    x0[0] = 1e200  # finite, but u^2 overflows in the first step
     with pytest.raises(rc.SimulationError, match="NaN"):
         rc.simulate(vehicle, x0, np.arange(0, 1, 0.01), np.zeros(4))
+
+
+def test_non_finite_or_misshapen_arguments_are_named(vehicle):
+    x0 = thesis_x0()
+    x0[0] = np.nan
+    with pytest.raises(rc.ArgumentError, match="x0: must be finite, entry 0 is nan"):
+        rc.simulate(vehicle, x0, np.arange(0, 1, 0.01), np.zeros(4))
+    with pytest.raises(rc.ArgumentError, match=r"x0: must have shape \(12,\), got \(11,\)"):
+        rc.simulate(vehicle, x0[:11], np.arange(0, 1, 0.01), np.zeros(4))
+    with pytest.raises(rc.ArgumentError, match=r"u: must have shape \(100, 4\), got \(100, 3\)"):
+        rc.simulate(vehicle, thesis_x0(), np.arange(0, 1, 0.01), np.zeros((100, 3)))
+    with pytest.raises(rc.ArgumentError, match=r"current: must have shape \(3,\)"):
+        rc.state_derivative(vehicle, thesis_x0(), np.zeros(4), current=[0.1, 0.2])
 
 
 def test_trajectory_named_access_and_csv(neutral, tmp_path):

@@ -199,8 +199,9 @@ def test_cli_trim_json_and_linearize(capsys, tmp_path):
     assert np.load(out)["A"].shape == (3, 3)
     assert main(["linearize", "--speed", "1.5"]) == 0
     assert "poles:" in capsys.readouterr().out
-    assert main(["trim", "--speed", "5"]) == 1
-    assert "thrust beyond the propeller" in capsys.readouterr().err
+    assert main(["trim", "--speed", "5"]) == 2  # no trim: an expected failure, one line
+    err = capsys.readouterr().err
+    assert "thrust beyond the propeller" in err and len(err.strip().splitlines()) == 1
 
 
 def test_cli_sweep(capsys, tmp_path):
