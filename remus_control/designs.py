@@ -14,7 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from .errors import DesignError, ParameterError, TrimError
-from .vehicle import Vehicle, load_vehicle, tomllib
+from .fileio import check_name
+from .vehicle import Vehicle, is_number, load_vehicle, tomllib
 
 __all__ = ["Design", "load_design", "SCHEMA", "REQUIREMENTS", "METHODS"]
 
@@ -139,52 +140,58 @@ for _metric, _unit in [("gain_margin_db", "dB"), ("phase_margin_deg", "deg"), ("
 def _check(where: str, table: dict, schema: dict, section: str) -> dict:
     out = {}
     prefix = f"{section}." if section else ""
+    if not isinstance(table, dict):
+        raise DesignError(f"[{section}] must be a table, got {table!r}", where=where)
     for key in table:
         if key not in schema:
-            raise DesignError(f"{where}: unknown key '{prefix}{key}' (allowed: {', '.join(sorted(schema))})")
+            raise DesignError(f"unknown key {prefix + str(key)!r} (allowed: {', '.join(sorted(schema))})", where=where)
     for key, (kind, lo, hi, default) in schema.items():
         if key not in table:
             if default is None and kind != "table":
-                raise DesignError(f"{where}: missing key {prefix}{key!r}")
+                raise DesignError(f"missing key {prefix}{key!r}", where=where)
             out[key] = default
             continue
         val = table[key]
         name = f"{prefix}{key}"
         if kind == "table":
             if not isinstance(val, dict):
-                raise DesignError(f"{where}: {name!r} must be a table")
+                raise DesignError(f"{name!r} must be a table", where=where)
         elif kind.startswith("str"):
             if not isinstance(val, str):
-                raise DesignError(f"{where}: key {name!r} must be a string, got {val!r}")
+                raise DesignError(f"key {name!r} must be a string, got {val!r}", where=where)
             if ":" in kind and val not in kind.split(":")[1].split("|"):
-                raise DesignError(f"{where}: key {name!r} = {val!r}; allowed: {kind.split(':')[1].replace('|', ', ')}")
+                raise DesignError(f"key {name!r} = {val!r}; allowed: {kind.split(':')[1].replace('|', ', ')}", where=where)
         elif kind == "bool":
             if not isinstance(val, bool):
-                raise DesignError(f"{where}: key {name!r} must be true or false, got {val!r}")
+                raise DesignError(f"key {name!r} must be true or false, got {val!r}", where=where)
         elif kind.startswith("list"):
             n = int(kind.split(":")[1])
             if not isinstance(val, list) or len(val) != n or not all(_is_num(v) for v in val):
-                raise DesignError(f"{where}: key {name!r} must be a list of {n} numbers, got {val!r}")
+                raise DesignError(f"key {name!r} must be a list of {n} numbers, got {val!r}", where=where)
+            if not all(math.isfinite(v) for v in val):
+                raise DesignError(f"key {name!r}: weights must be finite, got {val!r}", where=where)
             if any(not v > lo for v in val):
-                raise DesignError(f"{where}: key {name!r}: weights must be positive (> 0), got {val!r}")
+                raise DesignError(f"key {name!r}: weights must be positive (> 0), got {val!r}", where=where)
             val = [float(v) for v in val]
         else:
             if kind == "int" and not (isinstance(val, int) and not isinstance(val, bool)):
-                raise DesignError(f"{where}: key {name!r} must be an integer, got {val!r}")
+                raise DesignError(f"key {name!r} must be an integer, got {val!r}", where=where)
             if not _is_num(val):
-                raise DesignError(f"{where}: key {name!r} must be a number, got {val!r}")
+                raise DesignError(f"key {name!r} must be a number, got {val!r}", where=where)
             val = int(val) if kind == "int" else float(val)
             open_low = kind.endswith(">")  # "float>": the lower bound itself is excluded (a weight > 0)
             lo_ok = lo is None or (val > lo if open_low else val >= lo)
-            if not lo_ok or (hi is not None and val > hi) or (isinstance(val, float) and math.isnan(val)):
+            if not math.isfinite(val) and not (val == INF and hi == INF):
+                raise DesignError(f"key {name!r} must be a finite number, got {val}", where=where)
+            if not lo_ok or (hi is not None and val > hi):
                 rng = f"{'(' if open_low else '['}{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]"
-                raise DesignError(f"{where}: key {name!r} = {val} is out of range {rng}")
+                raise DesignError(f"key {name!r} = {val} is out of range {rng}", where=where)
         out[key] = val
     return out
 
 
 def _is_num(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+    return is_number(v)
 
 
 @dataclass
@@ -241,7 +248,7 @@ class Design:
         try:
             return load_vehicle(ref)
         except ParameterError as exc:
-            raise DesignError(f"{self.path}: key 'vehicle': {exc}") from None
+            raise DesignError(f"key 'vehicle': {exc}", where=self.path) from None
 
     def trim_point(self, vehicle: Vehicle | None = None):
         """Level trim at the design speed."""
@@ -251,7 +258,7 @@ class Design:
         try:
             return trim(v, self.speed)
         except TrimError as exc:
-            raise DesignError(f"{self.path}: key 'speed' = {self.speed} m/s: {exc}") from None
+            raise DesignError(f"key 'speed' = {self.speed} m/s: {exc}", where=self.path) from None
 
     def actuator_model(self, vehicle: Vehicle | None = None, offset=(0.0, 0.0)):
         from .actuators import Actuator
@@ -381,18 +388,30 @@ def load_design(path: str | Path) -> Design:
         the file and the key.
     """
     path = Path(path)
+    where = str(path)
+    if "\0" in where:
+        raise DesignError("a file name cannot contain a NUL character", where=repr(where))
     try:
         blob = path.read_bytes()
-        data = tomllib.loads(blob.decode())
+        data = tomllib.loads(blob.decode("utf-8"))
     except FileNotFoundError:
-        raise DesignError(f"{path}: no such design file") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise DesignError(f"{path}: not valid TOML: {exc}") from None
-    return _from_dict(data, str(path), hashlib.sha256(blob).hexdigest())
+        raise DesignError("no such design file", where=where) from None
+    except IsADirectoryError:
+        raise DesignError("is a folder; give a design file (report takes a folder)", where=where) from None
+    except OSError as exc:
+        raise DesignError(f"cannot read the design file: {exc.strerror or exc}", where=where) from None
+    except UnicodeDecodeError as exc:
+        raise DesignError(f"not a UTF-8 text file (byte {exc.start})", where=where) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise DesignError(f"not valid TOML: {exc}", where=where) from None
+    return _from_dict(data, where, hashlib.sha256(blob).hexdigest())
 
 
 def _from_dict(data: dict[str, Any], where: str, digest: str) -> Design:
     top = _check(where, data, TOP, "")
+    why = check_name(top["name"])
+    if why:
+        raise DesignError(f"key 'name' {why}; it names the report folder and output files", where=where)
     d = Design(
         name=top["name"],
         description=top["description"],
@@ -412,7 +431,7 @@ def _from_dict(data: dict[str, Any], where: str, digest: str) -> Design:
     )
     ratio = d.sample_time / d.plant_dt
     if abs(ratio - round(ratio)) > 1e-9:
-        raise DesignError(f"{where}: key 'sample_time' = {d.sample_time} s must be a multiple of plant_dt = {d.plant_dt} s")
+        raise DesignError(f"key 'sample_time' = {d.sample_time} s must be a multiple of plant_dt = {d.plant_dt} s", where=where)
     vehicle = d.vehicle()
     vlim = math.degrees(vehicle.delta_max)
     act = data.get("actuator", {})
@@ -422,47 +441,64 @@ def _from_dict(data: dict[str, Any], where: str, digest: str) -> Design:
         if loop in d.loops:
             key = (d.method, loop)
             if key not in SCHEMA:
-                raise DesignError(f"{where}: method {d.method!r} has no {loop} loop (methods: {', '.join(METHODS)})")
+                raise DesignError(f"method {d.method!r} has no {loop} loop (methods: {', '.join(METHODS)})", where=where)
             if loop not in data:
-                raise DesignError(f"{where}: missing table [{loop}] of the {d.method} {loop} loop")
+                raise DesignError(f"missing table [{loop}] of the {d.method} {loop} loop", where=where)
             d.params[loop] = _check(where, data[loop], SCHEMA[key], loop)
         elif loop in data:
-            raise DesignError(f"{where}: table [{loop}] given but loop = {d.loop!r}")
+            raise DesignError(f"table [{loop}] given but loop = {d.loop!r}", where=where)
     d.manoeuvre = _check(where, data.get("manoeuvre", {}), MANOEUVRE, "manoeuvre")
     req = data.get("requirements", {})
+    if not isinstance(req, dict):
+        raise DesignError("[requirements] must be a table", where=where)
     for key, value in req.items():
         if key not in REQUIREMENTS:
-            raise DesignError(f"{where}: unknown key 'requirements.{key}' (allowed: {', '.join(sorted(REQUIREMENTS))})")
-        if not _is_num(value) or (value < 0 and not key.endswith("_min")):
-            raise DesignError(f"{where}: key 'requirements.{key}' must be a number >= 0, got {value!r}")
+            raise DesignError(f"unknown key {'requirements.' + key!r} (allowed: {', '.join(sorted(REQUIREMENTS))})", where=where)
+        if not _is_num(value) or not math.isfinite(value) or (value < 0 and not key.endswith("_min")):
+            raise DesignError(
+                f"key {'requirements.' + key!r} must be a finite number{' >= 0' if key.endswith('_max') else ''}, got {value!r}",
+                where=where,
+            )
     d.requirements = {k: float(v) for k, v in req.items()}
     d.tune = _check_tune(where, data.get("tune", {}), d)
     return d
 
 
 def _check_tune(where: str, table: dict, d: Design) -> dict:
+    if not isinstance(table, dict):
+        raise DesignError("[tune] must be a table", where=where)
     if not table:
         return {}
     allowed = {"free", "objective", "max_evaluations"}
     for key in table:
         if key not in allowed:
-            raise DesignError(f"{where}: unknown key 'tune.{key}' (allowed: {', '.join(sorted(allowed))})")
+            raise DesignError(f"unknown key {'tune.' + key!r} (allowed: {', '.join(sorted(allowed))})", where=where)
     free = table.get("free", {})
     if not isinstance(free, dict) or not free:
-        raise DesignError(f"{where}: 'tune.free' must be a table of parameter = [low, high]")
+        raise DesignError("'tune.free' must be a table of parameter = [low, high]", where=where)
     out = {}
     for key, rng in free.items():
         loop, _, name = key.partition(".")
-        base = name.split("[")[0]
+        base, bracket, index = name.partition("[")
         if loop not in d.params or base not in d.params[loop]:
-            raise DesignError(f"{where}: 'tune.free.{key}': no such parameter of this design")
-        if not (isinstance(rng, list) and len(rng) == 2 and all(_is_num(v) for v in rng) and rng[0] < rng[1]):
-            raise DesignError(f"{where}: 'tune.free.{key}' must be [low, high] with low < high, got {rng!r}")
+            raise DesignError(f"{'tune.free.' + key!r}: no such parameter of this design", where=where)
+        value = d.params[loop][base]
+        if bracket:
+            n = len(value) if isinstance(value, list) else 0
+            if not (index.endswith("]") and index[:-1].isdigit() and int(index[:-1]) < n):
+                raise DesignError(f"{'tune.free.' + key!r}: index out of range (the list has {n} entries)", where=where)
+        elif not _is_num(value):
+            raise DesignError(
+                f"{'tune.free.' + key!r}: not a number (a whole list is tuned entry by entry, e.g. Q[2])", where=where
+            )
+        ok = isinstance(rng, list) and len(rng) == 2 and all(_is_num(v) and math.isfinite(v) for v in rng)
+        if not (ok and rng[0] < rng[1]):
+            raise DesignError(f"{'tune.free.' + key!r} must be [low, high] with low < high, got {rng!r}", where=where)
         out[key] = (float(rng[0]), float(rng[1]))
     objective = table.get("objective", "settling_time")
     if objective not in ("settling_time", "overshoot", "fin_usage"):
-        raise DesignError(f"{where}: 'tune.objective' = {objective!r}; allowed: settling_time, overshoot, fin_usage")
+        raise DesignError(f"'tune.objective' = {objective!r}; allowed: settling_time, overshoot, fin_usage", where=where)
     n = table.get("max_evaluations", 60)
-    if not (isinstance(n, int) and 5 <= n <= 5000):
-        raise DesignError(f"{where}: 'tune.max_evaluations' must be an integer in [5, 5000], got {n!r}")
+    if not (isinstance(n, int) and not isinstance(n, bool) and 5 <= n <= 5000):
+        raise DesignError(f"'tune.max_evaluations' must be an integer in [5, 5000], got {n!r}", where=where)
     return {"free": out, "objective": objective, "max_evaluations": n}

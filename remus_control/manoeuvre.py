@@ -142,7 +142,7 @@ def check_requirements(design: Design, metrics: dict) -> list[dict]:
     for name, bound in design.requirements.items():
         metric, kind, unit = REQUIREMENTS[name]
         if metric not in metrics:
-            raise DesignError(f"{design.path}: requirement {name!r} does not apply to a {design.loop} manoeuvre")
+            raise DesignError(f"requirement {name!r} does not apply to a {design.loop} manoeuvre", where=design.path)
         value = metrics[metric]
         if isinstance(value, float) and math.isnan(value):
             passed = False  # never reached (e.g. never settled)

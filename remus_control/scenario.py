@@ -27,9 +27,10 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ParameterError, ScenarioError
+from .fileio import check_name
 from .model import STATE_INDEX, STATE_NAMES
 from .simulate import Trajectory, simulate
-from .vehicle import PARAMETERS, Vehicle, load_vehicle, tomllib
+from .vehicle import PARAMETERS, Vehicle, is_number, load_vehicle, tomllib
 
 __all__ = ["Scenario", "load_scenario", "run_scenario", "summarize"]
 
@@ -56,11 +57,16 @@ class Scenario:
         return np.arange(n + 1) * self.dt
 
     def make_vehicle(self, vehicle: str | Path | Vehicle | None = None) -> Vehicle:
-        """The scenario's vehicle (or ``vehicle``) with the scenario's overrides applied."""
+        """The scenario's vehicle (or ``vehicle``) with the scenario's overrides applied.
+
+        An unknown or invalid vehicle raises :class:`ParameterError` (it names the vehicle
+        or its file); invalid ``[vehicle_overrides]`` raise :class:`ScenarioError`.
+        """
+        base = load_vehicle(vehicle if vehicle is not None else self.vehicle)
         try:
-            return load_vehicle(vehicle if vehicle is not None else self.vehicle, **self.vehicle_overrides)
+            return base.replace(**self.vehicle_overrides) if self.vehicle_overrides else base
         except ParameterError as exc:
-            raise ScenarioError(f"{self.path}: [vehicle_overrides]: {exc}") from None
+            raise ScenarioError(f"[vehicle_overrides]: {exc.why}", where=self.path) from None
 
     def inputs(self, vehicle: Vehicle) -> np.ndarray:
         """Input array (n, 4) of the fin schedule and the propeller."""
@@ -76,8 +82,8 @@ class Scenario:
 
 
 def _num(where, key, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"{where}: key {key!r} must be a number, got {value!r}")
+    if not is_number(value) or not math.isfinite(value):
+        raise ScenarioError(f"key {key!r} must be a finite number, got {value!r}", where=where)
     return float(value)
 
 
@@ -90,26 +96,36 @@ def load_scenario(path: str | Path) -> Scenario:
     """
     path = Path(path)
     where = str(path)
+    if "\0" in where:
+        raise ScenarioError("a file name cannot contain a NUL character", where=repr(where))
     try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+        data = tomllib.loads(path.read_bytes().decode("utf-8"))
     except FileNotFoundError:
-        raise ScenarioError(f"{where}: no such scenario file") from None
+        raise ScenarioError("no such scenario file", where=where) from None
+    except IsADirectoryError:
+        raise ScenarioError("is a folder, not a scenario file", where=where) from None
+    except OSError as exc:
+        raise ScenarioError(f"cannot read the scenario file: {exc.strerror or exc}", where=where) from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"not a UTF-8 text file (byte {exc.start})", where=where) from None
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{where}: not valid TOML: {exc}") from None
+        raise ScenarioError(f"not valid TOML: {exc}", where=where) from None
     allowed = {"name", "description", "duration", "dt", "vehicle", "vehicle_overrides", "initial", "propeller", "fins"}
     for key in data:
         if key not in allowed:
-            raise ScenarioError(f"{where}: unknown key {key!r} (allowed: {', '.join(sorted(allowed))})")
+            raise ScenarioError(f"unknown key {key!r} (allowed: {', '.join(sorted(allowed))})", where=where)
     for key in ("duration", "fins"):
         if key not in data:
-            raise ScenarioError(f"{where}: missing key {key!r}")
+            raise ScenarioError(f"missing key {key!r}", where=where)
     duration = _num(where, "duration", data["duration"])
     if not 0 < duration <= 3600:
-        raise ScenarioError(f"{where}: key 'duration' must be in (0, 3600] s, got {duration}")
+        raise ScenarioError(f"key 'duration' must be in (0, 3600] s, got {duration}", where=where)
     dt = _num(where, "dt", data.get("dt", 0.01))
     if not 0 < dt <= 0.1:
-        raise ScenarioError(f"{where}: key 'dt' must be in (0, 0.1] s, got {dt}")
+        raise ScenarioError(f"key 'dt' must be in (0, 0.1] s, got {dt}", where=where)
+    for table in ("initial", "vehicle_overrides", "propeller"):
+        if not isinstance(data.get(table, {}), dict):
+            raise ScenarioError(f"[{table}] must be a table", where=where)
     x0 = np.zeros(12)
     for key, value in data.get("initial", {}).items():
         name, factor = key, 1.0
@@ -117,25 +133,33 @@ def load_scenario(path: str | Path) -> Scenario:
             name, factor = key[:-4], math.pi / 180
         if name not in STATE_INDEX:
             raise ScenarioError(
-                f"{where}: [initial]: unknown state {key!r} (states: {', '.join(STATE_NAMES)}; angles also as <name>_deg)"
+                f"[initial]: unknown state {key!r} (states: {', '.join(STATE_NAMES)}; angles also as <name>_deg)", where=where
             )
         x0[STATE_INDEX[name]] = _num(where, f"initial.{key}", value) * factor
     overrides = {}
     for key, value in data.get("vehicle_overrides", {}).items():
         if key not in PARAMETERS:
-            raise ScenarioError(f"{where}: [vehicle_overrides]: unknown parameter {key!r}")
+            raise ScenarioError(f"[vehicle_overrides]: unknown parameter {key!r}", where=where)
         overrides[key] = _num(where, f"vehicle_overrides.{key}", value)
     propeller = {}
     for key, value in data.get("propeller", {}).items():
         if key not in ("X_prop", "K_prop"):
-            raise ScenarioError(f"{where}: [propeller]: unknown key {key!r} (allowed: X_prop, K_prop)")
+            raise ScenarioError(f"[propeller]: unknown key {key!r} (allowed: X_prop, K_prop)", where=where)
         propeller[key] = _num(where, f"propeller.{key}", value)
     vehicle_name = data.get("vehicle", "prestero2001")
     if not isinstance(vehicle_name, str):
-        raise ScenarioError(f"{where}: key 'vehicle' must be a string")
+        raise ScenarioError("key 'vehicle' must be a string", where=where)
+    if vehicle_name.endswith(".toml") and not Path(vehicle_name).is_absolute():
+        vehicle_name = str(path.parent / vehicle_name)  # a path in the file is relative to the file
+    name = data.get("name", path.stem)
+    why = check_name(name)
+    if why:
+        raise ScenarioError(f"key 'name' {why}", where=where)
+    if not isinstance(data.get("description", ""), str):
+        raise ScenarioError("key 'description' must be a string", where=where)
     scenario = Scenario(
-        name=str(data.get("name", path.stem)),
-        description=str(data.get("description", "")),
+        name=name,
+        description=data.get("description", ""),
         duration=duration,
         dt=dt,
         x0=x0,
@@ -145,25 +169,31 @@ def load_scenario(path: str | Path) -> Scenario:
         propeller=propeller,
         path=where,
     )
-    vehicle = scenario.make_vehicle()
+    try:
+        vehicle = scenario.make_vehicle()
+    except ParameterError as exc:
+        raise ScenarioError(f"key 'vehicle': {exc}", where=where) from None
     limit = vehicle.delta_max
     fins = []
     if not isinstance(data["fins"], list) or not data["fins"]:
-        raise ScenarioError(f"{where}: 'fins' must be a non-empty array of tables [[fins]]")
+        raise ScenarioError("'fins' must be a non-empty array of tables [[fins]]", where=where)
     for i, seg in enumerate(data["fins"]):
+        if not isinstance(seg, dict):
+            raise ScenarioError(f"fins[{i}] must be a table [[fins]]", where=where)
         for key in seg:
             if key not in ("start", "delta_s_deg", "delta_r_deg"):
-                raise ScenarioError(f"{where}: fins[{i}]: unknown key {key!r} (allowed: start, delta_s_deg, delta_r_deg)")
+                raise ScenarioError(f"fins[{i}]: unknown key {key!r} (allowed: start, delta_s_deg, delta_r_deg)", where=where)
         start = _num(where, f"fins[{i}].start", seg.get("start", 0.0))
         if not 0 <= start <= duration:
-            raise ScenarioError(f"{where}: fins[{i}].start must be in [0, {duration}] s, got {start}")
+            raise ScenarioError(f"fins[{i}].start must be in [0, {duration}] s, got {start}", where=where)
         angles = []
         for key in ("delta_s_deg", "delta_r_deg"):
             a = _num(where, f"fins[{i}].{key}", seg.get(key, 0.0))
             if abs(math.radians(a)) > limit + 1e-12:
                 raise ScenarioError(
-                    f"{where}: fins[{i}].{key} = {a} deg is beyond the fin limit "
-                    f"+-{math.degrees(limit):.1f} deg of vehicle {vehicle.name}"
+                    f"fins[{i}].{key} = {a} deg is beyond the fin limit "
+                    f"+-{math.degrees(limit):.1f} deg of vehicle {vehicle.name}",
+                    where=where,
                 )
             angles.append(math.radians(a))
         fins.append((start, *angles))

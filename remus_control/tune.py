@@ -30,7 +30,8 @@ from .analysis import (
     margins_from_response,
 )
 from .designs import REQUIREMENTS, Design, load_design
-from .errors import DesignError, RemusControlError
+from .errors import ArgumentError, DesignError, OutputError, RemusControlError
+from .fileio import output_file
 from .metrics import step_figures
 
 __all__ = ["tune", "TuneResult", "linear_figures"]
@@ -167,10 +168,13 @@ def tune(
 
     design = load_design(design_file)
     if not design.tune:
-        raise DesignError(f"{design.path}: no [tune] section: say which parameters are free and their ranges")
+        raise DesignError("no [tune] section: say which parameters are free and their ranges", where=design.path)
     path_out = Path(out) if out else Path(design.path).with_name(f"{Path(design.path).stem}_tuned.toml")
     if path_out.exists() and not force:
-        raise DesignError(f"{path_out}: exists; choose another --out or pass --force to replace it")
+        raise OutputError("exists; choose another --out or pass --force to replace it", where=str(path_out))
+    output_file(path_out, "--out")  # checked before the search, not after it
+    if max_evaluations is not None and not (isinstance(max_evaluations, int) and 5 <= max_evaluations <= 5000):
+        raise ArgumentError(f"must be an integer in [5, 5000], got {max_evaluations!r}", where="max_evaluations")
     free = design.tune["free"]
     keys, bounds, to_values = _space(free)
     budget = max_evaluations or design.tune["max_evaluations"]

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import hashlib
 import math
+import numbers
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -33,7 +35,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 
 from .errors import ParameterError
 
-__all__ = ["PARAMETERS", "Vehicle", "load_vehicle", "available_vehicles"]
+__all__ = ["PARAMETERS", "SANITY", "Vehicle", "load_vehicle", "available_vehicles", "is_number"]
 
 #: Parameter name -> (SI unit, meaning). The one schema of a vehicle file.
 #: Names follow the paper (Zuuds is Z_{uu delta_s}); units are the thesis's.
@@ -116,10 +118,27 @@ PARAMETERS: dict[str, tuple[str, str]] = {
 }
 
 #: Parameters that must be strictly positive.
-POSITIVE = ("W", "B", "g", "Ixx", "Iyy", "Izz", "delta_max", "delta_rate_max", "X_prop_max")
+POSITIVE = ("W", "B", "g", "Ixx", "Iyy", "Izz", "delta_max", "delta_rate_max", "X_prop_max", "length", "diameter")
+#: Physical sanity of a parameter set: (low, high) of each checked quantity, SI units.
+#: A file outside them is almost certainly a typo (a unit slip, an extra digit).
+SANITY = {
+    "W": (1.0, 1.0e5),  # N: a 0.1 kg to 10 t vehicle
+    "B/W": (0.9, 1.1),  # buoyancy within 10 % of the weight (REMUS: 306 / 299 = 1.023)
+    "g": (9.7, 9.9),  # m/s^2, on Earth
+    "delta_max": (0.0, math.pi / 2),  # rad, open interval
+}
+#: How many ``base`` files a parameter file may chain through.
+MAX_BASE_DEPTH = 8
+#: What a parameter set's name may be.
+VEHICLE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}")
 
 _DEG = math.pi / 180.0
 _ANGLE_UNITS = {"rad": {"deg": _DEG, "rad": 1.0}, "rad/s": {"deg/s": _DEG, "rad/s": 1.0}}
+
+
+def is_number(value) -> bool:
+    """A real number (Python or numpy), not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
 def available_vehicles() -> list[str]:
@@ -211,26 +230,44 @@ class Vehicle:
 def _apply_overrides(params: dict, overrides: Mapping[str, float], where: str) -> None:
     for key, value in overrides.items():
         if key not in PARAMETERS:
-            raise ParameterError(f"{where}: unknown parameter {key!r}")
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ParameterError(f"{where}: parameter {key!r} must be a number, got {value!r}")
+            raise ParameterError(f"unknown parameter {key!r}", where=where)
+        if not is_number(value):
+            raise ParameterError(f"parameter {key!r} must be a number, got {value!r}", where=where)
         params[key] = float(value)
 
 
 def validate(params: Mapping[str, float], where: str) -> None:
-    """Check a complete parameter mapping; raise :class:`ParameterError` naming the key."""
+    """Check a complete parameter mapping; raise :class:`ParameterError` naming the key and the allowed range."""
     missing = [k for k in PARAMETERS if k not in params]
     if missing:
-        raise ParameterError(f"{where}: missing parameter(s) {', '.join(missing)}")
+        raise ParameterError(f"missing parameter(s) {', '.join(missing)}", where=where)
     for key, value in params.items():
         if not math.isfinite(value) and not (key == "delta_rate_max" and value == math.inf):
-            raise ParameterError(f"{where}: parameter {key!r} must be finite, got {value}")
+            raise ParameterError(f"parameter {key!r} must be finite, got {value}", where=where)
     for key in POSITIVE:
         if not params[key] > 0:
-            raise ParameterError(f"{where}: parameter {key!r} must be > 0, got {params[key]}")
-    if params["delta_max"] >= math.pi / 2:
+            raise ParameterError(f"parameter {key!r} must be > 0, got {params[key]}", where=where)
+    lo, hi = SANITY["W"]
+    if not lo <= params["W"] <= hi:
+        raise ParameterError(f"parameter 'W' = {params['W']:g} N is outside the sane range [{lo:g}, {hi:g}] N", where=where)
+    lo, hi = SANITY["B/W"]
+    ratio = params["B"] / params["W"]
+    if not lo <= ratio <= hi:
         raise ParameterError(
-            f"{where}: parameter 'delta_max' must be below 90 deg, got {math.degrees(params['delta_max']):g} deg"
+            f"B / W = {params['B']:g} / {params['W']:g} = {ratio:.3f} is outside [{lo:g}, {hi:g}]: "
+            f"net buoyancy {params['B'] - params['W']:+.4g} N is not a trimmable vehicle (check units and digits)",
+            where=where,
+        )
+    lo, hi = SANITY["g"]
+    if not lo <= params["g"] <= hi:
+        raise ParameterError(f"parameter 'g' = {params['g']:g} m/s^2 is outside [{lo:g}, {hi:g}]", where=where)
+    if params["delta_max"] >= SANITY["delta_max"][1]:
+        raise ParameterError(
+            f"parameter 'delta_max' must be below 90 deg, got {math.degrees(params['delta_max']):g} deg", where=where
+        )
+    if params["diameter"] > params["length"]:
+        raise ParameterError(
+            f"parameter 'diameter' = {params['diameter']:g} m exceeds 'length' = {params['length']:g} m", where=where
         )
     from .model import mass_matrix_from_params
 
@@ -238,20 +275,28 @@ def validate(params: Mapping[str, float], where: str) -> None:
     eig = np.linalg.eigvalsh(0.5 * (M + M.T))
     if eig.min() <= 0:
         raise ParameterError(
-            f"{where}: mass matrix is not positive definite (smallest eigenvalue {eig.min():.4g}); "
+            f"mass matrix is not positive definite (smallest eigenvalue {eig.min():.4g}); "
             "check the mass (W, g), inertias (Ixx, Iyy, Izz), zg and the added-mass "
-            "coefficients (Xudot, Yvdot, Zwdot, Kpdot, Mqdot, Nrdot, Yrdot, Zqdot, Mwdot, Nvdot)"
+            "coefficients (Xudot, Yvdot, Zwdot, Kpdot, Mqdot, Nrdot, Yrdot, Zqdot, Mwdot, Nvdot)",
+            where=where,
         )
 
 
 def _read_toml(path: Path) -> dict:
     try:
         with open(path, "rb") as fh:
-            return tomllib.load(fh)
+            blob = fh.read()
+        return tomllib.loads(blob.decode("utf-8"))
     except FileNotFoundError:
-        raise ParameterError(f"{path}: no such vehicle file") from None
+        raise ParameterError("no such vehicle file", where=str(path)) from None
+    except IsADirectoryError:
+        raise ParameterError("is a folder, not a vehicle file", where=str(path)) from None
+    except OSError as exc:
+        raise ParameterError(f"cannot read the vehicle file: {exc.strerror or exc}", where=str(path)) from None
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"not a UTF-8 text file (byte {exc.start})", where=str(path)) from None
     except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"{path}: not valid TOML: {exc}") from None
+        raise ParameterError(f"not valid TOML: {exc}", where=str(path)) from None
 
 
 def _parse_file(path: Path, seen: tuple[str, ...] = ()) -> Vehicle:
@@ -260,45 +305,53 @@ def _parse_file(path: Path, seen: tuple[str, ...] = ()) -> Vehicle:
     allowed = {"name", "description", "base", "parameters"}
     for key in data:
         if key not in allowed:
-            raise ParameterError(f"{where}: unknown top-level key {key!r} (allowed: {', '.join(sorted(allowed))})")
+            raise ParameterError(f"unknown top-level key {key!r} (allowed: {', '.join(sorted(allowed))})", where=where)
     table = data.get("parameters")
     if not isinstance(table, dict):
-        raise ParameterError(f"{where}: missing table [parameters]")
+        raise ParameterError("missing table [parameters]", where=where)
     name = data.get("name", path.stem)
-    if not isinstance(name, str):
-        raise ParameterError(f"{where}: key 'name' must be a string")
+    if not isinstance(name, str) or not VEHICLE_NAME.fullmatch(name):
+        raise ParameterError(
+            f"key 'name' = {name!r} is not a valid name (1 to 64 letters, digits, '_', '-', '.', '+')", where=where
+        )
+    if not isinstance(data.get("description", ""), str):
+        raise ParameterError("key 'description' must be a string", where=where)
     params: dict[str, float] = {}
     sources: dict[str, str] = {}
     if "base" in data:
         base_name = data["base"]
-        if not isinstance(base_name, str) or base_name in seen:
-            raise ParameterError(f"{where}: key 'base' must name another parameter set (no cycles)")
-        base = _load_named_or_path(base_name, seen + (str(path),), relative_to=path.parent)
+        if not isinstance(base_name, str):
+            raise ParameterError("key 'base' must name another parameter set or file", where=where)
+        here = _identity(path)
+        if len(seen) >= MAX_BASE_DEPTH:
+            raise ParameterError(f"key 'base': more than {MAX_BASE_DEPTH} files chained through 'base'", where=where)
+        base = _load_named_or_path(base_name, seen + (here,), relative_to=path.parent)
         params.update(base.params)
         sources.update(base.sources)
     for key, entry in table.items():
         if key not in PARAMETERS:
-            raise ParameterError(f"{where}: unknown parameter {key!r} in [parameters]")
+            raise ParameterError(f"unknown parameter {key!r} in [parameters]", where=where)
         unit = PARAMETERS[key][0]
         if isinstance(entry, dict):
             extra = set(entry) - {"value", "unit", "source", "note"}
             if extra:
-                raise ParameterError(f"{where}: parameter {key!r}: unknown field(s) {', '.join(sorted(extra))}")
+                raise ParameterError(f"parameter {key!r}: unknown field(s) {', '.join(sorted(map(repr, extra)))}", where=where)
             if "value" not in entry:
-                raise ParameterError(f"{where}: parameter {key!r}: missing 'value'")
+                raise ParameterError(f"parameter {key!r}: missing 'value'", where=where)
             value, given_unit = entry["value"], entry.get("unit", unit)
             sources[key] = str(entry.get("source", ""))
         else:
             value, given_unit = entry, unit
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ParameterError(f"{where}: parameter {key!r} must be a number, got {value!r}")
+        if not is_number(value):
+            raise ParameterError(f"parameter {key!r} must be a number, got {value!r}", where=where)
         factor = 1.0
         if given_unit != unit:
             conv = _ANGLE_UNITS.get(unit, {})
-            if given_unit not in conv:
+            if not isinstance(given_unit, str) or given_unit not in conv:
                 raise ParameterError(
-                    f"{where}: parameter {key!r} has unit {given_unit!r}; expected {unit!r}"
-                    + (f" or one of {sorted(conv)}" if conv else "")
+                    f"parameter {key!r} has unit {given_unit!r}; expected {unit!r}"
+                    + (f" or one of {sorted(conv)}" if conv else ""),
+                    where=where,
                 )
             factor = conv[given_unit]
         params[key] = float(value) * factor
@@ -306,11 +359,22 @@ def _parse_file(path: Path, seen: tuple[str, ...] = ()) -> Vehicle:
     return Vehicle(name, params, where, sources)
 
 
+def _identity(path: Path) -> str:
+    """What makes two paths the same file (for the ``base`` cycle check)."""
+    try:
+        return str(Path(path).resolve())
+    except OSError:
+        return str(path)
+
+
 def _load_named_or_path(name_or_path: str | Path, seen=(), relative_to: Path | None = None) -> Vehicle:
     text = str(name_or_path)
     if not seen and relative_to is None:
         path = Path(text)
-        stamp = path.stat().st_mtime_ns if path.is_file() else None
+        try:
+            stamp = path.stat().st_mtime_ns if path.is_file() else None
+        except (OSError, ValueError):
+            stamp = None
         return _cached_load(text, stamp)
     return _load_uncached(text, seen, relative_to)
 
@@ -322,14 +386,18 @@ def _cached_load(text: str, stamp) -> Vehicle:
 
 
 def _load_uncached(text: str, seen, relative_to) -> Vehicle:
+    if "\0" in text:
+        raise ParameterError("a vehicle name or path cannot contain a NUL character", where=repr(text))
     if text in available_vehicles():
         with resources.as_file(resources.files("remus_control") / "vehicles" / f"{text}.toml") as p:
             return _parse_file(Path(p), seen)
     path = Path(text)
     if relative_to is not None and not path.is_absolute() and not path.exists():
         path = relative_to / path
+    if seen and _identity(path) in seen:
+        raise ParameterError("key 'base' makes a cycle: " + " -> ".join(list(seen) + [_identity(path)]), where=seen[-1])
     if path.suffix != ".toml" and not path.exists():
-        raise ParameterError(f"unknown vehicle {text!r}: not a shipped set ({', '.join(available_vehicles())}) nor a file")
+        raise ParameterError(f"unknown vehicle {text!r}: neither a shipped set ({', '.join(available_vehicles())}) nor a file")
     return _parse_file(path, seen)
 
 

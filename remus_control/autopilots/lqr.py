@@ -41,7 +41,7 @@ def _dlqr(A, B, Q, R, where):
     try:
         K, _, _ = control.dlqr(A, B, np.diag(Q), np.atleast_2d(R))
     except Exception as exc:  # python-control raises ValueError/LinAlgError on bad weights
-        raise DesignError(f"{where}: LQR design failed: {exc}") from None
+        raise DesignError(f"LQR design failed: {exc}", where=where) from None
     return np.asarray(K).ravel()
 
 

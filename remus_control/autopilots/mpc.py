@@ -220,7 +220,7 @@ class _MPCBase(Autopilot):
         self.error_max = error_max
         A, B = augmented_model(model, dt, STATE_NAMES[self.tracked])
         if len(Q) != A.shape[0]:
-            raise DesignError(f"{where}: Q needs {A.shape[0]} weights, got {len(Q)}")
+            raise DesignError(f"Q needs {A.shape[0]} weights, got {len(Q)}", where=where)
         fin_trim = trim.u[self.fin]
         du = fin_rate * dt if math.isfinite(fin_rate) else math.inf
         self.mpc = LinearMPC(
