@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import Executor, ProcessPoolExecutor
+import signal
+from collections import deque
+from concurrent.futures import Executor
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -26,11 +28,23 @@ import numpy as np
 
 from .actuators import Actuator, Environment, Sensors
 from .designs import REQUIREMENTS, Design, load_design
-from .errors import DesignError, RemusControlError
+from .errors import ArgumentError, DesignError, RemusControlError, UsageError
+from .fileio import OutputFolder
 from .manoeuvre import check_requirements, margin_metrics, run_manoeuvre
 from .vehicle import PARAMETERS, load_vehicle
 
-__all__ = ["Scenario", "Ranges", "scenario_set", "sample_scenario", "run_campaign", "summarize", "SCENARIO_SETS", "HYDRODYNAMIC"]
+__all__ = [
+    "Scenario",
+    "Ranges",
+    "MonteCarlo",
+    "scenario_set",
+    "sample_scenario",
+    "run_campaign",
+    "summarize",
+    "SCENARIO_SETS",
+    "HYDRODYNAMIC",
+    "MAX_MONTE_CARLO",
+]
 
 DEG = math.pi / 180
 #: The hydrodynamic coefficients (scaled by coefficient uncertainty): everything named X*, Y*, Z*, K*, M*, N*
@@ -102,7 +116,7 @@ def scenario_set(design: Design, name: str = "default") -> list[Scenario]:
     plus the seed paper's worst misalignment, +-5 deg on each fin.
     """
     if name not in SCENARIO_SETS:
-        raise DesignError(f"unknown scenario set {name!r} (sets: {', '.join(SCENARIO_SETS)})")
+        raise UsageError(f"unknown scenario set {name!r} (sets: {', '.join(SCENARIO_SETS)})", where="--scenarios")
     loops = design.loops
     out = [Scenario("nominal")]
     if name == "nominal":
@@ -241,43 +255,117 @@ def fly(design: Design, autopilot, sc: Scenario) -> dict:
     return out
 
 
+@dataclass(frozen=True)
+class MonteCarlo:
+    """``n`` Monte Carlo runs of seed ``seed``: run ``k`` is ``sample_scenario(design, seed, k, ranges)``.
+
+    Nothing per run exists until a worker draws it, so a campaign of any size starts
+    at once and holds only the chunks in flight.
+    """
+
+    n: int
+    seed: int = 0
+    ranges: Ranges = Ranges()
+
+    def __post_init__(self):
+        if not (isinstance(self.n, int) and 1 <= self.n <= MAX_MONTE_CARLO):
+            raise ArgumentError(f"needs 1 to {MAX_MONTE_CARLO:,} runs, got {self.n!r}", where="monte carlo runs")
+        if not (isinstance(self.seed, int) and 0 <= self.seed < 2**63):
+            raise ArgumentError(f"must be an integer in [0, 2^63), got {self.seed!r}", where="seed")
+
+    def __len__(self) -> int:
+        return self.n
+
+    def draw(self, design: Design, start: int, stop: int) -> list[Scenario]:
+        """Scenarios ``start`` to ``stop - 1``."""
+        return [sample_scenario(design, self.seed, k, self.ranges) for k in range(start, stop)]
+
+
+#: Largest Monte Carlo campaign one command runs (10 million runs: hours on a workstation, minutes on a cluster).
+MAX_MONTE_CARLO = 10_000_000
+
+
 @lru_cache(maxsize=4)
 def _worker_design(path: str, digest: str):
     d = load_design(path)
     if d.digest != digest:
-        raise DesignError(f"{path}: the design file changed during the campaign")
+        raise DesignError("the design file changed during the campaign", where=path)
     return d, d.build()
 
 
-def _run_chunk(path: str, digest: str, scenarios: list[Scenario]) -> list[dict]:
+def _run_chunk(path: str, digest: str, source, start: int, stop: int) -> list[dict]:
+    """Fly runs ``start..stop-1`` of ``source`` (a :class:`MonteCarlo` or the chunk's own scenarios)."""
     design, ap = _worker_design(path, digest)
+    scenarios = source.draw(design, start, stop) if isinstance(source, MonteCarlo) else source
     return [fly(design, ap, sc) for sc in scenarios]
+
+
+def _tasks(path: str, digest: str, source, size: int):
+    """The chunks of a campaign, made one at a time as they are submitted."""
+    n = len(source)
+    for a in range(0, n, size):
+        b = min(n, a + size)
+        yield (path, digest, source if isinstance(source, MonteCarlo) else list(source[a:b]), a, b)
+
+
+def _ignore_sigint() -> None:
+    """Workers leave Ctrl-C to the parent, which stops them."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _in_order(submit, tasks, window: int, cancel):
+    """Submit tasks keeping at most ``window`` in flight; yield their results in task order.
+
+    ``submit(task)`` returns a future (``.result()``) or a multiprocessing
+    ``AsyncResult`` (``.get()``); on any exception, Ctrl-C included, ``cancel(pending)``
+    stops the rest before the exception goes on.
+    """
+    pending: deque = deque()
+    try:
+        for task in tasks:
+            pending.append(submit(task))
+            if len(pending) >= window:
+                yield _result(pending.popleft())
+        while pending:
+            yield _result(pending.popleft())
+    except BaseException:
+        cancel(list(pending))
+        raise
+
+
+def _result(handle):
+    return handle.result() if hasattr(handle, "result") else handle.get()
 
 
 class _DaskExecutor:
     """The campaign's executor interface over a dask.distributed cluster."""
 
-    def __init__(self, address: str):
+    def __init__(self, address: str, timeout: float = 10.0):
         try:
             from dask.distributed import Client
         except ImportError:
-            raise DesignError("the dask executor needs dask.distributed: pip install remus-control[dask]") from None
-        self.client = Client(address)
+            raise UsageError(
+                "the dask executor needs dask.distributed: pip install 'remus-control[dask]'", where="--executor dask"
+            ) from None
+        try:
+            self.client = Client(address, timeout=timeout)
+        except (OSError, ValueError, TypeError) as exc:
+            raise UsageError(f"cannot reach a dask scheduler there: {exc}", where=f"--scheduler {address}") from None
 
-    def submit_all(self, fn, chunks):
-        from dask.distributed import as_completed
+    def submit(self, task):
+        return self.client.submit(_run_chunk, *task, pure=False)
 
-        futures = [self.client.submit(fn, *c, pure=False) for c in chunks]
-        for fut in as_completed(futures):
-            yield futures.index(fut), fut.result()
+    def cancel(self, futures) -> None:
+        if futures:
+            self.client.cancel(futures)
 
-    def close(self):
+    def close(self) -> None:
         self.client.close()
 
 
 def run_campaign(
     design_file: str | Path,
-    scenarios: list[Scenario],
+    scenarios,
     *,
     jobs: int = 1,
     executor: str | Executor = "process",
@@ -290,7 +378,9 @@ def run_campaign(
     Parameters
     ----------
     design_file : path
-    scenarios : list of Scenario
+    scenarios : list of Scenario, or MonteCarlo
+        A list is shipped to the workers chunk by chunk; a :class:`MonteCarlo` is
+        drawn inside the workers, so nothing per run exists up front.
     jobs : int
         Worker processes (``executor="process"``); 1 runs in this process.
     executor : ``"process"``, ``"dask"`` or a ``concurrent.futures.Executor``
@@ -298,56 +388,71 @@ def run_campaign(
         Address of the dask scheduler (``executor="dask"``).
     progress : bool
         Show a progress bar (tqdm).
+
+    Ctrl-C stops the workers at once (process pool: terminated; dask and a given
+    executor: pending work cancelled) and re-raises ``KeyboardInterrupt``.
     """
     from tqdm import tqdm
 
+    if not (isinstance(jobs, int) and jobs >= 1):
+        raise ArgumentError(f"must be an integer >= 1, got {jobs!r}", where="jobs")
     design = load_design(design_file)
     path, digest = str(Path(design_file).resolve()), design.digest
     n = len(scenarios)
-    workers = max(1, jobs)
+    workers = jobs
     size = chunk or max(1, min(64, math.ceil(n / (workers * 4))))
-    chunks = [(path, digest, scenarios[i : i + size]) for i in range(0, n, size)]
-    results: list = [None] * len(chunks)
+    tasks = _tasks(path, digest, scenarios, size)
+    window = 2 * workers + 2
+    results: list[dict] = []
     bar = tqdm(total=n, desc=f"verify {design.name}", unit="run", disable=not progress)
     try:
         if executor == "dask":
             if not scheduler:
-                raise DesignError("--executor dask needs --scheduler ADDRESS")
+                raise UsageError("needs --scheduler ADDRESS", where="--executor dask")
             ex = _DaskExecutor(scheduler)
             try:
-                for i, res in ex.submit_all(_run_chunk, chunks):
-                    results[i] = res
+                for res in _in_order(ex.submit, tasks, max(window, 16), ex.cancel):
+                    results.extend(res)
                     bar.update(len(res))
             finally:
                 ex.close()
-        elif isinstance(executor, Executor) or workers > 1:
+        elif isinstance(executor, Executor):
+            submit = lambda task: executor.submit(_run_chunk, *task)  # noqa: E731
+            cancel = lambda futs: [f.cancel() for f in futs]  # noqa: E731
+            for res in _in_order(submit, tasks, window, cancel):
+                results.extend(res)
+                bar.update(len(res))
+        elif executor != "process":
+            raise ArgumentError(f"must be 'process', 'dask' or a concurrent.futures.Executor, got {executor!r}", where="executor")
+        elif workers > 1:
             from .closedloop import prepare
 
             prepare(_worker_design(path, digest)[1])  # forked workers inherit the compiled loop
-            own = not isinstance(executor, Executor)
-            pool = executor if not own else _process_pool(workers)
+            pool = _process_pool(workers)
             try:
-                futures = [pool.submit(_run_chunk, *c) for c in chunks]
-                for i, fut in enumerate(futures):
-                    results[i] = fut.result()
-                    bar.update(len(results[i]))
+                submit = lambda task: pool.apply_async(_run_chunk, task)  # noqa: E731
+                for res in _in_order(submit, tasks, window, lambda _: pool.terminate()):
+                    results.extend(res)
+                    bar.update(len(res))
+                pool.close()
             finally:
-                if own:
-                    pool.shutdown()
+                pool.terminate()
+                pool.join()
         else:
-            for i, c in enumerate(chunks):
-                results[i] = _run_chunk(*c)
-                bar.update(len(results[i]))
+            for task in tasks:
+                res = _run_chunk(*task)
+                results.extend(res)
+                bar.update(len(res))
     finally:
         bar.close()
-    return [r for chunk_res in results for r in chunk_res]
+    return results
 
 
-def _process_pool(workers: int) -> ProcessPoolExecutor:
+def _process_pool(workers: int):
     import multiprocessing as mp
 
     method = "fork" if "fork" in mp.get_all_start_methods() and os.name == "posix" else "spawn"
-    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(method))
+    return mp.get_context(method).Pool(workers, initializer=_ignore_sigint)
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -428,24 +533,28 @@ def write_campaign_outputs(
     margins: list[dict],
     summary: dict,
     label: str,
-    out: Path,
+    out: OutputFolder,
     monte_carlo: bool,
     replay: bool,
 ) -> list[Path]:
-    """What ``verify --out`` writes: a replayed run's CSV and plot, or the histograms and the HTML page."""
-    from .fileio import atomic_write
+    """What ``verify --out`` writes: a replayed run's CSV and plot, or the histograms and the HTML page.
+
+    ``out`` is checked (and made) before the campaign; files are written through it,
+    so nothing lands outside it and nothing there that another program wrote is replaced.
+    """
     from .report import figures
 
-    out = Path(out)
+    if not isinstance(out, OutputFolder):
+        out = OutputFolder(out)
     if replay:
         sc = scenarios[0]
         run = fly_run(design, design.build(), sc)
         stem = f"{design.name}_run{sc.index}"
-        csv = run.trajectory.to_csv(out / f"{stem}.csv")
-        png = atomic_write(out / f"{stem}.png", lambda fh: fh.write(figures.png_bytes(run.trajectory.plot())), mode="wb")
+        csv = out.write(f"{stem}.csv", run.trajectory.csv_text())
+        png = out.write(f"{stem}.png", figures.png_bytes(run.trajectory.plot()))
         return [csv, png]
     hist = figures.png_bytes(_histograms(design, results))
-    paths = [atomic_write(out / f"{design.name}_histograms.png", lambda fh: fh.write(hist), mode="wb")]
+    paths = [out.write(f"{design.name}_histograms.png", hist)]
     paths.append(_campaign_page(design, results, margins, summary, label, out, monte_carlo, hist if monte_carlo else None))
     return paths
 
@@ -498,7 +607,7 @@ def _campaign_page(
     margins: list[dict],
     summary: dict,
     label: str,
-    out: Path,
+    out: OutputFolder,
     monte_carlo: bool,
     histograms: bytes | None,
 ) -> Path:
@@ -507,7 +616,6 @@ def _campaign_page(
     import datetime
 
     from . import __version__
-    from .fileio import atomic_write
     from .report import _env
 
     figs = []
@@ -538,4 +646,4 @@ def _campaign_page(
             version=__version__,
         )
     )
-    return atomic_write(Path(out) / f"{design.name}_verify.html", lambda fh: fh.write(html))
+    return out.write(f"{design.name}_verify.html", html)

@@ -11,6 +11,7 @@ import base64
 import datetime
 import json
 import math
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,12 +20,12 @@ import jinja2
 
 from .. import __version__
 from ..designs import load_design
-from ..errors import RemusControlError
-from ..fileio import atomic_dir, atomic_write
+from ..errors import DesignError, RemusControlError
+from ..fileio import OutputFolder
 from . import figures
 from .compute import compute_report
 
-__all__ = ["build_report", "build_all", "ReportResult"]
+__all__ = ["build_report", "build_all", "ReportResult", "md_escape"]
 
 
 def _fmt(v, digits: int = 4) -> str:
@@ -47,21 +48,33 @@ def _fmt(v, digits: int = 4) -> str:
 
 def _complex_list(values) -> str:
     out = []
-    for re, im in values:
-        out.append(_fmt(re) if abs(im) < 1e-12 else f"{_fmt(re)}{'+' if im >= 0 else '-'}{_fmt(abs(im))}j")
+    for real, im in values:
+        out.append(_fmt(real) if abs(im) < 1e-12 else f"{_fmt(real)}{'+' if im >= 0 else '-'}{_fmt(abs(im))}j")
     return ", ".join(out) or "none"
 
 
+_MD_SPECIAL = re.compile(r"([\\`*_{}\[\]()#+\-.!|~])")
+
+
+def md_escape(text) -> str:
+    """User text made inert in Markdown: its markup characters backslash-escaped, HTML made entities, one line."""
+    text = " ".join(str(text).split())
+    text = text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+    return _MD_SPECIAL.sub(r"\\\1", text)
+
+
 def _env() -> jinja2.Environment:
+    """The templates: every ``*.html.j2`` autoescaped (user text is data, never markup); Markdown uses ``|md``."""
     env = jinja2.Environment(
         loader=jinja2.PackageLoader("remus_control.report", "templates"),
-        autoescape=jinja2.select_autoescape(["html"]),
+        autoescape=jinja2.select_autoescape(enabled_extensions=("html", "html.j2"), default_for_string=True),
         undefined=jinja2.StrictUndefined,
         keep_trailing_newline=True,
     )
     env.filters["f"] = _fmt
     env.filters["r"] = lambda v: _fmt(v, 6)
     env.filters["cl"] = _complex_list
+    env.filters["md"] = md_escape
     return env
 
 
@@ -126,25 +139,30 @@ def _num(v):
     return {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}.get(v, v) if isinstance(v, str) else v
 
 
-def build_report(design_file: str | Path, out: str | Path = "reports") -> ReportResult:
+def build_report(design_file: str | Path, out: str | Path | OutputFolder = "reports") -> ReportResult:
     """Compute and write the report of one design into ``out/<design name>/`` (atomically).
+
+    The report folder is built beside its target and swapped in when complete; an
+    existing folder of that name is replaced only if remus-control made it.
 
     Raises
     ------
     RemusControlError
         The design is invalid or its run fails (nothing is written then).
+    OutputError
+        ``out/<name>`` exists and was not made by remus-control, or cannot be written.
     """
     design = load_design(design_file)
-    result = compute_report(design)
-    m = result["metrics"]
-    figs = _figures(result)
-    env = _env()
-    generated = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    params = _flatten(m["summary"]["parameters"])
-    html = env.get_template("report.html.j2").render(m=m, figs=figs, generated=generated, params=params)
-    md = env.get_template("report.md.j2").render(m=m, figs=figs, params=params)
-    target = Path(out) / design.name
-    with atomic_dir(target) as tmp:
+    folder = out if isinstance(out, OutputFolder) else OutputFolder(out)
+    with folder.replace_dir(design.name, "report") as tmp:
+        result = compute_report(design)
+        m = result["metrics"]
+        figs = _figures(result)
+        env = _env()
+        generated = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+        params = _flatten(m["summary"]["parameters"])
+        html = env.get_template("report.html.j2").render(m=m, figs=figs, generated=generated, params=params)
+        md = env.get_template("report.md.j2").render(m=m, figs=figs, params=params)
         (tmp / "index.html").write_text(html, encoding="utf-8")
         (tmp / "report.md").write_text(md, encoding="utf-8")
         (tmp / "metrics.json").write_text(json.dumps(m, indent=2, sort_keys=True, allow_nan=False) + "\n", encoding="utf-8")
@@ -152,7 +170,7 @@ def build_report(design_file: str | Path, out: str | Path = "reports") -> Report
             for f in items:
                 (tmp / f["file"]).write_bytes(f["png"])
     curves = {loop: ld["curves"]["design_step"] for loop, ld in result["data"]["loops"].items()}
-    return ReportResult(design.name, target, m, curves=curves)
+    return ReportResult(design.name, folder.path / design.name, m, curves=curves)
 
 
 def _row(res: ReportResult) -> dict:
@@ -203,20 +221,53 @@ def build_all(folder: str | Path, out: str | Path = "reports", progress: bool | 
     """A report for every ``*.toml`` design in ``folder`` and the comparison page ``out/index.html``.
 
     A design that fails is listed on the comparison page with its error; the
-    others are still built. Progress is shown on a terminal only.
+    others are still built. Two designs of one name are an error before anything is
+    written. If the batch stops early (an error outside the package, Ctrl-C), the
+    comparison page is still rewritten to say which designs were not rebuilt.
+    Progress is shown on a terminal only.
     """
     from tqdm import tqdm
 
-    files = sorted(Path(folder).glob("*.toml"))
+    source = Path(folder)
+    if not source.is_dir():
+        raise DesignError("not a folder of design files", where=str(source))
+    files = sorted(source.glob("*.toml"))
+    if not files:
+        raise DesignError("holds no *.toml design files", where=str(source))
+    names: dict[str, Path] = {}
+    for f in files:
+        try:
+            name = load_design(f).name
+        except RemusControlError:
+            continue  # listed below as FAILED with its error
+        if name in names:
+            raise DesignError(
+                f"two designs are named {name!r}: {names[name]} and {f}; each report is a folder of that name",
+                where=str(source),
+            )
+        names[name] = f
+    target = out if isinstance(out, OutputFolder) else OutputFolder(out)
+    target.check("index.html", *names)  # refuse before the first report, not after the last
     figures.set_designs(f.stem for f in files)
     if progress is None:
         progress = sys.stderr.isatty()
-    results = []
-    for f in tqdm(files, desc="reports", unit="design", disable=not progress):
-        try:
-            results.append(build_report(f, out))
-        except RemusControlError as exc:
-            results.append(ReportResult(f.stem, None, error=f"{type(exc).__name__}: {exc}"))
+    results: list[ReportResult] = []
+    try:
+        for f in tqdm(files, desc="reports", unit="design", disable=not progress):
+            try:
+                results.append(build_report(f, target))
+            except RemusControlError as exc:
+                results.append(ReportResult(f.stem, None, error=f"{type(exc).__name__}: {exc}"))
+    except BaseException as exc:
+        why = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+        rest = [ReportResult(f.stem, None, error=f"not rebuilt: the batch stopped ({why})") for f in files[len(results) :]]
+        _write_index(target, results + rest)
+        raise
+    _write_index(target, results)
+    return results
+
+
+def _write_index(target: OutputFolder, results: list[ReportResult]) -> Path:
     rows = [_row(r) for r in results]
     comp = []
     for loop in ("depth", "heading"):
@@ -228,5 +279,4 @@ def build_all(folder: str | Path, out: str | Path = "reports", progress: bool | 
             )
     generated = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     html = _env().get_template("index.html.j2").render(rows=rows, figs=comp, generated=generated, version=__version__)
-    atomic_write(Path(out) / "index.html", lambda fh: fh.write(html))
-    return results
+    return target.write("index.html", html)
