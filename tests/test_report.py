@@ -15,6 +15,7 @@ import pytest
 
 from remus_control.cli import main
 from remus_control.designs import load_design
+from remus_control.fileio import MANIFEST
 from remus_control.report import build_report
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -161,7 +162,8 @@ def test_failing_design_listed_no_half_written_folder(tmp_path, capsys):
     assert "unstable_pid" in index and "FAILED" in index and "closed loop of the depth loop is unstable" in index
     assert (out / "heading_pid" / "index.html").exists()
     assert not (out / "unstable_pid").exists()
-    assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []  # no temporary folders left
+    # no temporary folders left; the one hidden entry is the manifest of what remus-control wrote there
+    assert [p.name for p in out.iterdir() if p.name.startswith(".")] == [MANIFEST]
     assert "FAILED" in capsys.readouterr().out
 
 
@@ -179,5 +181,5 @@ def test_existing_report_survives_a_failed_rebuild(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError):
         build_report(ROOT / "designs/heading_pid.toml", tmp_path)
     assert (r.path / "metrics.json").read_bytes() == before
-    assert [p.name for p in tmp_path.iterdir()] == ["heading_pid"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [MANIFEST, "heading_pid"]
     assert math.isfinite(json.loads(before)["frequency"]["heading"]["gain_margin_db"])

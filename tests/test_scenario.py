@@ -59,9 +59,11 @@ def test_cli_bad_input_exit_2(tmp_path, capsys):
     assert "unknown key 'colour'" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
 
 
-def test_cli_diverging_run_exit_1(tmp_path, capsys):
+def test_cli_diverging_run_is_one_line_and_exit_2(tmp_path, capsys):
+    """A diverged run is an expected failure (exit 2, one line); exit 1 is kept for a failed requirement."""
     p = tmp_path / "s.toml"
     text = GOOD.replace("duration = 5.0", "duration = 60.0").replace("2.0", "-13.0")
     p.write_text(text.replace("[initial]", "[vehicle_overrides]\nMuuds = -200.0\n[initial]"))
-    assert main(["simulate", str(p), "--out", str(tmp_path)]) == 1
-    assert "diverged at t =" in capsys.readouterr().err
+    assert main(["simulate", str(p), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "diverged at t =" in err and len(err.strip().splitlines()) == 1

@@ -1,0 +1,255 @@
+"""Hardening that needs real processes or files: the compiled-loop cache, Ctrl-C, concurrent writers,
+escaping of user text, a batch that stops early, the one traceback a bug may print."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from remus_control.cli import main
+from remus_control.fileio import MANIFEST
+
+ROOT = Path(__file__).resolve().parents[1]
+HEADING_PID = ROOT / "designs/heading_pid.toml"
+# One open-loop simulation: compiles (or loads) exactly the open-loop RK4 library.
+SIMULATE = (
+    "import numpy as np, remus_control as rc; v = rc.load_vehicle(); x0 = np.zeros(12); x0[0] = 1.5; "
+    "print(rc.simulate(v, x0, np.arange(0, 1.0001, 0.01), np.array([0, 0, v.X_prop, v.K_prop])).z[-1])"
+)
+
+
+def _python(code: str, cache: Path, **env) -> subprocess.CompletedProcess:
+    e = dict(os.environ, REMUS_CONTROL_CACHE=str(cache), MPLBACKEND="Agg", **env)
+    e.pop("REMUS_CONTROL_NO_COMPILE", None)
+    return subprocess.run([sys.executable, "-W", "always", "-c", code], capture_output=True, text=True, env=e, timeout=300)
+
+
+def _libraries(cache: Path) -> list[Path]:
+    return sorted(cache.glob("remus_loop_*.so"))
+
+
+@pytest.fixture(scope="module")
+def fresh_cache(tmp_path_factory):
+    """A cache holding the open-loop library, built once by a clean process."""
+    cache = tmp_path_factory.mktemp("cache") / "remus"
+    r = _python(SIMULATE, cache)
+    assert r.returncode == 0, r.stderr
+    assert "SlowFallbackWarning" not in r.stderr
+    return cache, float(r.stdout)
+
+
+def _copy_cache(src: Path, dst: Path) -> Path:
+    dst.mkdir(mode=0o700)
+    for p in src.iterdir():
+        (dst / p.name).write_bytes(p.read_bytes())
+        os.chmod(dst / p.name, p.stat().st_mode & 0o777)
+    return dst
+
+
+def test_cache_is_private_and_every_library_has_its_checksum(fresh_cache):
+    cache, _ = fresh_cache
+    assert cache.stat().st_mode & 0o077 == 0
+    libs = _libraries(cache)
+    assert len(libs) == 1
+    assert (cache / (libs[0].name + ".sha256")).read_text().split()[0] == "sha256"
+
+
+@pytest.mark.parametrize("damage", ["truncated", "foreign", "zero-bytes", "no-checksum"])
+def test_damaged_cache_entry_is_rebuilt_with_one_warning_never_loaded(fresh_cache, tmp_path, damage):
+    """A truncated file used to kill every run with SIGBUS; now it is detected by its checksum and rebuilt."""
+    src, z_ref = fresh_cache
+    cache = _copy_cache(src, tmp_path / "c")
+    lib = _libraries(cache)[0]
+    blob = lib.read_bytes()
+    if damage == "truncated":
+        lib.write_bytes(blob[: len(blob) // 3])
+    elif damage == "foreign":
+        lib.write_bytes(
+            Path("/lib/x86_64-linux-gnu/libm.so.6").read_bytes()
+            if Path("/lib/x86_64-linux-gnu/libm.so.6").exists()
+            else b"\x7fELF" + b"\0" * 999
+        )
+    elif damage == "zero-bytes":
+        lib.write_bytes(b"")
+    else:
+        (cache / (lib.name + ".sha256")).unlink()
+    r = _python(SIMULATE, cache)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert float(r.stdout) == z_ref  # the same trajectory, from the rebuilt library
+    warned = [ln for ln in r.stderr.splitlines() if "SlowFallbackWarning" in ln]
+    assert len(warned) == 1 and "damaged or not ours" in warned[0]
+    assert lib.read_bytes() == blob  # rebuilt to the same bytes
+    again = _python(SIMULATE, cache)
+    assert again.returncode == 0 and "Warning" not in again.stderr  # and now trusted again
+
+
+def test_library_without_the_loop_symbols_is_rebuilt(fresh_cache, tmp_path):
+    """A library whose checksum matches but that lacks the driver's symbols (a forged entry) is rebuilt."""
+    import hashlib
+
+    src, z_ref = fresh_cache
+    cache = _copy_cache(src, tmp_path / "c")
+    lib = _libraries(cache)[0]
+    empty = tmp_path / "empty.c"
+    empty.write_text("int nothing_here(void) { return 0; }\n")
+    subprocess.run(["gcc", "-shared", "-fPIC", str(empty), "-o", str(lib)], check=True)
+    os.chmod(lib, 0o700)
+    (cache / (lib.name + ".sha256")).write_text(f"sha256 {hashlib.sha256(lib.read_bytes()).hexdigest()}\n")
+    r = _python(SIMULATE, cache)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert float(r.stdout) == z_ref
+    assert "lacks the loop symbols; rebuilding" in r.stderr
+
+
+@pytest.mark.parametrize("where", ["a-file", "not-creatable", "others-write"])
+def test_unusable_cache_compiles_into_a_temporary_folder_and_says_so(tmp_path, where):
+    if where == "a-file":
+        cache = tmp_path / "cache-file"
+        cache.write_text("not a folder")
+    elif where == "not-creatable":
+        cache = Path("/proc/remus-control-cache")
+    else:
+        cache = tmp_path / "shared"
+        cache.mkdir()
+        os.chown(cache, 12345, 12345)  # owned by someone else (the tests run as root in CI; skip otherwise)
+    if where == "others-write" and os.geteuid() != 0:
+        pytest.skip("needs root to make a folder that belongs to another user")
+    r = _python(SIMULATE, cache)
+    assert r.returncode == 0, r.stderr[-2000:]
+    warned = [ln for ln in r.stderr.splitlines() if "SlowFallbackWarning" in ln]
+    assert len(warned) == 1 and "cannot be used" in warned[0] and "temporary folder" in warned[0]
+
+
+def test_no_compiler_says_what_it_costs(tmp_path):
+    r = _python(SIMULATE, tmp_path / "c", CC="/nonexistent/cc", PATH="/nonexistent")
+    assert r.returncode == 0, r.stderr[-2000:]
+    warned = [ln for ln in r.stderr.splitlines() if "SlowFallbackWarning" in ln]
+    assert len(warned) == 1 and "no C compiler" in warned[0] and "100x slower" in warned[0]
+
+
+def test_two_processes_compiling_the_same_loop_at_once(tmp_path):
+    cache = tmp_path / "c"
+    env = dict(os.environ, REMUS_CONTROL_CACHE=str(cache), MPLBACKEND="Agg")
+    procs = [
+        subprocess.Popen([sys.executable, "-c", SIMULATE], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+        for _ in range(3)
+    ]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert all(p.returncode == 0 for p in procs), [o[1][-500:] for o in outs]
+    assert len({o[0] for o in outs}) == 1  # the same result in each
+    assert all(b"Warning" not in o[1] for o in outs)
+    libs = _libraries(cache)
+    assert len(libs) == 1 and not list(cache.glob(".*.tmp")) and not list(cache.glob(".*.sha256"))
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads child processes from /proc")
+def test_ctrl_c_during_a_two_job_campaign_stops_at_once_and_leaves_no_worker(tmp_path):
+    # an MPC design: each chunk in flight takes many seconds, so only terminating the pool stops it at once
+    cmd = [sys.executable, "-m", "remus_control.cli", "verify", str(ROOT / "designs/heading_mpc.toml")]
+    cmd += ["--monte-carlo", "20000", "--jobs", "2", "--quiet", "--json", str(tmp_path / "r.json")]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=dict(os.environ, MPLBACKEND="Agg"))
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and len(workers) < 2:
+            time.sleep(0.2)
+            workers = _children(p.pid)
+            assert p.poll() is None, p.communicate()
+        assert len(workers) >= 2, "the pool did not start"
+        time.sleep(1.5)  # the campaign is under way
+        t0 = time.monotonic()
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=30)
+        waited = time.monotonic() - t0
+        assert p.returncode == 130, err.decode()[-2000:]
+        assert waited < 5.0, waited
+        assert err.decode().strip().splitlines() == ["remus-control: interrupted"]
+        time.sleep(0.5)
+        assert not [w for w in workers if _alive(w)], "a worker outlived the campaign"
+        assert not (tmp_path / "r.json").exists()  # nothing half-written
+    finally:  # never leave a campaign running behind a failed test
+        for pid in [p.pid, *workers]:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        p.wait()
+
+
+def test_four_processes_writing_one_report_all_end_well(tmp_path):
+    out = tmp_path / "R"
+    env = dict(os.environ, MPLBACKEND="Agg")
+    cmd = [sys.executable, "-m", "remus_control.cli", "report", str(HEADING_PID), "--out", str(out)]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env) for _ in range(4)]
+    results = [p.communicate(timeout=600) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0, 0, 0], [r[1].decode()[-800:] for r in results]
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST, "heading_pid"]  # no temporary folder left
+    m = json.loads((out / "heading_pid" / "metrics.json").read_text())
+    assert m["design"]["name"] == "heading_pid"
+    assert (out / "heading_pid" / "index.html").stat().st_size > 10000
+
+
+def test_user_text_is_escaped_in_html_and_markdown(tmp_path):
+    hostile = '<script>alert("x")</script> **bold** [link](http://evil) | pipe & amp'
+    text = HEADING_PID.read_text().replace('description = "', f'description = "{hostile.replace(chr(34), chr(92) + chr(34))} ', 1)
+    d = tmp_path / "designs"
+    d.mkdir()
+    (d / "h.toml").write_text(text)
+    assert main(["report", str(d), "--out", str(tmp_path / "R")]) == 0
+    for page in (tmp_path / "R" / "heading_pid" / "index.html", tmp_path / "R" / "index.html"):
+        html = page.read_text()
+        assert "<script" not in html
+    html = (tmp_path / "R" / "heading_pid" / "index.html").read_text()
+    assert "&lt;script&gt;alert(&#34;x&#34;)&lt;/script&gt;" in html and "&amp; amp" in html
+    md = (tmp_path / "R" / "heading_pid" / "report.md").read_text()
+    assert "<script" not in md and r"\*\*bold\*\*" in md and r"\[link\]\(http://evil\)" in md and r"\|" in md
+
+
+def test_a_batch_stopped_by_a_bug_rewrites_the_index_truthfully(tmp_path, monkeypatch, capsys):
+    """An error outside the package used to leave the previous index.html claiming a complete batch."""
+    from remus_control import report
+
+    d = tmp_path / "designs"
+    d.mkdir()
+    for name in ("heading_pid", "heading_lqr"):
+        (d / f"{name}.toml").write_text((ROOT / f"designs/{name}.toml").read_text())
+    out = tmp_path / "R"
+    assert main(["report", str(d), "--out", str(out)]) == 0
+    real = report.build_report
+
+    def second_fails(path, target):
+        if Path(path).stem == "heading_pid":
+            raise RuntimeError("simulated bug")
+        return real(path, target)
+
+    monkeypatch.setattr(report, "build_report", second_fails)
+    assert main(["report", str(d), "--out", str(out)]) == 3
+    err = capsys.readouterr().err
+    assert "Traceback" in err and err.strip().splitlines()[-1].startswith(
+        "remus-control: internal error (RuntimeError): this is a bug"
+    )
+    index = (out / "index.html").read_text()
+    assert "not rebuilt: the batch stopped (RuntimeError: simulated bug)" in index
+    assert (out / "heading_lqr" / "metrics.json").exists()
