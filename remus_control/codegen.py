@@ -43,6 +43,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import SlowFallbackWarning
+from .fileio import sha256_file
 
 try:
     import fcntl
@@ -160,14 +161,6 @@ def _locked(path: Path):
         os.close(fd)
 
 
-def _digest_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def _intact(lib: Path, check: Path) -> bool:
     """The library is a regular file of this user, not writable by others, with the checksum recorded beside it."""
     try:
@@ -177,7 +170,7 @@ def _intact(lib: Path, check: Path) -> bool:
         if hasattr(os, "getuid") and st.st_uid != os.getuid():
             return False
         recorded = check.read_text(encoding="ascii").split()
-        return len(recorded) == 2 and recorded[0] == "sha256" and recorded[1] == _digest_file(lib)
+        return len(recorded) == 2 and recorded[0] == "sha256" and recorded[1] == sha256_file(lib)
     except (OSError, ValueError):
         return False
 
@@ -192,7 +185,7 @@ def _compile(source: str, cc: str, target: Path) -> None:
         partial = target.with_name(f".{target.name}.{os.getpid()}.tmp")
         shutil.copyfile(out, partial)
         os.chmod(partial, 0o700)
-        digest = _digest_file(partial)
+        digest = sha256_file(partial)
         check_tmp = target.with_name(f".{target.name}.{os.getpid()}.sha256")
         check_tmp.write_text(f"sha256 {digest}\n", encoding="ascii")
         os.replace(partial, target)  # atomic: a reader never maps half a file

@@ -14,8 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from .errors import DesignError, ParameterError, TrimError
-from .fileio import check_name
-from .vehicle import Vehicle, is_number, load_vehicle, tomllib
+from .fileio import check_name, read_toml
+from .vehicle import Vehicle, is_number, load_vehicle
 
 __all__ = ["Design", "load_design", "SCHEMA", "REQUIREMENTS", "METHODS"]
 
@@ -387,23 +387,8 @@ def load_design(path: str | Path) -> Design:
         non-positive weights, a fin limit above the vehicle's); the message names
         the file and the key.
     """
-    path = Path(path)
+    data, blob = read_toml(Path(path), DesignError, "design")
     where = str(path)
-    if "\0" in where:
-        raise DesignError("a file name cannot contain a NUL character", where=repr(where))
-    try:
-        blob = path.read_bytes()
-        data = tomllib.loads(blob.decode("utf-8"))
-    except FileNotFoundError:
-        raise DesignError("no such design file", where=where) from None
-    except IsADirectoryError:
-        raise DesignError("is a folder; give a design file (report takes a folder)", where=where) from None
-    except OSError as exc:
-        raise DesignError(f"cannot read the design file: {exc.strerror or exc}", where=where) from None
-    except UnicodeDecodeError as exc:
-        raise DesignError(f"not a UTF-8 text file (byte {exc.start})", where=where) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise DesignError(f"not valid TOML: {exc}", where=where) from None
     return _from_dict(data, where, hashlib.sha256(blob).hexdigest())
 
 

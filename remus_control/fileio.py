@@ -36,12 +36,20 @@ import numpy as np
 
 from .errors import OutputError
 
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
 try:
     import fcntl
 except ImportError:  # pragma: no cover - Windows: no advisory locks; writers are still atomic
     fcntl = None
 
 __all__ = [
+    "read_toml",
+    "sha256_file",
+    "tomllib",
     "NAME_RULE",
     "check_name",
     "atomic_write",
@@ -75,7 +83,43 @@ def _os_error(exc: OSError, what: str, path) -> OutputError:
     return OutputError(f"cannot {what}: {why}", where=str(path))
 
 
-def _sha256(path: Path) -> str:
+def read_toml(path: Path, error: type, kind: str) -> tuple[dict, bytes]:
+    """Parse a TOML file; every way reading can fail becomes one ``error`` naming the file.
+
+    Parameters
+    ----------
+    path : Path
+    error : type
+        The package error to raise (``DesignError``, ``ParameterError``, ...).
+    kind : str
+        What the file is, for messages (``"design"``, ``"vehicle"``, ``"scenario"``).
+
+    Returns
+    -------
+    data : dict
+    blob : bytes
+        The file's bytes (for a digest).
+    """
+    where = str(path)
+    if "\0" in where:
+        raise error("a file name cannot contain a NUL character", where=repr(where))
+    try:
+        blob = Path(path).read_bytes()
+        return tomllib.loads(blob.decode("utf-8")), blob
+    except FileNotFoundError:
+        raise error(f"no such {kind} file", where=where) from None
+    except IsADirectoryError:
+        raise error(f"is a folder, not a {kind} file", where=where) from None
+    except OSError as exc:
+        raise error(f"cannot read the {kind} file: {exc.strerror or exc}", where=where) from None
+    except UnicodeDecodeError as exc:
+        raise error(f"not a UTF-8 text file (byte {exc.start})", where=where) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"not valid TOML: {exc}", where=where) from None
+
+
+def sha256_file(path: Path) -> str:
+    """SHA-256 of a file's bytes, read in blocks."""
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
@@ -219,7 +263,7 @@ class OutputFolder:
         digest = manifest["files"].get(target.name)
         if digest is None:
             return _legacy_page(target)
-        return _sha256(target) == digest
+        return sha256_file(target) == digest
 
     def check(self, *names: str) -> None:
         """Refuse now, before any work, if a file this command will write exists and is not ours."""

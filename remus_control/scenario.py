@@ -27,10 +27,10 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ParameterError, ScenarioError
-from .fileio import check_name
+from .fileio import check_name, read_toml
 from .model import STATE_INDEX, STATE_NAMES
 from .simulate import Trajectory, simulate
-from .vehicle import PARAMETERS, Vehicle, is_number, load_vehicle, tomllib
+from .vehicle import PARAMETERS, Vehicle, is_number, load_vehicle
 
 __all__ = ["Scenario", "load_scenario", "run_scenario", "summarize"]
 
@@ -96,20 +96,7 @@ def load_scenario(path: str | Path) -> Scenario:
     """
     path = Path(path)
     where = str(path)
-    if "\0" in where:
-        raise ScenarioError("a file name cannot contain a NUL character", where=repr(where))
-    try:
-        data = tomllib.loads(path.read_bytes().decode("utf-8"))
-    except FileNotFoundError:
-        raise ScenarioError("no such scenario file", where=where) from None
-    except IsADirectoryError:
-        raise ScenarioError("is a folder, not a scenario file", where=where) from None
-    except OSError as exc:
-        raise ScenarioError(f"cannot read the scenario file: {exc.strerror or exc}", where=where) from None
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"not a UTF-8 text file (byte {exc.start})", where=where) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"not valid TOML: {exc}", where=where) from None
+    data, _ = read_toml(path, ScenarioError, "scenario")
     allowed = {"name", "description", "duration", "dt", "vehicle", "vehicle_overrides", "initial", "propeller", "fins"}
     for key in data:
         if key not in allowed:

@@ -28,12 +28,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
-
 from .errors import ParameterError
+from .fileio import read_toml
 
 __all__ = ["PARAMETERS", "SANITY", "Vehicle", "load_vehicle", "available_vehicles", "is_number"]
 
@@ -283,20 +279,7 @@ def validate(params: Mapping[str, float], where: str) -> None:
 
 
 def _read_toml(path: Path) -> dict:
-    try:
-        with open(path, "rb") as fh:
-            blob = fh.read()
-        return tomllib.loads(blob.decode("utf-8"))
-    except FileNotFoundError:
-        raise ParameterError("no such vehicle file", where=str(path)) from None
-    except IsADirectoryError:
-        raise ParameterError("is a folder, not a vehicle file", where=str(path)) from None
-    except OSError as exc:
-        raise ParameterError(f"cannot read the vehicle file: {exc.strerror or exc}", where=str(path)) from None
-    except UnicodeDecodeError as exc:
-        raise ParameterError(f"not a UTF-8 text file (byte {exc.start})", where=str(path)) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"not valid TOML: {exc}", where=str(path)) from None
+    return read_toml(path, ParameterError, "vehicle")[0]
 
 
 def _parse_file(path: Path, seen: tuple[str, ...] = ()) -> Vehicle:

@@ -16,8 +16,9 @@ from hypothesis import strategies as st
 
 from remus_control.designs import load_design
 from remus_control.errors import RemusControlError
+from remus_control.fileio import tomllib
 from remus_control.scenario import load_scenario
-from remus_control.vehicle import load_vehicle, tomllib
+from remus_control.vehicle import load_vehicle
 
 ROOT = Path(__file__).resolve().parents[1]
 FUZZ = settings(
