@@ -11,8 +11,9 @@ import sys
 import time
 from pathlib import Path
 
+from remus_control.campaign import sample_scenario
 from remus_control.designs import load_design
-from remus_control.verify import run_campaign, sample_scenario
+from remus_control.executors import run_campaign
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -9,7 +9,8 @@ import numpy as np
 from _timing import best_of
 
 import remus_control as rc
-from remus_control.linearize import linearize, sweep
+from remus_control.linearize import linearize
+from remus_control.sweep import sweep
 from remus_control.trim import trim
 
 

@@ -17,15 +17,16 @@ from .errors import (
     SolverError,
     TrimError,
 )
-from .linearize import coupling_report, decouple, linearize, sweep, validate_linear
+from .linear_quality import CouplingReport, coupling_report, validate_linear
+from .linearize import LinearModel, decouple, linearize
 from .manoeuvre import run_manoeuvre
 from .model import INPUT_NAMES, STATE_NAMES, forces, state_derivative
-from .scenario import Scenario, load_scenario, run_scenario
+from .scenario import OpenLoopScenario, load_scenario, run_scenario
 from .simulate import Trajectory, simulate
+from .sweep import SweepTable, sweep
 from .trim import TrimPoint, trim
 from .vehicle import Vehicle, available_vehicles, load_vehicle
-
-__version__ = "0.1.0"
+from .version import __version__
 
 __all__ = [
     "__version__",
@@ -47,13 +48,16 @@ __all__ = [
     "forces",
     "simulate",
     "Trajectory",
-    "Scenario",
+    "OpenLoopScenario",
     "load_scenario",
     "run_scenario",
     "TrimPoint",
     "trim",
     "linearize",
     "decouple",
+    "LinearModel",
+    "CouplingReport",
+    "SweepTable",
     "coupling_report",
     "sweep",
     "validate_linear",

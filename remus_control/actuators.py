@@ -13,7 +13,15 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-__all__ = ["Actuator", "Sensors", "Environment", "fin_servo"]
+from .layout import Layout
+from .model import STATE_INDEX
+
+__all__ = ["Actuator", "Sensors", "Environment", "fin_servo", "ACTUATOR", "NO_LIMIT"]
+
+#: A limit that never acts (a rate limit of "none" inside compiled code; a relaxed saturation).
+NO_LIMIT = 1e9
+#: The numbers of the servo model inside the compiled loop (:meth:`Actuator.vector`).
+ACTUATOR = Layout("limit", "rate", "lag", ("offset", 2))
 
 
 @dataclass(frozen=True)
@@ -39,14 +47,15 @@ class Actuator:
     offset: tuple = (0.0, 0.0)
 
     def vector(self, dt: float) -> np.ndarray:
-        """Numbers for the compiled loop at plant step ``dt``: [limit, rate (1e9 for none), lag factor, offsets].
+        """Numbers for the compiled loop at plant step ``dt``, laid out by :data:`ACTUATOR`.
 
-        The lag factor ``1 - exp(-dt / tau)`` (1 without lag) is the exact discretisation
-        of the first-order servo over one plant step.
+        ``limit``, ``rate`` (:data:`NO_LIMIT` for none), ``lag`` (the factor
+        ``1 - exp(-dt / tau)``, 1 without lag: the exact discretisation of the first-order
+        servo over one plant step) and the two fins' ``offset``.
         """
-        rate = self.rate_limit if math.isfinite(self.rate_limit) else 1e9
+        rate = self.rate_limit if math.isfinite(self.rate_limit) else NO_LIMIT
         alpha = 1.0 - math.exp(-dt / self.time_constant) if self.time_constant > 0 else 1.0
-        return np.array([self.limit, rate, alpha, self.offset[0], self.offset[1]], float)
+        return ACTUATOR.pack(limit=self.limit, rate=rate, lag=alpha, offset=self.offset)
 
 
 @dataclass(frozen=True)
@@ -60,12 +69,12 @@ class Sensors:
 
     def noise(self, n: int) -> np.ndarray:
         """(n, 12) noise to add to the state at n controller samples (reproducible by seed)."""
-        out = np.zeros((n, 12))
+        out = np.zeros((n, len(STATE_INDEX)))
         if self.depth or self.pitch or self.heading:
             rng = np.random.default_rng(self.seed)
-            out[:, 8] = self.depth * rng.standard_normal(n)
-            out[:, 10] = self.pitch * rng.standard_normal(n)
-            out[:, 11] = self.heading * rng.standard_normal(n)
+            out[:, STATE_INDEX["z"]] = self.depth * rng.standard_normal(n)
+            out[:, STATE_INDEX["theta"]] = self.pitch * rng.standard_normal(n)
+            out[:, STATE_INDEX["psi"]] = self.heading * rng.standard_normal(n)
         return out
 
 
@@ -82,9 +91,10 @@ class Environment:
 def fin_servo(fins, cmd, act, dt):
     """One plant step of the servo (symbolic): saturate, first-order lag, rate limit, saturate.
 
-    ``act`` is :meth:`Actuator.vector`; returns the fin angles after ``dt``.
+    ``act`` is :meth:`Actuator.vector` (laid out by :data:`ACTUATOR`); returns the fin angles after ``dt``.
     """
-    limit, rate, alpha = act[0], act[1], act[2]
+    a = ACTUATOR.split(act)
+    limit, rate, alpha = a["limit"], a["rate"], a["lag"]
     target = ca.fmin(ca.fmax(cmd, -limit), limit)
     move = ca.fmin(ca.fmax(alpha * (target - fins), -rate * dt), rate * dt)
     return ca.fmin(ca.fmax(fins + move, -limit), limit)

@@ -4,65 +4,135 @@ The plant is the decoupled model of the design's trim discretised by zero-order
 hold at the autopilot's sample time; the controller is the autopilot's own
 ``linear()`` model (the Jacobian of the step that runs, or the unconstrained
 equivalent of an MPC). Loops are broken at the plant input (the fin): with
-``u = K_r r + K_y y``, the loop transfer is ``L = -K_y P``.
+``u = K_r r + K_y y``, the loop transfer is ``L = -K_y P``. Which fin, states and
+reference a loop has comes from its :class:`~remus_control.loops.LoopSpec`.
 """
 
 from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import dataclass, field
 
 import control
 import numpy as np
+import scipy.linalg
 
-from .linearize import decouple, linearize
+from .linearize import decouple_loop, linearize
+from .loops import FIN_NAMES, LoopSpec, loop_spec
 
-__all__ = ["LoopAnalysis", "analyse_loop", "closed_loop_linear", "closed_loop_linear_full"]
+__all__ = [
+    "LoopAnalysis",
+    "analyse_loop",
+    "loop_transfer",
+    "closed_loop_linear",
+    "closed_loop_linear_full",
+    "margins_from_response",
+    "frequency_grid",
+    "frequency_response",
+    "internally_stable",
+    "minimal_poles",
+    "transmission_zeros",
+    "MARGIN_KEYS",
+]
 
-LOOP_FIN = {
-    "depth": ("delta_s", ("w", "q", "z", "theta"), "z_ref", "z"),
-    "heading": ("delta_r", ("v", "r", "psi"), "psi_ref", "psi"),
-}
+#: The scalar figures of a :class:`LoopAnalysis`, in the order reports list them.
+MARGIN_KEYS = (
+    "gain_margin_db",
+    "upper_gain_margin_db",
+    "lower_gain_margin_db",
+    "phase_margin_deg",
+    "gain_crossover_rad_s",
+    "phase_crossover_rad_s",
+    "delay_margin_s",
+    "disk_margin",
+    "disk_gain_margin_db",
+    "disk_phase_margin_deg",
+    "Ms",
+    "Mt",
+    "bandwidth_rad_s",
+    "closed_loop_stable",
+)
 
 
-class LoopAnalysis(dict):
-    """Margins and transfer functions of one loop (a dict of numbers plus ``.L``, ``.S``, ``.T``, ``.P``, ``.K``)."""
+@dataclass
+class LoopAnalysis:
+    """Margins and transfer functions of one loop broken at the plant input.
+
+    Attributes
+    ----------
+    gain_margin_db, upper_gain_margin_db, lower_gain_margin_db : float
+        Smallest gain change either way that destabilises (dB), and each side.
+    phase_margin_deg, gain_crossover_rad_s, phase_crossover_rad_s, delay_margin_s : float
+    disk_margin, disk_gain_margin_db, disk_phase_margin_deg : float
+        Symmetric disk margin alpha and the gain (dB) and phase (deg) it guarantees.
+    Ms, Mt : float
+        Peaks of |S| and |T| at the plant input.
+    bandwidth_rad_s : float
+        Where |T| at the plant input falls 3 dB below its low-frequency value.
+    closed_loop_stable : bool
+        Internal stability of the linear closed loop.
+    L, S, T, P, K : control.StateSpace
+        Loop transfer, sensitivities, ZOH plant, feedback part of the autopilot.
+    w : numpy.ndarray
+        Frequency grid (rad/s) and ``Lw`` the loop's response on it.
+    """
+
+    gain_margin_db: float
+    upper_gain_margin_db: float
+    lower_gain_margin_db: float
+    phase_margin_deg: float
+    gain_crossover_rad_s: float
+    phase_crossover_rad_s: float
+    delay_margin_s: float
+    disk_margin: float
+    disk_gain_margin_db: float
+    disk_phase_margin_deg: float
+    Ms: float
+    Mt: float
+    bandwidth_rad_s: float
+    closed_loop_stable: bool
+    L: object = field(default=None, repr=False)
+    S: object = field(default=None, repr=False)
+    T: object = field(default=None, repr=False)
+    P: object = field(default=None, repr=False)
+    K: object = field(default=None, repr=False)
+    w: np.ndarray = field(default=None, repr=False)
+    Lw: np.ndarray = field(default=None, repr=False)
+
+    def to_dict(self) -> dict:
+        """The scalar figures by name (what metrics.json records)."""
+        return {k: getattr(self, k) for k in MARGIN_KEYS}
 
 
-def _plant(vehicle, autopilot, loop):
-    sys = linearize(vehicle, autopilot.trim)
-    pitch, yaw = decouple(sys)
-    return pitch if loop == "depth" else yaw
+def _plant(vehicle, autopilot, spec: LoopSpec):
+    return decouple_loop(linearize(vehicle, autopilot.trim), spec)
 
 
-def loop_transfer(vehicle, autopilot, loop: str):
+def _controller_part(K: control.StateSpace, spec: LoopSpec, signals, h: float, **names) -> control.StateSpace:
+    """The row of the autopilot's linear model that drives this loop's fin, from the named signals."""
+    row = FIN_NAMES.index(spec.fin)
+    cols = [list(K.input_labels).index(s) for s in signals]
+    return control.ss(K.A, K.B[:, cols], K.C[row : row + 1], K.D[row : row + 1, cols], h, **names)
+
+
+def loop_transfer(vehicle, autopilot, loop: str | LoopSpec):
     """``(L, P, Ky)``: the loop broken at the plant input, the ZOH plant, the feedback part of the autopilot.
 
     With ``u = K_r r + K_y y`` (``y``: the decoupled model's states), ``L = -K_y P``.
     """
-    fin, states, ref, out = LOOP_FIN[loop]
+    spec = loop_spec(loop)
     h = autopilot.dt
-    P = control.c2d(_plant(vehicle, autopilot, loop), h, method="zoh")
-    K = autopilot.linear()
-    row = 0 if fin == "delta_s" else 1
-    cols = [list(K.input_labels).index(s) for s in states]
-    Ky = control.ss(K.A, K.B[:, cols], K.C[row : row + 1], K.D[row : row + 1, cols], h)
+    P = control.c2d(_plant(vehicle, autopilot, spec).sys, h, method="zoh")
+    Ky = _controller_part(autopilot.linear(), spec, spec.states, h)
     return control.ss(-Ky * P), P, Ky
 
 
-def analyse_loop(vehicle, autopilot, loop: str) -> LoopAnalysis:
-    """Margins at the plant input of ``loop`` (python-control ``stability_margins``, ``disk_margins``).
-
-    Returns
-    -------
-    LoopAnalysis
-        ``gain_margin_db``, ``phase_margin_deg``, ``gain_crossover_rad_s``,
-        ``phase_crossover_rad_s``, ``delay_margin_s``, ``disk_margin`` (alpha),
-        ``disk_gain_margin_db``, ``disk_phase_margin_deg``, ``Ms``, ``Mt``,
-        ``bandwidth_rad_s`` (where |T| falls below -3 dB), ``closed_loop_stable``.
-    """
+def analyse_loop(vehicle, autopilot, loop: str | LoopSpec) -> LoopAnalysis:
+    """Margins at the plant input of ``loop`` (python-control ``stability_margins``, ``disk_margins``)."""
+    spec = loop_spec(loop)
     h = autopilot.dt
-    L, P, Ky = loop_transfer(vehicle, autopilot, loop)
+    L, P, Ky = loop_transfer(vehicle, autopilot, spec)
     # python-control's polynomial margin method returns spurious crossings on these
     # high-order discrete loops (it warns and falls back to a coarse grid), so the loop
     # is evaluated exactly on a dense grid up to the Nyquist frequency and handed to
@@ -75,23 +145,25 @@ def analyse_loop(vehicle, autopilot, loop: str) -> LoopAnalysis:
     Sm = np.abs(1 / (1 + Lw))
     Tm = np.abs(Lw / (1 + Lw))
     dm = control.disk_margins(L, w)
-    alpha = float(np.min(dm[0]))
-    dgm = float(np.min(dm[1]))
-    dpm = float(np.min(dm[2]))
-    stable = internally_stable(closed_loop_linear(vehicle, autopilot, loop))
+    stable = internally_stable(closed_loop_linear(vehicle, autopilot, spec))
     below = np.flatnonzero(Tm < Tm[0] / math.sqrt(2))
-    res = LoopAnalysis(
+    return LoopAnalysis(
         **mg,
-        disk_margin=alpha,
-        disk_gain_margin_db=dgm,
-        disk_phase_margin_deg=dpm,
+        disk_margin=float(np.min(dm[0])),
+        disk_gain_margin_db=float(np.min(dm[1])),
+        disk_phase_margin_deg=float(np.min(dm[2])),
         Ms=float(np.max(Sm)),
         Mt=float(np.max(Tm)),
         bandwidth_rad_s=float(w[below[0]]) if len(below) else math.nan,
         closed_loop_stable=stable,
+        L=L,
+        S=S,
+        T=T,
+        P=P,
+        K=Ky,
+        w=w,
+        Lw=Lw,
     )
-    res.L, res.S, res.T, res.P, res.K, res.w, res.Lw = L, S, T, P, Ky, w, Lw
-    return res
 
 
 def margins_from_response(Lw: np.ndarray, w: np.ndarray, h: float) -> dict:
@@ -147,6 +219,23 @@ def frequency_response(sys: control.StateSpace, w: np.ndarray, h: float) -> np.n
     return np.array([(C @ np.linalg.solve(zz * I - A, B) + D)[0, 0] for zz in np.exp(1j * w * h)])
 
 
+def transmission_zeros(sys) -> np.ndarray:
+    """Zeros of a square system by the QZ algorithm on ``[A B; C D] - lambda [I 0; 0 0]`` (scipy).
+
+    python-control's ``zeros`` switches to slycot's routine when slycot is installed,
+    which orders (and rounds) the zeros differently; reports use this one so that
+    their numbers do not depend on which optional library is present.
+    """
+    A, B, C, D = sys.A, sys.B, sys.C, sys.D
+    n = A.shape[0]
+    if n == 0:
+        return np.zeros(0, complex)
+    L = np.block([[A, B], [C, D]])
+    M = np.pad(np.eye(n), ((0, C.shape[0]), (0, B.shape[1])))
+    z = scipy.linalg.eigvals(L, M)
+    return np.array([x for x in z if np.isfinite(x)], dtype=complex)
+
+
 def _unobservable(sys, lam: complex) -> bool:
     """PBH test: does no output see the mode ``lam``?"""
     n = sys.nstates
@@ -173,26 +262,17 @@ def internally_stable(sys) -> bool:
     return all(abs(lam) < 1 - 1e-9 or _unobservable(sys, lam) for lam in np.linalg.eigvals(sys.A))
 
 
-def closed_loop_linear(vehicle, autopilot, loop: str) -> control.StateSpace:
+def closed_loop_linear(vehicle, autopilot, loop: str | LoopSpec) -> control.StateSpace:
     """Discrete linear closed loop from the reference of ``loop`` to the plant states and the fin."""
-    fin, states, ref, out = LOOP_FIN[loop]
+    spec = loop_spec(loop)
     h = autopilot.dt
-    P = control.c2d(_plant(vehicle, autopilot, loop), h, method="zoh")
-    P = control.ss(P.A, P.B, P.C, P.D, h, inputs=[fin], outputs=list(states), states=[f"p_{s}" for s in states], name="plant")
-    K = autopilot.linear()
-    row = 0 if fin == "delta_s" else 1
-    cols = [list(K.input_labels).index(ref)] + [list(K.input_labels).index(s) for s in states]
-    Kc = control.ss(
-        K.A,
-        K.B[:, cols],
-        K.C[row : row + 1],
-        K.D[row : row + 1, cols],
-        h,
-        inputs=[ref] + list(states),
-        outputs=[fin],
-        name="autopilot",
+    P = control.c2d(_plant(vehicle, autopilot, spec).sys, h, method="zoh")
+    P = control.ss(
+        P.A, P.B, P.C, P.D, h, inputs=[spec.fin], outputs=list(spec.states), states=[f"p_{s}" for s in spec.states], name="plant"
     )
-    return control.interconnect([P, Kc], inputs=[ref], outputs=list(states) + [fin], name="closed_loop")
+    inputs = [spec.reference, *spec.states]
+    Kc = _controller_part(autopilot.linear(), spec, inputs, h, inputs=inputs, outputs=[spec.fin], name="autopilot")
+    return control.interconnect([P, Kc], inputs=[spec.reference], outputs=list(spec.states) + [spec.fin], name="closed_loop")
 
 
 def closed_loop_linear_full(vehicle, autopilot) -> control.StateSpace:
@@ -202,21 +282,22 @@ def closed_loop_linear_full(vehicle, autopilot) -> control.StateSpace:
     with both loops closed: the open-loop plant is unstable in pitch and yaw.
     """
     h = autopilot.dt
-    full = linearize(vehicle, autopilot.trim)
+    full = linearize(vehicle, autopilot.trim).sys
     P = control.c2d(full, h, method="zoh")
+    fins = [list(full.input_labels).index(f) for f in FIN_NAMES]
     P = control.ss(
         P.A,
-        P.B[:, :2],
+        P.B[:, fins],
         P.C,
-        P.D[:, :2],
+        P.D[:, fins],
         h,
-        inputs=["delta_s", "delta_r"],
+        inputs=list(FIN_NAMES),
         outputs=list(full.output_labels),
         states=[f"p_{s}" for s in full.state_labels],
         name="plant",
     )
     K = autopilot.linear()
-    K = control.ss(K.A, K.B, K.C, K.D, h, inputs=list(K.input_labels), outputs=["delta_s", "delta_r"], name="autopilot")
+    K = control.ss(K.A, K.B, K.C, K.D, h, inputs=list(K.input_labels), outputs=list(FIN_NAMES), name="autopilot")
     return control.interconnect(
-        [P, K], inputs=["z_ref", "psi_ref"], outputs=list(full.output_labels) + ["delta_s", "delta_r"], name="closed_loop_full"
+        [P, K], inputs=["z_ref", "psi_ref"], outputs=list(full.output_labels) + list(FIN_NAMES), name="closed_loop_full"
     )

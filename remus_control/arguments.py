@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from .errors import ArgumentError
-from .vehicle import is_number
+from .parameters import is_number
 
 __all__ = ["vector", "number"]
 

@@ -20,12 +20,14 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
-from .actuators import Actuator, Environment, Sensors, fin_servo
+from .actuators import ACTUATOR, Actuator, Environment, Sensors, fin_servo
 from .arguments import number, vector
 from .codegen import Loop
 from .errors import SimulationError
-from .model import NPARAM, model_parameters
-from .simulate import THETA_LIMIT, Trajectory, _step_function, check_trajectory
+from .layout import Layout
+from .loops import FIN_NAMES, REFERENCE_NAMES
+from .model import INPUT_INDEX, INPUT_NAMES, NPARAM, STATE_NAMES, model_parameters
+from .simulate import THETA_LIMIT, Trajectory, check_trajectory, rk4_step_function
 from .vehicle import Vehicle
 
 __all__ = ["simulate_closed_loop", "Reference"]
@@ -55,35 +57,49 @@ class Reference:
         return np.column_stack([self._eval(self.depth, t), self._eval(self.heading, t)])
 
 
+#: A ``sample`` entry above this marks a controller sample instant (the entries are 0 or 1).
+SAMPLE_THRESHOLD = 0.5
+NX, NFIN, NREF = len(STATE_NAMES), len(FIN_NAMES), len(REFERENCE_NAMES)
+#: What changes every plant step: the sample flag, the references, the sensor noise, an external command.
+SEQ = Layout("sample", ("ref", NREF), ("noise", NX), ("command", NFIN))
+
+
+def state_layout(nc: int) -> Layout:
+    """The carried state of the closed loop: plant, servo fins, controller state, held command."""
+    return Layout(("x", NX), ("fins", NFIN), ("xc", nc), ("cmd", NFIN))
+
+
+def fixed_layout(ng: int) -> Layout:
+    """What stays fixed through a run: model parameters, current, plant step, propeller, servo, gains."""
+    return Layout(("p", NPARAM), ("current", 3), "dt", "X_prop", "K_prop", ("actuator", ACTUATOR.size), ("gains", ng))
+
+
+def plant_inputs(fins, offset, f: dict):
+    """The model's input vector by name: fins plus misalignment, the propeller's thrust and torque."""
+    return ca.vertcat(*[fins[FIN_NAMES.index(n)] + offset[FIN_NAMES.index(n)] if n in FIN_NAMES else f[n] for n in INPUT_NAMES])
+
+
 def _body(ctrl: ca.Function | None, nc: int, ng: int) -> ca.Function:
     """Loop body of one plant step; ``ctrl=None``: the command comes in from outside."""
-    nx = 12 + 2 + nc + 2
-    s = ca.SX.sym("s", nx)
-    seq = ca.SX.sym("seq", 1 + 2 + 12 + 2)  # sample flag, ref, noise, external command
-    nfix = NPARAM + 3 + 1 + 2 + 5 + ng
-    fixed = ca.SX.sym("fixed", nfix)
-    x, fins, xc, cmd = s[:12], s[12:14], s[14 : 14 + nc], s[14 + nc :]
-    flag, ref, noise, ext = seq[0], seq[1:3], seq[3:15], seq[15:17]
-    p = fixed[:NPARAM]
-    vc = fixed[NPARAM : NPARAM + 3]
-    dt = fixed[NPARAM + 3]
-    prop = fixed[NPARAM + 4 : NPARAM + 6]
-    act = fixed[NPARAM + 6 : NPARAM + 11]
-    gains = fixed[NPARAM + 11 :]
+    S, F = state_layout(nc), fixed_layout(ng)
+    s, seq, fixed = ca.SX.sym("s", S.size), ca.SX.sym("seq", SEQ.size), ca.SX.sym("fixed", F.size)
+    st, q, f = S.split(s), SEQ.split(seq), F.split(fixed)
+    x, fins, xc, cmd = st["x"], st["fins"], st["xc"], st["cmd"]
+    sample = q["sample"] > SAMPLE_THRESHOLD
     if ctrl is not None:
-        xc_new, cmd_new = ctrl(xc, x + noise, ref, gains)
-        xc_next = ca.if_else(flag > 0.5, xc_new, xc)
-        cmd_next = ca.if_else(flag > 0.5, cmd_new, cmd)
+        xc_new, cmd_new = ctrl(xc, x + q["noise"], q["ref"], f["gains"])
+        xc_next = ca.if_else(sample, xc_new, xc)
+        cmd_next = ca.if_else(sample, cmd_new, cmd)
     else:
-        xc_next, cmd_next = xc, ca.if_else(flag > 0.5, ext, cmd)
-    fins_next = fin_servo(fins, cmd_next, act, dt)
-    off = act[3:5]
-    u0 = ca.vertcat(fins + off, prop)
-    u1 = ca.vertcat(fins_next + off, prop)
-    x_next = _step_function()(x, u0, u1, p, vc, dt)
+        xc_next, cmd_next = xc, ca.if_else(sample, q["command"], cmd)
+    fins_next = fin_servo(fins, cmd_next, f["actuator"], f["dt"])
+    off = ACTUATOR.split(f["actuator"])["offset"]
+    u0 = plant_inputs(fins, off, f)
+    u1 = plant_inputs(fins_next, off, f)
+    x_next = rk4_step_function()(x, u0, u1, f["p"], f["current"], f["dt"])
     s_next = ca.vertcat(x_next, fins_next, xc_next, cmd_next)
     name = f"remus_cl_{ctrl.name() if ctrl is not None else 'external'}"
-    return ca.Function(name, [s, seq, fixed], [s_next, ca.SX(0, 1)])
+    return ca.Function(name, [s, seq, fixed], [s_next, ca.SX(0, 1)], ["s", "seq", "fixed"], ["s_next", "y"])
 
 
 @cache
@@ -146,7 +162,7 @@ def simulate_closed_loop(
     Trajectory
         With ``extra`` signals ``delta_s_cmd, delta_r_cmd, z_ref, psi_ref``.
     """
-    x0 = vector(x0, "x0", (12,))
+    x0 = vector(x0, "x0", (NX,))
     t_final = number(t_final, "t_final", 0.0, 1e6, open_low=True)
     dt = number(dt, "dt", 0.0, 1.0, open_low=True)
     actuator = actuator or Actuator(limit=vehicle.delta_max, rate_limit=vehicle.delta_rate_max)
@@ -161,26 +177,28 @@ def simulate_closed_loop(
     t = np.arange(n + 1) * dt
     autopilot.reset()
     trim = autopilot.trim
-    X_prop, K_prop = vector(thrust, "thrust", (2,)) if thrust is not None else (trim.u[2], vehicle.K_prop)
-    fins = np.asarray(trim.u[:2], float) if fins0 is None else vector(fins0, "fins0", (2,))
+    X_prop, K_prop = vector(thrust, "thrust", (2,)) if thrust is not None else (trim.u[INPUT_INDEX["X_prop"]], vehicle.K_prop)
+    fins = np.array([trim.u[INPUT_INDEX[f]] for f in FIN_NAMES]) if fins0 is None else vector(fins0, "fins0", (NFIN,))
     refs = reference(t)
     noise = sensors.noise(n_samples)
     ctrl = autopilot.casadi_step
     loop = prepare(autopilot)
-    fixed = np.concatenate(
-        [
-            model_parameters(vehicle),
-            environment.vector(),
-            [dt, X_prop, K_prop],
-            actuator.vector(dt),
-            autopilot.gains if ctrl is not None else [],
-        ]
+    gains = autopilot.gains if ctrl is not None else np.zeros(0)
+    fixed = fixed_layout(len(gains)).pack(
+        p=model_parameters(vehicle),
+        current=environment.vector(),
+        dt=dt,
+        X_prop=X_prop,
+        K_prop=K_prop,
+        actuator=actuator.vector(dt),
+        gains=gains,
     )
-    seq = np.zeros((n, 17))
-    seq[::n_sub, 0] = 1.0
-    seq[:, 1:3] = refs[:-1]
-    seq[::n_sub, 3:15] = noise
-    s0 = np.concatenate([x0, fins, autopilot.xc0 if ctrl is not None else [], fins])
+    seq = np.zeros((n, SEQ.size))
+    seq[::n_sub, SEQ.index("sample")] = 1.0
+    seq[:, SEQ.slice("ref")] = refs[:-1]
+    seq[::n_sub, SEQ.slice("noise")] = noise
+    S_layout = state_layout(autopilot.n_state if ctrl is not None else 0)
+    s0 = S_layout.pack(x=x0, fins=fins, xc=autopilot.xc0 if ctrl is not None else [], cmd=fins)
     if ctrl is not None:
         S, _, done = loop.run(s0, seq, fixed)
     else:
@@ -189,26 +207,25 @@ def simulate_closed_loop(
         done = n
         for k in range(n_samples):
             a, b = k * n_sub, (k + 1) * n_sub
-            y = s[:12] + noise[k]
-            seq[a, 15:17] = autopilot.step(y, refs[a])
+            y = s[S_layout.slice("x")] + noise[k]
+            seq[a, SEQ.slice("command")] = autopilot.step(y, refs[a])
             S[a:b], _, d = loop.run(s, seq[a:b], fixed)
             if d < n_sub:
                 done = a + d
                 break
             s = S[b - 1]
-    x = np.vstack([x0, S[:, :12]])
-    fin_hist = np.vstack([fins, S[:, 12:14]])
-    cmd_hist = np.vstack([S[0, -2:], S[:, -2:]]) if n else fin_hist
+    x = np.vstack([x0, S[:, S_layout.slice("x")]])
+    fin_hist = np.vstack([fins, S[:, S_layout.slice("fins")]])
+    cmd = S_layout.slice("cmd")
+    cmd_hist = np.vstack([S[0, cmd], S[:, cmd]]) if n else fin_hist
     if done < n:
         x[done + 2 :] = np.nan
-    u = np.column_stack([fin_hist + actuator.offset, np.full(n + 1, X_prop), np.full(n + 1, K_prop)])
-    extra = {
-        "delta_s_cmd": cmd_hist[:, 0],
-        "delta_r_cmd": cmd_hist[:, 1],
-        "z_ref": refs[:, 0],
-        "psi_ref": refs[:, 1],
-        "delta_s_servo": fin_hist[:, 0],
-        "delta_r_servo": fin_hist[:, 1],
-    }
+    u = np.zeros((n + 1, len(INPUT_NAMES)))
+    for k, f in enumerate(FIN_NAMES):
+        u[:, INPUT_INDEX[f]] = fin_hist[:, k] + actuator.offset[k]
+    u[:, INPUT_INDEX["X_prop"]], u[:, INPUT_INDEX["K_prop"]] = X_prop, K_prop
+    extra = {f"{f}_cmd": cmd_hist[:, k] for k, f in enumerate(FIN_NAMES)}
+    extra.update({name: refs[:, k] for k, name in enumerate(REFERENCE_NAMES)})
+    extra.update({f"{f}_servo": fin_hist[:, k] for k, f in enumerate(FIN_NAMES)})
     check_trajectory(t, x, theta_limit)
     return Trajectory(t=t, x=x, u=u, vehicle=vehicle.name, extra=extra)

@@ -1,8 +1,11 @@
 """Autopilot design files (``designs/*.toml``): schema, validation, building the autopilot.
 
 See ``designs/README.md`` for the annotated schema. Units in the file are the ones
-a person writes (m, s, degrees); they are converted to SI and radians here, once.
-Every error names the file, the key and the allowed range.
+a person writes (m, s, degrees); they are converted to SI and radians once, by the
+method's declared parameters. The method list and each method's parameter schema come
+from the registry :data:`remus_control.autopilots.METHODS`; this module holds only
+the generic validator and the :class:`Design` type. Every error names the file, the
+key and the allowed range.
 """
 
 from __future__ import annotations
@@ -15,26 +18,28 @@ from typing import Any
 
 from .errors import DesignError, ParameterError, TrimError
 from .fileio import check_name, read_toml
-from .vehicle import Vehicle, is_number, load_vehicle
+from .loops import LOOPS
+from .parameters import is_number
+from .requirements import REQUIREMENTS
+from .vehicle import Vehicle, load_vehicle
 
-__all__ = ["Design", "load_design", "SCHEMA", "REQUIREMENTS", "METHODS"]
+__all__ = ["Design", "load_design", "schema", "method_names", "TOP", "ACTUATOR", "MANOEUVRE"]
 
 INF = math.inf
 DEG = math.pi / 180
 
 # key -> (kind, low, high, default); kind: "float", "float>" (low bound excluded), "int", "bool",
-# "str:<choices>", "list:<n>" (n weights, each > low)
+# "str:<choices>", "list:<n>" (n weights, each > low), "table"
 TOP = {
     "name": ("str", None, None, None),
     "description": ("str", None, None, ""),
     "vehicle": ("str", None, None, "prestero2001"),
     "speed": ("float", 0.3, 3.0, None),
-    "loop": ("str:depth|heading|both", None, None, None),
-    "method": ("str:pid|lqr|mpc|prestero-pd", None, None, None),
+    "loop": ("str:" + "|".join([*LOOPS, "both"]), None, None, None),
+    "method": ("str", None, None, None),  # one of the registry's names (checked against it at load time)
     "sample_time": ("float", 0.01, 2.0, None),
     "plant_dt": ("float", 0.001, 0.1, 0.01),
-    "depth": ("table", None, None, None),
-    "heading": ("table", None, None, None),
+    **{loop: ("table", None, None, None) for loop in LOOPS},
     "actuator": ("table", None, None, None),
     "manoeuvre": ("table", None, None, None),
     "requirements": ("table", None, None, None),
@@ -54,87 +59,22 @@ MANOEUVRE = {
     "large_depth_step_m": ("float", -50.0, 50.0, 20.0),
     "large_heading_step_deg": ("float", -180.0, 180.0, 150.0),
 }
-#: Parameters of each method and loop, in file units; converted by the factor.
-SCHEMA: dict[tuple[str, str], dict[str, tuple]] = {
-    ("pid", "depth"): {
-        "kp_z_deg_per_m": ("float", 0.0, 90.0, None),
-        "ki_z_deg_per_m_s": ("float", 0.0, 20.0, 0.0),
-        "kd_z_deg_per_m_per_s": ("float", 0.0, 200.0, 0.0),
-        "derivative_filter_s": ("float", 0.01, 10.0, 0.5),
-        "theta_max_deg": ("float", 1.0, 45.0, 20.0),
-        "kp_theta": ("float", 0.0, 50.0, None),
-        "ki_theta_per_s": ("float", 0.0, 20.0, 0.0),
-        "kq_s": ("float", 0.0, 50.0, 0.0),
-    },
-    ("pid", "heading"): {
-        "kp": ("float", 0.0, 50.0, None),
-        "ki_per_s": ("float", 0.0, 10.0, 0.0),
-        "kr_s": ("float", 0.0, 50.0, 0.0),
-        "error_max_deg": ("float", 1.0, 180.0, 180.0),
-    },
-    ("prestero-pd", "depth"): {
-        "Kp": ("float", 0.0, 100.0, 10.345),
-        "Td_s": ("float", 0.0, 10.0, 0.210),
-        "gamma_rad_per_m": ("float", -10.0, 0.0, -0.772),
-        "feedforward_trim": ("bool", None, None, False),
-    },
-    ("lqr", "depth"): {
-        "Q": ("list:5", 0.0, None, None),
-        "R": ("float>", 0.0, None, None),
-        "error_max_m": ("float", 0.1, 100.0, 2.0),
-    },
-    ("lqr", "heading"): {
-        "Q": ("list:4", 0.0, None, None),
-        "R": ("float>", 0.0, None, None),
-        "error_max_deg": ("float", 1.0, 180.0, 30.0),
-    },
-    ("mpc", "depth"): {
-        "horizon": ("int", 2, 200, 30),
-        "Q": ("list:5", 0.0, None, None),
-        "R": ("float>", 0.0, None, None),
-        "S": ("float", 0.0, None, 0.0),
-        "theta_max_deg": ("float", 1.0, 45.0, 20.0),
-        "pitch_limit": ("str:soft|hard", None, None, "soft"),
-        "soft_weight": ("float", 0.0, None, 1e4),
-        "solver": ("str:daqp|qpoases", None, None, "daqp"),
-        "integral_band_m": ("float", 0.0, 100.0, 1.0),
-        "error_max_m": ("float", 0.1, 1000.0, 1000.0),
-    },
-    ("mpc", "heading"): {
-        "horizon": ("int", 2, 200, 30),
-        "Q": ("list:4", 0.0, None, None),
-        "R": ("float>", 0.0, None, None),
-        "S": ("float", 0.0, None, 0.0),
-        "r_max_deg_s": ("float", 0.5, 45.0, 10.0),
-        "soft_weight": ("float", 0.0, None, 1e4),
-        "solver": ("str:daqp|qpoases", None, None, "daqp"),
-        "integral_band_deg": ("float", 0.0, 180.0, 5.0),
-        "error_max_deg": ("float", 1.0, 180.0, 180.0),
-    },
-}
-METHODS = sorted({m for m, _ in SCHEMA})
-#: Requirement name -> (metric, "max"|"min", unit).
-REQUIREMENTS = {}
-for _metric, _unit in [
-    ("depth_overshoot_pct", "%"),
-    ("depth_settling_time_s", "s"),
-    ("depth_rise_time_s", "s"),
-    ("depth_error_m", "m"),
-    ("heading_overshoot_pct", "%"),
-    ("heading_settling_time_s", "s"),
-    ("heading_rise_time_s", "s"),
-    ("heading_error_deg", "deg"),
-    ("fin_angle_deg", "deg"),
-    ("fin_saturated_time_s", "s"),
-    ("fin_rate_deg_s", "deg/s"),
-    ("heading_excursion_deg", "deg"),
-    ("depth_excursion_m", "m"),
-    ("roll_excursion_deg", "deg"),
-    ("pitch_deg", "deg"),
-]:
-    REQUIREMENTS[f"{_metric}_max"] = (_metric, "max", _unit)
-for _metric, _unit in [("gain_margin_db", "dB"), ("phase_margin_deg", "deg"), ("disk_margin", ""), ("delay_margin_s", "s")]:
-    REQUIREMENTS[f"{_metric}_min"] = (_metric, "min", _unit)
+
+
+def _methods() -> dict:
+    from .autopilots import METHODS  # the registry (imported when a design is read, not with the package)
+
+    return METHODS
+
+
+def method_names() -> list[str]:
+    """The design methods a file may name (the registry's keys)."""
+    return sorted(_methods())
+
+
+def schema(method: str, loop: str) -> dict:
+    """The validator's schema of a method's loop table: key -> (kind, low, high, default)."""
+    return _methods()[method].schema(loop)
 
 
 def _check(where: str, table: dict, schema: dict, section: str) -> dict:
@@ -236,7 +176,8 @@ class Design:
 
     @property
     def loops(self) -> tuple:
-        return ("depth", "heading") if self.loop == "both" else (self.loop,)
+        """The loops the design closes, in the order of :data:`~remus_control.loops.LOOPS`."""
+        return tuple(LOOPS) if self.loop == "both" else (self.loop,)
 
     def vehicle(self) -> Vehicle:
         """The design's vehicle parameter set."""
@@ -272,7 +213,7 @@ class Design:
         )
 
     def build(self, vehicle: Vehicle | None = None, trim_point=None):
-        """The autopilot, designed on the decoupled linear models at the design's trim.
+        """The autopilot, designed by its method on the loops' decoupled linear models at the design's trim.
 
         Parameters
         ----------
@@ -281,85 +222,24 @@ class Design:
         trim_point : TrimPoint, optional
             Trim to design at (default: level flight at ``speed``).
         """
-        from .autopilots import Combined, LQRDepth, LQRHeading, MPCDepth, MPCHeading, PIDDepth, PIDHeading, PresteroPD
-        from .linearize import decouple, linearize
+        from .autopilots import Combined, DesignSetup
+        from .linearize import decouple_loop, linearize
 
         v = vehicle or self.vehicle()
         tp = trim_point or self.trim_point(v)
-        pitch, yaw = decouple(linearize(v, tp))
-        h, lim = self.sample_time, self.actuator["fin_limit_deg"] * DEG
-        rate = self.actuator["fin_rate_limit_deg_s"] * DEG
-        where = self.path
-        built = {}
-        for loop in self.loops:
-            p = self.params[loop]
-            m = self.method
-            if (m, loop) == ("pid", "depth"):
-                built[loop] = PIDDepth(
-                    tp,
-                    h,
-                    lim,
-                    kp_z=p["kp_z_deg_per_m"] * DEG,
-                    ki_z=p["ki_z_deg_per_m_s"] * DEG,
-                    kd_z=p["kd_z_deg_per_m_per_s"] * DEG,
-                    tf=p["derivative_filter_s"],
-                    theta_max=p["theta_max_deg"] * DEG,
-                    kp_theta=p["kp_theta"],
-                    ki_theta=p["ki_theta_per_s"],
-                    kq=p["kq_s"],
-                )
-            elif (m, loop) == ("pid", "heading"):
-                built[loop] = PIDHeading(
-                    tp, h, lim, kp=p["kp"], ki=p["ki_per_s"], kr=p["kr_s"], error_max=p["error_max_deg"] * DEG
-                )
-            elif (m, loop) == ("prestero-pd", "depth"):
-                built[loop] = PresteroPD(
-                    tp, h, lim, kp=p["Kp"], td=p["Td_s"], gamma=p["gamma_rad_per_m"], feedforward_trim=p["feedforward_trim"]
-                )
-            elif (m, loop) == ("lqr", "depth"):
-                built[loop] = LQRDepth(tp, h, lim, pitch=pitch, Q=p["Q"], R=p["R"], error_max=p["error_max_m"], where=where)
-            elif (m, loop) == ("lqr", "heading"):
-                built[loop] = LQRHeading(tp, h, lim, yaw=yaw, Q=p["Q"], R=p["R"], error_max=p["error_max_deg"] * DEG, where=where)
-            elif (m, loop) == ("mpc", "depth"):
-                built[loop] = MPCDepth(
-                    tp,
-                    h,
-                    lim,
-                    pitch=pitch,
-                    Q=p["Q"],
-                    R=p["R"],
-                    S=p["S"],
-                    N=p["horizon"],
-                    fin_rate=rate,
-                    theta_max=p["theta_max_deg"] * DEG,
-                    soft_weight=p["soft_weight"],
-                    hard=p["pitch_limit"] == "hard",
-                    solver=p["solver"],
-                    integral_band=p["integral_band_m"],
-                    error_max=p["error_max_m"],
-                    where=where,
-                )
-            elif (m, loop) == ("mpc", "heading"):
-                built[loop] = MPCHeading(
-                    tp,
-                    h,
-                    lim,
-                    yaw=yaw,
-                    Q=p["Q"],
-                    R=p["R"],
-                    S=p["S"],
-                    N=p["horizon"],
-                    fin_rate=rate,
-                    r_max=p["r_max_deg_s"] * DEG,
-                    soft_weight=p["soft_weight"],
-                    solver=p["solver"],
-                    integral_band=p["integral_band_deg"] * DEG,
-                    error_max=p["error_max_deg"] * DEG,
-                    where=where,
-                )
-        if len(built) == 2:
-            return Combined(built["depth"], built["heading"])
-        return built[self.loops[0]]
+        full = linearize(v, tp)
+        setup = DesignSetup(
+            trim=tp,
+            models={loop: decouple_loop(full, loop) for loop in self.loops},
+            full=full,
+            dt=self.sample_time,
+            fin_limit=self.actuator["fin_limit_deg"] * DEG,
+            fin_rate=self.actuator["fin_rate_limit_deg_s"] * DEG,
+            where=self.path,
+        )
+        method = _methods()[self.method]
+        built = [method.build(loop, setup, method.settings(loop, self.params[loop])) for loop in self.loops]
+        return Combined(*built) if len(built) == 2 else built[0]
 
     def with_params(self, changes: dict[str, float]) -> Design:
         """A copy with method parameters changed: keys ``"depth.kp_theta"``, ``"heading.Q[2]"`` ..."""
@@ -422,14 +302,17 @@ def _from_dict(data: dict[str, Any], where: str, digest: str) -> Design:
     act = data.get("actuator", {})
     schema = dict(ACTUATOR, fin_limit_deg=("float", 0.5, round(vlim, 9), round(vlim, 9)))
     d.actuator = _check(where, act, schema, "actuator")
-    for loop in ("depth", "heading"):
+    methods = _methods()
+    if d.method not in methods:
+        raise DesignError(f"key 'method' = {d.method!r}; allowed: {', '.join(sorted(methods))}", where=where)
+    method = methods[d.method]
+    for loop in LOOPS:
         if loop in d.loops:
-            key = (d.method, loop)
-            if key not in SCHEMA:
-                raise DesignError(f"method {d.method!r} has no {loop} loop (methods: {', '.join(METHODS)})", where=where)
+            if loop not in method.loops():
+                raise DesignError(f"method {d.method!r} has no {loop} loop (it has: {', '.join(method.loops())})", where=where)
             if loop not in data:
                 raise DesignError(f"missing table [{loop}] of the {d.method} {loop} loop", where=where)
-            d.params[loop] = _check(where, data[loop], SCHEMA[key], loop)
+            d.params[loop] = _check(where, data[loop], method.schema(loop), loop)
         elif loop in data:
             raise DesignError(f"table [{loop}] given but loop = {d.loop!r}", where=where)
     d.manoeuvre = _check(where, data.get("manoeuvre", {}), MANOEUVRE, "manoeuvre")

@@ -14,14 +14,16 @@ import numpy as np
 
 from .actuators import Actuator, Environment, Sensors
 from .closedloop import Reference, simulate_closed_loop
-from .designs import REQUIREMENTS, Design
-from .errors import DesignError, TrimError
+from .designs import Design
+from .errors import TrimError
 from .metrics import loop_metrics
+from .model import STATE_INDEX
+from .requirements import Margins, check_requirements
 from .simulate import Trajectory
 from .trim import trim
 from .vehicle import Vehicle
 
-__all__ = ["RunResult", "run_manoeuvre", "check_requirements", "margin_metrics"]
+__all__ = ["RunResult", "run_manoeuvre", "design_margins", "check_design"]
 
 
 @dataclass
@@ -87,18 +89,19 @@ def run_manoeuvre(
     psi0 = math.radians(m["initial_heading_deg"]) if initial_heading is None else initial_heading
     T = m["duration_s"] if duration is None else duration
     fly_speed = design.speed if speed is None else speed
+    z, psi = STATE_INDEX["z"], STATE_INDEX["psi"]
     try:
-        start = trim(plant, fly_speed, depth=ap.trim.x[8])
+        start = trim(plant, fly_speed, depth=ap.trim.x[z])
     except TrimError as exc:
         raise TrimError(f"the plant has no trim at {fly_speed} m/s: {exc}", exc.condition, exc.closest) from None
     x0 = start.x.copy()
-    x0[11] = psi0
+    x0[psi] = psi0
     if x0_offset is not None:
         x0 = x0 + np.asarray(x0_offset, float)
     act = actuator or design.actuator_model(plant)
     if fin_offset is not None and any(fin_offset):
         act = Actuator(act.limit, act.rate_limit, act.time_constant, tuple(fin_offset))
-    ref = Reference(start.x[8] + dz, psi0 + dpsi)
+    ref = Reference(start.x[z] + dz, psi0 + dpsi)
     traj = simulate_closed_loop(
         plant,
         ap,
@@ -116,47 +119,15 @@ def run_manoeuvre(
     return RunResult(design, traj, metrics, ap, plant, dz, dpsi, {"trim": start, "actuator": act})
 
 
-def margin_metrics(design: Design, autopilot, vehicle: Vehicle | None = None) -> dict:
-    """Worst (smallest) linear margins over the design's loops, with per-loop detail."""
+def design_margins(design: Design, autopilot, vehicle: Vehicle | None = None) -> Margins:
+    """The linear margins of each of the design's loops at the autopilot's trim (a :class:`Margins`)."""
     from .analysis import analyse_loop
 
     v = vehicle or design.vehicle()
-    out = {}
-    worst = {"gain_margin_db": math.inf, "phase_margin_deg": math.inf, "disk_margin": math.inf, "delay_margin_s": math.inf}
-    for loop in design.loops:
-        sub = autopilot if len(design.loops) == 1 else getattr(autopilot, loop)
-        a = analyse_loop(v, sub, loop)
-        for k in worst:
-            worst[k] = min(worst[k], a[k])
-        out[loop] = dict(a)
-        if not a["closed_loop_stable"]:
-            for k in worst:
-                worst[k] = -math.inf
-    out.update(worst)
-    return out
+    subs = {loop: autopilot if len(design.loops) == 1 else getattr(autopilot, loop) for loop in design.loops}
+    return Margins({loop: analyse_loop(v, sub, loop) for loop, sub in subs.items()})
 
 
-def check_requirements(design: Design, metrics: dict) -> list[dict]:
-    """One row per requirement: name, bound, measured value, unit, passed."""
-    rows = []
-    for name, bound in design.requirements.items():
-        metric, kind, unit = REQUIREMENTS[name]
-        if metric not in metrics:
-            raise DesignError(f"requirement {name!r} does not apply to a {design.loop} manoeuvre", where=design.path)
-        value = metrics[metric]
-        if isinstance(value, float) and math.isnan(value):
-            passed = False  # never reached (e.g. never settled)
-        else:
-            passed = value <= bound if kind == "max" else value >= bound
-        rows.append(
-            {
-                "requirement": name,
-                "metric": metric,
-                "kind": kind,
-                "bound": bound,
-                "value": value,
-                "unit": unit,
-                "passed": bool(passed),
-            }
-        )
-    return rows
+def check_design(design: Design, metrics: dict) -> list[dict]:
+    """The design's requirements checked against ``metrics`` (a run's, with or without the margins)."""
+    return check_requirements(design.requirements, metrics, where=design.path)

@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 
+from .loops import FIN_NAMES, LOOPS
+from .model import STATE_INDEX
 from .simulate import Trajectory
 
 __all__ = ["step_figures", "loop_metrics"]
@@ -59,38 +61,36 @@ def step_figures(
 def loop_metrics(
     traj: Trajectory, loops, trim_x, fin_limit: float, depth_step: float, heading_step: float, band_pct: float = 5.0
 ) -> dict:
-    """All figures of a manoeuvre, flat, keys with units (the requirement names add ``_max``/``_min``)."""
+    """All figures of a manoeuvre, flat, keys with units (the requirement names add ``_max``/``_min``).
+
+    Per loop flown: rise, settling (band: ``band_pct`` of the step, at least the loop's
+    least band), overshoot and steady error of its tracked state; per loop not flown:
+    its excursion (e.g. the heading change during a depth manoeuvre); fin angle,
+    saturated time and rate; roll excursion from trim; largest pitch.
+    """
     t = traj.t
     m: dict[str, float] = {}
-    z0 = traj.z[0]
-    psi = np.unwrap(traj.psi)
-    psi0 = psi[0]
-    if "depth" in loops:
-        f = step_figures(t, traj.z, z0, z0 + depth_step, band_pct, band_abs=0.05)
-        m.update(
-            depth_rise_time_s=f["rise_time_s"],
-            depth_settling_time_s=f["settling_time_s"],
-            depth_overshoot_pct=f["overshoot_pct"],
-            depth_error_m=f["final_error"],
-        )
-    if "heading" in loops:
-        ref = psi0 + heading_step
-        f = step_figures(t, np.degrees(psi), math.degrees(psi0), math.degrees(ref), band_pct, band_abs=0.5)
-        m.update(
-            heading_rise_time_s=f["rise_time_s"],
-            heading_settling_time_s=f["settling_time_s"],
-            heading_overshoot_pct=f["overshoot_pct"],
-            heading_error_deg=f["final_error"],
-        )
-    servo = np.column_stack([traj.signals.get("delta_s_servo", traj.delta_s), traj.signals.get("delta_r_servo", traj.delta_r)])
+    steps = {"depth": depth_step, "heading": heading_step}
+    for name, spec in LOOPS.items():
+        y = traj.signals[spec.tracked]
+        y = np.unwrap(y) if spec.wraps else y
+        y0 = y[0]
+        if name in loops:
+            f = step_figures(t, spec.display(y), spec.display(y0), spec.display(y0 + steps[name]), band_pct, band_abs=spec.band)
+            m[f"{name}_rise_time_s"] = f["rise_time_s"]
+            m[f"{name}_settling_time_s"] = f["settling_time_s"]
+            m[f"{name}_overshoot_pct"] = f["overshoot_pct"]
+            m[f"{name}_error_{spec.unit}"] = f["final_error"]
+    servo = np.column_stack([traj.signals.get(f"{f}_servo", traj.signals[f]) for f in FIN_NAMES])
     dt = t[1] - t[0]
     m["fin_angle_deg"] = float(np.degrees(np.max(np.abs(servo))))
     m["fin_saturated_time_s"] = float(np.sum(np.any(np.abs(servo) >= fin_limit - 1e-9, axis=1)) * dt)
     m["fin_rate_deg_s"] = float(np.degrees(np.max(np.abs(np.diff(servo, axis=0)))) / dt) if len(t) > 1 else 0.0
-    if "heading" not in loops:
-        m["heading_excursion_deg"] = float(np.degrees(np.max(np.abs(psi - psi0))))
-    if "depth" not in loops:
-        m["depth_excursion_m"] = float(np.max(np.abs(traj.z - z0)))
-    m["roll_excursion_deg"] = float(np.degrees(np.max(np.abs(traj.phi - trim_x[9]))))
+    for name, spec in LOOPS.items():
+        if name not in loops:
+            y = traj.signals[spec.tracked]
+            y = np.unwrap(y) if spec.wraps else y
+            m[f"{name}_excursion_{spec.unit}"] = float(spec.display(np.max(np.abs(y - y[0]))))
+    m["roll_excursion_deg"] = float(np.degrees(np.max(np.abs(traj.phi - trim_x[STATE_INDEX["phi"]]))))
     m["pitch_deg"] = float(np.degrees(np.max(np.abs(traj.theta))))
     return m

@@ -34,11 +34,14 @@ import casadi as ca
 import numpy as np
 
 from .arguments import vector
-from .vehicle import PARAMETERS, Vehicle
+from .layout import Layout
+from .parameters import PARAMETERS, ParameterSet
 
 __all__ = [
     "STATE_NAMES",
     "INPUT_NAMES",
+    "STATE",
+    "INPUT",
     "FORCE_GROUPS",
     "symbolic",
     "model_parameters",
@@ -54,6 +57,9 @@ INPUT_NAMES = ("delta_s", "delta_r", "X_prop", "K_prop")
 FORCE_GROUPS = ("hydrostatic", "damping_lift", "added_mass", "rigid_body", "control")
 STATE_INDEX = {n: i for i, n in enumerate(STATE_NAMES)}
 INPUT_INDEX = {n: i for i, n in enumerate(INPUT_NAMES)}
+#: The state and input vectors by name (split a casadi or numpy vector into its signals).
+STATE = Layout(*STATE_NAMES)
+INPUT = Layout(*INPUT_NAMES)
 NP = len(PARAMETERS)
 #: Length of the numeric parameter vector of the compiled functions: the vehicle
 #: parameters followed by the 36 entries of the inverse mass matrix (row major).
@@ -212,20 +218,20 @@ def mass_matrix_from_params(params) -> np.ndarray:
     return np.array(symbolic()["mass"](vec))
 
 
-def mass_matrix_numeric(vehicle: Vehicle) -> np.ndarray:
+def mass_matrix_numeric(vehicle: ParameterSet) -> np.ndarray:
     """Numeric 6x6 mass matrix of a vehicle (kg, kg m, kg m^2)."""
     return mass_matrix_from_params(vehicle.params)
 
 
 @lru_cache(maxsize=256)
-def _model_parameters(vehicle: Vehicle) -> np.ndarray:
+def _model_parameters(vehicle: ParameterSet) -> np.ndarray:
     Minv = np.linalg.inv(mass_matrix_numeric(vehicle))
     out = np.concatenate([vehicle.vector(), Minv.reshape(-1)])
     out.setflags(write=False)
     return out
 
 
-def model_parameters(vehicle: Vehicle) -> np.ndarray:
+def model_parameters(vehicle: ParameterSet) -> np.ndarray:
     """The numeric parameter vector ``p`` of the model functions for a vehicle.
 
     The inverse mass matrix is computed here, once per parameter set (cached).
@@ -237,7 +243,7 @@ def _current(current) -> np.ndarray:
     return np.zeros(3) if current is None else vector(current, "current", (3,))
 
 
-def state_derivative(vehicle: Vehicle, x, u, current=None) -> np.ndarray:
+def state_derivative(vehicle: ParameterSet, x, u, current=None) -> np.ndarray:
     """Time derivative of the state, seed eqs. (1)-(6) plus kinematics.
 
     Parameters
@@ -258,7 +264,7 @@ def state_derivative(vehicle: Vehicle, x, u, current=None) -> np.ndarray:
     return np.array(f(vector(x, "x", (12,)), vector(u, "u", (4,)), model_parameters(vehicle), _current(current))).ravel()
 
 
-def forces(vehicle: Vehicle, x, u, current=None) -> dict[str, np.ndarray]:
+def forces(vehicle: ParameterSet, x, u, current=None) -> dict[str, np.ndarray]:
     """Body-frame forces and moments ``[X Y Z K M N]`` (N, N m) by origin.
 
     Groups: ``hydrostatic``; ``damping_lift`` (cross-flow drag, body and fin lift,

@@ -29,16 +29,17 @@ import numpy as np
 from .errors import ParameterError, ScenarioError
 from .fileio import check_name, read_toml
 from .model import STATE_INDEX, STATE_NAMES
+from .parameters import PARAMETERS, is_number
 from .simulate import Trajectory, simulate
-from .vehicle import PARAMETERS, Vehicle, is_number, load_vehicle
+from .vehicle import Vehicle, load_vehicle
 
-__all__ = ["Scenario", "load_scenario", "run_scenario", "summarize"]
+__all__ = ["OpenLoopScenario", "load_scenario", "run_scenario", "trajectory_summary"]
 
 _ANGLE_STATES = ("p", "q", "r", "phi", "theta", "psi")
 
 
 @dataclass(frozen=True)
-class Scenario:
+class OpenLoopScenario:
     """A validated open-loop manoeuvre (SI units, radians)."""
 
     name: str
@@ -87,7 +88,7 @@ def _num(where, key, value):
     return float(value)
 
 
-def load_scenario(path: str | Path) -> Scenario:
+def load_scenario(path: str | Path) -> OpenLoopScenario:
     """Load and validate a scenario file; errors name the file and the key.
 
     Raises
@@ -144,7 +145,7 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(f"key 'name' {why}", where=where)
     if not isinstance(data.get("description", ""), str):
         raise ScenarioError("key 'description' must be a string", where=where)
-    scenario = Scenario(
+    scenario = OpenLoopScenario(
         name=name,
         description=data.get("description", ""),
         duration=duration,
@@ -185,18 +186,18 @@ def load_scenario(path: str | Path) -> Scenario:
             angles.append(math.radians(a))
         fins.append((start, *angles))
     fins.sort(key=lambda s: s[0])
-    return Scenario(**{**scenario.__dict__, "fins": tuple(fins)})
+    return OpenLoopScenario(**{**scenario.__dict__, "fins": tuple(fins)})
 
 
-def run_scenario(scenario: Scenario | str | Path, vehicle: str | Path | Vehicle | None = None) -> Trajectory:
+def run_scenario(scenario: OpenLoopScenario | str | Path, vehicle: str | Path | Vehicle | None = None) -> Trajectory:
     """Simulate a scenario open loop; returns the :class:`Trajectory`."""
-    if not isinstance(scenario, Scenario):
+    if not isinstance(scenario, OpenLoopScenario):
         scenario = load_scenario(scenario)
     v = scenario.make_vehicle(vehicle)
     return simulate(v, scenario.x0, scenario.times(), scenario.inputs(v))
 
 
-def summarize(traj: Trajectory) -> dict[str, float]:
+def trajectory_summary(traj: Trajectory) -> dict[str, float]:
     """Figures a person checks first: final depth, extreme pitch, steady yaw rate ..."""
     n = len(traj.t)
     late = slice(max(0, n - max(2, n // 20)), n)

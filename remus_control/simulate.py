@@ -28,6 +28,7 @@ import numpy as np
 from .arguments import vector
 from .codegen import Loop
 from .errors import ArgumentError, SimulationError
+from .layout import Layout
 from .model import INPUT_NAMES, NPARAM, STATE_INDEX, STATE_NAMES, model_parameters, symbolic
 from .vehicle import Vehicle
 
@@ -49,21 +50,28 @@ def rk4_step(f, x, u0, u1, dt, *args):
 
 
 @cache
-def _step_function() -> ca.Function:
-    """The RK4 step of the one model: ``(x, u_n, u_{n+1}, p, vc, dt) -> x_{n+1}``."""
+def rk4_step_function() -> ca.Function:
+    """The RK4 step of the one model: ``(x, u0, u1, p, vc, dt) -> x_next`` (named ports)."""
     f = symbolic()["f"]
-    x, u0, u1 = ca.SX.sym("x", 12), ca.SX.sym("u0", 4), ca.SX.sym("u1", 4)
+    nx, nu = len(STATE_NAMES), len(INPUT_NAMES)
+    x, u0, u1 = ca.SX.sym("x", nx), ca.SX.sym("u0", nu), ca.SX.sym("u1", nu)
     p, vc, dt = ca.SX.sym("p", NPARAM), ca.SX.sym("vc", 3), ca.SX.sym("dt")
     xn = ca.cse(rk4_step(f, x, u0, u1, dt, p, vc))
-    return ca.Function("remus_rk4_step", [x, u0, u1, p, vc, dt], [xn])
+    return ca.Function("remus_rk4_step", [x, u0, u1, p, vc, dt], [xn], ["x", "u0", "u1", "p", "vc", "dt"], ["x_next"])
+
+
+#: Per-step inputs of an open-loop run, and what stays fixed.
+OPEN_SEQ = Layout(("u0", len(INPUT_NAMES)), ("u1", len(INPUT_NAMES)))
+OPEN_FIXED = Layout(("p", NPARAM), ("current", 3), "dt")
 
 
 @cache
 def _open_loop() -> Loop:
     """Loop body of an open-loop run: state x, per-step inputs [u_n; u_{n+1}], fixed [p; vc; dt]."""
-    x, seq, fixed = ca.SX.sym("x", 12), ca.SX.sym("seq", 8), ca.SX.sym("fixed", NPARAM + 4)
-    xn = _step_function()(x, seq[:4], seq[4:], fixed[:NPARAM], fixed[NPARAM : NPARAM + 3], fixed[NPARAM + 3])
-    return Loop(ca.Function("remus_open_loop", [x, seq, fixed], [xn, ca.SX(0, 1)]))
+    x, seq, fixed = ca.SX.sym("x", len(STATE_NAMES)), ca.SX.sym("seq", OPEN_SEQ.size), ca.SX.sym("fixed", OPEN_FIXED.size)
+    q, f = OPEN_SEQ.split(seq), OPEN_FIXED.split(fixed)
+    xn = rk4_step_function()(x, q["u0"], q["u1"], f["p"], f["current"], f["dt"])
+    return Loop(ca.Function("remus_open_loop", [x, seq, fixed], [xn, ca.SX(0, 1)], ["x", "seq", "fixed"], ["x_next", "y"]))
 
 
 def check_trajectory(t: np.ndarray, x: np.ndarray, theta_limit: float = THETA_LIMIT) -> None:
@@ -147,7 +155,7 @@ def simulate(vehicle: Vehicle, x0, t, u, current=None, theta_limit: float = THET
         u = np.tile(u, (n, 1))
     x0 = vector(x0, "x0", (12,))
     vc = np.zeros(3) if current is None else vector(current, "current", (3,))
-    fixed = np.concatenate([model_parameters(vehicle), vc, [dt]])
+    fixed = OPEN_FIXED.pack(p=model_parameters(vehicle), current=vc, dt=dt)
     X, _, done = _open_loop().run(x0, np.hstack([u[:-1], u[1:]]), fixed)
     x = np.vstack([x0, X])
     if done < n - 1:

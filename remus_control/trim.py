@@ -27,6 +27,7 @@ import numpy as np
 from .arguments import number
 from .errors import ArgumentError, TrimError
 from .model import INPUT_NAMES, NPARAM, STATE_NAMES, model_parameters, symbolic
+from .parameters import PARAMETER_INDEX
 from .vehicle import Vehicle
 
 __all__ = ["TrimPoint", "trim"]
@@ -136,7 +137,7 @@ def _problem(mode: str) -> dict:
     pp = -ca.sin(theta) * psidot_d
     qq = ca.sin(phi) * ca.cos(theta) * psidot_d
     rr = ca.cos(phi) * ca.cos(theta) * psidot_d
-    Kprop = p[_PINDEX["K_prop"]]
+    Kprop = p[PARAMETER_INDEX["K_prop"]]
     x = ca.vertcat(uu, v, w, pp, qq, rr, 0, 0, depth, phi, theta, 0)
     u = ca.vertcat(ds, dr, Xprop, Kprop)
     xdot = S["f"](x, u, p, ca.DM.zeros(3))
@@ -149,11 +150,6 @@ def _problem(mode: str) -> dict:
         "newton": ca.rootfinder(f"trim_newton_{mode}", "newton", gfun, {"abstol": 1e-13, "max_iter": 50, "error_on_fail": False}),
         "nlp": {"x": z, "p": par, "f": ca.sumsqr(g)},
     }
-
-
-from .vehicle import PARAMETERS as _P  # noqa: E402
-
-_PINDEX = {n: i for i, n in enumerate(_P)}
 
 
 @cache

@@ -21,7 +21,6 @@ import numpy as np
 from scipy.optimize import differential_evolution, minimize
 
 from .analysis import (
-    LOOP_FIN,
     closed_loop_linear,
     frequency_grid,
     frequency_response,
@@ -29,13 +28,16 @@ from .analysis import (
     loop_transfer,
     margins_from_response,
 )
-from .designs import REQUIREMENTS, Design, load_design
+from .designs import Design, load_design
 from .errors import ArgumentError, DesignError, OutputError, RemusControlError
 from .fileio import output_file
+from .loops import LOOPS
 from .metrics import step_figures
+from .requirements import REQUIREMENTS, check_requirements, violation
 
 __all__ = ["tune", "TuneResult", "linear_figures"]
 
+#: The margins the linear stage computes (no disk margin: it is costly and the others bound it).
 MARGINS = ("gain_margin_db", "phase_margin_deg", "delay_margin_s")
 
 
@@ -67,19 +69,18 @@ def linear_figures(design: Design, autopilot=None) -> dict:
         if not internally_stable(cl):
             out[f"{loop}_unstable"] = True
             continue
-        fin, states, ref, o = LOOP_FIN[loop]
-        step = design.manoeuvre["depth_step_m"] if loop == "depth" else math.radians(design.manoeuvre["heading_step_deg"])
+        spec = LOOPS[loop]
+        step = spec.step(design.manoeuvre)
         n = int(round(design.manoeuvre["duration_s"] / ap.dt)) + 1
         t = np.arange(n) * ap.dt
         resp = control.forced_response(cl, t, np.full(n, step))
-        y = np.asarray(resp.outputs[list(cl.output_labels).index(o)])
-        u = np.asarray(resp.outputs[list(cl.output_labels).index(fin)])
-        scale = 1.0 if loop == "depth" else 180 / math.pi
-        f = step_figures(t, y * scale, 0.0, step * scale, design.manoeuvre["settling_band_pct"], 0.05 if loop == "depth" else 0.5)
+        y = np.asarray(resp.outputs[cl.find_output(spec.tracked)])
+        u = np.asarray(resp.outputs[cl.find_output(spec.fin)])
+        f = step_figures(t, y * spec.scale, 0.0, step * spec.scale, design.manoeuvre["settling_band_pct"], spec.band)
         out[f"{loop}_settling_time_s"] = f["settling_time_s"]
         out[f"{loop}_rise_time_s"] = f["rise_time_s"]
         out[f"{loop}_overshoot_pct"] = f["overshoot_pct"]
-        trim_fin = sub.trim.u[0 if loop == "depth" else 1]
+        trim_fin = sub.trim.u[spec.fin_index]
         out["fin_angle_deg"] = max(out.get("fin_angle_deg", 0.0), float(np.degrees(np.max(np.abs(u + trim_fin)))))
         # margins from frequency-response data (as analysis.analyse_loop, coarser grid, no disk margin)
         L, _, _ = loop_transfer(v, sub, loop)
@@ -108,22 +109,11 @@ LINEAR_JUDGES = ("overshoot_pct", "settling_time_s", "rise_time_s") + MARGINS
 
 def _penalty(design: Design, m: dict) -> tuple[float, list]:
     """Sum of normalised requirement violations that the linear figures can judge, and which."""
-    pen, names = 0.0, []
-    for key, bound in design.requirements.items():
-        metric, kind, _ = REQUIREMENTS[key]
-        if metric not in m or not metric.endswith(LINEAR_JUDGES):
-            continue
-        v = m[metric]
-        if v is None or (isinstance(v, float) and math.isnan(v)):
-            pen += 10.0
-            names.append(key)
-            continue
-        scale = abs(bound) if bound else 1.0
-        viol = (v - bound) / scale if kind == "max" else (bound - v) / scale
-        if viol > 0:
-            pen += 10.0 * viol + 1.0
-            names.append(key)
-    return pen, names
+    judged = {
+        k: b for k, b in design.requirements.items() if REQUIREMENTS[k][0] in m and REQUIREMENTS[k][0].endswith(LINEAR_JUDGES)
+    }
+    rows = check_requirements(judged, m, where=design.path)
+    return violation(rows), [r["requirement"] for r in rows if not r["passed"]]
 
 
 def _space(free: dict):
@@ -164,7 +154,7 @@ def tune(
     refine : int
         Nonlinear evaluations of the Nelder-Mead refinement from the best of them.
     """
-    from .verify import design_margins, fly, scenario_set
+    from .campaign import fly, margin_rows, scenario_set
 
     design = load_design(design_file)
     if not design.tune:
@@ -221,20 +211,13 @@ def tune(
         """Nominal figures, failed requirements, and a cost: objective + weighted violations."""
         ap = d.build()
         results = [fly(d, ap, sc) for sc in scenario_set(d, scenarios)]
-        margins = design_margins(d, ap)
+        margins = margin_rows(d, ap)
         nominal = results[0]["metrics"]
         failed = [r["requirement"] for res in results for r in res["rows"] if not r["passed"]]
         failed += [f"{res['scenario']}: {res['error']}" for res in results if res["error"]]
         failed += [r["requirement"] for r in margins if not r["passed"]]
-        violation = sum(10.0 for res in results if res["error"])
-        for row in [r for res in results for r in res["rows"]] + margins:
-            v, bnd = row["value"], row["bound"]
-            if isinstance(v, float) and math.isnan(v):
-                violation += 10.0
-            elif not row["passed"]:
-                scale = abs(bnd) if bnd else 1.0
-                violation += 1.0 + 10.0 * ((v - bnd) if row["kind"] == "max" else (bnd - v)) / scale
-        return nominal, failed, _objective_value(d, nominal) + 100.0 * violation
+        penalty = sum(10.0 for res in results if res["error"]) + violation([r for res in results for r in res["rows"]] + margins)
+        return nominal, failed, _objective_value(d, nominal) + 100.0 * penalty
 
     before_m, _, _ = nonlinear(design)
     obj_before = _objective_value(design, before_m)

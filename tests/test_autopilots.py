@@ -91,9 +91,9 @@ def test_prestero_baseline_small_step_offset_and_large_step_limit_cycle(runs):
     assert r7.trajectory.z_ref[-1] - r7.trajectory.z[-1] == pytest.approx(predicted, rel=0.25)
     big = runs["prestero_ch9_pd"].trajectory
     assert np.ptp(big.z[big.t > big.t[-1] - 10]) > 0.5  # still oscillating after 50 s
-    from remus_control.manoeuvre import margin_metrics
+    from remus_control.manoeuvre import design_margins
 
-    assert margin_metrics(d, ap)["depth"]["closed_loop_stable"]
+    assert design_margins(d, ap).loops["depth"].closed_loop_stable
 
 
 def _with_other_axis_held(name):

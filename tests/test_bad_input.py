@@ -113,7 +113,7 @@ CASES = [
         {"d.toml": HEADING_PID},
         r"R/heading_pid\): exists and was not made by remus-control",
         setup=_mkdir_user("R/heading_pid"),
-        forbid=("remus_control.report:compute_report",),
+        forbid=("remus_control.report.compute:compute_report",),
     ),
     Case(
         "report-batch-over-users-index",
@@ -137,7 +137,7 @@ CASES = [
         {},
         r"R/sweep\.csv\): exists and was not written by remus-control",
         setup=_file_at("R/sweep.csv", "my,data\n"),
-        forbid=("remus_control.linearize:sweep",),
+        forbid=("remus_control.sweep:sweep",),
     ),
     Case(
         "verify-over-users-page",
@@ -145,7 +145,7 @@ CASES = [
         {"d.toml": HEADING_PID},
         r"heading_pid_verify\.html\): exists and was not written",
         setup=_file_at("R/heading_pid_verify.html", "mine\n"),
-        forbid=("remus_control.verify:run_campaign",),
+        forbid=("remus_control.executors:run_campaign",),
     ),
     Case(
         "scenario-name-dotdot",
@@ -221,7 +221,7 @@ CASES = [
         ["verify", "d.toml", "--scenarios", "nominal", "--out", "f.txt"],
         {"d.toml": HEADING_PID, "f.txt": "x"},
         r"exists and is not a folder",
-        forbid=("remus_control.verify:run_campaign",),
+        forbid=("remus_control.executors:run_campaign",),
     ),
     Case(
         "out-under-a-file",
@@ -240,21 +240,21 @@ CASES = [
         ["verify", "d.toml", "--monte-carlo", "10", "--json", "R"],
         {"d.toml": HEADING_PID},
         r"\(--json R\): is a folder",
-        forbid=("remus_control.verify:run_campaign",),
+        forbid=("remus_control.executors:run_campaign",),
     ),
     Case(
         "json-under-a-file",
         ["verify", "d.toml", "--monte-carlo", "10", "--json", "f.txt/out.json"],
         {"d.toml": HEADING_PID, "f.txt": "x"},
         r"--json f\.txt/out\.json",
-        forbid=("remus_control.verify:run_campaign",),
+        forbid=("remus_control.executors:run_campaign",),
     ),
     Case(
         "json-not-writable",
         ["verify", "d.toml", "--monte-carlo", "10", "--json", "/proc/remus.json"],
         {"d.toml": HEADING_PID},
         r"--json /proc/remus\.json",
-        forbid=("remus_control.verify:run_campaign",),
+        forbid=("remus_control.executors:run_campaign",),
     ),
     Case(
         "linearize-out-is-a-folder",

@@ -124,7 +124,7 @@ def test_margins_equal_python_control(report):
     pitch, yaw = decouple(linearize(d.vehicle(), ap.trim))
     for loop, plant, fin_row, states in (("depth", pitch, 0, ["w", "q", "z", "theta"]), ("heading", yaw, 1, ["v", "r", "psi"])):
         sub = getattr(ap, loop)
-        P = control.c2d(plant, d.sample_time)
+        P = control.c2d(plant.sys, d.sample_time)
         K = sub.linear()
         cols = [list(K.input_labels).index(s) for s in states]
         Ky = control.ss(K.A, K.B[:, cols], K.C[fin_row : fin_row + 1], K.D[fin_row : fin_row + 1, cols], d.sample_time)

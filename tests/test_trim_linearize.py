@@ -3,13 +3,16 @@
 import json
 import math
 
+import control
 import numpy as np
 import pytest
 from conftest import random_states
 
 import remus_control as rc
 from remus_control.cli import main
-from remus_control.linearize import coupling_report, decouple, jacobians, linearize, sweep, validate_linear
+from remus_control.linear_quality import coupling_report, validate_linear
+from remus_control.linearize import decouple, jacobians, linearize
+from remus_control.sweep import sweep
 from remus_control.trim import trim
 
 
@@ -124,8 +127,10 @@ def test_linearize_named_signals_and_trim(vehicle, tp15):
     sys = linearize(vehicle, tp15)
     assert list(sys.state_labels) == list(rc.STATE_NAMES)
     assert list(sys.input_labels) == list(rc.INPUT_NAMES)
-    assert sys.trim_point is tp15
+    assert sys.trim is tp15 and isinstance(sys.sys, control.StateSpace)
     assert sys.A.shape == (12, 12) and sys.B.shape == (12, 4)
+    pitch, _ = decouple(sys)
+    assert pitch.trim is tp15  # the trim travels with every model derived from it
 
 
 def test_decoupled_blocks_equal_full_blocks(vehicle, tp15):
@@ -148,13 +153,13 @@ def test_coupling_report_is_computed(vehicle, tp15):
     ip = [2, 4, 8, 10]
     other = [i for i in range(12) if i not in ip]
     expected = np.linalg.norm(sys.A[np.ix_(ip, other)]) / np.linalg.norm(sys.A[np.ix_(ip, ip)])
-    assert rep["cross_block_ratio"]["pitch"]["A"] == pytest.approx(expected)
-    assert 0 < rep["cross_block_ratio"]["yaw"]["A"]
+    assert rep.cross_block_ratio["pitch"]["A"] == pytest.approx(expected)
+    assert 0 < rep.cross_block_ratio["yaw"]["A"]
     # at a neutral, unrolled trim the pitch plane decouples from the yaw plane much better
     flat = vehicle.replace(B=vehicle.W, K_prop=0.0)
     rep_flat = coupling_report(linearize(flat, trim(flat, 1.5)))
-    assert rep_flat["cross_block_ratio"]["pitch"]["A"] < 0.5 * rep["cross_block_ratio"]["pitch"]["A"]
-    assert len(rep["eigenvalues"]["full"]) == 12
+    assert rep_flat.cross_block_ratio["pitch"]["A"] < 0.5 * rep.cross_block_ratio["pitch"]["A"]
+    assert len(rep.eigenvalues["full"]) == 12 and rep.to_dict()["eigenvalues"] == rep.eigenvalues
 
 
 def test_sweep_table(vehicle, tmp_path):

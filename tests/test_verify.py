@@ -8,9 +8,10 @@ from pathlib import Path
 
 import pytest
 
+from remus_control.campaign import Scenario, margin_rows, sample_scenario, scenario_set
 from remus_control.cli import main
 from remus_control.designs import load_design
-from remus_control.verify import Scenario, run_campaign, sample_scenario, scenario_set
+from remus_control.executors import run_campaign
 
 ROOT = Path(__file__).resolve().parents[1]
 HEADING_LQR = str(ROOT / "designs/heading_lqr.toml")
@@ -179,8 +180,6 @@ def test_tune_says_which_requirement_binds(tmp_path, capsys):
 )
 def test_shipped_designs_meet_requirements_for_every_step_size(name):
     """README claim: every shipped design of ours passes `verify --scenarios steps`."""
-    from remus_control.verify import design_margins
-
     path = ROOT / f"designs/{name}.toml"
     d = load_design(path)
     results = run_campaign(path, scenario_set(d, "steps"))
@@ -190,4 +189,4 @@ def test_shipped_designs_meet_requirements_for_every_step_size(name):
         if not r["passed"]
     ]
     assert not failed
-    assert all(r["passed"] for r in design_margins(d, d.build()))
+    assert all(r["passed"] for r in margin_rows(d, d.build()))

@@ -1,4 +1,14 @@
-"""The autopilot interface and the combined (depth + heading) autopilot."""
+"""The autopilot interface and the combined (depth + heading) autopilot.
+
+Every autopilot is a discrete-time controller with a sample time ``dt``, an internal
+state, ``reset()`` and ``step(y, ref) -> cmd``: ``y`` the measured 12-state vector,
+``ref`` the references ``[z_ref, psi_ref]`` (m, rad), ``cmd`` the absolute fin
+commands ``[delta_s, delta_r]`` (rad). A linear autopilot carries a casadi Function
+of the same step, ``(xc, y, ref, gains) -> (xc_next, cmd)`` with named ports, which
+runs inside the compiled closed loop; its numbers are laid out by name in a
+:class:`~remus_control.layout.Layout`. ``linear()`` gives the python-control model of
+the controller that runs.
+"""
 
 from __future__ import annotations
 
@@ -6,13 +16,16 @@ import casadi as ca
 import control
 import numpy as np
 
+from ..actuators import NO_LIMIT
+from ..layout import Layout
+from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES
 from ..model import STATE_NAMES
 from ..trim import TrimPoint
 
-__all__ = ["Autopilot", "Combined", "wrap"]
+__all__ = ["Autopilot", "Combined", "wrap", "sat", "step_function", "SAT_TOL", "NO_LIMIT"]
 
-REF_NAMES = ("z_ref", "psi_ref")
-FIN_NAMES = ("delta_s", "delta_r")
+#: A command counts as unsaturated when within this of its saturated value (rad, or the command's unit).
+SAT_TOL = 1e-12
 
 
 def wrap(angle):
@@ -23,36 +36,58 @@ def wrap(angle):
 
 
 def sat(x, lim):
+    """``x`` clipped to ``[-lim, lim]`` (casadi)."""
     return ca.fmin(ca.fmax(x, -lim), lim)
 
 
+def step_function(name: str, xc, y, ref, gains, xc_next, cmd) -> ca.Function:
+    """An autopilot step as a casadi Function with named ports ``(xc, y, ref, gains) -> (xc_next, cmd)``."""
+    return ca.Function(name, [xc, y, ref, gains], [xc_next, cmd], ["xc", "y", "ref", "gains"], ["xc_next", "cmd"])
+
+
+def step_symbols(n_state: int, gains: Layout):
+    """Symbols of a step: controller state, measurement (by state name), references (by name), gains (by name)."""
+    xc = ca.SX.sym("xc", n_state)
+    y = ca.SX.sym("y", len(STATE_NAMES))
+    ref = ca.SX.sym("ref", len(REFERENCE_NAMES))
+    g = ca.SX.sym("gains", gains.size)
+    return xc, y, ref, g
+
+
 class Autopilot:
-    """Base class: a sampled controller ``(xc, y, ref) -> (xc', [delta_s, delta_r])``.
+    """Base class: a sampled controller ``(xc, y, ref) -> (xc', cmd)``.
 
     Subclasses set ``loops``, ``dt`` (s), ``trim`` (the design's
-    :class:`~remus_control.trim.TrimPoint`), ``gains`` (numbers of the casadi step),
-    ``xc0`` (initial internal state) and ``casadi_step`` (a casadi Function
-    ``(xc, y, ref, gains) -> (xc_next, cmd)``), or override :meth:`step` (MPC).
+    :class:`~remus_control.trim.TrimPoint`), ``gain_layout`` and ``gains`` (the
+    numbers of the casadi step, packed by that layout), ``xc0`` (initial internal
+    state) and ``casadi_step``, or override :meth:`step` (MPC).
 
     Attributes
     ----------
     method : str
-        ``pid``, ``lqr``, ``mpc``, ``prestero-pd`` or ``combined``.
+        Name of the design method (``pid``, ``lqr``, ...; ``combined`` for both loops).
     loops : tuple of str
         ``("depth",)``, ``("heading",)`` or both.
+    limits : tuple of str
+        Names of the gains that are saturation limits (relaxed by :meth:`linear`).
+    settings : dict
+        The method's SI settings (parameters) it was built from.
     """
 
     method = "base"
     loops: tuple = ()
-    #: indices of ``gains`` that are saturation limits (relaxed by :meth:`linear`)
-    limit_gains: tuple = ()
+    limits: tuple = ()
+    gain_layout: Layout = Layout()
     casadi_step: ca.Function | None = None
+    #: The method's parameter declarations (set by the method's builder; reports read them).
+    declared: tuple = ()
 
     def __init__(self, trim: TrimPoint, dt: float, fin_limit: float):
         self.trim = trim
         self.dt = float(dt)
         self.fin_limit = float(fin_limit)
         self.xc = None
+        self.settings: dict = {}
 
     @property
     def n_state(self) -> int:
@@ -63,7 +98,7 @@ class Autopilot:
         self.xc = np.array(self.xc0, float)
 
     def step(self, y, ref) -> np.ndarray:
-        """One sample: measured state ``y`` (12,), reference ``[z_ref, psi_ref]`` -> fin commands (rad)."""
+        """One sample: measured state ``y`` (12,), references ``[z_ref, psi_ref]`` -> fin commands (rad)."""
         if self.xc is None:
             self.reset()
         xc, cmd = self.casadi_step(self.xc, np.asarray(y, float), np.asarray(ref, float), self.gains)
@@ -71,8 +106,19 @@ class Autopilot:
         return np.array(cmd).ravel()
 
     def parameters(self) -> dict:
-        """Gains and settings in the units of the design file (for reports)."""
+        """Gains and settings in the units of the design file (for reports): the declared parameters and any extras."""
+        out = {p.key: p.from_si(self.settings[p.name]) for p in self.declared if p.name in self.settings}
+        out.update(self.extra_parameters())
+        return out
+
+    def extra_parameters(self) -> dict:
+        """What a method computes beyond its file parameters (e.g. the LQR gain), for reports."""
         return {}
+
+    @property
+    def linearisation_state(self) -> np.ndarray:
+        """The controller state the small-signal law is taken at (default: the initial state)."""
+        return self.xc0
 
     def linear(self) -> control.StateSpace:
         """Discrete python-control model of the controller about the trim (unsaturated).
@@ -82,9 +128,9 @@ class Autopilot:
         nonlinear step (saturations inactive), so it is the controller that runs.
         """
         f = self.casadi_step
-        xc, y, r = ca.SX.sym("xc", self.n_state), ca.SX.sym("y", 12), ca.SX.sym("r", 2)
+        xc, y, r = ca.SX.sym("xc", self.n_state), ca.SX.sym("y", len(STATE_NAMES)), ca.SX.sym("ref", len(REFERENCE_NAMES))
         gains = np.array(self.gains, float)
-        gains[list(self.limit_gains)] = 1e9  # the small-signal law: every saturation inactive
+        gains[self.gain_layout.indices(self.limits)] = NO_LIMIT  # the small-signal law: every saturation inactive
         xn, u = f(xc, y, r, gains)
         J = ca.Function(
             "J",
@@ -92,13 +138,18 @@ class Autopilot:
             [ca.jacobian(xn, xc), ca.jacobian(xn, ca.vertcat(r, y)), ca.jacobian(u, xc), ca.jacobian(u, ca.vertcat(r, y))],
         )
         y0 = self.trim.x.copy()
-        r0 = np.array([y0[8], y0[11]])
-        A, B, C, D = (np.array(m) for m in J(getattr(self, "xc_lin", self.xc0), y0, r0))
+        r0 = np.array([y0[LOOPS[name].tracked_index] for name in LOOPS])  # references equal to the trim's outputs
+        A, B, C, D = (np.array(m) for m in J(self.linearisation_state, y0, r0))
         if self.n_state == 0:
-            A, B, C = np.zeros((0, 0)), np.zeros((0, 14)), np.zeros((2, 0))
+            n_in = len(REFERENCE_NAMES) + len(STATE_NAMES)
+            A, B, C = np.zeros((0, 0)), np.zeros((0, n_in)), np.zeros((len(FIN_NAMES), 0))
         return control.ss(
-            A, B, C, D, self.dt, inputs=list(REF_NAMES + STATE_NAMES), outputs=list(FIN_NAMES), name=f"{self.method}"
+            A, B, C, D, self.dt, inputs=list(REFERENCE_NAMES + STATE_NAMES), outputs=list(FIN_NAMES), name=f"{self.method}"
         )
+
+    def trim_command(self) -> np.ndarray:
+        """The trim fins ``[delta_s, delta_r]`` (rad): what a loop that is not commanded holds."""
+        return np.array([self.trim.u[LOOPS[name].fin_index] for name in LOOPS], float)
 
 
 class Combined(Autopilot):
@@ -113,15 +164,18 @@ class Combined(Autopilot):
         super().__init__(depth.trim, depth.dt, depth.fin_limit)
         self.depth, self.heading = depth, heading
         self.method = f"{depth.method}+{heading.method}"
+        k_h = LOOPS["heading"].fin_index
         if depth.casadi_step is not None and heading.casadi_step is not None:
             nd, nh = depth.n_state, heading.n_state
-            gd, gh = len(depth.gains), len(heading.gains)
-            xc, y, r, g = ca.SX.sym("xc", nd + nh), ca.SX.sym("y", 12), ca.SX.sym("r", 2), ca.SX.sym("g", gd + gh)
-            xd, ud = depth.casadi_step(xc[:nd], y, r, g[:gd])
-            xh, uh = heading.casadi_step(xc[nd:], y, r, g[gd:])
+            self.gain_layout = Layout(("depth", len(depth.gains)), ("heading", len(heading.gains)))
+            xc, y, ref, g = step_symbols(nd + nh, self.gain_layout)
+            gs = self.gain_layout.split(g)
+            xd, ud = depth.casadi_step(xc[:nd], y, ref, gs["depth"])
+            xh, uh = heading.casadi_step(xc[nd:], y, ref, gs["heading"])
+            cmd = ca.vertcat(*[uh[k] if k == k_h else ud[k] for k in range(len(FIN_NAMES))])
             name = f"ap_{depth.casadi_step.name()}_{heading.casadi_step.name()}"
-            self.casadi_step = ca.Function(name, [xc, y, r, g], [ca.vertcat(xd, xh), ca.vertcat(ud[0], uh[1])])
-            self.gains = np.concatenate([depth.gains, heading.gains])
+            self.casadi_step = step_function(name, xc, y, ref, g, ca.vertcat(xd, xh), cmd)
+            self.gains = self.gain_layout.pack(depth=depth.gains, heading=heading.gains)
             self.xc0 = np.concatenate([depth.xc0, heading.xc0])
         else:
             self.casadi_step = None
@@ -136,15 +190,22 @@ class Combined(Autopilot):
     def step(self, y, ref) -> np.ndarray:
         if self.casadi_step is not None:
             return super().step(y, ref)
-        return np.array([self.depth.step(y, ref)[0], self.heading.step(y, ref)[1]])
+        cmd = self.depth.step(y, ref)
+        cmd[LOOPS["heading"].fin_index] = self.heading.step(y, ref)[LOOPS["heading"].fin_index]
+        return cmd
 
     def parameters(self) -> dict:
         return {"depth": self.depth.parameters(), "heading": self.heading.parameters()}
 
     def linear(self) -> control.StateSpace:
         d, h = self.depth.linear(), self.heading.linear()
+        k_d, k_h = LOOPS["depth"].fin_index, LOOPS["heading"].fin_index
         A = np.block([[d.A, np.zeros((d.nstates, h.nstates))], [np.zeros((h.nstates, d.nstates)), h.A]])
         B = np.vstack([d.B, h.B])
-        C = np.block([[d.C[:1], np.zeros((1, h.nstates))], [np.zeros((1, d.nstates)), h.C[1:]]])
-        D = np.vstack([d.D[:1], h.D[1:]])
-        return control.ss(A, B, C, D, self.dt, inputs=list(REF_NAMES + STATE_NAMES), outputs=list(FIN_NAMES), name="combined")
+        C = np.zeros((len(FIN_NAMES), d.nstates + h.nstates))
+        D = np.zeros((len(FIN_NAMES), d.ninputs))
+        C[k_d, : d.nstates], D[k_d] = d.C[k_d], d.D[k_d]
+        C[k_h, d.nstates :], D[k_h] = h.C[k_h], h.D[k_h]
+        return control.ss(
+            A, B, C, D, self.dt, inputs=list(REFERENCE_NAMES + STATE_NAMES), outputs=list(FIN_NAMES), name="combined"
+        )

@@ -1,16 +1,17 @@
-"""LQR autopilots with integral action, designed on the decoupled models (python-control ``dlqr``).
+"""LQR autopilots with integral action, designed on a loop's decoupled model (python-control ``dlqr``).
 
-Depth: state ``[w - w0, q, z - z_ref, theta - theta0, integral of (z - z_ref)]``;
-heading: ``[v - v0, r - r0, psi - psi_ref (wrapped), integral]``. The tracked error
-is limited to ``error_max`` (a large step flies at the limit's rate instead of
-commanding a dive the linear model never saw), and the integrator holds while the
-fin saturates or the error is beyond ``error_max`` (anti-windup). The integrator makes the loop offset-free under the
-vehicle's net buoyancy and any trim error.
+State of the design model: the loop's plant states as deviations from trim, with the
+tracked state replaced by the tracking error (wrapped for heading), plus the integral
+of that error. Depth: ``[w - w0, q, z - z_ref, theta - theta0, int]``; heading:
+``[v - v0, r - r0, psi - psi_ref, int]``. The tracked error is limited to
+``error_max`` (a large step flies at the limit's rate instead of commanding a dive the
+linear model never saw), and the integrator holds while the fin saturates or the
+error is beyond ``error_max`` (anti-windup). The integrator makes the loop
+offset-free under the vehicle's net buoyancy and any trim error.
 """
 
 from __future__ import annotations
 
-import math
 from functools import cache
 
 import casadi as ca
@@ -18,17 +19,23 @@ import control
 import numpy as np
 
 from ..errors import DesignError
+from ..layout import Layout
+from ..loops import FIN_NAMES, LOOPS, LoopSpec
+from ..model import STATE
 from ..trim import TrimPoint
-from .base import Autopilot, sat, wrap
+from .base import SAT_TOL, Autopilot, sat, step_function, step_symbols, wrap
+from .method import DEG, Method, Param
+from .pid import TRIM_FINS, command
 
-__all__ = ["LQRDepth", "LQRHeading", "augmented_model"]
+__all__ = ["LQRAutopilot", "LQRMethod", "augmented_model", "design_state"]
 
 
-def augmented_model(sys: control.StateSpace, dt: float, tracked: str) -> tuple[np.ndarray, np.ndarray]:
+def augmented_model(model, dt: float, tracked: str) -> tuple[np.ndarray, np.ndarray]:
     """ZOH discretisation of a decoupled model plus a forward-Euler integrator of ``tracked``."""
+    sys = getattr(model, "sys", model)
     d = control.c2d(sys, dt, method="zoh")
     n = d.nstates
-    k = list(sys.state_labels).index(tracked)
+    k = sys.find_state(tracked)
     A = np.zeros((n + 1, n + 1))
     A[:n, :n] = d.A
     A[n, k] = dt
@@ -39,115 +46,115 @@ def augmented_model(sys: control.StateSpace, dt: float, tracked: str) -> tuple[n
 
 def _dlqr(A, B, Q, R, where):
     try:
-        K, _, _ = control.dlqr(A, B, np.diag(Q), np.atleast_2d(R))
+        K, _, _ = control.dlqr(A, B, np.diag(Q), np.atleast_2d(R), method="scipy")
     except Exception as exc:  # python-control raises ValueError/LinAlgError on bad weights
         raise DesignError(f"LQR design failed: {exc}", where=where) from None
     return np.asarray(K).ravel()
 
 
-@cache
-def _lqr_depth() -> ca.Function:
-    xc, y, r, g = ca.SX.sym("xc", 1), ca.SX.sym("y", 12), ca.SX.sym("r", 2), ca.SX.sym("g", 13)
-    h = g[0]
-    K = g[1:6]
-    w0, theta0, ds0, dr0, lim, emax, _ = (g[6 + i] for i in range(7))
-    e = y[8] - r[0]
-    ez = sat(e, emax)
-    xa = ca.vertcat(y[2] - w0, y[4], ez, y[10] - theta0, xc[0])
-    ds_u = ds0 - ca.dot(K, xa)
-    ds = sat(ds_u, lim)
-    free = ca.logic_and(ca.fabs(ds_u - ds) < 1e-12, ca.fabs(e) < emax)
-    I_next = ca.if_else(free, xc[0] + h * ez, xc[0])
-    return ca.Function("ap_lqr_depth", [xc, y, r, g], [I_next, ca.vertcat(ds, dr0)])
+def design_state(spec: LoopSpec, y: dict, ref, trim: dict, error_max, wrap_fn=wrap):
+    """The design model's state from a measurement (by name): plant deviations, the tracked one as the error.
+
+    Returns ``(states, error, limited_error)``; ``trim`` maps each plant state to its trim value.
+    """
+    e = y[spec.tracked] - ref[spec.reference_index]
+    e = wrap_fn(e) if spec.wraps else e
+    ez = sat(e, error_max)
+    return [ez if s == spec.tracked else y[s] - trim[s] for s in spec.states], e, ez
+
+
+def gain_layout(spec: LoopSpec) -> Layout:
+    n = len(spec.states) + 1
+    plant_trim = [f"trim_{s}" for s in spec.states if s != spec.tracked]
+    return Layout("h", ("K", n), *plant_trim, *TRIM_FINS, "fin_limit", "error_max")
 
 
 @cache
-def _lqr_heading() -> ca.Function:
-    xc, y, r, g = ca.SX.sym("xc", 1), ca.SX.sym("y", 12), ca.SX.sym("r", 2), ca.SX.sym("g", 11)
-    h = g[0]
-    K = g[1:5]
-    v0, r0, ds0, dr0, lim, emax = (g[5 + i] for i in range(6))
-    e_raw = wrap(y[11] - r[1])
-    e = sat(e_raw, emax)
-    xa = ca.vertcat(y[1] - v0, y[5] - r0, e, xc[0])
-    dr_u = dr0 - ca.dot(K, xa)
-    dr = sat(dr_u, lim)
-    free = ca.logic_and(ca.fabs(dr_u - dr) < 1e-12, ca.fabs(e_raw) < emax)
-    I_next = ca.if_else(free, xc[0] + h * e, xc[0])
-    return ca.Function("ap_lqr_heading", [xc, y, r, g], [I_next, ca.vertcat(ds0, dr)])
+def _lqr_step(loop: str) -> ca.Function:
+    spec = LOOPS[loop]
+    layout = gain_layout(spec)
+    xc, y, ref, g = step_symbols(1, layout)
+    k = layout.split(g)
+    m = STATE.split(y)
+    trim = {s: k[f"trim_{s}"] for s in spec.states if s != spec.tracked}
+    dev, e, ez = design_state(spec, m, ref, trim, k["error_max"])
+    xa = ca.vertcat(*dev, xc[0])
+    u_unsat = k[f"trim_{spec.fin}"] - ca.dot(k["K"], xa)
+    u = sat(u_unsat, k["fin_limit"])
+    free = ca.logic_and(ca.fabs(u_unsat - u) < SAT_TOL, ca.fabs(e) < k["error_max"])
+    I_next = ca.if_else(free, xc[0] + k["h"] * ez, xc[0])
+    return step_function(f"ap_lqr_{loop}", xc, y, ref, g, I_next, command(spec.fin, u, k))
 
 
-class LQRDepth(Autopilot):
-    """Discrete LQR on the pitch/depth model ``w q z theta`` plus the depth integral.
+class LQRAutopilot(Autopilot):
+    """Discrete LQR on a loop's decoupled model plus the integral of the tracking error.
 
     Parameters
     ----------
-    pitch : control.StateSpace
-        Decoupled pitch model (``decouple``) at the trim.
-    Q : sequence of 5 float
-        State weights (SI: (m/s)^-2, (rad/s)^-2, m^-2, rad^-2, (m s)^-2).
+    trim : TrimPoint
+    dt, fin_limit : float
+        Sample time (s), fin limit (rad).
+    spec : LoopSpec
+        The loop.
+    model : LinearModel
+        The loop's decoupled model at the trim.
+    Q : sequence of float
+        Weights of the loop's states and the integral (SI: e.g. depth (m/s)^-2,
+        (rad/s)^-2, m^-2, rad^-2, (m s)^-2).
     R : float
-        Stern-plane weight (rad^-2).
+        Fin weight (rad^-2).
     error_max : float
-        Depth error used at most (m).
+        Tracking error used at most (m or rad).
     """
 
     method = "lqr"
-    loops = ("depth",)
-    limit_gains = (10, 11)
+    limits = ("fin_limit", "error_max")
 
-    def __init__(self, trim: TrimPoint, dt: float, fin_limit: float, *, pitch, Q, R, error_max=2.0, where="LQR"):
+    def __init__(self, trim: TrimPoint, dt: float, fin_limit: float, *, spec: LoopSpec, model, Q, R, error_max, where="LQR"):
         super().__init__(trim, dt, fin_limit)
-        A, B = augmented_model(pitch, dt, "z")
+        self.spec = spec
+        self.loops = (spec.name,)
+        self.declared = LQRMethod.parameters[spec.name]
+        self.gain_layout = gain_layout(spec)
+        A, B = augmented_model(model, dt, spec.tracked)
+        if len(Q) != A.shape[0]:
+            raise DesignError(f"Q needs {A.shape[0]} weights, got {len(Q)}", where=where)
         self.K = _dlqr(A, B, Q, R, where)
         self.settings = dict(Q=list(Q), R=float(R), error_max=error_max)
-        self.casadi_step = _lqr_depth()
-        self.gains = np.concatenate([[dt], self.K, [trim.x[2], trim.x[10], trim.u[0], trim.u[1], fin_limit, error_max, 0.0]])
+        self.casadi_step = _lqr_step(spec.name)
+        plant_trim = {f"trim_{s}": trim.x[i] for s, i in zip(spec.states, spec.state_indices) if s != spec.tracked}
+        fins = {f"trim_{f}": trim.u[LOOPS[name].fin_index] for name, f in zip(LOOPS, FIN_NAMES)}
+        self.gains = self.gain_layout.pack(h=dt, K=self.K, fin_limit=fin_limit, error_max=error_max, **plant_trim, **fins)
         self.xc0 = np.zeros(1)
 
-    def parameters(self) -> dict:
-        return {
-            "Q": self.settings["Q"],
-            "R": self.settings["R"],
-            "error_max_m": self.settings["error_max"],
-            "K": [float(k) for k in self.K],
-            "K_states": ["w", "q", "z", "theta", "int_z"],
-        }
+    def extra_parameters(self) -> dict:
+        spec = self.spec
+        return {"K": [float(k) for k in self.K], "K_states": [*spec.states, f"int_{spec.tracked}"]}
 
 
-class LQRHeading(Autopilot):
-    """Discrete LQR on the yaw model ``v r psi`` plus the heading integral.
+LQR_PARAMS = {
+    "depth": (
+        Param("Q", "list:5", 0.0, None, None, doc="weights of w (m/s), q (rad/s), z (m), theta (rad), int z (m s); each > 0"),
+        Param("R", "float>", 0.0, None, None, doc="stern-plane weight (rad^-2)"),
+        Param("error_max_m", "float", 0.1, 100.0, 2.0, attr="error_max", doc="depth error used at most (m)"),
+    ),
+    "heading": (
+        Param("Q", "list:4", 0.0, None, None, doc="weights of v (m/s), r (rad/s), psi (rad), int psi (rad s); each > 0"),
+        Param("R", "float>", 0.0, None, None, doc="rudder weight (rad^-2)"),
+        Param("error_max_deg", "float", 1.0, 180.0, 30.0, DEG, "error_max", "heading error used at most"),
+    ),
+}
 
-    Parameters
-    ----------
-    yaw : control.StateSpace
-        Decoupled yaw model at the trim.
-    Q : sequence of 4 float
-        Weights of ``v, r, psi, integral`` (SI).
-    R : float
-        Rudder weight (rad^-2).
-    error_max : float
-        Heading error used at most (rad).
-    """
 
-    method = "lqr"
-    loops = ("heading",)
-    limit_gains = (9, 10)
+class LQRMethod(Method):
+    """Discrete LQR with integral action on the decoupled model of each loop."""
 
-    def __init__(self, trim: TrimPoint, dt: float, fin_limit: float, *, yaw, Q, R, error_max=math.radians(30), where="LQR"):
-        super().__init__(trim, dt, fin_limit)
-        A, B = augmented_model(yaw, dt, "psi")
-        self.K = _dlqr(A, B, Q, R, where)
-        self.settings = dict(Q=list(Q), R=float(R), error_max=error_max)
-        self.casadi_step = _lqr_heading()
-        self.gains = np.concatenate([[dt], self.K, [trim.x[1], trim.x[5], trim.u[0], trim.u[1], fin_limit, error_max]])
-        self.xc0 = np.zeros(1)
+    name = "lqr"
+    description = "discrete LQR with integral action (python-control dlqr) on the loop's decoupled ZOH model"
+    parameters = LQR_PARAMS
 
-    def parameters(self) -> dict:
-        return {
-            "Q": self.settings["Q"],
-            "R": self.settings["R"],
-            "error_max_deg": math.degrees(self.settings["error_max"]),
-            "K": [float(k) for k in self.K],
-            "K_states": ["v", "r", "psi", "int_psi"],
-        }
+    @classmethod
+    def build(cls, loop, setup, settings):
+        return LQRAutopilot(
+            setup.trim, setup.dt, setup.fin_limit, spec=LOOPS[loop], model=setup.models[loop], where=setup.where, **settings
+        )

@@ -14,57 +14,116 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
+from ..layout import Layout
+from ..loops import FIN_NAMES, LOOPS
+from ..model import STATE
 from ..trim import TrimPoint
-from .base import Autopilot, sat, wrap
+from .base import SAT_TOL, Autopilot, sat, step_function, step_symbols, wrap
+from .method import DEG, Method, Param
 
-__all__ = ["PIDDepth", "PIDHeading", "PresteroPD"]
+__all__ = ["PIDDepth", "PIDHeading", "PresteroPD", "PIDMethod", "PresteroPDMethod", "command"]
+
+DEPTH, HEADING = LOOPS["depth"], LOOPS["heading"]
+
+
+def command(loop_fin: str, value, gains: dict):
+    """The command vector: this loop's fin at ``value``, every other fin at its trim gain ``trim_<fin>``."""
+    return ca.vertcat(*[value if f == loop_fin else gains[f"trim_{f}"] for f in FIN_NAMES])
+
+
+TRIM_FINS = tuple(f"trim_{f}" for f in FIN_NAMES)
+
+PID_DEPTH_GAINS = Layout(
+    "h", "kp_z", "ki_z", "kd_z", "tf", "theta_max", "kp_theta", "ki_theta", "kq", *TRIM_FINS, "theta0", "fin_limit"
+)
+PID_DEPTH_STATE = Layout("int_z", "derivative", "z_prev", "int_theta", "started")
 
 
 @cache
 def _pid_depth() -> ca.Function:
-    xc, y, r, g = ca.SX.sym("xc", 5), ca.SX.sym("y", 12), ca.SX.sym("r", 2), ca.SX.sym("g", 13)
-    h, kp, ki, kd, tf, theta_max, kth, kith, kq, ds0, dr0, theta0, lim = (g[i] for i in range(13))
-    Iz, D, zprev, Ith, init = (xc[i] for i in range(5))
-    z, theta, q = y[8], y[10], y[4]
-    zprev = ca.if_else(init > 0.5, zprev, z)
-    e = r[0] - z
-    D_next = tf / (tf + h) * D - kd / (tf + h) * (z - zprev)
-    th_u = -(kp * e + ki * Iz + D_next)
-    th_c = sat(th_u, theta_max)
-    e_th = (theta - theta0) - th_c
-    ds_u = ds0 + kth * e_th + kith * Ith + kq * q
-    ds = sat(ds_u, lim)
-    fin_free = ca.fabs(ds_u - ds) < 1e-12
-    outer_free = ca.logic_and(ca.fabs(th_u - th_c) < 1e-12, fin_free)
-    Iz_next = ca.if_else(outer_free, Iz + h * e, Iz)
-    Ith_next = ca.if_else(fin_free, Ith + h * e_th, Ith)
-    return ca.Function("ap_pid_depth", [xc, y, r, g], [ca.vertcat(Iz_next, D_next, z, Ith_next, 1), ca.vertcat(ds, dr0)])
+    xc, y, ref, g = step_symbols(PID_DEPTH_STATE.size, PID_DEPTH_GAINS)
+    k = PID_DEPTH_GAINS.split(g)
+    s = PID_DEPTH_STATE.split(xc)
+    m = STATE.split(y)
+    h, z = k["h"], m["z"]
+    zprev = ca.if_else(s["started"] > 0.5, s["z_prev"], z)
+    e = ref[DEPTH.reference_index] - z
+    D_next = k["tf"] / (k["tf"] + h) * s["derivative"] - k["kd_z"] / (k["tf"] + h) * (z - zprev)
+    th_u = -(k["kp_z"] * e + k["ki_z"] * s["int_z"] + D_next)
+    th_c = sat(th_u, k["theta_max"])
+    e_th = (m["theta"] - k["theta0"]) - th_c
+    ds_u = k[f"trim_{DEPTH.fin}"] + k["kp_theta"] * e_th + k["ki_theta"] * s["int_theta"] + k["kq"] * m["q"]
+    ds = sat(ds_u, k["fin_limit"])
+    fin_free = ca.fabs(ds_u - ds) < SAT_TOL
+    outer_free = ca.logic_and(ca.fabs(th_u - th_c) < SAT_TOL, fin_free)
+    Iz_next = ca.if_else(outer_free, s["int_z"] + h * e, s["int_z"])
+    Ith_next = ca.if_else(fin_free, s["int_theta"] + h * e_th, s["int_theta"])
+    xn = ca.vertcat(Iz_next, D_next, z, Ith_next, 1)
+    return step_function("ap_pid_depth", xc, y, ref, g, xn, command(DEPTH.fin, ds, k))
+
+
+PID_HEADING_GAINS = Layout("h", "kp", "ki", "kr", *TRIM_FINS, "fin_limit", "error_max")
 
 
 @cache
 def _pid_heading() -> ca.Function:
-    xc, y, r, g = ca.SX.sym("xc", 1), ca.SX.sym("y", 12), ca.SX.sym("r", 2), ca.SX.sym("g", 8)
-    h, kp, ki, kr, ds0, dr0, lim, emax = (g[i] for i in range(8))
-    e = sat(wrap(r[1] - y[11]), emax)
-    dr_u = dr0 - (kp * e + ki * xc[0]) + kr * y[5]
-    dr = sat(dr_u, lim)
-    I_next = ca.if_else(ca.fabs(dr_u - dr) < 1e-12, xc[0] + h * e, xc[0])
-    return ca.Function("ap_pid_heading", [xc, y, r, g], [I_next, ca.vertcat(ds0, dr)])
+    xc, y, ref, g = step_symbols(1, PID_HEADING_GAINS)
+    k = PID_HEADING_GAINS.split(g)
+    m = STATE.split(y)
+    e = sat(wrap(ref[HEADING.reference_index] - m["psi"]), k["error_max"])
+    dr_u = k[f"trim_{HEADING.fin}"] - (k["kp"] * e + k["ki"] * xc[0]) + k["kr"] * m["r"]
+    dr = sat(dr_u, k["fin_limit"])
+    I_next = ca.if_else(ca.fabs(dr_u - dr) < SAT_TOL, xc[0] + k["h"] * e, xc[0])
+    return step_function("ap_pid_heading", xc, y, ref, g, I_next, command(HEADING.fin, dr, k))
+
+
+PRESTERO_GAINS = Layout("kp", "td", "gamma", *TRIM_FINS, "theta0", "fin_limit", "feedforward")
 
 
 @cache
 def _prestero_pd() -> ca.Function:
-    xc, y, r, g = ca.SX.sym("xc", 0), ca.SX.sym("y", 12), ca.SX.sym("r", 2), ca.SX.sym("g", 8)
-    kp, td, gamma, ds0, dr0, theta0, lim, ff = (g[i] for i in range(8))
-    uu, v, w, q, rr, z, phi, theta = y[0], y[1], y[2], y[4], y[5], y[8], y[9], y[10]
+    xc, y, ref, g = step_symbols(0, PRESTERO_GAINS)
+    k = PRESTERO_GAINS.split(g)
+    m = STATE.split(y)
+    uu, v, w, q, rr, z, phi, theta = (m[n] for n in ("u", "v", "w", "q", "r", "z", "phi", "theta"))
     zdot = -uu * ca.sin(theta) + v * ca.cos(theta) * ca.sin(phi) + w * ca.cos(theta) * ca.cos(phi)
     thdot = q * ca.cos(phi) - rr * ca.sin(phi)
-    e_z = r[0] - z
-    theta_d = ff * theta0 + gamma * e_z
+    gamma, ff = k["gamma"], k["feedforward"]
+    e_z = ref[DEPTH.reference_index] - z
+    theta_d = ff * k["theta0"] + gamma * e_z
     e_th = theta_d - theta
     e_th_dot = -gamma * zdot - thdot
-    ds = sat(ff * ds0 - kp * (td * e_th_dot + e_th), lim)
-    return ca.Function("ap_prestero_pd", [xc, y, r, g], [ca.SX(0, 1), ca.vertcat(ds, ff * dr0)])
+    ds = sat(ff * k[f"trim_{DEPTH.fin}"] - k["kp"] * (k["td"] * e_th_dot + e_th), k["fin_limit"])
+    held = {f"trim_{f}": ff * k[f"trim_{f}"] for f in FIN_NAMES}  # the thesis's law holds no trim fin
+    return step_function("ap_prestero_pd", xc, y, ref, g, ca.SX(0, 1), command(DEPTH.fin, ds, held))
+
+
+def _trim_fins(trim: TrimPoint) -> dict:
+    return {f"trim_{f}": trim.u[LOOPS[name].fin_index] for name, f in zip(LOOPS, FIN_NAMES)}
+
+
+PID_DEPTH_PARAMS = (
+    Param("kp_z_deg_per_m", "float", 0.0, 90.0, None, DEG, "kp_z", "outer loop: deg of pitch command per m of depth error"),
+    Param("ki_z_deg_per_m_s", "float", 0.0, 20.0, 0.0, DEG, "ki_z", "deg of pitch command per m s"),
+    Param("kd_z_deg_per_m_per_s", "float", 0.0, 200.0, 0.0, DEG, "kd_z", "deg of pitch command per m/s"),
+    Param("derivative_filter_s", "float", 0.01, 10.0, 0.5, 1.0, "tf", "time constant of the derivative filter"),
+    Param("theta_max_deg", "float", 1.0, 45.0, 20.0, DEG, "theta_max", "pitch command limit about trim"),
+    Param("kp_theta", "float", 0.0, 50.0, None, 1.0, "kp_theta", "inner loop: deg of stern plane per deg of pitch error"),
+    Param("ki_theta_per_s", "float", 0.0, 20.0, 0.0, 1.0, "ki_theta", "inner integral gain"),
+    Param("kq_s", "float", 0.0, 50.0, 0.0, 1.0, "kq", "pitch-rate damping, deg of stern plane per deg/s"),
+)
+PID_HEADING_PARAMS = (
+    Param("kp", "float", 0.0, 50.0, None, 1.0, "kp", "deg of rudder per deg of heading error"),
+    Param("ki_per_s", "float", 0.0, 10.0, 0.0, 1.0, "ki", "integral gain"),
+    Param("kr_s", "float", 0.0, 50.0, 0.0, 1.0, "kr", "yaw-rate damping, deg of rudder per deg/s"),
+    Param("error_max_deg", "float", 1.0, 180.0, 180.0, DEG, "error_max", "heading error used at most"),
+)
+PRESTERO_PARAMS = (
+    Param("Kp", "float", 0.0, 100.0, 10.345, 1.0, "kp", "inner PD gain (thesis: 10.345)"),
+    Param("Td_s", "float", 0.0, 10.0, 0.210, 1.0, "td", "derivative time (thesis: 0.210 s)"),
+    Param("gamma_rad_per_m", "float", -10.0, 0.0, -0.772, 1.0, "gamma", "outer depth gain (thesis: -0.772 rad/m)"),
+    Param("feedforward_trim", "bool", None, None, False, 1.0, "feedforward_trim", "add the trim fin and pitch (not the thesis)"),
+)
 
 
 class PIDDepth(Autopilot):
@@ -91,7 +150,9 @@ class PIDDepth(Autopilot):
 
     method = "pid"
     loops = ("depth",)
-    limit_gains = (5, 12)
+    gain_layout = PID_DEPTH_GAINS
+    limits = ("theta_max", "fin_limit")
+    declared = PID_DEPTH_PARAMS
 
     def __init__(
         self,
@@ -113,24 +174,17 @@ class PIDDepth(Autopilot):
             kp_z=kp_z, ki_z=ki_z, kd_z=kd_z, tf=tf, theta_max=theta_max, kp_theta=kp_theta, ki_theta=ki_theta, kq=kq
         )
         self.casadi_step = _pid_depth()
-        self.gains = np.array(
-            [dt, kp_z, ki_z, kd_z, tf, theta_max, kp_theta, ki_theta, kq, trim.u[0], trim.u[1], trim.x[10], fin_limit], float
+        self.gains = PID_DEPTH_GAINS.pack(
+            self.settings, h=dt, theta0=trim.x[STATE.index("theta")], fin_limit=fin_limit, **_trim_fins(trim)
         )
-        self.xc0 = np.zeros(5)
-        self.xc_lin = np.array([0.0, 0.0, trim.x[8], 0.0, 1.0])  # linearise past the first sample
+        self.xc0 = np.zeros(PID_DEPTH_STATE.size)
 
-    def parameters(self) -> dict:
-        s = self.settings
-        return {
-            "kp_z_deg_per_m": math.degrees(s["kp_z"]),
-            "ki_z_deg_per_m_s": math.degrees(s["ki_z"]),
-            "kd_z_deg_per_m_per_s": math.degrees(s["kd_z"]),
-            "derivative_filter_s": s["tf"],
-            "theta_max_deg": math.degrees(s["theta_max"]),
-            "kp_theta": s["kp_theta"],
-            "ki_theta_per_s": s["ki_theta"],
-            "kq_s": s["kq"],
-        }
+    @property
+    def linearisation_state(self) -> np.ndarray:
+        """Past the first sample: the depth filter has a previous depth (the trim's)."""
+        return PID_DEPTH_STATE.pack(
+            int_z=0.0, derivative=0.0, z_prev=self.trim.x[DEPTH.tracked_index], int_theta=0.0, started=1.0
+        )
 
 
 class PIDHeading(Autopilot):
@@ -150,18 +204,16 @@ class PIDHeading(Autopilot):
 
     method = "pid"
     loops = ("heading",)
-    limit_gains = (6, 7)
+    gain_layout = PID_HEADING_GAINS
+    limits = ("fin_limit", "error_max")
+    declared = PID_HEADING_PARAMS
 
     def __init__(self, trim: TrimPoint, dt: float, fin_limit: float, *, kp, ki=0.0, kr=0.0, error_max=math.pi):
         super().__init__(trim, dt, fin_limit)
         self.settings = dict(kp=kp, ki=ki, kr=kr, error_max=error_max)
         self.casadi_step = _pid_heading()
-        self.gains = np.array([dt, kp, ki, kr, trim.u[0], trim.u[1], fin_limit, error_max], float)
+        self.gains = PID_HEADING_GAINS.pack(self.settings, h=dt, fin_limit=fin_limit, **_trim_fins(trim))
         self.xc0 = np.zeros(1)
-
-    def parameters(self) -> dict:
-        s = self.settings
-        return {"kp": s["kp"], "ki_per_s": s["ki"], "kr_s": s["kr"], "error_max_deg": math.degrees(s["error_max"])}
 
 
 class PresteroPD(Autopilot):
@@ -176,7 +228,9 @@ class PresteroPD(Autopilot):
 
     method = "prestero-pd"
     loops = ("depth",)
-    limit_gains = (6,)
+    gain_layout = PRESTERO_GAINS
+    limits = ("fin_limit",)
+    declared = PRESTERO_PARAMS
 
     def __init__(
         self, trim: TrimPoint, dt: float, fin_limit: float, *, kp=10.345, td=0.210, gamma=-0.772, feedforward_trim=False
@@ -184,9 +238,38 @@ class PresteroPD(Autopilot):
         super().__init__(trim, dt, fin_limit)
         self.settings = dict(kp=kp, td=td, gamma=gamma, feedforward_trim=feedforward_trim)
         self.casadi_step = _prestero_pd()
-        self.gains = np.array([kp, td, gamma, trim.u[0], trim.u[1], trim.x[10], fin_limit, float(feedforward_trim)])
+        self.gains = PRESTERO_GAINS.pack(
+            kp=kp,
+            td=td,
+            gamma=gamma,
+            theta0=trim.x[STATE.index("theta")],
+            fin_limit=fin_limit,
+            feedforward=float(feedforward_trim),
+            **_trim_fins(trim),
+        )
         self.xc0 = np.zeros(0)
 
-    def parameters(self) -> dict:
-        s = self.settings
-        return {"Kp": s["kp"], "Td_s": s["td"], "gamma_rad_per_m": s["gamma"], "feedforward_trim": s["feedforward_trim"]}
+
+class PIDMethod(Method):
+    """Cascaded PID depth autopilot and PI(D) heading autopilot."""
+
+    name = "pid"
+    description = "depth cascade PID (depth -> pitch -> stern plane) and heading PI with yaw-rate damping"
+    parameters = {"depth": PID_DEPTH_PARAMS, "heading": PID_HEADING_PARAMS}
+
+    @classmethod
+    def build(cls, loop, setup, settings):
+        klass = PIDDepth if loop == "depth" else PIDHeading
+        return klass(setup.trim, setup.dt, setup.fin_limit, **settings)
+
+
+class PresteroPDMethod(Method):
+    """Prestero's chapter 9 PD depth autopilot (the published baseline)."""
+
+    name = "prestero-pd"
+    description = "the thesis's chapter 9 depth PD with its published gains"
+    parameters = {"depth": PRESTERO_PARAMS}
+
+    @classmethod
+    def build(cls, loop, setup, settings):
+        return PresteroPD(setup.trim, setup.dt, setup.fin_limit, **settings)

@@ -11,71 +11,20 @@ import base64
 import datetime
 import json
 import math
-import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-import jinja2
-
-from .. import __version__
 from ..designs import load_design
 from ..errors import DesignError, RemusControlError
 from ..fileio import OutputFolder
+from ..formatting import format_value
+from ..version import __version__
 from . import figures
 from .compute import compute_report
+from .environment import environment, md_escape
 
 __all__ = ["build_report", "build_all", "ReportResult", "md_escape"]
-
-
-def _fmt(v, digits: int = 4) -> str:
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, str):
-        return {"inf": "∞", "-inf": "-∞", "nan": "never"}.get(v, v)
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "never"
-        if math.isinf(v):
-            return "∞" if v > 0 else "-∞"
-        return f"{v:.{digits}g}"
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_fmt(x, digits) for x in v) + "]"
-    return str(v)
-
-
-def _complex_list(values) -> str:
-    out = []
-    for real, im in values:
-        out.append(_fmt(real) if abs(im) < 1e-12 else f"{_fmt(real)}{'+' if im >= 0 else '-'}{_fmt(abs(im))}j")
-    return ", ".join(out) or "none"
-
-
-_MD_SPECIAL = re.compile(r"([\\`*_{}\[\]()#+\-.!|~])")
-
-
-def md_escape(text) -> str:
-    """User text made inert in Markdown: its markup characters backslash-escaped, HTML made entities, one line."""
-    text = " ".join(str(text).split())
-    text = text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
-    return _MD_SPECIAL.sub(r"\\\1", text)
-
-
-def _env() -> jinja2.Environment:
-    """The templates: every ``*.html.j2`` autoescaped (user text is data, never markup); Markdown uses ``|md``."""
-    env = jinja2.Environment(
-        loader=jinja2.PackageLoader("remus_control.report", "templates"),
-        autoescape=jinja2.select_autoescape(enabled_extensions=("html", "html.j2"), default_for_string=True),
-        undefined=jinja2.StrictUndefined,
-        keep_trailing_newline=True,
-    )
-    env.filters["f"] = _fmt
-    env.filters["r"] = lambda v: _fmt(v, 6)
-    env.filters["cl"] = _complex_list
-    env.filters["md"] = md_escape
-    return env
 
 
 def _flatten(d: dict, prefix: str = "") -> list[tuple[str, object]]:
@@ -158,7 +107,7 @@ def build_report(design_file: str | Path, out: str | Path | OutputFolder = "repo
         result = compute_report(design)
         m = result["metrics"]
         figs = _figures(result)
-        env = _env()
+        env = environment()
         generated = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
         params = _flatten(m["summary"]["parameters"])
         html = env.get_template("report.html.j2").render(m=m, figs=figs, generated=generated, params=params)
@@ -181,9 +130,9 @@ def _row(res: ReportResult) -> dict:
     loops = list(freq)
     worst = lambda key: min(_num(freq[lp][key]) for lp in loops)  # noqa: E731
     t = m["time"]
-    join = lambda key: " / ".join(_fmt(_num(t[lp]["design_step"]["nonlinear"][key])) for lp in loops)  # noqa: E731
+    join = lambda key: " / ".join(format_value(_num(t[lp]["design_step"]["nonlinear"][key]), symbols=True) for lp in loops)  # noqa: E731
     sse = " / ".join(
-        f"{_fmt(_num(v))} {t[lp]['design_step']['unit']}"
+        f"{format_value(_num(v), symbols=True)} {t[lp]['design_step']['unit']}"
         for lp in loops
         for k, v in t[lp]["design_step"]["nonlinear"].items()
         if k.startswith("steady_state_error")
@@ -278,5 +227,5 @@ def _write_index(target: OutputFolder, results: list[ReportResult]) -> Path:
                 {"title": f"{loop} steps", "alt": f"overlaid {loop} step responses", "b64": base64.b64encode(png).decode()}
             )
     generated = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    html = _env().get_template("index.html.j2").render(rows=rows, figs=comp, generated=generated, version=__version__)
+    html = environment().get_template("index.html.j2").render(rows=rows, figs=comp, generated=generated, version=__version__)
     return target.write("index.html", html)

@@ -2,21 +2,21 @@
 
 from __future__ import annotations
 
-import math
-
 import casadi
 import control
 import numpy as np
 import scipy
 
-from .. import __version__
-from ..analysis import LOOP_FIN, analyse_loop, closed_loop_linear, frequency_response, margins_from_response, minimal_poles
+from ..analysis import closed_loop_linear, frequency_response, margins_from_response, minimal_poles, transmission_zeros
 from ..designs import Design
 from ..errors import DesignError
 from ..fileio import json_ready
-from ..linearize import coupling_report, decouple, linearize
-from ..manoeuvre import check_requirements, margin_metrics, run_manoeuvre
+from ..linear_quality import coupling_report
+from ..linearize import decouple, linearize
+from ..loops import LOOPS
+from ..manoeuvre import check_design, design_margins, run_manoeuvre
 from ..metrics import step_figures
+from ..version import __version__
 
 __all__ = ["compute_report"]
 
@@ -45,8 +45,8 @@ def compute_report(design: Design) -> dict:
     tp = ap.trim
     full = linearize(vehicle, tp)
     pitch, yaw = decouple(full)
-    margins = margin_metrics(design, ap, vehicle)
-    unstable = [lp for lp in design.loops if not margins[lp]["closed_loop_stable"]]
+    margins = design_margins(design, ap, vehicle)
+    unstable = [lp for lp, a in margins.loops.items() if not a.closed_loop_stable]
     if unstable:
         raise DesignError(
             f"{design.path}: the linear closed loop of the {' and '.join(unstable)} loop is unstable "
@@ -57,21 +57,21 @@ def compute_report(design: Design) -> dict:
     big = run_manoeuvre(
         design,
         autopilot=ap,
-        depth_step=m["large_depth_step_m"] if "depth" in design.loops else 0.0,
-        heading_step=math.radians(m["large_heading_step_deg"]) if "heading" in design.loops else 0.0,
+        depth_step=LOOPS["depth"].step(m, large=True) if "depth" in design.loops else 0.0,
+        heading_step=LOOPS["heading"].step(m, large=True) if "heading" in design.loops else 0.0,
         duration=max(m["duration_s"], 120.0),
     )
     metrics_all = dict(run.metrics)
-    metrics_all.update({k: v for k, v in margins.items() if not isinstance(v, dict)})
-    requirements = check_requirements(design, metrics_all)
-    coupling = coupling_report(full)
+    metrics_all.update(margins.worst)
+    requirements = check_design(design, metrics_all)
+    coupling = coupling_report(full).to_dict()
 
     plant = {}
     for loop in design.loops:
-        sys = pitch if loop == "depth" else yaw
-        fin, states, ref, out = LOOP_FIN[loop]
-        k = list(sys.output_labels).index(out)
-        zeros = control.zeros(sys[k, 0])
+        spec = LOOPS[loop]
+        sys = (pitch if loop == "depth" else yaw).sys
+        fin, out = spec.fin, spec.tracked
+        zeros = transmission_zeros(sys[sys.find_output(out), 0])
         poles = np.linalg.eigvals(sys.A)
         plant[loop] = {
             "states": list(sys.state_labels),
@@ -87,16 +87,17 @@ def compute_report(design: Design) -> dict:
     freq, time_dom, cl_poles, data = {}, {}, {}, {"loops": {}}
     h = ap.dt
     for loop in design.loops:
+        spec = LOOPS[loop]
         sub = ap if len(design.loops) == 1 else getattr(ap, loop)
-        a = analyse_loop(vehicle, sub, loop)
-        fin, states, ref, out = LOOP_FIN[loop]
+        a = margins.loops[loop]
+        fin, out = spec.fin, spec.tracked
         parts = {}
-        for i, s in enumerate(states):
+        for i, s in enumerate(spec.states):
             Ki = control.ss(a.K.A, a.K.B[:, i : i + 1], a.K.C, a.K.D[:, i : i + 1], h)
             Pi = control.ss(a.P.A, a.P.B, a.P.C[i : i + 1], a.P.D[i : i + 1], h)
             parts[s] = frequency_response(control.ss(Ki * Pi), a.w, h)
         outer = output_loop(parts, out, a.w, h)
-        freq[loop] = {k: v for k, v in a.items()}
+        freq[loop] = a.to_dict()
         freq[loop]["output_loop"] = {k: v for k, v in outer.items() if k != "response"}
         freq[loop]["break_points"] = {"input": fin, "output": out}
         cl = closed_loop_linear(vehicle, sub, loop)
@@ -105,27 +106,27 @@ def compute_report(design: Design) -> dict:
             "poles": [_c(p) for p in sorted(cl_p, key=lambda p: (abs(p), p.imag))],
             "hidden_modes": hidden,
             "max_abs": float(np.max(np.abs(cl_p))) if len(cl_p) else 0.0,
-            "zeros": [_c(z) for z in control.zeros(cl[list(cl.output_labels).index(out), 0])],
+            "zeros": [_c(z) for z in transmission_zeros(cl[list(cl.output_labels).index(out), 0])],
         }
         # time domain: linear closed loop vs nonlinear, design step and large step
         step = run.depth_step if loop == "depth" else run.heading_step
         big_step = big.depth_step if loop == "depth" else big.heading_step
-        idx = 8 if loop == "depth" else 11
+        idx = spec.tracked_index
         entry = {}
         curves = {}
         for label, res, st in (("design_step", run, step), ("large_step", big, big_step)):
             tr = res.trajectory
             sub_n = int(round(h / design.plant_dt))
             tk = tr.t[::sub_n]
-            y_nl = np.unwrap(tr.x[::sub_n, idx]) if loop == "heading" else tr.x[::sub_n, idx]
+            y_nl = np.unwrap(tr.x[::sub_n, idx]) if spec.wraps else tr.x[::sub_n, idx]
             resp = control.forced_response(cl, tk, np.full(len(tk), st))
             y_lin = np.asarray(resp.outputs[list(cl.output_labels).index(out)]) + y_nl[0]
-            fin_lin = np.asarray(resp.outputs[list(cl.output_labels).index(fin)]) + (tp.u[0] if loop == "depth" else tp.u[1])
-            scale = 1.0 if loop == "depth" else 180 / math.pi
-            band_abs = 0.05 if loop == "depth" else math.radians(0.5)
+            fin_lin = np.asarray(resp.outputs[list(cl.output_labels).index(fin)]) + tp.u[spec.fin_index]
+            scale = spec.scale
+            band_abs = spec.band_si
             f_nl = step_figures(tk, y_nl, y_nl[0], y_nl[0] + st, m["settling_band_pct"], band_abs)
             f_lin = step_figures(tk, y_lin, y_nl[0], y_nl[0] + st, m["settling_band_pct"], band_abs)
-            unit = "m" if loop == "depth" else "deg"
+            unit = spec.unit
             fix = lambda f, unit=unit, scale=scale: {  # noqa: E731
                 "rise_time_s": f["rise_time_s"],
                 "settling_time_s": f["settling_time_s"],

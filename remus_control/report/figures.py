@@ -61,12 +61,12 @@ def bode(name, loop, a, outer, fin="fin", out="output"):
     ax1.axhline(0, color="k", lw=0.8)
     for k in range(-3, 3):
         ax2.axhline(-180 + 360 * k, color="k", lw=0.6, ls=":")
-    wgc, wpc = a["gain_crossover_rad_s"], a["phase_crossover_rad_s"]
+    wgc, wpc = a.gain_crossover_rad_s, a.phase_crossover_rad_s
     if np.isfinite(wgc):
         ax1.axvline(wgc, color="tab:green", lw=0.8)
         ax2.axvline(wgc, color="tab:green", lw=0.8)
         ax2.annotate(
-            f"PM = {a['phase_margin_deg']:.1f} deg at {wgc:.3g} rad/s",
+            f"PM = {a.phase_margin_deg:.1f} deg at {wgc:.3g} rad/s",
             (wgc, 0.05),
             xycoords=("data", "axes fraction"),
             fontsize=8,
@@ -75,13 +75,13 @@ def bode(name, loop, a, outer, fin="fin", out="output"):
     if np.isfinite(wpc):
         ax1.axvline(wpc, color="tab:red", lw=0.8)
         ax1.annotate(
-            f"GM = {a['gain_margin_db']:.1f} dB at {wpc:.3g} rad/s",
+            f"GM = {a.gain_margin_db:.1f} dB at {wpc:.3g} rad/s",
             (wpc, 0.05),
             xycoords=("data", "axes fraction"),
             fontsize=8,
             color="tab:red",
         )
-    ax1.set_title(f"{name}: {loop} loop, disk margin {a['disk_margin']:.2f}, delay margin {a['delay_margin_s']:.3g} s")
+    ax1.set_title(f"{name}: {loop} loop, disk margin {a.disk_margin:.2f}, delay margin {a.delay_margin_s:.3g} s")
     ax1.set_ylabel("magnitude (dB)")
     ax2.set_ylabel("phase (deg)")
     ax2.set_xlabel("frequency (rad/s)")
@@ -97,8 +97,8 @@ def sensitivity(name, loop, a):
     S = 1 / (1 + a.Lw)
     T = a.Lw / (1 + a.Lw)
     fig, ax = plt.subplots(figsize=(8, 3.8))
-    ax.semilogx(w, _db(S), color=colour(name), label=f"S (Ms = {a['Ms']:.2f}, {float(_db(a['Ms'])):.1f} dB)")
-    ax.semilogx(w, _db(T), "--", color=colour(name), label=f"T (Mt = {a['Mt']:.2f}, {float(_db(a['Mt'])):.1f} dB)")
+    ax.semilogx(w, _db(S), color=colour(name), label=f"S (Ms = {a.Ms:.2f}, {float(_db(a.Ms)):.1f} dB)")
+    ax.semilogx(w, _db(T), "--", color=colour(name), label=f"T (Mt = {a.Mt:.2f}, {float(_db(a.Mt)):.1f} dB)")
     ax.axhline(0, color="k", lw=0.8)
     ax.set_xlabel("frequency (rad/s)")
     ax.set_ylabel("magnitude (dB)")

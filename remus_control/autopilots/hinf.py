@@ -1,0 +1,171 @@
+"""H-infinity mixed-sensitivity autopilots (python-control ``mixsyn``, slycot), run as LTI autopilots.
+
+The synthesis model is the loop's decoupled plant from its fin to two outputs: the
+tracked state and one inner measurement (pitch for depth, yaw rate for heading:
+what the AHRS gives every real autopilot). ``mixsyn`` minimises
+``|| [W1 S; W2 K S] ||_inf`` with
+
+* ``W1 = diag(w1, w_inner)``: ``w1(s) = (s / M + wb) / (s + wb A)`` on the tracking
+  error (|S| below ``A`` at low frequency, crossing 1 near ``wb``, peaking below
+  ``M``), and a constant small weight on the inner measurement, which is measured,
+  not tracked;
+* ``W2(s) = k (s / wu + 1) / (s / (100 wu) + 1)`` on the fin: a control-effort
+  weight rising above ``wu``, so the controller rolls off.
+
+Three steps make the result a controller that flies:
+
+1. the plant's pole at the origin (depth and heading are integrals) lies on the
+   imaginary axis, where ``hinfsyn`` has no solution; it is moved to ``+eps`` for
+   the synthesis (to the right, so that the controller must stabilise that mode
+   instead of cancelling it, which would leave a mode as slow as ``eps`` in the
+   loop); the controller is then judged on the true plant by the analysis;
+2. controller modes faster than ``max_pole_rad_s`` (``mixsyn``'s near-improper
+   modes, at 10^8 rad/s) are removed by singular perturbation, which keeps the
+   DC gain;
+3. the continuous controller is sampled by the Tustin transform.
+
+The result runs as an :class:`~remus_control.autopilots.lti.LTIAutopilot` (saturation,
+anti-windup, trim); its inputs are the tracking error and the inner measurement's
+deviation from trim.
+"""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+import scipy.linalg
+
+from ..errors import DesignError
+from ..loops import LOOPS
+from .lti import ERROR, LTIAutopilot
+from .method import DEG, Method, Param
+
+__all__ = ["HinfMethod", "mixed_sensitivity", "residualize", "weights"]
+
+#: The inner measurement of each loop's synthesis model.
+INNER = {"depth": "theta", "heading": "r"}
+
+
+def weights(M: float, wb: float, A: float, k: float, wu: float, w_inner: float):
+    """The mixed-sensitivity weights ``(W1, W2)`` of the module docstring."""
+    w1 = control.ss(control.tf([1 / M, wb], [1, wb * A]))
+    W1 = control.append(w1, control.ss([], [], [], [[w_inner]]))
+    W2 = control.ss(control.tf([k / wu, k], [1 / (100 * wu), 1]))
+    return W1, W2
+
+
+def shift_origin_poles(G: control.StateSpace, eps: float) -> control.StateSpace:
+    """``G`` with its poles at the origin moved to ``eps`` (1/s), the other modes unchanged."""
+    lam, V = np.linalg.eig(G.A)
+    d = np.where(np.abs(lam) < 1e-9, eps, 0.0)
+    A = np.real(G.A + V @ np.diag(d) @ np.linalg.inv(V))
+    return control.ss(A, G.B, G.C, G.D)
+
+
+def residualize(K: control.StateSpace, max_pole: float) -> control.StateSpace:
+    """``K`` without its modes faster than ``max_pole`` (rad/s), by singular perturbation (the DC gain is kept)."""
+    n = K.nstates
+    T, Z, n_slow = scipy.linalg.schur(K.A, output="real", sort=lambda re, im: abs(complex(re, im)) <= max_pole)
+    if n_slow == n:
+        return K
+    X = scipy.linalg.solve_sylvester(T[:n_slow, :n_slow], -T[n_slow:, n_slow:], -T[:n_slow, n_slow:])
+    Tm = np.block([[np.eye(n_slow), X], [np.zeros((n - n_slow, n_slow)), np.eye(n - n_slow)]])
+    Ti = np.linalg.inv(Tm)
+    A, B, C = Ti @ T @ Tm, Ti @ Z.T @ K.B, K.C @ Z @ Tm
+    A11, A22, B1, B2, C1, C2 = A[:n_slow, :n_slow], A[n_slow:, n_slow:], B[:n_slow], B[n_slow:], C[:, :n_slow], C[:, n_slow:]
+    return control.ss(A11, B1, C1, K.D - C2 @ np.linalg.solve(A22, B2))
+
+
+def mixed_sensitivity(model, loop: str, settings: dict, dt: float, where: str = "H-infinity"):
+    """The sampled controller of one loop: ``(K discrete with inputs [error, inner], gamma)``.
+
+    ``model`` is the loop's decoupled :class:`~remus_control.linearize.LinearModel`;
+    ``settings`` the SI settings of the method's parameters.
+    """
+    spec = LOOPS[loop]
+    inner = INNER[loop]
+    sys = model.sys
+    rows = [sys.find_output(spec.tracked), sys.find_output(inner)]
+    G = control.ss(sys.A, sys.B, sys.C[rows], sys.D[rows])
+    W1, W2 = weights(
+        settings["s_peak"],
+        settings["s_bandwidth"],
+        settings["s_low_frequency_gain"],
+        settings["ks_gain"],
+        settings["ks_bandwidth"],
+        settings["inner_weight"],
+    )
+    try:
+        K, _, info = control.mixsyn(shift_origin_poles(G, settings["origin_shift"]), W1, W2, None)
+    except Exception as exc:  # slycot raises ValueError/ArithmeticError when no solution exists
+        raise DesignError(f"H-infinity synthesis failed ({type(exc).__name__}: {exc}); relax the weights", where=where) from None
+    gamma = float(info[0])
+    K = residualize(K, settings["max_pole"])
+    Kd = control.c2d(K, dt, method="tustin")
+    # mixsyn's measurement is w - G u for every output: the error of the tracked state (r - y)
+    # and, for the inner one (reference 0), minus its deviation: fold that sign into the controller.
+    B, D = Kd.B.copy(), Kd.D.copy()
+    B[:, 1] *= -1.0
+    D[:, 1] *= -1.0
+    controller = control.ss(Kd.A, B, Kd.C, D, dt, inputs=[ERROR, inner], outputs=[spec.fin], name=f"hinf_{loop}")
+    return controller, gamma
+
+
+def _params(unit: str, error_max_default: float, factor: float) -> tuple:
+    return (
+        Param("s_peak", "float", 1.05, 10.0, 1.5, doc="M: bound on the peak of |S| the weight asks for"),
+        Param("s_bandwidth_rad_s", "float>", 0.0, 20.0, 0.5, attr="s_bandwidth", doc="wb: where |S| may reach 1 (rad/s)"),
+        Param(
+            "s_low_frequency_gain", "float>", 0.0, 0.5, 1e-3, doc="A: |S| asked for at low frequency (integral action when small)"
+        ),
+        Param("ks_gain", "float>", 0.0, 100.0, 0.01, doc="k: weight of the fin (rad) per unit error at low frequency"),
+        Param("ks_bandwidth_rad_s", "float>", 0.0, 200.0, 20.0, attr="ks_bandwidth", doc="wu: where the fin weight rises"),
+        Param(
+            "inner_weight", "float>", 0.0, 100.0, 0.1, doc="weight of the inner measurement's deviation (measured, not tracked)"
+        ),
+        Param(
+            "origin_shift_rad_s",
+            "float>",
+            0.0,
+            0.1,
+            1e-3,
+            attr="origin_shift",
+            doc="eps: the integrator's pole for the synthesis",
+        ),
+        Param(
+            "max_pole_rad_s",
+            "float>",
+            0.0,
+            1000.0,
+            20.0,
+            attr="max_pole",
+            doc="controller modes faster than this are residualised",
+        ),
+        Param(f"error_max_{unit}", "float", 0.01, 1000.0, error_max_default, factor, "error_max", "tracking error used at most"),
+    )
+
+
+class HinfMethod(Method):
+    """H-infinity mixed sensitivity (S/KS, python-control mixsyn) on each loop, sampled by Tustin."""
+
+    name = "hinf"
+    description = "H-infinity mixed sensitivity (S/KS) on the fin -> (tracked, inner) plant; LTI autopilot with anti-windup"
+    parameters = {"depth": _params("m", 2.0, 1.0), "heading": _params("deg", 30.0, DEG)}
+
+    @classmethod
+    def build(cls, loop, setup, settings):
+        K, gamma = mixed_sensitivity(setup.models[loop], loop, settings, setup.dt, setup.where)
+        ap = LTIAutopilot(
+            setup.trim,
+            setup.dt,
+            setup.fin_limit,
+            spec=LOOPS[loop],
+            controller=K,
+            error_max=settings["error_max"],
+            method="hinf",
+            where=setup.where,
+        )
+        ap.declared = cls.parameters[loop]
+        ap.settings = dict(settings)
+        ap.gamma = gamma
+        return ap

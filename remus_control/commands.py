@@ -1,0 +1,340 @@
+"""The commands of ``remus-control``: each parses nothing and calls the Python API (the parser is :mod:`cli`).
+
+Each ``cmd_<name>(args)`` checks its inputs and outputs before the work, runs it, and
+prints what a person reads; it returns the exit code (0 done, 1 a requirement failed).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ParameterError, UsageError
+from .formatting import format_value
+
+__all__ = ["cmd_simulate", "cmd_trim", "cmd_linearize", "cmd_sweep", "cmd_run", "cmd_report", "cmd_verify", "cmd_tune"]
+
+
+def _print_table(rows: dict, fmt: str = "{:>12.5g}") -> None:
+    width = max(len(k) for k in rows)
+    for k, v in rows.items():
+        text = fmt.format(v) if isinstance(v, float) else str(v)
+        print(f"  {k:<{width}}  {text}")
+
+
+def cmd_simulate(args) -> int:
+    from .fileio import OutputFolder
+    from .scenario import load_scenario, run_scenario, trajectory_summary
+
+    sc = load_scenario(args.scenario)
+    vehicle = _vehicle(args.vehicle) if args.vehicle is not None else None
+    out = OutputFolder(args.out).subfolder(sc.name, "simulate")
+    traj = run_scenario(sc, vehicle=vehicle)
+    csv_path = out.write(f"{sc.name}.csv", traj.csv_text())
+    png = out.write(f"{sc.name}.png", _png(traj.plot()))
+    print(f"scenario {sc.name}: {len(traj.t) - 1} RK4 steps of {sc.dt:g} s, vehicle {traj.vehicle}")
+    _print_table(trajectory_summary(traj))
+    print(f"wrote {csv_path} and {png}")
+    return 0
+
+
+def _png(fig) -> bytes:
+    """PNG bytes of a figure (closed afterwards)."""
+    import io
+
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _parse_speeds(text: str) -> np.ndarray:
+    """``START:STOP:STEP`` (inclusive) or a comma list of speeds (m/s), checked."""
+    from .sweep import MAX_SWEEP_POINTS
+
+    where = f"--speeds {text}"
+    try:
+        parts = [float(v) for v in text.split(":")] if ":" in text else None
+        listed = None if parts else np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        raise UsageError("expected START:STOP:STEP or a comma list of speeds (m/s)", where=where) from None
+    if parts is not None:
+        if len(parts) != 3 or not all(math.isfinite(v) for v in parts):
+            raise UsageError("expected three finite numbers START:STOP:STEP (m/s)", where=where)
+        a, b, c = parts
+        if c <= 0:
+            raise UsageError(f"STEP must be > 0, got {c:g}", where=where)
+        if b < a:
+            raise UsageError(f"STOP ({b:g}) must not be below START ({a:g})", where=where)
+        count = math.floor((b - a) / c + 1e-9) + 1
+        if count > MAX_SWEEP_POINTS:
+            raise UsageError(f"{count:,} speeds; at most {MAX_SWEEP_POINTS} (use a larger STEP)", where=where)
+        speeds = np.round(a + c * np.arange(count), 10)
+    else:
+        speeds = listed
+    if len(speeds) > MAX_SWEEP_POINTS:
+        raise UsageError(f"{len(speeds):,} speeds; at most {MAX_SWEEP_POINTS}", where=where)
+    if not np.all(np.isfinite(speeds)) or np.any(speeds <= 0):
+        raise UsageError("every speed must be a finite number > 0 m/s", where=where)
+    return speeds
+
+
+def _vehicle(name_or_path: str):
+    """The vehicle a ``--vehicle`` flag names; an unknown one is blamed on the flag."""
+    from .vehicle import load_vehicle
+
+    try:
+        return load_vehicle(name_or_path)
+    except ParameterError as exc:
+        if exc.where is None:
+            exc.where = f"--vehicle {name_or_path}"
+        raise
+
+
+def cmd_trim(args) -> int:
+    from .trim import trim
+
+    tp = trim(
+        _vehicle(args.vehicle),
+        args.speed,
+        thrust=args.thrust,
+        depth_rate=args.depth_rate,
+        yaw_rate=math.radians(args.yaw_rate),
+        depth=args.depth,
+    )
+    print(tp.to_json() if args.json else tp.summary())
+    return 0
+
+
+def _system_dict(sys) -> dict:
+    from .analysis import transmission_zeros
+
+    zeros = {}
+    for j, i in enumerate(sys.input_labels):
+        for k, o in enumerate(sys.output_labels):
+            if o in ("z", "theta", "psi", "r"):
+                zeros[f"{i}->{o}"] = [[float(z.real), float(z.imag)] for z in transmission_zeros(sys[k, j])]
+    poles = np.linalg.eigvals(sys.A)
+    return {
+        "states": list(sys.state_labels),
+        "inputs": list(sys.input_labels),
+        "outputs": list(sys.output_labels),
+        "A": sys.A.tolist(),
+        "B": sys.B.tolist(),
+        "C": sys.C.tolist(),
+        "D": sys.D.tolist(),
+        "poles": [[float(p.real), float(p.imag)] for p in sorted(poles, key=lambda p: (p.real, p.imag))],
+        "zeros": zeros,
+    }
+
+
+def _matrix_text(name, M, rows, cols) -> str:
+    out = [f"{name} (rows: {' '.join(rows)}; columns: {' '.join(cols)})"]
+    out.append("  " + " " * 8 + "".join(f"{c:>12}" for c in cols))
+    for r, row in zip(rows, M):
+        out.append(f"  {r:<8}" + "".join(f"{v:>12.5g}" for v in row))
+    return "\n".join(out)
+
+
+def cmd_linearize(args) -> int:
+    from .fileio import atomic_write, output_file
+    from .linearize import decouple, linearize
+    from .trim import trim
+
+    v = _vehicle(args.vehicle)
+    if args.out:
+        output_file(args.out, "--out")
+    tp = trim(v, args.speed)
+    model = linearize(v, tp)
+    if args.subsystem != "full":
+        pitch, yaw = decouple(model)
+        model = pitch if args.subsystem == "pitch" else yaw
+    sys = model.sys
+    d = _system_dict(sys)
+    d["trim"] = tp.to_dict()
+    if args.format == "json":
+        text = json.dumps(d, indent=2, sort_keys=True)
+        if args.out:
+            atomic_write(Path(args.out), lambda fh: fh.write(text))
+            print(f"wrote {args.out}")
+        else:
+            print(text)
+    elif args.format == "npz":
+        out = Path(args.out or f"remus_{args.subsystem}_{args.speed:g}.npz")
+
+        def write(fh):
+            np.savez(
+                fh,
+                A=sys.A,
+                B=sys.B,
+                C=sys.C,
+                D=sys.D,
+                states=np.array(d["states"]),
+                inputs=np.array(d["inputs"]),
+                outputs=np.array(d["outputs"]),
+                x_trim=tp.x,
+                u_trim=tp.u,
+            )
+
+        atomic_write(out, write, mode="wb")
+        print(f"wrote {out}")
+    else:
+        print(tp.summary())
+        print(f"\n{args.subsystem} linear model about the trim (deviation variables, SI units and radians)")
+        print(_matrix_text("A", sys.A, d["states"], d["states"]))
+        print(_matrix_text("B", sys.B, d["states"], d["inputs"]))
+        print(_matrix_text("C", sys.C, d["outputs"], d["states"]))
+        print(_matrix_text("D", sys.D, d["outputs"], d["inputs"]))
+        print("poles: " + ", ".join(f"{p[0]:+.4f}{p[1]:+.4f}j" for p in d["poles"]))
+        for k, zs in d["zeros"].items():
+            print(f"zeros {k}: " + (", ".join(f"{z[0]:+.4f}{z[1]:+.4f}j" for z in zs) or "none"))
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from .fileio import OutputFolder
+    from .sweep import sweep
+
+    speeds = _parse_speeds(args.speeds)
+    vehicle = _vehicle(args.vehicle)
+    out = OutputFolder(args.out) if args.out else None
+    if out is not None:
+        out.check("sweep.csv", "sweep.png")
+    table = sweep(vehicle, speeds)
+    print(table.text())
+    if out is not None:
+        csv_path = out.write("sweep.csv", table.csv_text())
+        png = out.write("sweep.png", _png(table.plot()))
+        print(f"wrote {csv_path} and {png}")
+    return 0
+
+
+def cmd_run(args) -> int:
+    from .designs import load_design
+    from .fileio import OutputFolder
+    from .manoeuvre import check_design, design_margins, run_manoeuvre
+
+    d = load_design(args.design)
+    out = OutputFolder(args.out).subfolder(d.name, "run")
+    res = run_manoeuvre(d)
+    m = dict(res.metrics)
+    m.update(design_margins(d, res.autopilot).worst)
+    csv_path = out.write(f"{d.name}.csv", res.trajectory.csv_text())
+    png = out.write(f"{d.name}.png", _png(res.trajectory.plot()))
+    print(
+        f"design {d.name}: {d.method} {d.loop} autopilot at {d.speed} m/s, sample time {d.sample_time} s; "
+        f"manoeuvre: depth step {res.depth_step:+g} m, heading step {math.degrees(res.heading_step):+g} deg, "
+        f"{d.manoeuvre['duration_s']:g} s on the nonlinear 6-DOF model"
+    )
+    for k, v in m.items():
+        print(f"  {k:<26} {format_value(v)}")
+    rows = check_design(d, m)
+    failed = [r for r in rows if not r["passed"]]
+    for r in rows:
+        op = "<=" if r["kind"] == "max" else ">="
+        print(
+            f"  {'PASS' if r['passed'] else 'FAIL'}  {r['metric']} = {format_value(r['value'])} {op} {r['bound']:g} {r['unit']}"
+        )
+    print(f"wrote {csv_path} and {png}")
+    return 1 if failed else 0
+
+
+def cmd_report(args) -> int:
+    from .report import build_all, build_report
+
+    target = Path(args.target)
+    if target.is_dir():  # a folder of designs: one report each and the comparison page
+        results = build_all(target, args.out)
+        failed = [r for r in results if r.error]
+        for r in results:
+            status = "FAILED: " + r.error if r.error else ("PASS" if r.metrics["passed"] else "FAIL (requirements)")
+            print(f"  {r.name:<22} {status}")
+        print(f"wrote {len(results) - len(failed)} report(s) and {Path(args.out) / 'index.html'}")
+        return 1 if failed else 0
+    r = build_report(target, args.out)
+    print(f"wrote {r.path} ({'PASS' if r.metrics['passed'] else 'FAIL'} on its requirements)")
+    return 0
+
+
+def cmd_verify(args) -> int:
+    from .campaign import CampaignResult, MonteCarlo, margin_rows, sample_scenario, scenario_set
+    from .designs import load_design
+    from .executors import run_campaign
+    from .fileio import OutputFolder, atomic_write, output_file
+
+    d = load_design(args.design)
+    if args.executor == "dask" and not args.scheduler:
+        raise UsageError("needs --scheduler ADDRESS", where="--executor dask")
+    if args.monte_carlo and args.replay is not None:
+        raise UsageError("give --monte-carlo N or --replay K, not both", where="--replay")
+    if args.replay is not None:
+        scenarios = [sample_scenario(d, args.seed, args.replay)]
+        label = f"replay of monte carlo run {args.replay}, seed {args.seed}"
+    elif args.monte_carlo:
+        scenarios = MonteCarlo(args.monte_carlo, args.seed)
+        label = f"monte carlo, {len(scenarios)} runs, seed {args.seed}"
+    else:
+        scenarios = scenario_set(d, args.scenarios)
+        label = f"scenario set {args.scenarios}"
+    # every output is checked (and its folder made) before the campaign starts
+    json_path = output_file(args.json, "--json") if args.json else None
+    out = OutputFolder(args.out) if args.out else None
+    if out is not None:
+        stem = f"{d.name}_run{args.replay}" if args.replay is not None else None
+        out.check(*((f"{stem}.csv", f"{stem}.png") if stem else (f"{d.name}_histograms.png", f"{d.name}_verify.html")))
+    progress = sys.stderr.isatty() and not args.quiet
+    runs = run_campaign(
+        args.design, scenarios, jobs=args.jobs, executor=args.executor, scheduler=args.scheduler, progress=progress
+    )
+    result = CampaignResult(
+        design=d,
+        label=label,
+        runs=runs,
+        margins=margin_rows(d, d.build()),
+        monte_carlo=bool(args.monte_carlo),
+        seed=args.seed,
+        scenario_set=None if args.monte_carlo or args.replay is not None else args.scenarios,
+        replay=args.replay,
+    )
+    print(result.table())
+    if json_path is not None:
+        text = result.to_json()
+        atomic_write(json_path, lambda fh: fh.write(text))
+        print(f"wrote {json_path}")
+    if out is not None:
+        from .report.campaign_page import write_campaign_outputs
+
+        for path in write_campaign_outputs(result, scenarios, out):
+            print(f"wrote {path}")
+    return 0 if result.passed else 1
+
+
+def cmd_tune(args) -> int:
+    from .tune import tune
+
+    res = tune(
+        args.design, args.out, max_evaluations=args.max_evaluations, seed=args.seed, scenarios=args.scenarios, force=args.force
+    )
+    d = res.design
+    print(
+        f"tune {d.name}: objective {d.tune['objective']}, {res.evaluations} linear and "
+        f"{res.nonlinear_evaluations} nonlinear evaluations"
+    )
+    if not res.passed:
+        print(f"  no candidate met every requirement on the nonlinear model; binding: {', '.join(res.binding[:5])}")
+        return 1
+    for k, v in res.values.items():
+        print(f"  {k:<32} -> {v:.6g}")
+    keys = [k for k in res.before if k in res.after]
+    print(f"  {'figure':<32} {'before':>12} {'after':>12}")
+    for k in keys:
+        print(f"  {k:<32} {format_value(res.before[k]):>12} {format_value(res.after[k]):>12}")
+    print(f"  objective {format_value(res.objective_before)} -> {format_value(res.objective_after)}")
+    print(f"wrote {res.path}")
+    return 0

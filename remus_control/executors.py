@@ -1,0 +1,195 @@
+"""Running a campaign's scenarios: in this process, on a process pool, or on a Dask cluster.
+
+Results come back in scenario order and are identical bit for bit whatever the
+executor or the number of workers (each run draws from its own seeded generator).
+A Monte Carlo campaign is drawn inside the workers (a chunk is a seed and a range of
+run indices), at most a few chunks are in flight, and Ctrl-C stops the workers at
+once: the process pool is terminated (workers ignore SIGINT, the parent decides),
+dask and user-given executors have their pending work cancelled.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+from collections import deque
+from concurrent.futures import Executor
+from functools import lru_cache
+from pathlib import Path
+
+from .campaign import MonteCarlo, fly
+from .designs import load_design
+from .errors import ArgumentError, DesignError, UsageError
+
+__all__ = ["run_campaign"]
+
+
+@lru_cache(maxsize=4)
+def _worker_design(path: str, digest: str):
+    d = load_design(path)
+    if d.digest != digest:
+        raise DesignError("the design file changed during the campaign", where=path)
+    return d, d.build()
+
+
+def _run_chunk(path: str, digest: str, source, start: int, stop: int) -> list[dict]:
+    """Fly runs ``start..stop-1`` of ``source`` (a :class:`MonteCarlo` or the chunk's own scenarios)."""
+    design, ap = _worker_design(path, digest)
+    scenarios = source.draw(design, start, stop) if isinstance(source, MonteCarlo) else source
+    return [fly(design, ap, sc) for sc in scenarios]
+
+
+def _tasks(path: str, digest: str, source, size: int):
+    """The chunks of a campaign, made one at a time as they are submitted."""
+    n = len(source)
+    for a in range(0, n, size):
+        b = min(n, a + size)
+        yield (path, digest, source if isinstance(source, MonteCarlo) else list(source[a:b]), a, b)
+
+
+def _ignore_sigint() -> None:
+    """Workers leave Ctrl-C to the parent, which stops them."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _in_order(submit, tasks, window: int, cancel):
+    """Submit tasks keeping at most ``window`` in flight; yield their results in task order.
+
+    ``submit(task)`` returns a future (``.result()``) or a multiprocessing
+    ``AsyncResult`` (``.get()``); on any exception, Ctrl-C included, ``cancel(pending)``
+    stops the rest before the exception goes on.
+    """
+    pending: deque = deque()
+    try:
+        for task in tasks:
+            pending.append(submit(task))
+            if len(pending) >= window:
+                yield _result(pending.popleft())
+        while pending:
+            yield _result(pending.popleft())
+    except BaseException:
+        cancel(list(pending))
+        raise
+
+
+def _result(handle):
+    return handle.result() if hasattr(handle, "result") else handle.get()
+
+
+class _DaskExecutor:
+    """The campaign's executor interface over a dask.distributed cluster."""
+
+    def __init__(self, address: str, timeout: float = 10.0):
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            raise UsageError(
+                "the dask executor needs dask.distributed: pip install 'remus-control[dask]'", where="--executor dask"
+            ) from None
+        try:
+            self.client = Client(address, timeout=timeout)
+        except (OSError, ValueError, TypeError) as exc:
+            raise UsageError(f"cannot reach a dask scheduler there: {exc}", where=f"--scheduler {address}") from None
+
+    def submit(self, task):
+        return self.client.submit(_run_chunk, *task, pure=False)
+
+    def cancel(self, futures) -> None:
+        if futures:
+            self.client.cancel(futures)
+
+    def close(self) -> None:
+        self.client.close()
+
+
+def run_campaign(
+    design_file: str | Path,
+    scenarios,
+    *,
+    jobs: int = 1,
+    executor: str | Executor = "process",
+    scheduler: str | None = None,
+    progress: bool = False,
+    chunk: int | None = None,
+) -> list[dict]:
+    """Fly every scenario; results in scenario order, identical for any ``jobs`` or executor.
+
+    Parameters
+    ----------
+    design_file : path
+    scenarios : list of Scenario, or MonteCarlo
+        A list is shipped to the workers chunk by chunk; a :class:`MonteCarlo` is
+        drawn inside the workers, so nothing per run exists up front.
+    jobs : int
+        Worker processes (``executor="process"``); 1 runs in this process.
+    executor : ``"process"``, ``"dask"`` or a ``concurrent.futures.Executor``
+    scheduler : str
+        Address of the dask scheduler (``executor="dask"``).
+    progress : bool
+        Show a progress bar (tqdm).
+
+    Ctrl-C stops the workers at once (process pool: terminated; dask and a given
+    executor: pending work cancelled) and re-raises ``KeyboardInterrupt``.
+    """
+    from tqdm import tqdm
+
+    if not (isinstance(jobs, int) and jobs >= 1):
+        raise ArgumentError(f"must be an integer >= 1, got {jobs!r}", where="jobs")
+    design = load_design(design_file)
+    path, digest = str(Path(design_file).resolve()), design.digest
+    n = len(scenarios)
+    workers = jobs
+    size = chunk or max(1, min(64, math.ceil(n / (workers * 4))))
+    tasks = _tasks(path, digest, scenarios, size)
+    window = 2 * workers + 2
+    results: list[dict] = []
+    bar = tqdm(total=n, desc=f"verify {design.name}", unit="run", disable=not progress)
+    try:
+        if executor == "dask":
+            if not scheduler:
+                raise UsageError("needs --scheduler ADDRESS", where="--executor dask")
+            ex = _DaskExecutor(scheduler)
+            try:
+                for res in _in_order(ex.submit, tasks, max(window, 16), ex.cancel):
+                    results.extend(res)
+                    bar.update(len(res))
+            finally:
+                ex.close()
+        elif isinstance(executor, Executor):
+            submit = lambda task: executor.submit(_run_chunk, *task)  # noqa: E731
+            cancel = lambda futs: [f.cancel() for f in futs]  # noqa: E731
+            for res in _in_order(submit, tasks, window, cancel):
+                results.extend(res)
+                bar.update(len(res))
+        elif executor != "process":
+            raise ArgumentError(f"must be 'process', 'dask' or a concurrent.futures.Executor, got {executor!r}", where="executor")
+        elif workers > 1:
+            from .closedloop import prepare
+
+            prepare(_worker_design(path, digest)[1])  # forked workers inherit the compiled loop
+            pool = _process_pool(workers)
+            try:
+                submit = lambda task: pool.apply_async(_run_chunk, task)  # noqa: E731
+                for res in _in_order(submit, tasks, window, lambda _: pool.terminate()):
+                    results.extend(res)
+                    bar.update(len(res))
+                pool.close()
+            finally:
+                pool.terminate()
+                pool.join()
+        else:
+            for task in tasks:
+                res = _run_chunk(*task)
+                results.extend(res)
+                bar.update(len(res))
+    finally:
+        bar.close()
+    return results
+
+
+def _process_pool(workers: int):
+    import multiprocessing as mp
+
+    method = "fork" if "fork" in mp.get_all_start_methods() and os.name == "posix" else "spawn"
+    return mp.get_context(method).Pool(workers, initializer=_ignore_sigint)

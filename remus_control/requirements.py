@@ -1,0 +1,198 @@
+"""Requirements: the table of what a design file may require, checking, scaling with the step, margins, scores.
+
+One place for every rule about requirements: their names and units
+(:data:`REQUIREMENTS`), which are linear margins (:data:`MARGIN_METRICS`), how time
+bounds scale with a larger step (:func:`scale_requirements`), how a set of metrics is
+checked (:func:`check_requirements`), how far a run is from failing (:func:`slack`),
+the Wilson interval of a pass rate, and the penalty a tuner adds for each violation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .errors import DesignError
+
+__all__ = [
+    "REQUIREMENTS",
+    "MARGIN_METRICS",
+    "Margins",
+    "check_requirements",
+    "margin_requirements",
+    "time_requirements",
+    "scale_requirements",
+    "slack",
+    "row_margin",
+    "wilson",
+    "violation",
+]
+
+#: Requirement name -> (metric, "max" | "min", unit). A design file writes ``<metric>_max`` or ``<metric>_min``.
+REQUIREMENTS: dict[str, tuple[str, str, str]] = {}
+for _metric, _unit in [
+    ("depth_overshoot_pct", "%"),
+    ("depth_settling_time_s", "s"),
+    ("depth_rise_time_s", "s"),
+    ("depth_error_m", "m"),
+    ("heading_overshoot_pct", "%"),
+    ("heading_settling_time_s", "s"),
+    ("heading_rise_time_s", "s"),
+    ("heading_error_deg", "deg"),
+    ("fin_angle_deg", "deg"),
+    ("fin_saturated_time_s", "s"),
+    ("fin_rate_deg_s", "deg/s"),
+    ("heading_excursion_deg", "deg"),
+    ("depth_excursion_m", "m"),
+    ("roll_excursion_deg", "deg"),
+    ("pitch_deg", "deg"),
+]:
+    REQUIREMENTS[f"{_metric}_max"] = (_metric, "max", _unit)
+#: The linear-margin metrics (checked on the linear loops, not on a run).
+MARGIN_METRICS = ("gain_margin_db", "phase_margin_deg", "disk_margin", "delay_margin_s")
+for _metric, _unit in zip(MARGIN_METRICS, ("dB", "deg", "", "s")):
+    REQUIREMENTS[f"{_metric}_min"] = (_metric, "min", _unit)
+del _metric, _unit
+
+
+@dataclass
+class Margins:
+    """The linear margins of a design's loops.
+
+    Attributes
+    ----------
+    loops : dict
+        Loop name -> :class:`~remus_control.analysis.LoopAnalysis`.
+    worst : dict
+        Each of :data:`MARGIN_METRICS` at its worst over the loops (``-inf`` when a
+        loop's linear closed loop is unstable).
+    """
+
+    loops: dict
+    worst: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if not self.worst:
+            worst = {k: math.inf for k in MARGIN_METRICS}
+            for a in self.loops.values():
+                for k in MARGIN_METRICS:
+                    worst[k] = min(worst[k], getattr(a, k))
+                if not a.closed_loop_stable:
+                    worst = {k: -math.inf for k in MARGIN_METRICS}
+                    break
+            self.worst = worst
+
+    @property
+    def stable(self) -> bool:
+        """Every loop's linear closed loop is internally stable."""
+        return all(a.closed_loop_stable for a in self.loops.values())
+
+
+def _is_margin(name: str) -> bool:
+    return REQUIREMENTS[name][0] in MARGIN_METRICS
+
+
+def margin_requirements(requirements: dict) -> dict:
+    """The linear-margin requirements of a requirement table."""
+    return {k: b for k, b in requirements.items() if _is_margin(k)}
+
+
+def time_requirements(requirements: dict) -> dict:
+    """The requirements a run's metrics are checked against (everything but the linear margins)."""
+    return {k: b for k, b in requirements.items() if not _is_margin(k)}
+
+
+def check_requirements(requirements: dict, metrics: dict, where: str = "design") -> list[dict]:
+    """One row per requirement: name, metric, kind, bound, measured value, unit, passed.
+
+    A margin requirement whose margin is not among ``metrics`` (a run's time-domain
+    figures) is skipped, not an error; any other requirement missing from ``metrics``
+    does not apply to what was flown, which is a :class:`DesignError` naming ``where``.
+    A value that was never reached (NaN: e.g. never settled) fails.
+    """
+    rows = []
+    for name, bound in requirements.items():
+        metric, kind, unit = REQUIREMENTS[name]
+        if metric not in metrics:
+            if metric in MARGIN_METRICS:
+                continue
+            raise DesignError(f"requirement {name!r} does not apply to this manoeuvre", where=where)
+        value = metrics[metric]
+        if isinstance(value, float) and math.isnan(value):
+            passed = False
+        else:
+            passed = value <= bound if kind == "max" else value >= bound
+        rows.append(
+            {
+                "requirement": name,
+                "metric": metric,
+                "kind": kind,
+                "bound": bound,
+                "value": value,
+                "unit": unit,
+                "passed": bool(passed),
+            }
+        )
+    return rows
+
+
+def scale_requirements(requirements: dict, design_steps: dict, steps: dict) -> tuple[dict, float]:
+    """The time-domain requirements of a run whose steps differ from the design's, and the duration factor.
+
+    A time bound (``*_time_s`` but the saturated time) of a loop scales with
+    ``max(1, |step| / |design step|)``: pitch and fin rate limits make a larger step take
+    proportionally longer. ``design_steps`` and ``steps`` map loop name -> step (SI;
+    None in ``steps`` keeps the design's). Returns the scaled requirements (margins
+    left out) and the largest factor (the run's duration scales with it).
+    """
+    factors = {}
+    for loop, design_step in design_steps.items():
+        step = steps.get(loop)
+        factors[loop] = max(1.0, abs(step) / abs(design_step)) if step is not None and design_step else 1.0
+    out = {}
+    for key, bound in time_requirements(requirements).items():
+        metric = REQUIREMENTS[key][0]
+        if metric.endswith("_time_s") and metric != "fin_saturated_time_s":
+            loop = metric.split("_")[0]
+            bound *= factors.get(loop, 1.0)
+        out[key] = bound
+    return out, max(factors.values(), default=1.0)
+
+
+def row_margin(row: dict) -> float:
+    """How far a requirement row is from its bound, normalised by the bound (negative: violated)."""
+    v, b = row["value"], row["bound"]
+    if isinstance(v, float) and math.isnan(v):
+        return -math.inf
+    scale = abs(b) if b else 1.0
+    return (b - v) / scale if row["kind"] == "max" else (v - b) / scale
+
+
+def slack(result: dict) -> float:
+    """Worst normalised distance of a run to a requirement bound (negative: violated); -inf for a failed run."""
+    if result["error"]:
+        return -math.inf
+    return min((row_margin(r) for r in result["rows"]), default=math.inf)
+
+
+def violation(rows) -> float:
+    """A tuner's penalty for requirement rows: 1 + 10 x the normalised excess of each violated one (10 for NaN)."""
+    total = 0.0
+    for row in rows:
+        v = row["value"]
+        if isinstance(v, float) and math.isnan(v):
+            total += 10.0
+        elif not row["passed"]:
+            total += 1.0 + 10.0 * (-row_margin(row))
+    return total
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a pass rate ``k / n``."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    den = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / den
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, c - h), min(1.0, c + h))
