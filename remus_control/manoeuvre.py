@@ -7,6 +7,7 @@ fin misalignment, current, sensors, step sizes).
 
 from __future__ import annotations
 
+import html
 import math
 from dataclasses import dataclass, field
 
@@ -16,6 +17,7 @@ from .actuators import Actuator, Environment, Sensors
 from .closedloop import Reference, simulate_closed_loop
 from .designs import Design
 from .errors import TrimError
+from .formatting import format_value
 from .metrics import loop_metrics
 from .model import STATE_INDEX
 from .requirements import Margins, check_requirements
@@ -38,6 +40,22 @@ class RunResult:
     depth_step: float
     heading_step: float
     info: dict = field(default_factory=dict)
+
+    def plot(self, fig=None):
+        """Matplotlib figure of the run (the trajectory's four panels), titled with the design and the steps."""
+        fig = self.trajectory.plot(fig)
+        fig.suptitle(
+            f"{self.design.name}: depth step {self.depth_step:+g} m, heading step {math.degrees(self.heading_step):+g} deg "
+            f"on the nonlinear 6-DOF model ({self.vehicle.name})"
+        )
+        return fig
+
+    def _repr_html_(self) -> str:
+        """The run's figures as a table (notebooks)."""
+        rows = "".join(
+            f"<tr><th>{html.escape(k)}</th><td>{html.escape(format_value(v))}</td></tr>" for k, v in self.metrics.items()
+        )
+        return f"<table><caption>{html.escape(self.design.name)} on {html.escape(self.vehicle.name)}</caption>{rows}</table>"
 
 
 def run_manoeuvre(

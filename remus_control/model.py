@@ -145,15 +145,19 @@ def symbolic() -> dict:
     nur = nu1 - vcb  # velocity relative to the water
     ur, vr, wr = nur[0], nur[1], nur[2]
 
-    # hydrostatics (model reference; origin at the CB)
+    # hydrostatics (origin at the CB): weight W at r_g and buoyancy B at r_b along the body-frame
+    # down vector g_b = R' e_z = [-sin(theta), cos(theta) sin(phi), cos(theta) cos(phi)]; the moments
+    # are r_g x (W g_b) - r_b x (B g_b). The model reference prints the y_g term of K and both terms
+    # of N with the opposite sign; they vanish for the shipped sets (x_g = y_g = 0) but not in general
+    # (docs/model.md; the energy test with x_g != 0 fails with the printed signs).
     ct, st, cf, sf = ca.cos(theta), ca.sin(theta), ca.cos(phi), ca.sin(phi)
     f_hs = ca.vertcat(
         -(W - B) * st,
         (W - B) * ct * sf,
         (W - B) * ct * cf,
-        -(yg * W - yb * B) * ct * cf - (zg * W - zb * B) * ct * sf,
+        (yg * W - yb * B) * ct * cf - (zg * W - zb * B) * ct * sf,
         -(zg * W - zb * B) * st - (xg * W - xb * B) * ct * cf,
-        -(xg * W - xb * B) * ct * sf - (yg * W - yb * B) * st,
+        (xg * W - xb * B) * ct * sf + (yg * W - yb * B) * st,
     )
     # damping and lift (cross-flow drag, body and fin lift, Munk moment)
     f_dl = ca.vertcat(

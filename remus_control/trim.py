@@ -16,9 +16,10 @@ and a :class:`~remus_control.errors.TrimError` names the condition that failed.
 
 from __future__ import annotations
 
+import html
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cache
 
 import casadi as ca
@@ -66,7 +67,6 @@ class TrimPoint:
     depth_rate: float = 0.0
     yaw_rate: float = 0.0
     vehicle: str = ""
-    extra: dict = field(default_factory=dict)
 
     @property
     def speed(self) -> float:
@@ -106,6 +106,22 @@ class TrimPoint:
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+    def _repr_html_(self) -> str:
+        """A table for notebooks: the trim in the units a person reads."""
+        d = self.to_dict()
+        rows = [
+            ("speed u", f"{self.speed:.4g} m/s"),
+            ("depth rate / yaw rate", f"{self.depth_rate:+.3g} m/s / {d['yaw_rate_deg_s']:+.3g} deg/s"),
+            ("alpha", f"{d['alpha_deg']:+.3f} deg"),
+            ("roll phi / pitch theta", f"{d['phi_deg']:+.3f} / {d['theta_deg']:+.3f} deg"),
+            ("stern plane delta_s", f"{d['delta_s_deg']:+.3f} deg (margin {d['fin_margin_deg']['delta_s']:.2f} deg)"),
+            ("rudder delta_r", f"{d['delta_r_deg']:+.3f} deg (margin {d['fin_margin_deg']['delta_r']:.2f} deg)"),
+            ("thrust X_prop", f"{self.thrust:.4g} N"),
+            ("residual", f"{self.residual:.2e}"),
+        ]
+        body = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in rows)
+        return f"<table><caption>trim of {html.escape(self.vehicle)}</caption>{body}</table>"
 
     def summary(self) -> str:
         """Readable summary (degrees where a person reads angles)."""

@@ -29,6 +29,7 @@ def figures(name: str, buoyant: bool) -> dict:
         out["yaw rate 60-65 s (deg/s)"] = float(np.mean(r[t > 60]))
         out["depth change at 65 s (m)"] = at(65.0)
     else:
+        out["pitch at 4 s (deg)"] = float(np.interp(4.0, t, th))
         out["depth change at 4 s (m)"] = at(4.0)
         out["depth change at 6 s (m)"] = at(6.0)
         out["depth change at 10 s (m)"] = at(10.0)
@@ -39,7 +40,7 @@ def main():
     thesis = {
         "horizontal_plane": "+-4 deg rudder: yaw rate about 10 deg/s",
         "pitch_up": "2 s of -4 deg: about 0.5 m of depth change, 20 deg of pitch",
-        "pitch_down": "(no figure stated in the seed paper)",
+        "pitch_down": "2 s of +8 deg (thesis 8.4.2, Fig. 8-15): about 0.6 m and 30 deg of pitch at 4 s",
     }
     print("| scenario | thesis | figure | B = W (shipped) | B = W + 7 N |")
     print("|---|---|---|---|---|")

@@ -25,3 +25,29 @@ def test_readme_python_example_runs(monkeypatch):
     exec(compile(code, "README.md", "exec"), namespace)
     assert namespace["result"].metrics["depth_error_m"] < 0.05
     assert namespace["tp"].residual < 1e-9
+
+
+def test_thesis_figures_that_the_model_reproduces():
+    """Published numbers where thesis and model agree (docs/model.md): +-4 deg of rudder at W = B
+    turns at 8.9 deg/s (thesis: about 10); the pitch-down pulse read at the thesis figure's 4 s,
+    with the buoyant set, gives about 0.6 m and 30 deg of pitch (ours 0.54 m, -30.5 deg)."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import replays
+
+    turn = replays.figures("horizontal_plane", buoyant=False)
+    assert 8.0 < abs(turn["yaw rate 30-35 s (deg/s)"]) < 10.5
+    down = replays.figures("pitch_down", buoyant=True)
+    assert down["depth change at 4 s (m)"] == __import__("pytest").approx(0.6, abs=0.1)
+    assert abs(down["pitch at 4 s (deg)"]) == __import__("pytest").approx(30.0, abs=3.0)
+
+
+def test_every_registered_method_and_its_keys_are_in_the_design_readme():
+    """designs/README.md documents every method of the registry and every key it declares."""
+    from remus_control.autopilots import METHODS
+
+    text = (ROOT / "designs/README.md").read_text()
+    for name, method in METHODS.items():
+        assert f"`{name}`" in text, name
+        for loop in method.loops():
+            for p in method.parameters[loop]:
+                assert f"`{p.key}`" in text, (name, loop, p.key)

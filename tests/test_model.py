@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import random_states
+from helpers import random_states
 
 import remus_control as rc
 from remus_control.model import STATE_INDEX, model_parameters, symbolic
@@ -47,12 +47,13 @@ def conservative(vehicle):
 
 
 def _energy(v, x):
-    """Kinetic energy 1/2 nu^T M nu plus the potential energy of the CG below the CB."""
+    """Kinetic energy 1/2 nu^T M nu plus the potential energy of the CG about the CB (W = B)."""
     nu = x[:6]
     M = v.mass_matrix()
     phi, theta = x[9], x[10]
-    # height of the CG above the CB is -zg cos(theta) cos(phi); W = B so only this moment term remains
-    return 0.5 * nu @ M @ nu - v.W * v.zg * math.cos(theta) * math.cos(phi)
+    # height of the CG above the CB: -(R r_g)_down = xg sin(theta) - yg cos(theta) sin(phi) - zg cos(theta) cos(phi)
+    height = v.xg * math.sin(theta) - v.yg * math.cos(theta) * math.sin(phi) - v.zg * math.cos(theta) * math.cos(phi)
+    return 0.5 * nu @ M @ nu + v.W * height
 
 
 def test_energy_is_conserved_without_dissipation(conservative):
@@ -68,6 +69,49 @@ def test_energy_is_conserved_without_dissipation(conservative):
         dE = (_energy(conservative, x + h * xdot) - _energy(conservative, x - h * xdot)) / (2 * h)
         scale = abs(_energy(conservative, x)) + 1.0
         assert abs(dE) < 1e-6 * scale, dE
+
+
+def _energy_rate(v, x, extra_yaw_moment=0.0):
+    xdot = rc.state_derivative(v, x, np.zeros(4))
+    if extra_yaw_moment:
+        xdot[:6] += np.linalg.solve(v.mass_matrix(), np.array([0, 0, 0, 0, 0, extra_yaw_moment]))
+    h = 1e-6
+    return (_energy(v, x + h * xdot) - _energy(v, x - h * xdot)) / (2 * h), abs(_energy(v, x)) + 1.0
+
+
+def test_energy_is_conserved_with_the_cg_off_the_cb(conservative):
+    """With the CG 5 cm ahead of the CB (x_g != 0, W = B, no hydrodynamics) energy is still conserved.
+
+    Mutation check: reverse the sign of the m x_g coupling terms of the yaw equation
+    (the kind of sign error an independent port found in the thesis's Appendix E code)
+    and it is not: the test can see that error.
+    """
+    v = conservative.replace(xg=0.05)
+    m = v.mass
+    rng = np.random.default_rng(7)
+    for x in random_states(rng, 20):
+        dE, scale = _energy_rate(v, x)
+        assert abs(dE) < 1e-8 * scale, dE  # measured: below 5e-10 relative
+        u, w, p, r = x[0], x[2], x[3], x[5]
+        # the rigid body's yaw moment holds m x_g (w p - u r); the same terms with the opposite sign:
+        dE_bad, scale = _energy_rate(v, x, -2.0 * m * v.xg * (w * p - u * r))
+        assert abs(dE_bad) > 1e-5 * scale, dE_bad  # measured: at least 5e-5 relative
+
+
+def test_hydrostatic_moments_are_the_moments_of_weight_and_buoyancy(vehicle):
+    """Independent derivation: the restoring moments equal r_g x (W g_b) - r_b x (B g_b) for any CG and CB,
+    g_b the body-frame down vector (the model reference prints the y_g term of K and both terms of N
+    with the opposite sign)."""
+    v = vehicle.replace(xg=0.05, yg=-0.03, xb=0.01, yb=0.02, zb=-0.005)
+    rng = np.random.default_rng(3)
+    for x in random_states(rng, 10):
+        phi, theta = x[9], x[10]
+        g_b = np.array([-math.sin(theta), math.cos(theta) * math.sin(phi), math.cos(theta) * math.cos(phi)])
+        r_g, r_b = np.array([v.xg, v.yg, v.zg]), np.array([v.xb, v.yb, v.zb])
+        expected = np.cross(r_g, v.W * g_b) - np.cross(r_b, v.B * g_b)
+        f = rc.forces(v, x, np.zeros(4))["hydrostatic"]
+        np.testing.assert_allclose(f[3:], expected, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(f[:3], (v.W - v.B) * g_b, rtol=1e-12, atol=1e-12)
 
 
 def test_energy_along_tumbling_trajectory(conservative):

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import thesis_x0
+from helpers import thesis_x0
 from scipy.integrate import solve_ivp
 
 import remus_control as rc

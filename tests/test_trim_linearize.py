@@ -6,7 +6,7 @@ import math
 import control
 import numpy as np
 import pytest
-from conftest import random_states
+from helpers import random_states
 
 import remus_control as rc
 from remus_control.cli import main
@@ -212,3 +212,13 @@ def test_cli_trim_json_and_linearize(capsys, tmp_path):
 def test_cli_sweep(capsys, tmp_path):
     assert main(["sweep", "--speeds", "1.25:2.0:0.25", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "sweep.csv").exists() and (tmp_path / "sweep.png").exists()
+
+
+def test_pitch_is_open_loop_unstable_as_chapter_9_says(vehicle, tp15):
+    """Thesis chapter 9's linear depth model is inconsistent with Appendix B in its numbers
+    (docs/model.md), but agrees that the pitch dynamics are open-loop unstable at 1.5 m/s:
+    ours has an unstable complex pair (+0.38 +- 0.39j 1/s)."""
+    pitch, _ = decouple(linearize(vehicle, tp15))
+    unstable = [p for p in pitch.poles() if p.real > 1e-6]
+    assert len(unstable) == 2 and all(abs(p.imag) > 0.1 for p in unstable)
+    assert max(p.real for p in unstable) == pytest.approx(0.381, abs=0.01)

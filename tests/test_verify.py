@@ -176,7 +176,8 @@ def test_tune_says_which_requirement_binds(tmp_path, capsys):
 
 
 @pytest.mark.parametrize(
-    "name", ["depth_pid", "depth_lqr", "depth_mpc", "heading_pid", "heading_lqr", "heading_mpc", "depth_heading_lqr"]
+    "name",
+    ["depth_pid", "depth_lqr", "depth_mpc", "depth_hinf", "heading_pid", "heading_lqr", "heading_mpc", "depth_heading_lqr"],
 )
 def test_shipped_designs_meet_requirements_for_every_step_size(name):
     """README claim: every shipped design of ours passes `verify --scenarios steps`."""

@@ -31,6 +31,9 @@ deviation from trim.
 
 from __future__ import annotations
 
+import math
+import warnings
+
 import control
 import numpy as np
 import scipy.linalg
@@ -42,6 +45,7 @@ from .method import DEG, Method, Param
 
 __all__ = ["HinfMethod", "mixed_sensitivity", "residualize", "weights"]
 
+INF = math.inf
 #: The inner measurement of each loop's synthesis model.
 INNER = {"depth": "theta", "heading": "r"}
 
@@ -76,6 +80,27 @@ def residualize(K: control.StateSpace, max_pole: float) -> control.StateSpace:
     return control.ss(A11, B1, C1, K.D - C2 @ np.linalg.solve(A22, B2))
 
 
+def with_integral_action(Kd: control.StateSpace, ki: float, dt: float) -> control.StateSpace:
+    """``Kd`` fed with ``e + ki * integral(e)`` on its first (tracking-error) input; the other inputs as they are.
+
+    The synthesis weight ``W1`` can only ask for ``|S| = A`` at low frequency (an
+    integrator on the axis has no H-infinity solution), and the plant's own integrator
+    then satisfies it: reference steps are followed without a steady error, input
+    disturbances (the stern plane a turn needs, a buoyancy change) are not. The
+    integrator of the tracking error alone removes that error; it adds phase lag only
+    below ``ki`` (rad/s), well under the crossover. Its pole at ``z = 1`` is a slow mode of
+    the LTI autopilot, held while the fin saturates or the error is limited (anti-windup).
+    """
+    m = Kd.ninputs
+    B = np.zeros((1, m))
+    B[0, 0] = dt  # forward-Euler integral of the error
+    C = np.zeros((m, 1))
+    C[0, 0] = ki
+    integral = control.ss([[1.0]], B, C, np.eye(m), dt)
+    K = control.series(integral, Kd)
+    return control.ss(K.A, K.B, K.C, K.D, dt, inputs=Kd.input_labels, outputs=Kd.output_labels)
+
+
 def mixed_sensitivity(model, loop: str, settings: dict, dt: float, where: str = "H-infinity"):
     """The sampled controller of one loop: ``(K discrete with inputs [error, inner], gamma)``.
 
@@ -96,12 +121,16 @@ def mixed_sensitivity(model, loop: str, settings: dict, dt: float, where: str = 
         settings["inner_weight"],
     )
     try:
-        K, _, info = control.mixsyn(shift_origin_poles(G, settings["origin_shift"]), W1, W2, None)
+        with warnings.catch_warnings():  # python-control's mixsyn calls its own deprecated connect()
+            warnings.filterwarnings("ignore", message="connect\\(\\) is deprecated")
+            K, _, info = control.mixsyn(shift_origin_poles(G, settings["origin_shift"]), W1, W2, None)
     except Exception as exc:  # slycot raises ValueError/ArithmeticError when no solution exists
         raise DesignError(f"H-infinity synthesis failed ({type(exc).__name__}: {exc}); relax the weights", where=where) from None
     gamma = float(info[0])
     K = residualize(K, settings["max_pole"])
     Kd = control.c2d(K, dt, method="tustin")
+    if settings["integral_gain"] > 0:
+        Kd = with_integral_action(Kd, settings["integral_gain"], dt)
     # mixsyn's measurement is w - G u for every output: the error of the tracked state (r - y)
     # and, for the inner one (reference 0), minus its deviation: fold that sign into the controller.
     B, D = Kd.B.copy(), Kd.D.copy()
@@ -142,7 +171,19 @@ def _params(unit: str, error_max_default: float, factor: float) -> tuple:
             doc="controller modes faster than this are residualised",
         ),
         Param(f"error_max_{unit}", "float", 0.01, 1000.0, error_max_default, factor, "error_max", "tracking error used at most"),
-    )
+        Param(
+            f"reference_rate_{unit}_s", "float", 0.001, INF, INF, factor, "reference_rate",
+            "command shaping: the reference moves toward the target at most this fast (inf: none)",
+        ),
+        Param(
+            "reference_time_constant_s", "float", 0.0, 60.0, 0.0, 1.0, "reference_time_constant",
+            "the reference model's time constant under the rate limit (0: the rate limit alone)",
+        ),
+        Param(
+            "integral_gain_per_s", "float", 0.0, 10.0, 0.05, 1.0, "integral_gain",
+            "ki: e + ki * integral(e) feeds the controller (0: none)",
+        ),
+    )  # fmt: skip
 
 
 class HinfMethod(Method):
@@ -162,6 +203,8 @@ class HinfMethod(Method):
             spec=LOOPS[loop],
             controller=K,
             error_max=settings["error_max"],
+            reference_rate=settings["reference_rate"],
+            reference_time_constant=settings["reference_time_constant"],
             method="hinf",
             where=setup.where,
         )

@@ -1,0 +1,29 @@
+"""Helpers shared by the tests (states the thesis used, random states away from the model's kinks)."""
+
+import math
+
+import numpy as np
+
+
+def thesis_x0():
+    """The thesis's initial conditions: u = 1.54 m/s, phi = -5 deg, rest zero."""
+    x0 = np.zeros(12)
+    x0[0] = 1.54
+    x0[9] = math.radians(-5.0)
+    return x0
+
+
+def random_states(rng, n):
+    """States well away from zero in every velocity (away from the kinks of x|x|)."""
+    xs = []
+    for _ in range(n):
+        x = np.empty(12)
+        x[0] = rng.uniform(0.8, 2.0)
+        x[1:3] = rng.uniform(0.05, 0.3, 2) * rng.choice([-1, 1], 2)
+        x[3:6] = rng.uniform(0.05, 0.4, 3) * rng.choice([-1, 1], 3)
+        x[6:9] = rng.uniform(-10, 10, 3)
+        x[9] = rng.uniform(-0.5, 0.5)
+        x[10] = rng.uniform(-0.6, 0.6)
+        x[11] = rng.uniform(-3, 3)
+        xs.append(x)
+    return xs
