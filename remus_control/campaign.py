@@ -211,7 +211,7 @@ def fly_run(design: Design, autopilot, sc: Scenario):
     for c, f in sc.scales:
         changes[c] = base.params[c] * f
     plant = base.replace(**changes) if changes else base
-    act = design.actuator_model(plant)
+    act = design.actuator_model()
     act = Actuator(
         act.limit,
         sc.rate_limit if sc.rate_limit is not None else act.rate_limit,

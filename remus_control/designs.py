@@ -201,7 +201,8 @@ class Design:
         except TrimError as exc:
             raise DesignError(f"key 'speed' = {self.speed} m/s: {exc}", where=self.path) from None
 
-    def actuator_model(self, vehicle: Vehicle | None = None, offset=(0.0, 0.0)):
+    def actuator_model(self, offset=(0.0, 0.0)):
+        """The design's fin servos (limit, rate limit, lag) with a misalignment ``offset`` (rad)."""
         from .actuators import Actuator
 
         a = self.actuator

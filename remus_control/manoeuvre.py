@@ -116,7 +116,7 @@ def run_manoeuvre(
     x0[psi] = psi0
     if x0_offset is not None:
         x0 = x0 + np.asarray(x0_offset, float)
-    act = actuator or design.actuator_model(plant)
+    act = actuator or design.actuator_model()
     if fin_offset is not None and any(fin_offset):
         act = Actuator(act.limit, act.rate_limit, act.time_constant, tuple(fin_offset))
     ref = Reference(start.x[z] + dz, psi0 + dpsi)
