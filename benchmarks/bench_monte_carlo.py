@@ -11,9 +11,9 @@ import sys
 import time
 from pathlib import Path
 
-from remus_control.campaign import sample_scenario
 from remus_control.designs import load_design
 from remus_control.executors import run_campaign
+from remus_control.scenarios import sample_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 

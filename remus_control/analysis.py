@@ -105,8 +105,8 @@ class LoopAnalysis:
         return {k: getattr(self, k) for k in MARGIN_KEYS}
 
 
-def _plant(vehicle, autopilot, spec: LoopSpec):
-    return decouple_loop(linearize(vehicle, autopilot.trim), spec)
+def _plant(vehicle, autopilot, spec: LoopSpec, plant_trim=None):
+    return decouple_loop(linearize(vehicle, plant_trim or autopilot.trim), spec)
 
 
 def _controller_part(K: control.StateSpace, spec: LoopSpec, signals, h: float, **names) -> control.StateSpace:
@@ -116,23 +116,28 @@ def _controller_part(K: control.StateSpace, spec: LoopSpec, signals, h: float, *
     return control.ss(K.A, K.B[:, cols], K.C[row : row + 1], K.D[row : row + 1, cols], h, **names)
 
 
-def loop_transfer(vehicle, autopilot, loop: str | LoopSpec):
+def loop_transfer(vehicle, autopilot, loop: str | LoopSpec, plant_trim=None):
     """``(L, P, Ky)``: the loop broken at the plant input, the ZOH plant, the feedback part of the autopilot.
 
-    With ``u = K_r r + K_y y`` (``y``: the decoupled model's states), ``L = -K_y P``.
+    With ``u = K_r r + K_y y`` (``y``: the decoupled model's states), ``L = -K_y P``. The
+    plant is linearised at the autopilot's trim, or at ``plant_trim`` (another speed).
     """
     spec = loop_spec(loop)
     h = autopilot.dt
-    P = control.c2d(_plant(vehicle, autopilot, spec).sys, h, method="zoh")
+    P = control.c2d(_plant(vehicle, autopilot, spec, plant_trim).sys, h, method="zoh")
     Ky = _controller_part(autopilot.linear(), spec, spec.states, h)
     return control.ss(-Ky * P), P, Ky
 
 
-def analyse_loop(vehicle, autopilot, loop: str | LoopSpec) -> LoopAnalysis:
-    """Margins at the plant input of ``loop`` (python-control ``stability_margins``, ``disk_margins``)."""
+def analyse_loop(vehicle, autopilot, loop: str | LoopSpec, plant_trim=None) -> LoopAnalysis:
+    """Margins at the plant input of ``loop`` (python-control ``stability_margins``, ``disk_margins``).
+
+    ``plant_trim``: analyse the autopilot's gains on the plant linearised at another trim
+    (e.g. another speed of the envelope); default its own.
+    """
     spec = loop_spec(loop)
     h = autopilot.dt
-    L, P, Ky = loop_transfer(vehicle, autopilot, spec)
+    L, P, Ky = loop_transfer(vehicle, autopilot, spec, plant_trim)
     # python-control's polynomial margin method returns spurious crossings on these
     # high-order discrete loops (it warns and falls back to a coarse grid), so the loop
     # is evaluated exactly on a dense grid up to the Nyquist frequency and handed to
@@ -145,7 +150,7 @@ def analyse_loop(vehicle, autopilot, loop: str | LoopSpec) -> LoopAnalysis:
     Sm = np.abs(1 / (1 + Lw))
     Tm = np.abs(Lw / (1 + Lw))
     dm = control.disk_margins(L, w)
-    stable = internally_stable(closed_loop_linear(vehicle, autopilot, spec))
+    stable = internally_stable(closed_loop_linear(vehicle, autopilot, spec, plant_trim))
     below = np.flatnonzero(Tm < Tm[0] / math.sqrt(2))
     return LoopAnalysis(
         **mg,
@@ -262,11 +267,11 @@ def internally_stable(sys) -> bool:
     return all(abs(lam) < 1 - 1e-9 or _unobservable(sys, lam) for lam in np.linalg.eigvals(sys.A))
 
 
-def closed_loop_linear(vehicle, autopilot, loop: str | LoopSpec) -> control.StateSpace:
+def closed_loop_linear(vehicle, autopilot, loop: str | LoopSpec, plant_trim=None) -> control.StateSpace:
     """Discrete linear closed loop from the reference of ``loop`` to the plant states and the fin."""
     spec = loop_spec(loop)
     h = autopilot.dt
-    P = control.c2d(_plant(vehicle, autopilot, spec).sys, h, method="zoh")
+    P = control.c2d(_plant(vehicle, autopilot, spec, plant_trim).sys, h, method="zoh")
     P = control.ss(
         P.A, P.B, P.C, P.D, h, inputs=[spec.fin], outputs=list(spec.states), states=[f"p_{s}" for s in spec.states], name="plant"
     )

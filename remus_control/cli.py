@@ -53,7 +53,7 @@ def _finite(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .campaign import MAX_MONTE_CARLO
+    from .scenarios import MAX_MONTE_CARLO
 
     p = _Parser(prog="remus-control", description="REMUS 100 control-design workbench")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -100,7 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("verify", help="closed-loop verification campaign on the nonlinear model (exit 0: all pass)")
     s.add_argument("design")
-    s.add_argument("--scenarios", default="default", help="scenario set: nominal, steps, default, seed")
+    s.add_argument("--scenarios", default="default", help="scenario set: nominal, steps, envelope, default, seed")
     s.add_argument(
         "--monte-carlo",
         type=_int_in(1, MAX_MONTE_CARLO),
@@ -118,6 +118,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", default=None, metavar="PATH", help="write the results as JSON")
     s.add_argument("--out", default=None, metavar="DIR", help="write histograms (Monte Carlo) or the replayed run")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.add_argument("--strict", action="store_true", help="count INFEASIBLE (no admissible trim) as a failure")
+    s.add_argument(
+        "--worst-case", action="store_true", help="search the [uncertainty] box for the worst point (exit 1: it fails)"
+    )
+    s.add_argument("--budget", type=_int_in(10, 100_000), default=200, help="runs the worst-case search may fly (200)")
+    s.add_argument(
+        "--range", action="append", metavar="KEY=LO:HI", help="change an [uncertainty] range, e.g. speed_m_s=1.0:2.5 (repeatable)"
+    )
+    s.add_argument(
+        "--speeds", default=None, metavar="A:B:STEP", help="the envelope at these speeds (m/s) instead of the design's"
+    )
     s.set_defaults(func=cmd_verify)
 
     s = sub.add_parser("tune", help="tune a design's free parameters against its requirements")

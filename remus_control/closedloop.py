@@ -23,7 +23,7 @@ import numpy as np
 from .actuators import ACTUATOR, Actuator, Environment, Sensors, fin_servo
 from .arguments import number, vector
 from .codegen import Loop
-from .errors import SimulationError
+from .errors import ArgumentError, SimulationError
 from .layout import Layout
 from .loops import FIN_NAMES, REFERENCE_NAMES
 from .model import INPUT_INDEX, INPUT_NAMES, NPARAM, STATE_NAMES, model_parameters
@@ -60,18 +60,21 @@ class Reference:
 #: A ``sample`` entry above this marks a controller sample instant (the entries are 0 or 1).
 SAMPLE_THRESHOLD = 0.5
 NX, NFIN, NREF = len(STATE_NAMES), len(FIN_NAMES), len(REFERENCE_NAMES)
-#: What changes every plant step: the sample flag, the references, the sensor noise, an external command.
-SEQ = Layout("sample", ("ref", NREF), ("noise", NX), ("command", NFIN))
+#: What changes every plant step: the sample flag, the flag of the instant a delayed command takes
+#: effect, the references, the sensor noise, an external command.
+SEQ = Layout("sample", "apply", ("ref", NREF), ("noise", NX), ("command", NFIN))
 
 
 def state_layout(nc: int) -> Layout:
-    """The carried state of the closed loop: plant, servo fins, controller state, held command."""
-    return Layout(("x", NX), ("fins", NFIN), ("xc", nc), ("cmd", NFIN))
+    """The carried state of the closed loop: plant, servo fins, controller state, the command in effect, the one pending."""
+    return Layout(("x", NX), ("fins", NFIN), ("xc", nc), ("cmd", NFIN), ("pending", NFIN))
 
 
 def fixed_layout(ng: int) -> Layout:
-    """What stays fixed through a run: model parameters, current, plant step, propeller, servo, gains."""
-    return Layout(("p", NPARAM), ("current", 3), "dt", "X_prop", "K_prop", ("actuator", ACTUATOR.size), ("gains", ng))
+    """What stays fixed through a run: model parameters, current, plant step, propeller, servo, delay mode, gains."""
+    return Layout(
+        ("p", NPARAM), ("current", 3), "dt", "X_prop", "K_prop", ("actuator", ACTUATOR.size), "immediate", ("gains", ng)
+    )
 
 
 def plant_inputs(fins, offset, f: dict):
@@ -84,20 +87,25 @@ def _body(ctrl: ca.Function | None, nc: int, ng: int) -> ca.Function:
     S, F = state_layout(nc), fixed_layout(ng)
     s, seq, fixed = ca.SX.sym("s", S.size), ca.SX.sym("seq", SEQ.size), ca.SX.sym("fixed", F.size)
     st, q, f = S.split(s), SEQ.split(seq), F.split(fixed)
-    x, fins, xc, cmd = st["x"], st["fins"], st["xc"], st["cmd"]
+    x, fins, xc, cmd, pending = st["x"], st["fins"], st["xc"], st["cmd"], st["pending"]
     sample = q["sample"] > SAMPLE_THRESHOLD
     if ctrl is not None:
         xc_new, cmd_new = ctrl(xc, x + q["noise"], q["ref"], f["gains"])
         xc_next = ca.if_else(sample, xc_new, xc)
-        cmd_next = ca.if_else(sample, cmd_new, cmd)
     else:
-        xc_next, cmd_next = xc, ca.if_else(sample, q["command"], cmd)
+        xc_next, cmd_new = xc, q["command"]
+    # no computation delay: a sample's command takes effect at once; with one, it waits in
+    # ``pending`` until the apply instant (which reads the previous sample's command first)
+    immediate = ca.if_else(sample, cmd_new, cmd)
+    delayed = ca.if_else(q["apply"] > SAMPLE_THRESHOLD, pending, cmd)
+    cmd_next = ca.if_else(f["immediate"] > SAMPLE_THRESHOLD, immediate, delayed)
+    pending_next = ca.if_else(sample, cmd_new, pending)
     fins_next = fin_servo(fins, cmd_next, f["actuator"], f["dt"])
     off = ACTUATOR.split(f["actuator"])["offset"]
     u0 = plant_inputs(fins, off, f)
     u1 = plant_inputs(fins_next, off, f)
     x_next = rk4_step_function()(x, u0, u1, f["p"], f["current"], f["dt"])
-    s_next = ca.vertcat(x_next, fins_next, xc_next, cmd_next)
+    s_next = ca.vertcat(x_next, fins_next, xc_next, cmd_next, pending_next)
     name = f"remus_cl_{ctrl.name() if ctrl is not None else 'external'}"
     return ca.Function(name, [s, seq, fixed], [s_next, ca.SX(0, 1)], ["s", "seq", "fixed"], ["s_next", "y"])
 
@@ -127,6 +135,7 @@ def simulate_closed_loop(
     thrust: tuple | None = None,
     fins0=None,
     theta_limit: float = THETA_LIMIT,
+    delay: float = 0.0,
 ) -> Trajectory:
     """Fly the nonlinear 6-DOF model under an autopilot.
 
@@ -156,6 +165,9 @@ def simulate_closed_loop(
         Propeller; default the autopilot's trim thrust and the vehicle's torque.
     fins0 : array_like, shape (2,), optional
         Initial fin angles; default the autopilot's trim fins.
+    delay : float
+        Computation delay (s): a sample's command takes effect this much later, at most
+        one sample time, a multiple of ``dt`` (0: at once).
 
     Returns
     -------
@@ -172,6 +184,10 @@ def simulate_closed_loop(
     n_sub = int(round(ratio))
     if n_sub < 1 or abs(ratio - n_sub) > 1e-9:
         raise SimulationError(f"sample time {autopilot.dt} s is not a multiple of the plant step {dt} s")
+    delay = number(delay, "delay", 0.0, autopilot.dt + 1e-12)
+    m_delay = int(round(delay / dt))
+    if abs(m_delay * dt - delay) > 1e-9:
+        raise ArgumentError(f"must be a multiple of the plant step {dt} s, got {delay} s", where="delay")
     n_samples = int(math.ceil(t_final / autopilot.dt - 1e-9))
     n = n_samples * n_sub
     t = np.arange(n + 1) * dt
@@ -191,14 +207,17 @@ def simulate_closed_loop(
         X_prop=X_prop,
         K_prop=K_prop,
         actuator=actuator.vector(dt),
+        immediate=1.0 if m_delay == 0 else 0.0,
         gains=gains,
     )
     seq = np.zeros((n, SEQ.size))
     seq[::n_sub, SEQ.index("sample")] = 1.0
+    if m_delay:
+        seq[m_delay::n_sub, SEQ.index("apply")] = 1.0
     seq[:, SEQ.slice("ref")] = refs[:-1]
     seq[::n_sub, SEQ.slice("noise")] = noise
     S_layout = state_layout(autopilot.n_state if ctrl is not None else 0)
-    s0 = S_layout.pack(x=x0, fins=fins, xc=autopilot.xc0 if ctrl is not None else [], cmd=fins)
+    s0 = S_layout.pack(x=x0, fins=fins, xc=autopilot.xc0 if ctrl is not None else [], cmd=fins, pending=fins)
     if ctrl is not None:
         S, _, done = loop.run(s0, seq, fixed)
     else:

@@ -262,26 +262,60 @@ def cmd_report(args) -> int:
     return 0
 
 
+def _ranges(items) -> dict:
+    """``--range KEY=LO:HI`` flags as ``{key: [lo, hi]}`` (checked against the schema by the design)."""
+    from .schema import UNCERTAINTY
+
+    out = {}
+    for item in items or []:
+        key, eq, rng = item.partition("=")
+        parts = rng.split(":")
+        try:
+            lo, hi = (float(v) for v in parts)
+        except ValueError:
+            raise UsageError(f"expected KEY=LO:HI, got {item!r}", where="--range") from None
+        if not eq or key not in UNCERTAINTY or UNCERTAINTY[key][0] != "range":
+            keys = ", ".join(k for k, v in UNCERTAINTY.items() if v[0] == "range")
+            raise UsageError(f"unknown uncertainty range {key!r} (ranges: {keys})", where=f"--range {item}")
+        out[key] = [lo, hi]
+    return out
+
+
 def cmd_verify(args) -> int:
-    from .campaign import CampaignResult, MonteCarlo, margin_rows, sample_scenario, scenario_set
+    from .campaign import MARGIN_SETS, CampaignResult, margin_rows
     from .designs import load_design
     from .executors import run_campaign
     from .fileio import OutputFolder, atomic_write, output_file
+    from .scenarios import MonteCarlo, Scenario, sample_scenario, scenario_set
 
     d = load_design(args.design)
+    ranges = _ranges(args.range)
+    if ranges:
+        d = d.with_uncertainty(ranges)
     if args.executor == "dask" and not args.scheduler:
         raise UsageError("needs --scheduler ADDRESS", where="--executor dask")
     if args.monte_carlo and args.replay is not None:
         raise UsageError("give --monte-carlo N or --replay K, not both", where="--replay")
+    if args.worst_case:
+        return _worst_case(args, d, ranges)
+    speeds = [float(v) for v in _parse_speeds(args.speeds)] if args.speeds else None
+    if speeds is not None and args.scenarios not in ("envelope", "default", "seed"):
+        raise UsageError("goes with --scenarios envelope (or default)", where="--speeds")
+    margin_speeds = None
     if args.replay is not None:
         scenarios = [sample_scenario(d, args.seed, args.replay)]
         label = f"replay of monte carlo run {args.replay}, seed {args.seed}"
     elif args.monte_carlo:
-        scenarios = MonteCarlo(args.monte_carlo, args.seed)
+        scenarios = MonteCarlo(args.monte_carlo, args.seed, tuple((k, tuple(v)) for k, v in ranges.items()))
         label = f"monte carlo, {len(scenarios)} runs, seed {args.seed}"
     else:
         scenarios = scenario_set(d, args.scenarios)
         label = f"scenario set {args.scenarios}"
+        if args.scenarios in MARGIN_SETS:
+            margin_speeds = speeds or d.envelope_speeds()
+        if speeds is not None:  # the envelope at these speeds instead of the design's grid
+            scenarios = [sc for sc in scenarios if sc.group != "envelope"]
+            scenarios += [Scenario(f"speed {s:g} m/s", "envelope", speed=s) for s in speeds]
     # every output is checked (and its folder made) before the campaign starts
     json_path = output_file(args.json, "--json") if args.json else None
     out = OutputFolder(args.out) if args.out else None
@@ -296,11 +330,12 @@ def cmd_verify(args) -> int:
         design=d,
         label=label,
         runs=runs,
-        margins=margin_rows(d, d.build()),
+        margins=margin_rows(d, d.build(), margin_speeds),
         monte_carlo=bool(args.monte_carlo),
         seed=args.seed,
         scenario_set=None if args.monte_carlo or args.replay is not None else args.scenarios,
         replay=args.replay,
+        strict=args.strict,
     )
     print(result.table())
     if json_path is not None:
@@ -313,6 +348,37 @@ def cmd_verify(args) -> int:
         for path in write_campaign_outputs(result, scenarios, out):
             print(f"wrote {path}")
     return 0 if result.passed else 1
+
+
+def _worst_case(args, d, ranges: dict) -> int:
+    """``verify --worst-case``: search the uncertainty box for the worst point; exit 1 when it violates a requirement."""
+    from .fileio import OutputFolder, atomic_write, json_ready, output_file
+    from .worst_case import worst_case
+
+    if args.monte_carlo or args.replay is not None:
+        raise UsageError("searches on its own: give it without --monte-carlo and --replay", where="--worst-case")
+    json_path = output_file(args.json, "--json") if args.json else None
+    out = OutputFolder(args.out) if args.out else None
+    if out is not None:
+        out.check(f"{d.name}_worst_case.csv", f"{d.name}_worst_case.png")
+    w = worst_case(args.design, budget=args.budget, seed=args.seed, jobs=args.jobs, ranges=ranges)
+    print(w.table())
+    if json_path is not None:
+        text = json.dumps(json_ready({"design": d.name, "design_sha256": d.digest, **w.to_dict()}), indent=2, sort_keys=True)
+        atomic_write(json_path, lambda fh: fh.write(text + "\n"))
+        print(f"wrote {json_path}")
+    if out is not None:
+        from .campaign import fly_run
+        from .report.figures import png_bytes
+        from .scenarios import scenario_at
+
+        sc = scenario_at(w.design, w.point, "worst case")
+        run = fly_run(w.design, w.design.build_flown(), sc)
+        fig = run.plot()
+        fig.suptitle(f"{d.name}: worst case found (margin {w.margin:+.3g}, {w.binding})", fontsize=9)
+        print(f"wrote {out.write(f'{d.name}_worst_case.csv', run.trajectory.csv_text())}")
+        print(f"wrote {out.write(f'{d.name}_worst_case.png', png_bytes(fig))}")
+    return 1 if w.found_failure else 0
 
 
 def cmd_tune(args) -> int:

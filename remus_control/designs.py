@@ -10,6 +10,7 @@ key and the allowed range.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 from dataclasses import dataclass, field
@@ -21,44 +22,25 @@ from .fileio import check_name, read_toml
 from .loops import LOOPS
 from .parameters import is_number
 from .requirements import REQUIREMENTS
+from .schema import (
+    ACTUATOR,
+    ENVELOPE,
+    LIMIT_CYCLE_DEFAULT,
+    MANOEUVRE,
+    OFF_AXIS_DEFAULTS,
+    ROLL_DEFAULT,
+    TOP,
+    UNCERTAINTY,
+    check_table,
+)
 from .vehicle import Vehicle, load_vehicle
-
-__all__ = ["Design", "load_design", "schema", "method_names", "TOP", "ACTUATOR", "MANOEUVRE"]
 
 INF = math.inf
 DEG = math.pi / 180
+#: Where the shipped companion designs live (they hold the axis a single-loop design leaves free).
+COMPANIONS = Path(__file__).resolve().parent / "companions"
 
-# key -> (kind, low, high, default); kind: "float", "float>" (low bound excluded), "int", "bool",
-# "str:<choices>", "list:<n>" (n weights, each > low), "table"
-TOP = {
-    "name": ("str", None, None, None),
-    "description": ("str", None, None, ""),
-    "vehicle": ("str", None, None, "prestero2001"),
-    "speed": ("float", 0.3, 3.0, None),
-    "loop": ("str:" + "|".join([*LOOPS, "both"]), None, None, None),
-    "method": ("str", None, None, None),  # one of the registry's names (checked against it at load time)
-    "sample_time": ("float", 0.01, 2.0, None),
-    "plant_dt": ("float", 0.001, 0.1, 0.01),
-    **{loop: ("table", None, None, None) for loop in LOOPS},
-    "actuator": ("table", None, None, None),
-    "manoeuvre": ("table", None, None, None),
-    "requirements": ("table", None, None, None),
-    "tune": ("table", None, None, None),
-}
-ACTUATOR = {
-    "fin_limit_deg": ("float", 0.5, None, None),  # high bound: the vehicle's limit
-    "fin_rate_limit_deg_s": ("float", 1.0, INF, INF),
-    "servo_time_constant_s": ("float", 0.0, 2.0, 0.0),
-}
-MANOEUVRE = {
-    "depth_step_m": ("float", -50.0, 50.0, 0.0),
-    "heading_step_deg": ("float", -180.0, 180.0, 0.0),
-    "initial_heading_deg": ("float", -360.0, 360.0, 0.0),
-    "duration_s": ("float", 1.0, 1800.0, 60.0),
-    "settling_band_pct": ("float", 0.1, 50.0, 5.0),
-    "large_depth_step_m": ("float", -50.0, 50.0, 20.0),
-    "large_heading_step_deg": ("float", -180.0, 180.0, 150.0),
-}
+__all__ = ["Design", "load_design", "schema", "method_names", "COMPANIONS"]
 
 
 def _methods() -> dict:
@@ -75,63 +57,6 @@ def method_names() -> list[str]:
 def schema(method: str, loop: str) -> dict:
     """The validator's schema of a method's loop table: key -> (kind, low, high, default)."""
     return _methods()[method].schema(loop)
-
-
-def _check(where: str, table: dict, schema: dict, section: str) -> dict:
-    out = {}
-    prefix = f"{section}." if section else ""
-    if not isinstance(table, dict):
-        raise DesignError(f"[{section}] must be a table, got {table!r}", where=where)
-    for key in table:
-        if key not in schema:
-            raise DesignError(f"unknown key {prefix + str(key)!r} (allowed: {', '.join(sorted(schema))})", where=where)
-    for key, (kind, lo, hi, default) in schema.items():
-        if key not in table:
-            if default is None and kind != "table":
-                raise DesignError(f"missing key {prefix}{key!r}", where=where)
-            out[key] = default
-            continue
-        val = table[key]
-        name = f"{prefix}{key}"
-        if kind == "table":
-            if not isinstance(val, dict):
-                raise DesignError(f"{name!r} must be a table", where=where)
-        elif kind.startswith("str"):
-            if not isinstance(val, str):
-                raise DesignError(f"key {name!r} must be a string, got {val!r}", where=where)
-            if ":" in kind and val not in kind.split(":")[1].split("|"):
-                raise DesignError(f"key {name!r} = {val!r}; allowed: {kind.split(':')[1].replace('|', ', ')}", where=where)
-        elif kind == "bool":
-            if not isinstance(val, bool):
-                raise DesignError(f"key {name!r} must be true or false, got {val!r}", where=where)
-        elif kind.startswith("list"):
-            n = int(kind.split(":")[1])
-            if not isinstance(val, list) or len(val) != n or not all(_is_num(v) for v in val):
-                raise DesignError(f"key {name!r} must be a list of {n} numbers, got {val!r}", where=where)
-            if not all(math.isfinite(v) for v in val):
-                raise DesignError(f"key {name!r}: weights must be finite, got {val!r}", where=where)
-            if any(not v > lo for v in val):
-                raise DesignError(f"key {name!r}: weights must be positive (> 0), got {val!r}", where=where)
-            val = [float(v) for v in val]
-        else:
-            if kind == "int" and not (isinstance(val, int) and not isinstance(val, bool)):
-                raise DesignError(f"key {name!r} must be an integer, got {val!r}", where=where)
-            if not _is_num(val):
-                raise DesignError(f"key {name!r} must be a number, got {val!r}", where=where)
-            val = int(val) if kind == "int" else float(val)
-            open_low = kind.endswith(">")  # "float>": the lower bound itself is excluded (a weight > 0)
-            lo_ok = lo is None or (val > lo if open_low else val >= lo)
-            if not math.isfinite(val) and not (val == INF and hi == INF):
-                raise DesignError(f"key {name!r} must be a finite number, got {val}", where=where)
-            if not lo_ok or (hi is not None and val > hi):
-                rng = f"{'(' if open_low else '['}{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]"
-                raise DesignError(f"key {name!r} = {val} is out of range {rng}", where=where)
-        out[key] = val
-    return out
-
-
-def _is_num(v) -> bool:
-    return is_number(v)
 
 
 @dataclass
@@ -153,6 +78,17 @@ class Design:
     params : dict
         ``{"depth": {...}, "heading": {...}}``: method parameters in file units.
     actuator, manoeuvre, requirements, tune : dict
+        ``requirements`` holds the file's and the defaults (off-axis, roll, delay margin);
+        ``default_requirements`` names the ones the file did not set.
+    computation_delay : float
+        s: a sample's command takes effect this much later (0 to one sample time).
+    companion : str
+        The design that holds the axis this one leaves free, as written in the file
+        (``""``: the shipped companion; ``"none"``: fly the other axis free).
+    envelope : dict
+        ``speed_min_m_s``, ``speed_max_m_s``, ``speed_step_m_s``: the speeds it is meant for.
+    uncertainty : dict
+        Ranges (file units) the Monte Carlo draws and the worst-case search explore.
     digest : str
         SHA-256 of the file's bytes.
     """
@@ -173,6 +109,63 @@ class Design:
     tune: dict = field(default_factory=dict)
     digest: str = ""
     raw: dict = field(default_factory=dict)
+    computation_delay: float = 0.0
+    companion: str = ""
+    envelope: dict = field(default_factory=dict)
+    uncertainty: dict = field(default_factory=dict)
+    default_requirements: tuple = ()
+
+    def envelope_speeds(self) -> list[float]:
+        """The speeds of the envelope grid (m/s), both ends included."""
+        e = self.envelope
+        n = int(math.floor((e["speed_max_m_s"] - e["speed_min_m_s"]) / e["speed_step_m_s"] + 1e-9))
+        speeds = [round(e["speed_min_m_s"] + k * e["speed_step_m_s"], 10) for k in range(n + 1)]
+        if e["speed_max_m_s"] - speeds[-1] > 1e-9:
+            speeds.append(e["speed_max_m_s"])
+        return speeds
+
+    def with_uncertainty(self, ranges: dict) -> Design:
+        """A copy whose ``[uncertainty]`` ranges are changed (file units, e.g. ``{"speed_m_s": [1.0, 2.5]}``), validated."""
+        import copy
+
+        raw = copy.deepcopy(self.raw)
+        raw.setdefault("uncertainty", {}).update({k: list(v) if isinstance(v, (list, tuple)) else v for k, v in ranges.items()})
+        return _from_dict(raw, self.path, self.digest)
+
+    def companion_design(self):
+        """The design that holds the axis this one leaves free (None for a both-loop design or ``"none"``)."""
+        if len(self.loops) == len(LOOPS) or self.companion == "none":
+            return None
+        if self.companion:
+            path = Path(self.companion)
+            path = path if path.is_absolute() else Path(self.path).parent / path
+        else:
+            free = [loop for loop in LOOPS if loop not in self.loops][0]
+            path = COMPANIONS / f"hold_{free}.toml"
+        comp = load_design(path)
+        if len(comp.loops) != 1 or comp.loops[0] in self.loops:
+            raise DesignError(
+                f"key 'companion': {path} closes {'/'.join(comp.loops)}; it must close the other loop only", where=self.path
+            )
+        return comp
+
+    def build_flown(self, vehicle: Vehicle | None = None, trim_point=None):
+        """The autopilot as it flies: this design's, with its companion holding the other axis (designed at the same trim)."""
+        from .autopilots import Combined
+
+        v = vehicle or self.vehicle()
+        tp = trim_point or self.trim_point(v)
+        own = self.build(v, tp)
+        comp = self.companion_design()
+        if comp is None:
+            return own
+        # the companion is designed for the design it accompanies: its trim and its sample time
+        comp = dataclasses.replace(comp, sample_time=self.sample_time, plant_dt=self.plant_dt)
+        other = comp.build(v, tp)
+        parts = {self.loops[0]: own, comp.loops[0]: other}
+        flown = Combined(parts["depth"], parts["heading"])
+        flown.companion_of = self.loops[0]
+        return flown
 
     @property
     def loops(self) -> tuple:
@@ -274,7 +267,7 @@ def load_design(path: str | Path) -> Design:
 
 
 def _from_dict(data: dict[str, Any], where: str, digest: str) -> Design:
-    top = _check(where, data, TOP, "")
+    top = check_table(where, data, TOP, "")
     why = check_name(top["name"])
     if why:
         raise DesignError(f"key 'name' {why}; it names the report folder and output files", where=where)
@@ -302,7 +295,7 @@ def _from_dict(data: dict[str, Any], where: str, digest: str) -> Design:
     vlim = math.degrees(vehicle.delta_max)
     act = data.get("actuator", {})
     schema = dict(ACTUATOR, fin_limit_deg=("float", 0.5, round(vlim, 9), round(vlim, 9)))
-    d.actuator = _check(where, act, schema, "actuator")
+    d.actuator = check_table(where, act, schema, "actuator")
     methods = _methods()
     if d.method not in methods:
         raise DesignError(f"key 'method' = {d.method!r}; allowed: {', '.join(sorted(methods))}", where=where)
@@ -313,24 +306,80 @@ def _from_dict(data: dict[str, Any], where: str, digest: str) -> Design:
                 raise DesignError(f"method {d.method!r} has no {loop} loop (it has: {', '.join(method.loops())})", where=where)
             if loop not in data:
                 raise DesignError(f"missing table [{loop}] of the {d.method} {loop} loop", where=where)
-            d.params[loop] = _check(where, data[loop], method.schema(loop), loop)
+            d.params[loop] = check_table(where, data[loop], method.schema(loop), loop)
         elif loop in data:
             raise DesignError(f"table [{loop}] given but loop = {d.loop!r}", where=where)
-    d.manoeuvre = _check(where, data.get("manoeuvre", {}), MANOEUVRE, "manoeuvre")
+    d.manoeuvre = check_table(where, data.get("manoeuvre", {}), MANOEUVRE, "manoeuvre")
     req = data.get("requirements", {})
     if not isinstance(req, dict):
         raise DesignError("[requirements] must be a table", where=where)
     for key, value in req.items():
         if key not in REQUIREMENTS:
             raise DesignError(f"unknown key {'requirements.' + key!r} (allowed: {', '.join(sorted(REQUIREMENTS))})", where=where)
-        if not _is_num(value) or not math.isfinite(value) or (value < 0 and not key.endswith("_min")):
+        if not is_number(value) or not math.isfinite(value) or (value < 0 and not key.endswith("_min")):
             raise DesignError(
                 f"key {'requirements.' + key!r} must be a finite number{' >= 0' if key.endswith('_max') else ''}, got {value!r}",
                 where=where,
             )
-    d.requirements = {k: float(v) for k, v in req.items()}
+    d.computation_delay = top["computation_delay_s"]
+    m_delay = d.computation_delay / d.plant_dt
+    if d.computation_delay > d.sample_time + 1e-12 or abs(m_delay - round(m_delay)) > 1e-9:
+        raise DesignError(
+            f"key 'computation_delay_s' = {d.computation_delay} s must be a multiple of plant_dt = {d.plant_dt} s "
+            f"within [0, sample_time = {d.sample_time}]",
+            where=where,
+        )
+    d.requirements, d.default_requirements = _requirements(where, d, {k: float(v) for k, v in req.items()})
+    d.companion = top["companion"]
+    if d.companion and len(d.loops) == len(LOOPS) and d.companion != "none":
+        raise DesignError("key 'companion' is for a single-loop design; this one closes both loops", where=where)
+    d.envelope = _check_envelope(where, data.get("envelope", {}), d)
+    d.uncertainty = _check_uncertainty(where, data.get("uncertainty", {}), d, vehicle)
     d.tune = _check_tune(where, data.get("tune", {}), d)
     return d
+
+
+def _requirements(where: str, d: Design, given: dict) -> tuple[dict, tuple]:
+    """The file's requirements plus the defaults a reviewer expects: off-axis motion, roll, fin limit cycle, delay margin."""
+    defaults = {}
+    for loop in LOOPS:
+        if loop not in d.loops:
+            key, bound = OFF_AXIS_DEFAULTS[loop]
+            defaults[key] = bound
+    defaults[ROLL_DEFAULT[0]] = ROLL_DEFAULT[1]
+    defaults[LIMIT_CYCLE_DEFAULT[0]] = LIMIT_CYCLE_DEFAULT[1]
+    least = d.sample_time + d.computation_delay  # one sample of extra delay on top of the declared one
+    given_dm = given.get("delay_margin_s_min")
+    if given_dm is not None and given_dm < least - 1e-12:
+        raise DesignError(
+            f"key 'requirements.delay_margin_s_min' = {given_dm} s is below the least a reviewer accepts: "
+            f"sample_time + computation_delay_s = {least:g} s",
+            where=where,
+        )
+    defaults["delay_margin_s_min"] = least
+    out = {**{k: v for k, v in defaults.items() if k not in given}, **given}
+    return out, tuple(k for k in defaults if k not in given)
+
+
+def _check_envelope(where: str, table, d: Design) -> dict:
+    schema = dict(ENVELOPE, speed_min_m_s=("float", 0.3, 3.0, round(max(0.3, d.speed - 0.25), 10)))
+    schema["speed_max_m_s"] = ("float", 0.3, 3.0, round(min(3.0, d.speed + 0.25), 10))
+    e = check_table(where, table, schema, "envelope")
+    if not e["speed_min_m_s"] <= d.speed <= e["speed_max_m_s"]:
+        raise DesignError(
+            f"[envelope] {e['speed_min_m_s']}..{e['speed_max_m_s']} m/s must contain the design speed {d.speed} m/s", where=where
+        )
+    return e
+
+
+def _check_uncertainty(where: str, table, d: Design, vehicle: Vehicle) -> dict:
+    net = vehicle.B - vehicle.W
+    schema = dict(UNCERTAINTY)
+    schema["speed_m_s"] = ("range", 0.3, 3.0, [d.envelope["speed_min_m_s"], d.envelope["speed_max_m_s"]])
+    schema["net_buoyancy_N"] = ("range", -50.0, 50.0, [round(net - 2.0, 9), round(net + 2.0, 9)])
+    schema["computation_delay_s"] = ("range", 0.0, d.sample_time, [0.0, d.sample_time])
+    u = check_table(where, table, schema, "uncertainty")
+    return u
 
 
 def _check_tune(where: str, table: dict, d: Design) -> dict:
@@ -356,11 +405,11 @@ def _check_tune(where: str, table: dict, d: Design) -> dict:
             n = len(value) if isinstance(value, list) else 0
             if not (index.endswith("]") and index[:-1].isdigit() and int(index[:-1]) < n):
                 raise DesignError(f"{'tune.free.' + key!r}: index out of range (the list has {n} entries)", where=where)
-        elif not _is_num(value):
+        elif not is_number(value):
             raise DesignError(
                 f"{'tune.free.' + key!r}: not a number (a whole list is tuned entry by entry, e.g. Q[2])", where=where
             )
-        ok = isinstance(rng, list) and len(rng) == 2 and all(_is_num(v) and math.isfinite(v) for v in rng)
+        ok = isinstance(rng, list) and len(rng) == 2 and all(is_number(v) and math.isfinite(v) for v in rng)
         if not (ok and rng[0] < rng[1]):
             raise DesignError(f"{'tune.free.' + key!r} must be [low, high] with low < high, got {rng!r}", where=where)
         out[key] = (float(rng[0]), float(rng[1]))

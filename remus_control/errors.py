@@ -115,14 +115,17 @@ class TrimError(RemusControlError, RuntimeError):
         Which condition failed (e.g. ``"delta_s beyond fin limit"``).
     closest : object
         The closest point found (a :class:`~remus_control.trim.TrimPoint`), or None.
+    detail : str
+        What the trim would need, in a few words (``needs delta_s = -16.94 deg, limit +-13.6 deg``).
     """
 
     what = "no trim"
 
-    def __init__(self, message: str, condition: str = "", closest=None, *, where: str | None = None):
+    def __init__(self, message: str, condition: str = "", closest=None, *, where: str | None = None, detail: str = ""):
         super().__init__(message, where=where)
         self.condition = condition
         self.closest = closest
+        self.detail = detail or condition
 
 
 class SolverError(RemusControlError, RuntimeError):

@@ -18,11 +18,12 @@ from concurrent.futures import Executor
 from functools import lru_cache
 from pathlib import Path
 
-from .campaign import MonteCarlo, fly
+from .campaign import fly
 from .designs import load_design
 from .errors import ArgumentError, DesignError, UsageError
+from .scenarios import MonteCarlo
 
-__all__ = ["run_campaign"]
+__all__ = ["run_campaign", "process_pool"]
 
 
 @lru_cache(maxsize=4)
@@ -30,7 +31,7 @@ def _worker_design(path: str, digest: str):
     d = load_design(path)
     if d.digest != digest:
         raise DesignError("the design file changed during the campaign", where=path)
-    return d, d.build()
+    return d, d.build_flown()
 
 
 def _run_chunk(path: str, digest: str, source, start: int, stop: int) -> list[dict]:
@@ -168,7 +169,7 @@ def run_campaign(
             from .closedloop import prepare
 
             prepare(_worker_design(path, digest)[1])  # forked workers inherit the compiled loop
-            pool = _process_pool(workers)
+            pool = process_pool(workers)
             try:
                 submit = lambda task: pool.apply_async(_run_chunk, task)  # noqa: E731
                 for res in _in_order(submit, tasks, window, lambda _: pool.terminate()):
@@ -188,7 +189,8 @@ def run_campaign(
     return results
 
 
-def _process_pool(workers: int):
+def process_pool(workers: int):
+    """A process pool of ``workers`` (forked where possible: the workers inherit compiled loops), Ctrl-C left to the parent."""
     import multiprocessing as mp
 
     method = "fork" if "fork" in mp.get_all_start_methods() and os.name == "posix" else "spawn"

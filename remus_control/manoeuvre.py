@@ -18,14 +18,15 @@ from .closedloop import Reference, simulate_closed_loop
 from .designs import Design
 from .errors import TrimError
 from .formatting import format_value
+from .loops import FIN_NAMES, LOOPS
 from .metrics import loop_metrics
-from .model import STATE_INDEX
+from .model import INPUT_INDEX, STATE_INDEX
 from .requirements import Margins, check_requirements
 from .simulate import Trajectory
 from .trim import trim
 from .vehicle import Vehicle
 
-__all__ = ["RunResult", "run_manoeuvre", "design_margins", "check_design"]
+__all__ = ["RunResult", "run_manoeuvre", "design_margins", "check_design", "loop_autopilot"]
 
 
 @dataclass
@@ -73,6 +74,7 @@ def run_manoeuvre(
     actuator: Actuator | None = None,
     sensors: Sensors | None = None,
     environment: Environment | None = None,
+    delay: float | None = None,
 ) -> RunResult:
     """Fly the design's step manoeuvre (or a variation) on the full nonlinear model.
 
@@ -80,7 +82,8 @@ def run_manoeuvre(
     ----------
     design : Design
     autopilot : Autopilot, optional
-        Built from the design if not given (designed on the design's vehicle).
+        Default: the design's autopilot as it flies (``Design.build_flown``: with its
+        companion holding the axis it leaves free), designed on the design's vehicle.
     vehicle : Vehicle, optional
         The plant flown (default: the design's vehicle).
     depth_step, heading_step : float, optional
@@ -98,9 +101,11 @@ def run_manoeuvre(
         Fin misalignment (rad).
     actuator, sensors, environment : optional
         Servo model (default: the design's), noise, current.
+    delay : float, optional
+        Computation delay (s, default the design's ``computation_delay_s``).
     """
     plant = vehicle or design.vehicle()
-    ap = autopilot or design.build()
+    ap = autopilot or design.build_flown()
     m = design.manoeuvre
     dz = m["depth_step_m"] if depth_step is None else depth_step
     dpsi = math.radians(m["heading_step_deg"]) if heading_step is None else heading_step
@@ -111,7 +116,9 @@ def run_manoeuvre(
     try:
         start = trim(plant, fly_speed, depth=ap.trim.x[z])
     except TrimError as exc:
-        raise TrimError(f"the plant has no trim at {fly_speed} m/s: {exc}", exc.condition, exc.closest) from None
+        raise TrimError(
+            f"the plant has no trim at {fly_speed} m/s: {exc}", exc.condition, exc.closest, detail=exc.detail
+        ) from None
     x0 = start.x.copy()
     x0[psi] = psi0
     if x0_offset is not None:
@@ -119,6 +126,17 @@ def run_manoeuvre(
     act = actuator or design.actuator_model()
     if fin_offset is not None and any(fin_offset):
         act = Actuator(act.limit, act.rate_limit, act.time_constant, tuple(fin_offset))
+    for k, fin in enumerate(FIN_NAMES):  # the water sees command + misalignment: the command must reach the trim fin
+        command = start.u[INPUT_INDEX[fin]] - act.offset[k]
+        if abs(command) > act.limit:
+            detail = (
+                f"needs a {fin} command of {math.degrees(command):+.2f} deg for its trim of "
+                f"{math.degrees(start.u[INPUT_INDEX[fin]]):+.2f} deg with {math.degrees(act.offset[k]):+.2f} deg of "
+                f"misalignment, limit +-{math.degrees(act.limit):.1f} deg"
+            )
+            raise TrimError(
+                f"no admissible steady condition at {fly_speed} m/s: {detail}", f"{fin} beyond fin limit", start, detail=detail
+            )
     ref = Reference(start.x[z] + dz, psi0 + dpsi)
     traj = simulate_closed_loop(
         plant,
@@ -130,20 +148,31 @@ def run_manoeuvre(
         actuator=act,
         sensors=sensors,
         environment=environment,
-        thrust=(start.u[2], plant.K_prop),
-        fins0=start.u[:2],
+        thrust=(start.u[INPUT_INDEX["X_prop"]], plant.K_prop),
+        fins0=[start.u[INPUT_INDEX[f]] for f in FIN_NAMES],
+        delay=design.computation_delay if delay is None else delay,
     )
-    metrics = loop_metrics(traj, design.loops, start.x, act.limit, dz, dpsi, m["settling_band_pct"])
+    bands = {name: m[f"settling_band_{spec.unit}"] for name, spec in LOOPS.items()}
+    metrics = loop_metrics(traj, design.loops, start.x, act.limit, dz, dpsi, m["settling_band_pct"], bands)
     return RunResult(design, traj, metrics, ap, plant, dz, dpsi, {"trim": start, "actuator": act})
 
 
-def design_margins(design: Design, autopilot, vehicle: Vehicle | None = None) -> Margins:
-    """The linear margins of each of the design's loops at the autopilot's trim (a :class:`Margins`)."""
+def design_margins(design: Design, autopilot, vehicle: Vehicle | None = None, plant_trim=None) -> Margins:
+    """The linear margins of each of the design's own loops (a :class:`Margins`).
+
+    At the autopilot's trim, or at ``plant_trim`` (another speed's trim: the design's
+    gains on that speed's plant). A companion's loop is not the design's and is left out.
+    """
     from .analysis import analyse_loop
 
     v = vehicle or design.vehicle()
-    subs = {loop: autopilot if len(design.loops) == 1 else getattr(autopilot, loop) for loop in design.loops}
-    return Margins({loop: analyse_loop(v, sub, loop) for loop, sub in subs.items()})
+    subs = {loop: loop_autopilot(autopilot, loop) for loop in design.loops}
+    return Margins({loop: analyse_loop(v, sub, loop, plant_trim=plant_trim) for loop, sub in subs.items()})
+
+
+def loop_autopilot(autopilot, loop: str):
+    """The autopilot of one loop: itself, or its part of a depth + heading autopilot."""
+    return getattr(autopilot, loop) if hasattr(autopilot, "depth") and hasattr(autopilot, "heading") else autopilot
 
 
 def check_design(design: Design, metrics: dict) -> list[dict]:

@@ -14,7 +14,7 @@ from .loops import FIN_NAMES, LOOPS
 from .model import STATE_INDEX
 from .simulate import Trajectory
 
-__all__ = ["step_figures", "loop_metrics"]
+__all__ = ["step_figures", "settling_time", "limit_cycle", "loop_metrics"]
 
 
 def step_figures(
@@ -27,47 +27,90 @@ def step_figures(
     dict
         ``rise_time_s`` (10 % to 90 %), ``settling_time_s`` (last entry into the
         band of ``max(band_pct % of the step, band_abs)`` around the reference),
-        ``overshoot_pct`` (beyond the reference, % of the step), ``final_error``
-        (mean |y - ref| over the last ``tail_s``), ``peak``. Times are NaN when
-        never reached.
+        ``overshoot_pct`` (beyond the reference, % of the step) and ``overshoot``
+        (the same in the units of ``y``), ``final_error`` (mean |y - ref| over the
+        last ``tail_s``), ``peak``. Times are NaN when never reached.
     """
     step = y_final - y0
     out = {"step": float(step)}
     if abs(step) < 1e-12:
         err = np.abs(y - y_final)
-        out.update(rise_time_s=0.0, settling_time_s=0.0, overshoot_pct=0.0, peak=float(np.max(err)))
+        out.update(rise_time_s=0.0, settling_time_s=0.0, overshoot_pct=0.0, overshoot=0.0, peak=float(np.max(err)))
     else:
         s = np.sign(step)
         frac = (y - y0) / step
         i10 = np.flatnonzero(frac >= 0.1)
         i90 = np.flatnonzero(frac >= 0.9)
         out["rise_time_s"] = float(t[i90[0]] - t[i10[0]]) if len(i10) and len(i90) else math.nan
-        out["overshoot_pct"] = float(max(0.0, np.max(s * (y - y_final))) / abs(step) * 100)
+        beyond = float(max(0.0, np.max(s * (y - y_final))))
+        out["overshoot_pct"] = float(beyond / abs(step) * 100)
+        out["overshoot"] = beyond
         out["peak"] = float(y[np.argmax(s * (y - y0))])
     band = max(abs(step) * band_pct / 100.0, band_abs)
-    outside = np.flatnonzero(np.abs(y - y_final) > band)
-    if len(outside) == 0:
-        out["settling_time_s"] = 0.0
-    elif outside[-1] == len(t) - 1:
-        out["settling_time_s"] = math.nan
-    else:
-        out["settling_time_s"] = float(t[outside[-1] + 1])
+    out["settling_time_s"] = settling_time(t, y, y_final, band)
     tail = t >= t[-1] - tail_s
     out["final_error"] = float(np.mean(np.abs(y[tail] - y_final)))
     out["band"] = float(band)
     return out
 
 
+def settling_time(t: np.ndarray, y: np.ndarray, y_final: float, band: float) -> float:
+    """Time of the last entry into ``|y - y_final| <= band`` (NaN: still outside at the end)."""
+    outside = np.flatnonzero(np.abs(y - y_final) > band)
+    if len(outside) == 0:
+        return 0.0
+    if outside[-1] == len(t) - 1:
+        return math.nan
+    return float(t[outside[-1] + 1])
+
+
+def limit_cycle(signals: np.ndarray, pad: int = 8) -> float:
+    """Peak-to-peak amplitude of the strongest sinusoid in each column, the largest of them (same unit).
+
+    Each column has its straight-line trend removed and is zero-padded ``pad`` times (the
+    amplitude of a tone between bins is then found within 1 %); the amplitude of a tone is
+    ``2 |X_k| / N``. A limit cycle is a tone and shows at its amplitude; sensor noise
+    spreads over every bin and shows at a small fraction of its own size, so this tells
+    an oscillation from noise (that is :func:`loop_metrics`' ``fin_activity_deg``).
+    """
+    n = len(signals)
+    if n < 4:
+        return 0.0
+    k = np.arange(n)
+    out = 0.0
+    for col in np.atleast_2d(signals.T):
+        trend = np.polyval(np.polyfit(k, col, 1), k)
+        spectrum = np.abs(np.fft.rfft(col - trend, pad * n))[1:]
+        out = max(out, 2.0 * 2.0 * float(spectrum.max()) / n)
+    return out
+
+
 def loop_metrics(
-    traj: Trajectory, loops, trim_x, fin_limit: float, depth_step: float, heading_step: float, band_pct: float = 5.0
+    traj: Trajectory,
+    loops,
+    trim_x,
+    fin_limit: float,
+    depth_step: float,
+    heading_step: float,
+    band_pct: float = 5.0,
+    bands: dict | None = None,
 ) -> dict:
     """All figures of a manoeuvre, flat, keys with units (the requirement names add ``_max``/``_min``).
 
-    Per loop flown: rise, settling (band: ``band_pct`` of the step, at least the loop's
-    least band), overshoot and steady error of its tracked state; per loop not flown:
-    its excursion (e.g. the heading change during a depth manoeuvre); fin angle,
-    saturated time and rate; roll excursion from trim; largest pitch.
+    Per loop flown: rise time; settling time within the design's band (``band_pct`` of
+    the step, at least the absolute band of ``bands[loop]`` in the loop's unit, by
+    default the loop's least band), and also within 2 % and 5 % of the step alone
+    (``*_settling_time_2pct_s``, ``*_settling_time_5pct_s``: a slow tail shows there);
+    overshoot in % of the step and in the loop's unit (``depth_overshoot_m``,
+    ``heading_overshoot_deg``); steady error. Per loop not flown: its excursion (the
+    heading change during a depth manoeuvre, the depth change during a turn). Fin angle,
+    saturated time and rate; over the last quarter of the run, when the manoeuvre is over,
+    the fins' limit cycle (:func:`limit_cycle`: a loop destabilised at high frequency
+    oscillates there while depth and heading look settled) and their activity (the
+    largest standard deviation of a fin: what sensor noise makes them do); roll excursion
+    from trim; largest pitch.
     """
+    bands = bands or {}
     t = traj.t
     m: dict[str, float] = {}
     steps = {"depth": depth_step, "heading": heading_step}
@@ -76,16 +119,24 @@ def loop_metrics(
         y = np.unwrap(y) if spec.wraps else y
         y0 = y[0]
         if name in loops:
-            f = step_figures(t, spec.display(y), spec.display(y0), spec.display(y0 + steps[name]), band_pct, band_abs=spec.band)
+            yd, y0d, ref = spec.display(y), spec.display(y0), spec.display(y0 + steps[name])
+            f = step_figures(t, yd, y0d, ref, band_pct, band_abs=bands.get(name, spec.band))
             m[f"{name}_rise_time_s"] = f["rise_time_s"]
             m[f"{name}_settling_time_s"] = f["settling_time_s"]
+            big = abs(ref - y0d)
+            for pct in (2, 5):
+                m[f"{name}_settling_time_{pct}pct_s"] = settling_time(t, yd, ref, big * pct / 100) if big > 1e-12 else 0.0
             m[f"{name}_overshoot_pct"] = f["overshoot_pct"]
+            m[f"{name}_overshoot_{spec.unit}"] = f["overshoot"]
             m[f"{name}_error_{spec.unit}"] = f["final_error"]
     servo = np.column_stack([traj.signals.get(f"{f}_servo", traj.signals[f]) for f in FIN_NAMES])
     dt = t[1] - t[0]
     m["fin_angle_deg"] = float(np.degrees(np.max(np.abs(servo))))
     m["fin_saturated_time_s"] = float(np.sum(np.any(np.abs(servo) >= fin_limit - 1e-9, axis=1)) * dt)
     m["fin_rate_deg_s"] = float(np.degrees(np.max(np.abs(np.diff(servo, axis=0)))) / dt) if len(t) > 1 else 0.0
+    tail = servo[t >= t[0] + 0.75 * (t[-1] - t[0])]
+    m["fin_limit_cycle_deg"] = float(np.degrees(limit_cycle(tail)))
+    m["fin_activity_deg"] = float(np.degrees(np.max(np.std(tail, axis=0)))) if len(tail) else 0.0
     for name, spec in LOOPS.items():
         if name not in loops:
             y = traj.signals[spec.tracked]

@@ -26,22 +26,31 @@ __all__ = [
     "row_margin",
     "wilson",
     "violation",
+    "EITHER",
 ]
 
 #: Requirement name -> (metric, "max" | "min", unit). A design file writes ``<metric>_max`` or ``<metric>_min``.
 REQUIREMENTS: dict[str, tuple[str, str, str]] = {}
 for _metric, _unit in [
     ("depth_overshoot_pct", "%"),
+    ("depth_overshoot_m", "m"),
     ("depth_settling_time_s", "s"),
+    ("depth_settling_time_2pct_s", "s"),
+    ("depth_settling_time_5pct_s", "s"),
     ("depth_rise_time_s", "s"),
     ("depth_error_m", "m"),
     ("heading_overshoot_pct", "%"),
+    ("heading_overshoot_deg", "deg"),
     ("heading_settling_time_s", "s"),
+    ("heading_settling_time_2pct_s", "s"),
+    ("heading_settling_time_5pct_s", "s"),
     ("heading_rise_time_s", "s"),
     ("heading_error_deg", "deg"),
     ("fin_angle_deg", "deg"),
     ("fin_saturated_time_s", "s"),
     ("fin_rate_deg_s", "deg/s"),
+    ("fin_limit_cycle_deg", "deg"),
+    ("fin_activity_deg", "deg"),
     ("heading_excursion_deg", "deg"),
     ("depth_excursion_m", "m"),
     ("roll_excursion_deg", "deg"),
@@ -53,6 +62,14 @@ MARGIN_METRICS = ("gain_margin_db", "phase_margin_deg", "disk_margin", "delay_ma
 for _metric, _unit in zip(MARGIN_METRICS, ("dB", "deg", "", "s")):
     REQUIREMENTS[f"{_metric}_min"] = (_metric, "min", _unit)
 del _metric, _unit
+#: Requirements a step meets when it meets either: overshoot in % of the step or in the loop's unit.
+#: ``depth_overshoot_pct_max = 10`` with ``depth_overshoot_m_max = 0.05`` asks for max(10 %, 5 cm).
+EITHER = {
+    "depth_overshoot_pct_max": "depth_overshoot_m_max",
+    "depth_overshoot_m_max": "depth_overshoot_pct_max",
+    "heading_overshoot_pct_max": "heading_overshoot_deg_max",
+    "heading_overshoot_deg_max": "heading_overshoot_pct_max",
+}
 
 
 @dataclass
@@ -108,7 +125,9 @@ def check_requirements(requirements: dict, metrics: dict, where: str = "design")
     A margin requirement whose margin is not among ``metrics`` (a run's time-domain
     figures) is skipped, not an error; any other requirement missing from ``metrics``
     does not apply to what was flown, which is a :class:`DesignError` naming ``where``.
-    A value that was never reached (NaN: e.g. never settled) fails.
+    A value that was never reached (NaN: e.g. never settled) fails. Of a pair in
+    :data:`EITHER` given together, each row passes when either is met (its ``either``
+    names the other) and its ``margin`` is the better of the two.
     """
     rows = []
     for name, bound in requirements.items():
@@ -133,6 +152,13 @@ def check_requirements(requirements: dict, metrics: dict, where: str = "design")
                 "passed": bool(passed),
             }
         )
+    own = {r["requirement"]: (r["passed"], row_margin(r)) for r in rows}
+    for r in rows:
+        other = EITHER.get(r["requirement"])
+        if other in own:
+            r["either"] = other
+            r["passed"] = bool(own[r["requirement"]][0] or own[other][0])
+            r["margin"] = max(own[r["requirement"]][1], own[other][1])
     return rows
 
 
@@ -160,7 +186,12 @@ def scale_requirements(requirements: dict, design_steps: dict, steps: dict) -> t
 
 
 def row_margin(row: dict) -> float:
-    """How far a requirement row is from its bound, normalised by the bound (negative: violated)."""
+    """How far a requirement row is from its bound, normalised by the bound (negative: violated).
+
+    A row of an :data:`EITHER` pair carries its combined ``margin`` (the better of the two).
+    """
+    if "margin" in row:
+        return row["margin"]
     v, b = row["value"], row["bound"]
     if isinstance(v, float) and math.isnan(v):
         return -math.inf

@@ -283,6 +283,7 @@ def trim(
         f"delta_r = {math.degrees(closest.u[1]):+.2f} deg, X_prop = {closest.thrust:.2f} N",
         condition=condition,
         closest=closest,
+        detail=detail,
     )
 
 

@@ -154,7 +154,8 @@ def tune(
     refine : int
         Nonlinear evaluations of the Nelder-Mead refinement from the best of them.
     """
-    from .campaign import fly, margin_rows, scenario_set
+    from .campaign import fly, margin_rows
+    from .scenarios import scenario_set
 
     design = load_design(design_file)
     if not design.tune:
@@ -209,7 +210,7 @@ def tune(
 
     def nonlinear(d: Design):
         """Nominal figures, failed requirements, and a cost: objective + weighted violations."""
-        ap = d.build()
+        ap = d.build_flown()  # judged as it flies: with its companion holding the other axis
         results = [fly(d, ap, sc) for sc in scenario_set(d, scenarios)]
         margins = margin_rows(d, ap)
         nominal = results[0]["metrics"]

@@ -51,3 +51,21 @@ def test_every_registered_method_and_its_keys_are_in_the_design_readme():
         for loop in method.loops():
             for p in method.parameters[loop]:
                 assert f"`{p.key}`" in text, (name, loop, p.key)
+
+
+def test_every_design_file_key_and_requirement_is_in_the_design_readme():
+    """designs/README.md documents every key of the schema and every requirement name."""
+    import re
+
+    from remus_control import schema
+    from remus_control.requirements import REQUIREMENTS
+
+    text = (ROOT / "designs/README.md").read_text()
+    for table in (schema.TOP, schema.ACTUATOR, schema.MANOEUVRE, schema.ENVELOPE, schema.UNCERTAINTY):
+        for key in table:
+            if key in ("depth", "heading"):
+                continue
+            assert re.search(rf"\b{key}\b", text), key
+    for metric, _, _ in REQUIREMENTS.values():
+        base = re.sub(r"^(depth|heading)_(?=(overshoot|settling|rise|error))", "", metric)
+        assert f"`{base}`" in text or f"`{metric}`" in text, metric

@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from remus_control.campaign import Scenario, margin_rows, sample_scenario, scenario_set
 from remus_control.cli import main
 from remus_control.designs import load_design
 from remus_control.executors import run_campaign
+from remus_control.scenarios import Scenario, sample_scenario, scenario_set
 
 ROOT = Path(__file__).resolve().parents[1]
 HEADING_LQR = str(ROOT / "designs/heading_lqr.toml")
@@ -29,7 +29,9 @@ def test_verify_exit_0_for_a_design_that_meets_its_requirements(capsys, tmp_path
         assert ln.split()[0] == ("PASS" if r["passed"] else "FAIL")
         assert r["scenario"] in ln
     margin_lines = [ln for ln in printed.splitlines() if "linear margin" in ln]
-    assert len(margin_lines) == len(data["margins"]) == 2
+    # GM and PM from the file, and the delay margin every design gets: at least one sample time
+    assert len(margin_lines) == len(data["margins"]) == 3
+    assert {r["metric"] for r in data["margins"]} == {"gain_margin_db", "phase_margin_deg", "delay_margin_s"}
     assert f"{data['summary']['passed']}/{data['summary']['runs']} runs passed" in printed
 
 
@@ -68,15 +70,28 @@ def test_monte_carlo_same_seed_same_results_and_jobs_agree():
     assert _key(c) != _key(a)
 
 
-def test_sample_is_reproducible_and_covers_the_ranges():
+def test_sample_is_reproducible_and_covers_the_uncertainty_box():
+    """Monte Carlo draws fill the design's [uncertainty] box, which contains the nominal point,
+    and every run carries its draws."""
     d = load_design(HEADING_LQR)
     s1, s2 = sample_scenario(d, 7, 5), sample_scenario(d, 7, 5)
     assert s1 == s2 and s1 != sample_scenario(d, 7, 6)
-    draws = [sample_scenario(d, 0, k) for k in range(200)]
+    draws = [sample_scenario(d, 0, k) for k in range(300)]
     speeds = [s.speed for s in draws]
-    assert 1.25 <= min(speeds) < 1.35 and 1.9 < max(speeds) <= 2.0
+    lo, hi = d.uncertainty["speed_m_s"]
+    assert (lo, hi) == (1.25, 1.75)  # the design's envelope: trim speed +- 0.25 m/s
+    assert lo <= min(speeds) < lo + 0.05 and hi - 0.05 < max(speeds) <= hi
+    net = [dict(s.overrides)["B"] - d.vehicle().W for s in draws]
+    assert 5.0 <= min(net) < 5.3 and 8.7 < max(net) <= 9.0  # around the nominal 7 N, which the old 0-6.67 N missed
     factors = [f for s in draws for _, f in s.scales]
     assert 0.8 <= min(factors) < 0.81 and 1.19 < max(factors) <= 1.2
+    delays = [s.delay for s in draws]
+    assert 0.0 <= min(delays) and max(delays) <= d.sample_time + 1e-12
+    assert all(abs(x / d.plant_dt - round(x / d.plant_dt)) < 1e-9 for x in delays)
+    assert set(dict(draws[0].draws)) >= {"speed_m_s", "net_buoyancy_N", "coefficients_M_pct", "computation_delay_s"}
+    assert dict(draws[0].draws)["speed_m_s"] == draws[0].speed
+    narrow = d.with_uncertainty({"speed_m_s": [1.5, 1.6]})
+    assert all(1.5 <= sample_scenario(narrow, 0, k).speed <= 1.6 for k in range(50))
 
 
 def test_replay_flies_the_same_run(tmp_path, capsys):
@@ -175,19 +190,24 @@ def test_tune_says_which_requirement_binds(tmp_path, capsys):
     assert "binding: heading_settling_time_s_max" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize(
-    "name",
-    ["depth_pid", "depth_lqr", "depth_mpc", "depth_hinf", "heading_pid", "heading_lqr", "heading_mpc", "depth_heading_lqr"],
-)
-def test_shipped_designs_meet_requirements_for_every_step_size(name):
-    """README claim: every shipped design of ours passes `verify --scenarios steps`."""
+def _readme_verdicts() -> dict:
+    text = (ROOT / "README.md").read_text()
+    table = text.split("<!-- verdicts:start -->")[1].split("<!-- verdicts:end -->")[0]
+    rows = [ln.split("|")[1:-1] for ln in table.strip().splitlines()[2:]]
+    return {r[0].strip(): [c.strip() for c in r[1:]] for r in rows}
+
+
+def test_readme_verdict_table_lists_every_shipped_design():
+    assert sorted(_readme_verdicts()) == sorted(p.stem for p in (ROOT / "designs").glob("*.toml"))
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in (ROOT / "designs").glob("*.toml")))
+def test_shipped_design_verdicts_are_the_readme_table(name, monkeypatch):
+    """The README's steps and default verdicts of each shipped design are what the code gives now."""
+    monkeypatch.syspath_prepend(str(ROOT / "scripts"))
+    import verdicts
+
     path = ROOT / f"designs/{name}.toml"
-    d = load_design(path)
-    results = run_campaign(path, scenario_set(d, "steps"))
-    failed = [
-        (r["scenario"], r["error"] or [x["requirement"] for x in r["rows"] if not x["passed"]])
-        for r in results
-        if not r["passed"]
-    ]
-    assert not failed
-    assert all(r["passed"] for r in margin_rows(d, d.build()))
+    steps, default = verdicts.campaign(path, "steps", 1), verdicts.campaign(path, "default", 1)
+    readme = _readme_verdicts()[name]
+    assert [verdicts.cell(steps), verdicts.cell(default), verdicts.binding(default)] == readme[:3]

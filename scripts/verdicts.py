@@ -1,0 +1,77 @@
+"""The verdict of every shipped design on every check (the table in the README comes from here).
+
+Run: python scripts/verdicts.py [--jobs N] [--budget N]
+
+For each design in designs/: the ``steps`` set, the ``default`` set (steps, envelope,
+one sample of computation delay, misalignment, initial conditions, coefficients,
+current, buoyancy, actuators, sensor noise) with its linear margins across the speed
+envelope, and a worst-case search of the uncertainty box beside a Monte Carlo campaign
+of the same budget and seed. Each cell is what ``remus-control verify`` prints.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+from remus_control.campaign import MARGIN_SETS, CampaignResult, margin_rows
+from remus_control.designs import load_design
+from remus_control.executors import run_campaign
+from remus_control.scenarios import scenario_set
+from remus_control.worst_case import worst_case
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def campaign(path: Path, name: str, jobs: int) -> CampaignResult:
+    d = load_design(path)
+    runs = run_campaign(path, scenario_set(d, name), jobs=jobs)
+    speeds = d.envelope_speeds() if name in MARGIN_SETS else None
+    return CampaignResult(design=d, label=name, runs=runs, margins=margin_rows(d, d.build(), speeds), scenario_set=name)
+
+
+def cell(result: CampaignResult) -> str:
+    s = result.summary()
+    verdict = "PASS" if result.passed else "FAIL"
+    infeasible = f", {s['infeasible']} infeasible" if s["infeasible"] else ""
+    margins = "" if s["margins_passed"] else ", margins FAIL"
+    return f"{verdict} {s['passed']}/{s['runs'] - s['infeasible']}{infeasible}{margins}"
+
+
+def binding(result: CampaignResult, k: int = 3) -> str:
+    """The requirements failed most often (and the margins that fail) of a campaign."""
+    count: dict[str, int] = {}
+    for r in result.runs:
+        for req in (x["requirement"] for x in r["rows"] if not x["passed"]):
+            count[req] = count.get(req, 0) + 1
+        if r["status"] == "ERROR":
+            count["diverged"] = count.get("diverged", 0) + 1
+    for m in result.margins:
+        if not m["passed"] and m["status"] != "INFEASIBLE":
+            key = f"{m['metric']} at {m['speed']:g} m/s"
+            count[key] = count.get(key, 0) + 1
+    top = sorted(count.items(), key=lambda kv: (-kv[1], kv[0]))[:k]
+    return ", ".join(f"{name} ({n})" for name, n in top) or "-"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--budget", type=int, default=200)
+    args = ap.parse_args(argv)
+    head = f"| design | steps | default | failed most (default) | worst case (budget {args.budget}) | Monte Carlo, same budget |"
+    print(head)
+    print("|---|---|---|---|---|---|")
+    for path in sorted((ROOT / "designs").glob("*.toml")):
+        steps = campaign(path, "steps", args.jobs)
+        default = campaign(path, "default", args.jobs)
+        w = worst_case(path, budget=args.budget, seed=0, jobs=args.jobs)
+        mc = w.monte_carlo
+        wc = f"{'FAIL' if w.found_failure else 'PASS'} {w.margin:+.2g} ({w.binding})"
+        mcc = f"{mc['failed']}/{mc['runs']} failed, worst {mc['margin']:+.2g}"
+        print(f"| {path.stem} | {cell(steps)} | {cell(default)} | {binding(default)} | {wc} | {mcc} |")
+        sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
