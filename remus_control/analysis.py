@@ -50,7 +50,8 @@ MARGIN_KEYS = (
     "disk_phase_margin_deg",
     "Ms",
     "Mt",
-    "bandwidth_rad_s",
+    "input_T_bandwidth_rad_s",
+    "tracking_bandwidth_rad_s",
     "closed_loop_stable",
 )
 
@@ -68,8 +69,12 @@ class LoopAnalysis:
         Symmetric disk margin alpha and the gain (dB) and phase (deg) it guarantees.
     Ms, Mt : float
         Peaks of |S| and |T| at the plant input.
-    bandwidth_rad_s : float
-        Where |T| at the plant input falls 3 dB below its low-frequency value.
+    input_T_bandwidth_rad_s : float
+        Where |T| at the plant input (the fin loop) falls 3 dB below its low-frequency
+        value: how fast the loop answers a disturbance at the fin, not how fast it tracks.
+    tracking_bandwidth_rad_s : float
+        Where the linear closed loop from the reference to the tracked output
+        (z_ref -> z, psi_ref -> psi) falls 3 dB below its low-frequency gain.
     closed_loop_stable : bool
         Internal stability of the linear closed loop.
     L, S, T, P, K : control.StateSpace
@@ -90,7 +95,8 @@ class LoopAnalysis:
     disk_phase_margin_deg: float
     Ms: float
     Mt: float
-    bandwidth_rad_s: float
+    input_T_bandwidth_rad_s: float
+    tracking_bandwidth_rad_s: float
     closed_loop_stable: bool
     L: object = field(default=None, repr=False)
     S: object = field(default=None, repr=False)
@@ -150,8 +156,11 @@ def analyse_loop(vehicle, autopilot, loop: str | LoopSpec, plant_trim=None) -> L
     Sm = np.abs(1 / (1 + Lw))
     Tm = np.abs(Lw / (1 + Lw))
     dm = control.disk_margins(L, w)
-    stable = internally_stable(closed_loop_linear(vehicle, autopilot, spec, plant_trim))
+    cl = closed_loop_linear(vehicle, autopilot, spec, plant_trim)
+    stable = internally_stable(cl)
     below = np.flatnonzero(Tm < Tm[0] / math.sqrt(2))
+    tracking = np.abs(frequency_response(cl[list(cl.output_labels).index(spec.tracked), 0], w, h))
+    tracking_below = np.flatnonzero(tracking < tracking[0] / math.sqrt(2))
     return LoopAnalysis(
         **mg,
         disk_margin=float(np.min(dm[0])),
@@ -159,7 +168,8 @@ def analyse_loop(vehicle, autopilot, loop: str | LoopSpec, plant_trim=None) -> L
         disk_phase_margin_deg=float(np.min(dm[2])),
         Ms=float(np.max(Sm)),
         Mt=float(np.max(Tm)),
-        bandwidth_rad_s=float(w[below[0]]) if len(below) else math.nan,
+        input_T_bandwidth_rad_s=float(w[below[0]]) if len(below) else math.nan,
+        tracking_bandwidth_rad_s=float(w[tracking_below[0]]) if len(tracking_below) and stable else math.nan,
         closed_loop_stable=stable,
         L=L,
         S=S,

@@ -123,6 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--worst-case", action="store_true", help="search the [uncertainty] box for the worst point (exit 1: it fails)"
     )
     s.add_argument("--budget", type=_int_in(10, 100_000), default=200, help="runs the worst-case search may fly (200)")
+    s.add_argument("--point", default=None, metavar="JSON", help="fly the worst point of a --worst-case --json file again")
     s.add_argument(
         "--range", action="append", metavar="KEY=LO:HI", help="change an [uncertainty] range, e.g. speed_m_s=1.0:2.5 (repeatable)"
     )

@@ -296,13 +296,18 @@ def cmd_verify(args) -> int:
         raise UsageError("needs --scheduler ADDRESS", where="--executor dask")
     if args.monte_carlo and args.replay is not None:
         raise UsageError("give --monte-carlo N or --replay K, not both", where="--replay")
+    if args.point and (args.monte_carlo or args.replay is not None or args.worst_case):
+        raise UsageError("flies one stored point: give it without --monte-carlo, --replay and --worst-case", where="--point")
     if args.worst_case:
         return _worst_case(args, d, ranges)
     speeds = [float(v) for v in _parse_speeds(args.speeds)] if args.speeds else None
     if speeds is not None and args.scenarios not in ("envelope", "default", "seed"):
         raise UsageError("goes with --scenarios envelope (or default)", where="--speeds")
     margin_speeds = None
-    if args.replay is not None:
+    if args.point:
+        scenarios = [_stored_point(d, args.point)]
+        label = f"replay of the worst case in {args.point}"
+    elif args.replay is not None:
         scenarios = [sample_scenario(d, args.seed, args.replay)]
         label = f"replay of monte carlo run {args.replay}, seed {args.seed}"
     elif args.monte_carlo:
@@ -320,7 +325,7 @@ def cmd_verify(args) -> int:
     json_path = output_file(args.json, "--json") if args.json else None
     out = OutputFolder(args.out) if args.out else None
     if out is not None:
-        stem = f"{d.name}_run{args.replay}" if args.replay is not None else None
+        stem = f"{d.name}_run{args.replay}" if args.replay is not None else f"{d.name}_point" if args.point else None
         out.check(*((f"{stem}.csv", f"{stem}.png") if stem else (f"{d.name}_histograms.png", f"{d.name}_verify.html")))
     progress = sys.stderr.isatty() and not args.quiet
     runs = run_campaign(
@@ -333,8 +338,8 @@ def cmd_verify(args) -> int:
         margins=margin_rows(d, d.build(), margin_speeds),
         monte_carlo=bool(args.monte_carlo),
         seed=args.seed,
-        scenario_set=None if args.monte_carlo or args.replay is not None else args.scenarios,
-        replay=args.replay,
+        scenario_set=None if args.monte_carlo or args.replay is not None or args.point else args.scenarios,
+        replay="point" if args.point else args.replay,
         strict=args.strict,
     )
     print(result.table())
@@ -348,6 +353,25 @@ def cmd_verify(args) -> int:
         for path in write_campaign_outputs(result, scenarios, out):
             print(f"wrote {path}")
     return 0 if result.passed else 1
+
+
+def _stored_point(d, path: str):
+    """The scenario at the worst point a ``verify --worst-case --json`` file holds (``--point``)."""
+    from .fileio import read_json
+    from .scenarios import scenario_at, uncertainty_box
+
+    data = read_json(path, UsageError, "worst-case JSON")
+    try:
+        wc = data["worst_case"]
+        point, noise_seed = {k: float(v) for k, v in wc["point"].items()}, int(wc["noise_seed"])
+    except (KeyError, TypeError, ValueError, AttributeError):
+        raise UsageError("is not a worst-case JSON of verify --worst-case --json (no worst_case.point)", where=path) from None
+    if data.get("design") != d.name:
+        raise UsageError(f"holds a worst case of design {data.get('design')!r}, not of {d.name!r}", where=path)
+    missing = sorted({a.name for a in uncertainty_box(d)} - set(point))
+    if missing:
+        raise UsageError(f"the point lacks {', '.join(missing)}", where=path)
+    return scenario_at(d, point, "worst case (stored point)", noise_seed=noise_seed)
 
 
 def _worst_case(args, d, ranges: dict) -> int:
@@ -369,13 +393,14 @@ def _worst_case(args, d, ranges: dict) -> int:
         print(f"wrote {json_path}")
     if out is not None:
         from .campaign import fly_run
+        from .report.campaign_page import replay_title
         from .report.figures import png_bytes
         from .scenarios import scenario_at
 
-        sc = scenario_at(w.design, w.point, "worst case")
+        sc = scenario_at(w.design, w.point, "worst case", noise_seed=w.noise_seed)
         run = fly_run(w.design, w.design.build_flown(), sc)
         fig = run.plot()
-        fig.suptitle(f"{d.name}: worst case found (margin {w.margin:+.3g}, {w.binding})", fontsize=9)
+        fig.suptitle(replay_title(d.name, f"worst case found, margin {w.margin:+.3g} ({w.binding})", w.point), fontsize=8)
         print(f"wrote {out.write(f'{d.name}_worst_case.csv', run.trajectory.csv_text())}")
         print(f"wrote {out.write(f'{d.name}_worst_case.png', png_bytes(fig))}")
     return 1 if w.found_failure else 0

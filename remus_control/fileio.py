@@ -48,6 +48,8 @@ except ImportError:  # pragma: no cover - Windows: no advisory locks; writers ar
 
 __all__ = [
     "read_toml",
+    "read_json",
+    "Exact",
     "sha256_file",
     "tomllib",
     "NAME_RULE",
@@ -100,12 +102,24 @@ def read_toml(path: Path, error: type, kind: str) -> tuple[dict, bytes]:
     blob : bytes
         The file's bytes (for a digest).
     """
+    return _read(path, error, kind, tomllib.loads, tomllib.TOMLDecodeError, "TOML")
+
+
+def read_json(path: Path, error: type, kind: str) -> dict:
+    """Parse a JSON file (one the workbench wrote, e.g. ``verify --json``); failures as :func:`read_toml`."""
+    data, _ = _read(path, error, kind, json.loads, json.JSONDecodeError, "JSON")
+    if not isinstance(data, dict):
+        raise error(f"not a {kind} file: the JSON is not an object", where=str(path))
+    return data
+
+
+def _read(path, error: type, kind: str, parse, parse_error: type, language: str):
     where = str(path)
     if "\0" in where:
         raise error("a file name cannot contain a NUL character", where=repr(where))
     try:
         blob = Path(path).read_bytes()
-        return tomllib.loads(blob.decode("utf-8")), blob
+        return parse(blob.decode("utf-8")), blob
     except FileNotFoundError:
         raise error(f"no such {kind} file", where=where) from None
     except IsADirectoryError:
@@ -114,8 +128,8 @@ def read_toml(path: Path, error: type, kind: str) -> tuple[dict, bytes]:
         raise error(f"cannot read the {kind} file: {exc.strerror or exc}", where=where) from None
     except UnicodeDecodeError as exc:
         raise error(f"not a UTF-8 text file (byte {exc.start})", where=where) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise error(f"not valid TOML: {exc}", where=where) from None
+    except parse_error as exc:
+        raise error(f"not valid {language}: {exc}", where=where) from None
 
 
 def sha256_file(path: Path) -> str:
@@ -383,8 +397,17 @@ def _legacy_page(path: Path) -> bool:
     return head.startswith("<!DOCTYPE html>") and ("<title>remus-control:" in head or "by remus-control " in head)
 
 
+class Exact(float):
+    """A float that :func:`json_ready` keeps to the last bit (what a run drew: replaying it must give the same run)."""
+
+    __slots__ = ()
+
+
 def json_ready(obj):
-    """JSON-safe: floats rounded to 12 significant digits (stable across runs), inf/nan as strings."""
+    """JSON-safe: floats rounded to 12 significant digits (stable across runs), inf/nan as strings.
+
+    An :class:`Exact` float is written in full (Python's shortest repr, which reads back identical).
+    """
     if isinstance(obj, dict):
         return {str(k): json_ready(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -393,6 +416,8 @@ def json_ready(obj):
         return bool(obj)
     if isinstance(obj, (int, np.integer)):
         return int(obj)
+    if isinstance(obj, Exact):
+        return float(obj)
     if isinstance(obj, (float, np.floating)):
         v = float(obj)
         if math.isnan(v):

@@ -19,6 +19,7 @@ import numpy as np
 
 from .designs import Design
 from .errors import ArgumentError, UsageError
+from .fileio import Exact
 from .model import STATE_INDEX, STATE_NAMES
 from .parameters import HYDRODYNAMIC
 
@@ -227,7 +228,7 @@ def scenario_at(design: Design, point: dict, name: str, index: int | None = None
         noise_seed=noise_seed,
         index=index,
         delay=min(delay, design.sample_time),
-        draws=tuple((k, float(v)) for k, v in point.items()),
+        draws=tuple((k, Exact(v)) for k, v in point.items()),
     )
 
 

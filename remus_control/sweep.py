@@ -85,8 +85,12 @@ class SweepTable:
         ok = [r for r in self.rows if "error" not in r]
         fig, axs = plt.subplots(1, 2, figsize=(11, 4))
         s = [r["speed_m_s"] for r in ok]
+        every = [r["speed_m_s"] for r in self.rows]
         for key, lab in (("delta_s_deg", "delta_s"), ("delta_r_deg", "delta_r"), ("theta_deg", "theta"), ("phi_deg", "phi")):
-            axs[0].plot(s, [r[key] for r in ok], "o-", label=lab)
+            # NaN where a speed has no trim: the line breaks there instead of bridging it
+            axs[0].plot(every, [r.get(key, np.nan) for r in self.rows], "o-", label=lab)
+        for k, r in enumerate(r for r in self.rows if "error" in r):
+            axs[0].axvline(r["speed_m_s"], color="0.6", lw=6, alpha=0.3, label="no trim" if k == 0 else None)
         axs[0].set_xlabel("speed u (m/s)")
         axs[0].set_ylabel("trim angle (deg)")
         axs[0].set_title("trim fin angles and attitude")

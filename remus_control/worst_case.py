@@ -25,6 +25,7 @@ from scipy.optimize import differential_evolution
 from .campaign import fly
 from .designs import Design, load_design
 from .errors import ArgumentError, DesignError
+from .fileio import Exact
 from .requirements import row_margin, slack
 from .scenarios import scenario_at, uncertainty_box
 
@@ -106,7 +107,7 @@ class WorstCase:
                 "evaluations": self.evaluations,
                 "margin": self.margin,
                 "binding": self.binding,
-                "point": self.point,
+                "point": {k: Exact(v) for k, v in self.point.items()},
                 "noise_seed": self.noise_seed,
                 "run": self.run,
                 "monte_carlo_same_budget": self.monte_carlo,

@@ -19,7 +19,16 @@ from remus_control.fileio import MANIFEST
 from remus_control.report import build_report
 
 ROOT = Path(__file__).resolve().parents[1]
-SECTIONS = ["1. Design summary", "2. Plant", "3. Frequency domain", "4. Time domain", "5. Pole-zero map", "6. Requirements"]
+SECTIONS = [
+    "1. Design summary",
+    "2. Plant",
+    "3. Frequency domain",
+    "4. Time domain",
+    "5. Pole-zero map",
+    "6. Requirements",
+    "7. Speed envelope",
+    "8. Every step size",
+]
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +109,8 @@ def test_requirements_table_equals_metrics_json(report):
         assert row[0] == req["requirement"]
         assert float(row[1]) == pytest.approx(req["bound"], rel=1e-5)
         assert float(row[2]) == pytest.approx(req["value"], rel=1e-5, abs=1e-12)
-        assert row[4] == ("PASS" if req["passed"] else "FAIL")
+        assert row[4].startswith("default" if req["default"] else "design file")
+        assert row[5] == ("PASS" if req["passed"] else "FAIL")
 
 
 def test_metrics_json_provenance(report):
@@ -183,3 +193,113 @@ def test_existing_report_survives_a_failed_rebuild(tmp_path, monkeypatch):
     assert (r.path / "metrics.json").read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == [MANIFEST, "heading_pid"]
     assert math.isfinite(json.loads(before)["frequency"]["heading"]["gain_margin_db"])
+
+
+def test_tracking_bandwidth_equals_an_independent_closed_loop(report):
+    """z_ref -> z and psi_ref -> psi: the closed loop assembled by hand from the ZOH plant and the
+    autopilot's linear model, its -3 dB point found by root finding on |T(e^jwh)|."""
+    from scipy.linalg import expm
+    from scipy.optimize import brentq
+
+    from remus_control.linearize import decouple, linearize
+
+    m = json.loads((report.path / "metrics.json").read_text())
+    d = load_design(ROOT / "designs/depth_heading_lqr.toml")
+    ap = d.build()
+    h = d.sample_time
+    pitch, yaw = decouple(linearize(d.vehicle(), ap.trim))
+    for loop, plant, row, ref, out in (("depth", pitch, 0, "z_ref", "z"), ("heading", yaw, 1, "psi_ref", "psi")):
+        sub = getattr(ap, loop)
+        A, B = plant.sys.A, plant.sys.B
+        n = A.shape[0]
+        E = expm(np.block([[A, B], [np.zeros((1, n + 1))]]) * h)  # zero-order hold by the matrix exponential
+        Ad, Bd = E[:n, :n], E[:n, n:]
+        K = sub.linear()
+        labels = list(K.input_labels)
+        cy = [labels.index(s) for s in plant.sys.state_labels]
+        cr = labels.index(ref)
+        Ak, Bk, Ck, Dk = K.A, K.B, K.C[row : row + 1], K.D[row : row + 1]
+        Acl = np.block([[Ad + Bd @ Dk[:, cy], Bd @ Ck], [Bk[:, cy], Ak]])
+        Bcl = np.vstack([Bd * Dk[0, cr], Bk[:, cr : cr + 1]])
+        Ccl = np.zeros((1, Acl.shape[0]))
+        Ccl[0, list(plant.sys.state_labels).index(out)] = 1.0
+
+        def gain(w, Acl=Acl, Bcl=Bcl, Ccl=Ccl):
+            z = np.exp(1j * w * h)
+            return abs((Ccl @ np.linalg.solve(z * np.eye(len(Acl)) - Acl, Bcl))[0, 0])
+
+        dc = gain(1e-6)
+        wb = brentq(lambda w, dc=dc: gain(w) - dc / np.sqrt(2), 1e-4, m["frequency"][loop]["tracking_bandwidth_rad_s"] * 1.5)
+        # the report reads it on its frequency grid (2000 log-spaced points: a step of 0.5 %)
+        assert m["frequency"][loop]["tracking_bandwidth_rad_s"] == pytest.approx(wb, rel=0.01)
+        assert m["frequency"][loop]["input_T_bandwidth_rad_s"] > 2 * wb  # not the same figure at all
+
+
+def test_small_step_stays_linear_and_the_design_step_saturates(report):
+    """Inside the linear region nonlinear and linear agree; on the design step the linear loop
+    asks for far more fin than exists, which the report says instead of blaming the model."""
+    m = json.loads((report.path / "metrics.json").read_text())
+    for loop, e in m["time"].items():
+        small, design = e["small_step"], e["design_step"]
+        assert 0 < abs(small["step"]) <= abs(design["step"])
+        assert small["max_difference_pct_of_step"] < 10, loop
+        assert design["linear_peak_fin_deg"] > small["fin_limit_deg"]
+        assert small["linear_peak_fin_deg"] < small["fin_limit_deg"]
+        assert design["max_difference_pct_of_step"] > 5 * small["max_difference_pct_of_step"]
+
+
+def test_envelope_and_steps_sections_agree_with_verify(report):
+    """The report's envelope and every-step tables are what `verify` says for the same sets."""
+    from remus_control.executors import run_campaign
+    from remus_control.scenarios import scenario_set
+
+    m = json.loads((report.path / "metrics.json").read_text())
+    path = ROOT / "designs/depth_heading_lqr.toml"
+    d = load_design(path)
+    runs = run_campaign(path, scenario_set(d, "steps"))
+    assert [r["status"] for r in runs] == [r["status"] for r in m["verification"]["rows"]]
+    env = run_campaign(path, scenario_set(d, "envelope"))
+    assert [r["status"] for r in env] == [r["status"] for r in m["envelope"]]  # its margins pass at every speed
+    assert [r["speed_m_s"] for r in m["envelope"]] == d.envelope_speeds()
+    assert m["summary"]["companion"].startswith("none needed")
+
+
+def test_single_loop_report_is_flown_with_its_companion(tmp_path):
+    r = build_report(ROOT / "designs/depth_lqr.toml", tmp_path)
+    m = r.metrics
+    assert m["summary"]["companion"].startswith("hold_heading (lqr, heading)")
+    assert m["off_axis"]["heading_excursion_deg"] < 5.0  # the heading is held, not circling
+    defaults = {x["requirement"] for x in m["requirements"] if x["default"]}
+    assert defaults == {"heading_excursion_deg_max", "roll_excursion_deg_max", "fin_limit_cycle_deg_max", "delay_margin_s_min"}
+    html = (r.path / "index.html").read_text()
+    assert "hold_heading" in html and 'id="envelope-table"' in html and 'id="steps-table"' in html
+
+
+def test_gain_margin_label_says_which_way():
+    """The LQR loops have an infinite upward margin: their margin is a gain reduction (the plant is
+    open-loop unstable); a loop limited upward says increase."""
+    from types import SimpleNamespace
+
+    from remus_control.manoeuvre import design_margins
+    from remus_control.report.figures import gain_margin_words
+
+    d = load_design(ROOT / "designs/depth_lqr.toml")
+    a = design_margins(d, d.build()).loops["depth"]
+    assert math.isinf(a.upper_gain_margin_db)
+    assert gain_margin_words(a) == f"GM = -{a.gain_margin_db:.1f} dB (gain reduction)"
+    assert (
+        gain_margin_words(SimpleNamespace(upper_gain_margin_db=4.0, lower_gain_margin_db=-9.0)) == "GM = +4.0 dB (gain increase)"
+    )
+    assert (
+        gain_margin_words(SimpleNamespace(upper_gain_margin_db=8.0, lower_gain_margin_db=-6.0)) == "GM = -6.0 dB (gain reduction)"
+    )
+
+
+def test_histogram_range_keeps_the_bulk_readable():
+    from remus_control.report.campaign_page import robust_range
+
+    rng = np.random.default_rng(0)
+    vals = np.concatenate([rng.normal(20.0, 1.0, 500), [900.0, 1200.0]])  # two runs that never came back
+    lo, hi, outside = robust_range(vals, 30.0)
+    assert outside == 2
+    assert lo < 17 and 30.0 < hi < 35  # the bound is on the axis; the outliers are not

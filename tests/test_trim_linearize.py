@@ -222,3 +222,19 @@ def test_pitch_is_open_loop_unstable_as_chapter_9_says(vehicle, tp15):
     unstable = [p for p in pitch.poles() if p.real > 1e-6]
     assert len(unstable) == 2 and all(abs(p.imag) > 0.1 for p in unstable)
     assert max(p.real for p in unstable) == pytest.approx(0.381, abs=0.01)
+
+
+def test_sweep_plot_breaks_its_lines_where_there_is_no_trim():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from remus_control.sweep import sweep
+    from remus_control.vehicle import load_vehicle
+
+    table = sweep(load_vehicle(), [0.75, 1.0, 1.25, 1.5])
+    assert [("error" in r) for r in table.rows] == [True, True, False, False]
+    fig = table.plot()
+    line = fig.axes[0].lines[0]  # delta_s
+    x, y = np.asarray(line.get_xdata(), float), np.asarray(line.get_ydata(), float)
+    assert list(x) == [0.75, 1.0, 1.25, 1.5]
+    assert np.isnan(y[:2]).all() and np.isfinite(y[2:]).all()  # no segment drawn across 0.75-1.0

@@ -18,8 +18,9 @@ from remus_control.campaign import fly, margin_rows
 from remus_control.cli import main
 from remus_control.designs import load_design
 from remus_control.errors import DesignError
+from remus_control.fileio import json_ready
 from remus_control.requirements import check_requirements, slack
-from remus_control.scenarios import MonteCarlo, Scenario, scenario_at, scenario_set
+from remus_control.scenarios import MonteCarlo, Scenario, sample_scenario, scenario_at, scenario_set
 from remus_control.worst_case import worst_case
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -257,8 +258,9 @@ def test_monte_carlo_json_draws_fly_the_same_run_again(tmp_path):
         noise_seed = r["noise_seed"]
         again = fly(d, ap, scenario_at(d, draws, "again", r["index"], noise_seed))
         assert again["status"] == r["status"]
-        for k, v in r["metrics"].items():
-            assert again["metrics"][k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+        # the JSON rounds figures to 12 digits; the draws are kept whole, so the run is the same to the last bit
+        assert json.loads(json.dumps(json_ready(again["metrics"]))) == r["metrics"]
+        assert again["metrics"] == fly(d, ap, sample_scenario(d, 7, r["index"]))["metrics"]
 
 
 def test_monte_carlo_is_lazy_and_draws_in_the_box():
@@ -310,7 +312,7 @@ def test_worst_case_finds_a_failure_a_monte_carlo_of_the_same_budget_misses(tmp_
     assert w.monte_carlo["failed"] == 0 and w.monte_carlo["margin"] > 0
     # the worst point comes back with its draws and flies again to the same figure
     run = fly(w.design, w.design.build_flown(), scenario_at(w.design, w.point, "again", noise_seed=w.noise_seed))
-    assert run["metrics"]["depth_excursion_m"] == pytest.approx(searched, rel=1e-9)
+    assert run["metrics"] == w.run["metrics"]
 
 
 def test_worst_case_is_reproducible_and_budgeted():
@@ -345,3 +347,55 @@ def test_the_readme_figures_about_the_verdicts_come_from_the_code():
     assert f"{dm:.3f}" == f"{pid_dm:.3f}"
     cycle = fly(d, d.build_flown(), Scenario("delay", delay=d.sample_time))["metrics"]["fin_limit_cycle_deg"]
     assert round(cycle) == pid_cycle
+
+
+def test_point_flies_the_stored_worst_case_again(tmp_path, capsys):
+    design = str(DESIGNS / "heading_pid.toml")
+    wc = tmp_path / "wc.json"
+    assert main(["verify", design, "--worst-case", "--budget", "20", "--quiet", "--json", str(wc), "--out", str(tmp_path)]) in (
+        0,
+        1,
+    )
+    assert main(["verify", design, "--point", str(wc), "--quiet", "--out", str(tmp_path)]) in (0, 1)
+    assert (tmp_path / "heading_pid_point.csv").read_bytes() == (tmp_path / "heading_pid_worst_case.csv").read_bytes()
+    capsys.readouterr()
+    # a worst case of another design, or a file that is not one, is one line and exit 2
+    assert main(["verify", str(DESIGNS / "heading_lqr.toml"), "--point", str(wc)]) == 2
+    assert "not of 'heading_lqr'" in capsys.readouterr().err
+    (tmp_path / "bad.json").write_text("[1, 2]")
+    assert main(["verify", design, "--point", str(tmp_path / "bad.json")]) == 2
+    assert "not a worst-case JSON file" in capsys.readouterr().err
+
+
+def test_campaign_page_lists_what_was_drawn_for_the_worst_runs(tmp_path):
+    design = str(DESIGNS / "heading_pid.toml")
+    main(
+        [
+            "verify",
+            design,
+            "--monte-carlo",
+            "6",
+            "--seed",
+            "3",
+            "--quiet",
+            "--out",
+            str(tmp_path),
+            "--json",
+            str(tmp_path / "mc.json"),
+        ]
+    )
+    html = (tmp_path / "heading_pid_verify.html").read_text()
+    data = json.loads((tmp_path / "mc.json").read_text())
+    assert 'id="draws"' in html
+    worst = data["summary"]["worst"]
+    assert worst and all(f"<th>run {w['index']}</th>" in html for w in worst)
+    for axis in worst[0]["draws"]:
+        assert f'<td class="l">{axis}</td>' in html
+    # a replay is titled with its run and its draws
+    k = worst[0]["index"]
+    main(["verify", design, "--seed", "3", "--replay", str(k), "--quiet", "--out", str(tmp_path)])
+    from remus_control.report.campaign_page import replay_title
+
+    title = replay_title("heading_pid", f"Monte Carlo run {k}, seed 3", worst[0]["draws"])
+    assert f"Monte Carlo run {k}, seed 3" in title and "speed_m_s = " in title
+    assert (tmp_path / f"heading_pid_run{k}.png").stat().st_size > 1000

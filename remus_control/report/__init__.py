@@ -60,8 +60,11 @@ def _figures(result: dict) -> dict[str, list[dict]]:
             (f"bode_{loop}", f"Bode of the {loop} loop transfer with margins", figures.bode(name, loop, a, outer, fin, out)),
             (f"sensitivity_{loop}", f"Sensitivity S and complementary sensitivity T, {loop}", figures.sensitivity(name, loop, a)),
             (f"nyquist_{loop}", f"Nyquist plot, {loop} loop", figures.nyquist(name, loop, a)),
+            (f"nichols_{loop}", f"Nichols chart, {loop} loop", figures.nichols(name, loop, a, fin)),
         ]
-        figs[f"time_{loop}"] = [(f"step_{loop}", f"{loop} step: linear vs nonlinear", figures.steps(name, loop, curves, unit))]
+        figs[f"time_{loop}"] = [
+            (f"step_{loop}", f"{loop} steps: nonlinear vs linear, with the fin demand", figures.steps(name, loop, curves, unit))
+        ]
         c = m["closed_loop"][loop]
         figs["poles"].append(
             (f"poles_{loop}", f"closed-loop poles and zeros, {loop}", figures.pole_zero(name, loop, c["poles"], c["zeros"]))
@@ -74,6 +77,13 @@ def _figures(result: dict) -> dict[str, list[dict]]:
             figures.fins(name, tr, m["fins"]["fin_limit_deg"], _num(m["fins"]["fin_rate_limit_deg_s"])),
         ),
         ("off_axis", "all axes during the manoeuvre", figures.off_axis(name, tr, data["design"].loops)),
+    ]
+    figs["envelope"] = [
+        (
+            "envelope",
+            "margins and step figures vs speed",
+            figures.envelope(name, m["envelope"], {k: _num(v) for k, v in data["design"].requirements.items()}),
+        )
     ]
     out = {}
     for key, items in figs.items():
@@ -148,7 +158,7 @@ def _row(res: ReportResult) -> dict:
         "pm": worst("phase_margin_deg"),
         "disk": worst("disk_margin"),
         "delay": worst("delay_margin_s"),
-        "bandwidth": min(_num(freq[lp]["bandwidth_rad_s"]) for lp in loops),
+        "bandwidth": min(_num(freq[lp]["tracking_bandwidth_rad_s"]) for lp in loops),
         "rise": join("rise_time_s"),
         "settling": join("settling_time_s"),
         "overshoot": join("overshoot_pct"),
@@ -158,7 +168,15 @@ def _row(res: ReportResult) -> dict:
         "passed": m["passed"],
         "n_pass": sum(r["passed"] for r in reqs),
         "n_req": len(reqs),
+        "steps": m["verification"],
+        "envelope": _envelope_cell(m["envelope"]),
     }
+
+
+def _envelope_cell(rows: list[dict]) -> dict:
+    """The envelope verdict of the comparison page: PASS only if every speed trims and passes."""
+    counts = {s: sum(r["status"] == s for r in rows) for s in ("PASS", "FAIL", "INFEASIBLE", "ERROR")}
+    return {"passed": counts["PASS"] == len(rows), "counts": counts, "speeds": [r["speed_m_s"] for r in rows]}
 
 
 def _hex(name: str) -> str:

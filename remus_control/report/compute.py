@@ -8,14 +8,18 @@ import numpy as np
 import scipy
 
 from ..analysis import closed_loop_linear, frequency_response, margins_from_response, minimal_poles, transmission_zeros
+from ..campaign import fly
 from ..designs import Design
-from ..errors import DesignError
+from ..errors import DesignError, TrimError
 from ..fileio import json_ready
 from ..linear_quality import coupling_report
 from ..linearize import decouple, linearize
 from ..loops import LOOPS
-from ..manoeuvre import check_design, design_margins, run_manoeuvre
+from ..manoeuvre import check_design, design_margins, loop_autopilot, run_manoeuvre
 from ..metrics import step_figures
+from ..requirements import check_requirements, margin_requirements
+from ..scenarios import Scenario, scenario_set
+from ..trim import trim
 from ..version import __version__
 
 __all__ = ["compute_report"]
@@ -52,18 +56,19 @@ def compute_report(design: Design) -> dict:
             f"{design.path}: the linear closed loop of the {' and '.join(unstable)} loop is unstable "
             "at the design trim; no report for an unstable design"
         )
-    run = run_manoeuvre(design, autopilot=ap)
+    flown = design.build_flown(vehicle)  # as it flies: with its companion holding the other axis
+    run = run_manoeuvre(design, autopilot=flown)
     m = design.manoeuvre
     big = run_manoeuvre(
         design,
-        autopilot=ap,
+        autopilot=flown,
         depth_step=LOOPS["depth"].step(m, large=True) if "depth" in design.loops else 0.0,
         heading_step=LOOPS["heading"].step(m, large=True) if "heading" in design.loops else 0.0,
         duration=max(m["duration_s"], 120.0),
     )
     metrics_all = dict(run.metrics)
     metrics_all.update(margins.worst)
-    requirements = check_design(design, metrics_all)
+    requirements = [{**r, "default": r["requirement"] in design.default_requirements} for r in check_design(design, metrics_all)]
     coupling = coupling_report(full).to_dict()
 
     plant = {}
@@ -108,13 +113,22 @@ def compute_report(design: Design) -> dict:
             "max_abs": float(np.max(np.abs(cl_p))) if len(cl_p) else 0.0,
             "zeros": [_c(z) for z in transmission_zeros(cl[list(cl.output_labels).index(out), 0])],
         }
-        # time domain: linear closed loop vs nonlinear, design step and large step
+        # time domain: linear closed loop vs nonlinear. The linear loop has no fin limit: a small
+        # step that keeps its fin demand within half the authority left at trim is where the two
+        # must agree; on the design and large steps its fin demand is drawn against the limit.
         step = run.depth_step if loop == "depth" else run.heading_step
         big_step = big.depth_step if loop == "depth" else big.heading_step
+        small_step, demand = small_signal_step(cl, spec, step, h, tp.u[spec.fin_index], design.actuator_model().limit)
+        small = run_manoeuvre(
+            design,
+            autopilot=flown,
+            depth_step=small_step if loop == "depth" else 0.0,
+            heading_step=small_step if loop == "heading" else 0.0,
+        )
         idx = spec.tracked_index
         entry = {}
         curves = {}
-        for label, res, st in (("design_step", run, step), ("large_step", big, big_step)):
+        for label, res, st in (("small_step", small, small_step), ("design_step", run, step), ("large_step", big, big_step)):
             tr = res.trajectory
             sub_n = int(round(h / design.plant_dt))
             tk = tr.t[::sub_n]
@@ -140,6 +154,8 @@ def compute_report(design: Design) -> dict:
                 "linear": fix(f_lin),
                 "max_difference": float(np.max(np.abs(y_nl - y_lin))) * scale,
                 "max_difference_pct_of_step": float(np.max(np.abs(y_nl - y_lin)) / abs(st) * 100) if st else 0.0,
+                "linear_peak_fin_deg": float(np.degrees(np.max(np.abs(fin_lin)))),
+                "fin_limit_deg": design.actuator["fin_limit_deg"],
             }
             curves[label] = {
                 "t": tk,
@@ -147,11 +163,16 @@ def compute_report(design: Design) -> dict:
                 "lin": y_lin * scale,
                 "ref": (y_nl[0] + st) * scale,
                 "fin_lin": np.degrees(fin_lin),
+                "fin_nl": np.degrees(tr.signals[f"{fin}_servo"][::sub_n]),
+                "fin_limit": design.actuator["fin_limit_deg"],
                 "traj": tr,
             }
+        entry["small_step"]["fin_demand_per_unit_step_deg"] = float(np.degrees(demand) / scale)
         time_dom[loop] = entry
         data["loops"][loop] = {"analysis": a, "outer": outer, "curves": curves, "cl": cl}
 
+    envelope = envelope_figures(design, vehicle, ap, flown)
+    verification = steps_verdict(design, flown)
     tr = run.trajectory
     fins = {
         "fin_limit_deg": design.actuator["fin_limit_deg"],
@@ -163,7 +184,7 @@ def compute_report(design: Design) -> dict:
     off_axis = {
         k: v
         for k, v in run.metrics.items()
-        if k in ("heading_excursion_deg", "depth_excursion_m", "roll_excursion_deg", "pitch_deg")
+        if k in ("heading_excursion_deg", "depth_excursion_m", "roll_excursion_deg", "pitch_deg", "fin_limit_cycle_deg")
     }
     settings = ap.parameters()
     metrics = {
@@ -189,6 +210,9 @@ def compute_report(design: Design) -> dict:
             "parameters": settings,
             "actuator": dict(design.actuator),
             "manoeuvre": dict(design.manoeuvre),
+            "companion": companion_summary(design, flown),
+            "computation_delay_s": design.computation_delay,
+            "envelope": dict(design.envelope),
         },
         "plant": plant,
         "coupling": coupling,
@@ -200,6 +224,80 @@ def compute_report(design: Design) -> dict:
         "closed_loop": cl_poles,
         "requirements": requirements,
         "passed": all(r["passed"] for r in requirements),
+        "envelope": envelope,
+        "verification": verification,
     }
     data.update(run=run, big=big, design=design, autopilot=ap, vehicle=vehicle)
     return {"metrics": json_ready(metrics), "data": data}
+
+
+def small_signal_step(cl, spec, step: float, h: float, trim_fin: float, limit: float) -> tuple[float, float]:
+    """A step of the design's sign whose linear fin demand stays within half the authority left at trim.
+
+    Returns the step (SI; at most the design step) and the linear loop's peak fin
+    deflection per unit step (rad per m or rad). The authority is the smaller side,
+    ``limit - |trim fin|``; the step is rounded down to two significant digits of m or deg.
+    """
+    t = np.arange(0.0, 60.0 + h / 2, h)
+    resp = control.forced_response(cl, t, np.ones(len(t)))
+    demand = float(np.max(np.abs(np.asarray(resp.outputs[list(cl.output_labels).index(spec.fin)]))))
+    authority = limit - abs(trim_fin)
+    size = abs(step) if demand <= 0 else min(abs(step), 0.5 * authority / demand)
+    shown = size * spec.scale  # rounded in the unit the report shows (m, deg)
+    if shown > 0:
+        digits = -int(np.floor(np.log10(shown))) + 1
+        shown = float(np.floor(shown * 10**digits) / 10**digits)
+    return float(np.copysign(shown / spec.scale, step if step else 1.0)), demand
+
+
+def envelope_figures(design: Design, vehicle, ap, flown) -> list[dict]:
+    """Per speed of the design's envelope: the linear margins at that speed's own trim (design gains)
+    and the nonlinear manoeuvre's figures, or INFEASIBLE with the fin that trim would need."""
+    own = loop_autopilot(ap, design.loops[0]) if len(design.loops) == 1 else ap
+    z = own.trim.x[LOOPS["depth"].tracked_index]
+    out = []
+    for speed in design.envelope_speeds():
+        try:
+            tp = trim(vehicle, speed, depth=z)
+        except TrimError as exc:
+            out.append({"speed_m_s": speed, "status": "INFEASIBLE", "error": f"no admissible trim: {exc.detail}"})
+            continue
+        margins = design_margins(design, own, plant_trim=tp).worst
+        run = fly(design, flown, Scenario(f"speed {speed:g} m/s", "envelope", speed=speed))
+        margin_failed = [
+            r["requirement"] for r in check_requirements(margin_requirements(design.requirements), margins) if not r["passed"]
+        ]
+        status = "FAIL" if margin_failed and run["status"] == "PASS" else run["status"]
+        out.append(
+            {
+                "speed_m_s": speed,
+                "status": status,
+                "error": run["error"],
+                "delta_s_trim_deg": float(np.degrees(tp.u[0])),
+                "margins": {k: margins[k] for k in ("gain_margin_db", "phase_margin_deg", "delay_margin_s") if k in margins},
+                "metrics": run["metrics"],
+                "failed": [r["requirement"] for r in run["rows"] if not r["passed"]] + margin_failed,
+            }
+        )
+    return out
+
+
+def steps_verdict(design: Design, flown) -> dict:
+    """The ``steps`` scenario set flown as ``verify`` flies it: per step, its status and what failed."""
+    rows = []
+    for sc in scenario_set(design, "steps"):
+        r = fly(design, flown, sc)
+        rows.append(
+            {"scenario": sc.name, "status": r["status"], "failed": [x["requirement"] for x in r["rows"] if not x["passed"]]}
+        )
+    return {"set": "steps", "runs": len(rows), "passed": sum(r["status"] == "PASS" for r in rows), "rows": rows}
+
+
+def companion_summary(design: Design, flown) -> str:
+    """Which design holds the axis a single-loop design leaves free (what the runs were flown with)."""
+    if len(design.loops) > 1:
+        return "none needed: the design closes both loops"
+    comp = design.companion_design()
+    if comp is None:
+        return 'none: the other axis is flown free (companion = "none")'
+    return f"{comp.name} ({comp.method}, {'/'.join(comp.loops)}), designed at this design's trim and sample time"

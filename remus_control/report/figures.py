@@ -15,7 +15,21 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["colour", "png_bytes", "bode", "sensitivity", "nyquist", "steps", "fins", "off_axis", "pole_zero", "comparison"]
+__all__ = [
+    "colour",
+    "png_bytes",
+    "bode",
+    "gain_margin_words",
+    "nichols",
+    "sensitivity",
+    "nyquist",
+    "steps",
+    "fins",
+    "off_axis",
+    "pole_zero",
+    "envelope",
+    "comparison",
+]
 
 PALETTE = plt.get_cmap("tab10").colors
 
@@ -47,47 +61,97 @@ def _db(x):
     return 20 * np.log10(np.maximum(np.abs(x), 1e-300))
 
 
+def gain_margin_words(a) -> str:
+    """Which way the gain margin goes: the smallest change that destabilises is an increase or a reduction."""
+    up, down = a.upper_gain_margin_db, a.lower_gain_margin_db
+    if np.isfinite(up) and (not np.isfinite(down) or abs(up) <= abs(down)):
+        return f"GM = +{abs(up):.1f} dB (gain increase)"
+    if np.isfinite(down):
+        return f"GM = -{abs(down):.1f} dB (gain reduction)"
+    return "GM = inf"
+
+
+def _label(ax, x, text, colour, y=0.05):
+    """A label at data x inside the axes: left of the line when x is in the right half of a log axis."""
+    lo, hi = ax.get_xlim()
+    right = np.log(x / lo) / np.log(hi / lo) > 0.55
+    ax.annotate(
+        text,
+        (x, y),
+        xycoords=("data", "axes fraction"),
+        xytext=(-4 if right else 4, 0),
+        textcoords="offset points",
+        ha="right" if right else "left",
+        fontsize=8,
+        color=colour,
+        bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.8},
+        annotation_clip=True,
+    )
+
+
 def bode(name, loop, a, outer, fin="fin", out="output"):
-    """Loop transfer at the plant input (and at the measured output) with the margins annotated."""
+    """Loop transfer at the plant input (and at the measured output) with the margins annotated.
+
+    The phase axis spans the data (unwrapped), with the -180 + k 360 deg lines that fall in it.
+    """
     w = a.w
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     c = colour(name)
+    phases = []
     for resp, label, style in (
         (a.Lw, f"L at the plant input ({fin})", "-"),
         (outer["response"], f"L at the measured output ({out})", "--"),
     ):
+        ph = np.degrees(np.unwrap(np.angle(resp)))
+        phases.append(ph)
         ax1.semilogx(w, _db(resp), style, color=c, label=label)
-        ax2.semilogx(w, np.degrees(np.unwrap(np.angle(resp))), style, color=c, label=label)
+        ax2.semilogx(w, ph, style, color=c, label=label)
+    ph = np.concatenate(phases)
+    lo, hi = float(np.min(ph)), float(np.max(ph))
+    pad = max(10.0, 0.05 * (hi - lo))
+    ax2.set_ylim(lo - pad, hi + pad)
+    for k in range(int(np.floor((lo - pad + 180) / 360)), int(np.ceil((hi + pad + 180) / 360)) + 1):
+        if lo - pad <= -180 + 360 * k <= hi + pad:
+            ax2.axhline(-180 + 360 * k, color="k", lw=0.6, ls=":")
     ax1.axhline(0, color="k", lw=0.8)
-    for k in range(-3, 3):
-        ax2.axhline(-180 + 360 * k, color="k", lw=0.6, ls=":")
+    ax1.set_xlim(w[0], w[-1])
     wgc, wpc = a.gain_crossover_rad_s, a.phase_crossover_rad_s
     if np.isfinite(wgc):
         ax1.axvline(wgc, color="tab:green", lw=0.8)
         ax2.axvline(wgc, color="tab:green", lw=0.8)
-        ax2.annotate(
-            f"PM = {a.phase_margin_deg:.1f} deg at {wgc:.3g} rad/s",
-            (wgc, 0.05),
-            xycoords=("data", "axes fraction"),
-            fontsize=8,
-            color="tab:green",
-        )
+        _label(ax2, wgc, f"PM = {a.phase_margin_deg:.1f} deg at {wgc:.3g} rad/s", "tab:green")
     if np.isfinite(wpc):
         ax1.axvline(wpc, color="tab:red", lw=0.8)
-        ax1.annotate(
-            f"GM = {a.gain_margin_db:.1f} dB at {wpc:.3g} rad/s",
-            (wpc, 0.05),
-            xycoords=("data", "axes fraction"),
-            fontsize=8,
-            color="tab:red",
-        )
-    ax1.set_title(f"{name}: {loop} loop, disk margin {a.disk_margin:.2f}, delay margin {a.delay_margin_s:.3g} s")
+        _label(ax1, wpc, f"{gain_margin_words(a)} at {wpc:.3g} rad/s", "tab:red")
+    ax1.set_title(f"{name}: {loop} loop, disk margin {a.disk_margin:.2f}, delay margin {a.delay_margin_s:.3g} s", fontsize=10)
     ax1.set_ylabel("magnitude (dB)")
     ax2.set_ylabel("phase (deg)")
     ax2.set_xlabel("frequency (rad/s)")
     for ax in (ax1, ax2):
         ax.grid(True, which="both", alpha=0.4)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    return fig
+
+
+def nichols(name, loop, a, fin="fin"):
+    """Nichols chart of the loop at the plant input: open-loop phase vs gain, the critical points marked."""
+    L = a.Lw
+    ph = np.degrees(np.unwrap(np.angle(L)))
+    mag = _db(L)
+    fig, ax = plt.subplots(figsize=(6.5, 5))
+    ax.plot(ph, mag, color=colour(name), label=f"L at the plant input ({fin})")
+    for k in range(int(np.floor((ph.min() + 180) / 360)), int(np.ceil((ph.max() + 180) / 360)) + 1):
+        x = -180 + 360 * k
+        if ph.min() - 20 <= x <= ph.max() + 20:
+            ax.plot([x], [0], "r+", ms=12, mew=2, label="critical point (-180 deg + k 360, 0 dB)" if k == 0 else None)
+    ax.axhline(0, color="k", lw=0.6)
+    ax.set_xlabel("open-loop phase (deg)")
+    ax.set_ylabel("open-loop gain (dB)")
+    ax.set_ylim(max(mag.min(), -80) - 5, min(mag.max(), 80) + 5)
+    ax.set_title(f"{name}: Nichols chart, {loop} loop", fontsize=10)
+    ax.grid(True, alpha=0.4)
+    ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
     return fig
 
@@ -130,19 +194,40 @@ def nyquist(name, loop, a):
 
 
 def steps(name, loop, curves, unit):
-    fig, axs = plt.subplots(1, 2, figsize=(11, 4))
-    for ax, key, title in ((axs[0], "design_step", "design step"), (axs[1], "large_step", "large step")):
+    """Nonlinear run vs the linear closed loop: a small step inside the linear region, the design step, a large step.
+
+    The linear loop has no fin limit, rate limit or saturation; the bottom row draws its
+    fin demand against the limit beside the nonlinear run's fin, so where the two depart
+    it is plain that the fin saturated, not that the model is wrong.
+    """
+    keys = [k for k in ("small_step", "design_step", "large_step") if k in curves]
+    fig, axs = plt.subplots(2, len(keys), figsize=(4.2 * len(keys), 6.2), sharex="col", squeeze=False)
+    titles = {"small_step": "small step (linear region)", "design_step": "design step", "large_step": "large step"}
+    for col, key in enumerate(keys):
         c = curves[key]
+        ax, axf = axs[0, col], axs[1, col]
         ax.plot(c["t"], c["nl"], color=colour(name), label="nonlinear 6-DOF")
-        ax.plot(c["t"], c["lin"], "--", color="k", lw=1, label="linear (decoupled model)")
+        ax.plot(c["t"], c["lin"], "--", color="k", lw=1, label="linear, no fin limit")
         ax.axhline(c["ref"], color="0.5", ls=":", label="reference")
-        ax.set_title(f"{name}: {loop} {title}")
-        ax.set_xlabel("time (s)")
+        step = c["ref"] - c["nl"][0]
+        ax.set_title(f"{loop} {titles[key]} {step:+.3g} {unit}", fontsize=9)
         ax.set_ylabel(f"{'depth z' if loop == 'depth' else 'heading psi'} ({unit})")
         if loop == "depth":
             ax.invert_yaxis()
-        ax.grid(True, alpha=0.4)
-        ax.legend(fontsize=8)
+        axf.plot(c["t"], c["fin_nl"], color=colour(name), label="fin, nonlinear run")
+        axf.plot(c["t"], c["fin_lin"], "--", color="k", lw=1, label="fin demand, linear")
+        for sgn in (-1, 1):
+            axf.axhline(sgn * c["fin_limit"], color="r", lw=0.8, ls=":", label="fin limit" if sgn > 0 else None)
+        peak = float(np.max(np.abs(c["fin_lin"])))
+        if peak > 2 * c["fin_limit"]:  # keep the limit readable; say how far the demand went
+            axf.set_ylim(-2 * c["fin_limit"], 2 * c["fin_limit"])
+            axf.set_title(f"linear demand peaks at {peak:.0f} deg (off the axis)", fontsize=8)
+        axf.set_xlabel("time (s)")
+        axf.set_ylabel("fin (deg)")
+        for a in (ax, axf):
+            a.grid(True, alpha=0.4)
+            a.legend(fontsize=7, loc="best")
+    fig.suptitle(f"{name}: nonlinear 6-DOF vs linear closed loop", fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -191,20 +276,98 @@ def off_axis(name, traj, loops):
 
 
 def pole_zero(name, loop, poles, zeros):
-    fig, ax = plt.subplots(figsize=(5.5, 5.5))
-    th = np.linspace(0, 2 * np.pi, 300)
-    ax.plot(np.cos(th), np.sin(th), color="0.6", lw=0.8, label="unit circle")
+    """Closed-loop poles and zeros in the z-plane, and a zoom on z = 1 where the slow modes crowd."""
+    fig, axs = plt.subplots(1, 2, figsize=(10, 5))
+    th = np.linspace(0, 2 * np.pi, 600)
     p = np.array([complex(*x) for x in poles])
     z = np.array([complex(*x) for x in zeros])
-    ax.plot(p.real, p.imag, "x", color=colour(name), ms=8, label="closed-loop poles")
-    if len(z):
-        ax.plot(z.real, z.imag, "o", mfc="none", color=colour(name), ms=7, label="zeros (ref -> output)")
-    ax.set_xlabel("real")
-    ax.set_ylabel("imaginary")
-    ax.set_title(f"{name}: closed-loop pole-zero map ({loop}, z-plane)")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(True, alpha=0.4)
-    ax.legend(fontsize=8)
+    near = np.abs(p - 1)
+    near = near[near < 0.1]  # the slow modes: the zoom is sized to them
+    r = max(0.005, 1.3 * float(np.max(near))) if len(near) else 0.1
+    for ax, zoom in ((axs[0], False), (axs[1], True)):
+        ax.plot(np.cos(th), np.sin(th), color="0.6", lw=0.8, label="unit circle")
+        ax.plot(p.real, p.imag, "x", color=colour(name), ms=8, label="closed-loop poles")
+        if len(z):
+            ax.plot(z.real, z.imag, "o", mfc="none", color=colour(name), ms=7, label="zeros (ref -> output)")
+        ax.set_xlabel("real")
+        ax.set_ylabel("imaginary")
+        ax.grid(True, alpha=0.4)
+        if zoom:
+            ax.set_xlim(1 - r, 1 + r)
+            ax.set_ylim(-r, r)
+            ax.set_aspect("equal")
+            ax.set_title(f"zoom on z = 1 (radius {r:.2g})", fontsize=9)
+        else:
+            ax.set_aspect("equal", adjustable="datalim")
+            ax.set_title(f"{name}: closed-loop pole-zero map ({loop}, z-plane)", fontsize=9)
+            ax.legend(fontsize=8, loc="lower left")
+    fig.tight_layout()
+    return fig
+
+
+def envelope(name, rows, requirements):
+    """Margins at each speed's own trim (design gains) and the nonlinear manoeuvre's figures vs speed.
+
+    A speed with no admissible trim is marked INFEASIBLE on the speed axis and no line is
+    drawn across it (NaN breaks the line).
+    """
+    speeds = np.array([r["speed_m_s"] for r in rows])
+    feasible = np.array([r["status"] != "INFEASIBLE" for r in rows])
+
+    def series(get):
+        return np.array([get(r) if ok else np.nan for r, ok in zip(rows, feasible)], float)
+
+    panels = [
+        ("gain_margin_db", "gain margin (dB)", lambda r: r["margins"].get("gain_margin_db", np.nan)),
+        ("phase_margin_deg", "phase margin (deg)", lambda r: r["margins"].get("phase_margin_deg", np.nan)),
+        ("delay_margin_s", "delay margin (s)", lambda r: r["margins"].get("delay_margin_s", np.nan)),
+    ]
+    metrics = rows[feasible.argmax()]["metrics"] if feasible.any() else {}
+    for loop, unit in (("depth", "m"), ("heading", "deg")):
+        if f"{loop}_settling_time_s" in metrics:
+            panels.append(
+                (
+                    f"{loop}_settling_time_s",
+                    f"{loop} settling time (s)",
+                    lambda r, k=f"{loop}_settling_time_s": r["metrics"].get(k, np.nan),
+                )
+            )
+            panels.append(
+                (
+                    f"{loop}_overshoot_{unit}",
+                    f"{loop} overshoot ({unit})",
+                    lambda r, k=f"{loop}_overshoot_{unit}": r["metrics"].get(k, np.nan),
+                )
+            )
+    fig, axs = plt.subplots(1, len(panels), figsize=(3.1 * len(panels), 3.3), squeeze=False)
+    for ax, (key, label, get) in zip(axs[0], panels):
+        y = series(get)
+        ax.plot(speeds, y, "o-", color=colour(name))
+        never = feasible & ~np.isfinite(y)
+        for s in speeds[never]:
+            ax.annotate("never", (s, 0.95), xycoords=("data", "axes fraction"), ha="center", fontsize=7, color="tab:red")
+        bound = requirements.get(f"{key}_min", requirements.get(f"{key}_max"))
+        if bound is not None:
+            ax.axhline(bound, color="r", ls="--", lw=0.8, label=f"requirement {bound:g}")
+            ax.legend(fontsize=7, loc="best")
+        for s in speeds[~feasible]:
+            ax.axvline(s, color="0.5", lw=0.8, ls=":")
+            ax.annotate(
+                "INFEASIBLE",
+                (s, 0.5),
+                xycoords=("data", "axes fraction"),
+                rotation=90,
+                ha="center",
+                va="center",
+                fontsize=7,
+                color="0.3",
+            )
+        pad = 0.1 * max(speeds.max() - speeds.min(), 0.1)
+        ax.set_xlim(speeds.min() - pad, speeds.max() + pad)
+        ax.set_xlabel("speed (m/s)")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.4)
+    fig.suptitle(f"{name}: margins at each speed's own trim, and the manoeuvre flown there", fontsize=10)
     fig.tight_layout()
     return fig
 
