@@ -2,7 +2,7 @@
 
 Run: python scripts/verdicts.py [--jobs N] [--budget N]
 
-For each design in designs/: the ``steps`` set, the ``default`` set (steps, envelope,
+For each design in designs/: the ``steps`` set, the ``envelope`` set, the ``default`` set (steps, envelope,
 one sample of computation delay, misalignment, initial conditions, coefficients,
 current, buoyancy, actuators, sensor noise) with its linear margins across the speed
 envelope, and a worst-case search of the uncertainty box beside a Monte Carlo campaign
@@ -58,17 +58,21 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--budget", type=int, default=200)
     args = ap.parse_args(argv)
-    head = f"| design | steps | default | failed most (default) | worst case (budget {args.budget}) | Monte Carlo, same budget |"
+    head = (
+        "| design | steps | default | envelope | failed most (default) "
+        f"| worst case (budget {args.budget}) | Monte Carlo, same budget |"
+    )
     print(head)
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|")
     for path in sorted((ROOT / "designs").glob("*.toml")):
         steps = campaign(path, "steps", args.jobs)
         default = campaign(path, "default", args.jobs)
+        envelope = campaign(path, "envelope", args.jobs)
         w = worst_case(path, budget=args.budget, seed=0, jobs=args.jobs)
         mc = w.monte_carlo
         wc = f"{'FAIL' if w.found_failure else 'PASS'} {w.margin:+.2g} ({w.binding})"
         mcc = f"{mc['failed']}/{mc['runs']} failed, worst {mc['margin']:+.2g}"
-        print(f"| {path.stem} | {cell(steps)} | {cell(default)} | {binding(default)} | {wc} | {mcc} |")
+        print(f"| {path.stem} | {cell(steps)} | {cell(default)} | {cell(envelope)} | {binding(default)} | {wc} | {mcc} |")
         sys.stdout.flush()
     return 0
 

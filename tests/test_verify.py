@@ -203,11 +203,12 @@ def test_readme_verdict_table_lists_every_shipped_design():
 
 @pytest.mark.parametrize("name", sorted(p.stem for p in (ROOT / "designs").glob("*.toml")))
 def test_shipped_design_verdicts_are_the_readme_table(name, monkeypatch):
-    """The README's steps and default verdicts of each shipped design are what the code gives now."""
+    """The README's steps, default and envelope verdicts of each shipped design are what the code gives now."""
     monkeypatch.syspath_prepend(str(ROOT / "scripts"))
     import verdicts
 
     path = ROOT / f"designs/{name}.toml"
     steps, default = verdicts.campaign(path, "steps", 1), verdicts.campaign(path, "default", 1)
+    envelope = verdicts.campaign(path, "envelope", 1)
     readme = _readme_verdicts()[name]
-    assert [verdicts.cell(steps), verdicts.cell(default), verdicts.binding(default)] == readme[:3]
+    assert [verdicts.cell(steps), verdicts.cell(default), verdicts.cell(envelope), verdicts.binding(default)] == readme[:4]
