@@ -139,7 +139,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-evaluations", type=_int_in(5, 5000), default=None, help="linear-model evaluations (default: the file's)"
     )
     s.add_argument("--seed", type=_int_in(0, 2**32 - 1), default=0)
-    s.add_argument("--scenarios", default="steps", help="scenario set of the nonlinear confirmation")
+    s.add_argument("--scenarios", default="steps", help="scenario set of the nonlinear confirmation (steps, default, ...)")
+    s.add_argument("--monte-carlo", type=_int_in(1, 10_000), default=0, metavar="N", help="judge on N Monte Carlo runs instead")
     s.add_argument("--force", action="store_true", help="replace an existing output file")
     s.set_defaults(func=cmd_tune)
     return p

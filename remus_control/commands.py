@@ -410,13 +410,28 @@ def cmd_tune(args) -> int:
     from .tune import tune
 
     res = tune(
-        args.design, args.out, max_evaluations=args.max_evaluations, seed=args.seed, scenarios=args.scenarios, force=args.force
+        args.design,
+        args.out,
+        max_evaluations=args.max_evaluations,
+        seed=args.seed,
+        scenarios=args.scenarios,
+        monte_carlo=args.monte_carlo,
+        force=args.force,
     )
     d = res.design
     print(
         f"tune {d.name}: objective {d.tune['objective']}, {res.evaluations} linear and "
-        f"{res.nonlinear_evaluations} nonlinear evaluations"
+        f"{res.nonlinear_evaluations} nonlinear evaluations, judged on {res.judged_on}"
     )
+    if res.start_failed:
+        shown = ", ".join(res.start_failed[:6]) + (", ..." if len(res.start_failed) > 6 else "")
+        print(f"  the starting design fails its requirements there: {shown}")
+    if res.kept_start:
+        print(
+            f"  the starting design meets every requirement and no candidate beat its objective "
+            f"({format_value(res.objective_before)}): nothing written"
+        )
+        return 0
     if not res.passed:
         print(f"  no candidate met every requirement on the nonlinear model; binding: {', '.join(res.binding[:5])}")
         return 1

@@ -235,6 +235,16 @@ class Design:
         built = [method.build(loop, setup, method.settings(loop, self.params[loop])) for loop in self.loops]
         return Combined(*built) if len(built) == 2 else built[0]
 
+    def param(self, key: str) -> float | None:
+        """The file's value of a method parameter by the key ``with_params`` takes (None: not in the file)."""
+        loop, _, name = key.partition(".")
+        table = self.raw.get(loop, {})
+        if name.endswith("]"):
+            base, idx = name[:-1].split("[")
+            values = table.get(base)
+            return float(values[int(idx)]) if values is not None and int(idx) < len(values) else None
+        return float(table[name]) if name in table else None
+
     def with_params(self, changes: dict[str, float]) -> Design:
         """A copy with method parameters changed: keys ``"depth.kp_theta"``, ``"heading.Q[2]"`` ..."""
         import copy

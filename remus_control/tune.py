@@ -37,13 +37,20 @@ from .requirements import REQUIREMENTS, check_requirements, violation
 
 __all__ = ["tune", "TuneResult", "linear_figures"]
 
-#: The margins the linear stage computes (no disk margin: it is costly and the others bound it).
-MARGINS = ("gain_margin_db", "phase_margin_deg", "delay_margin_s")
+#: The margins the linear stage computes (the disk margin only when a requirement asks for it: it is costly).
+MARGINS = ("gain_margin_db", "phase_margin_deg", "delay_margin_s", "disk_margin")
+#: Significant digits of the values ``tune`` writes (and judges: the rounded design is the one verified).
+SIGNIFICANT = 4
 
 
 @dataclass
 class TuneResult:
-    """Outcome of a tuning run."""
+    """Outcome of a tuning run.
+
+    ``evaluations`` (linear) never exceeds the budget; ``start_failed`` lists what the
+    starting design fails on the nonlinear stage; ``kept_start``: the start met every
+    requirement and no candidate beat its objective, so nothing was written.
+    """
 
     design: Design
     values: dict
@@ -56,6 +63,9 @@ class TuneResult:
     binding: list = field(default_factory=list)
     path: Path | None = None
     nonlinear_evaluations: int = 0
+    start_failed: list = field(default_factory=list)
+    judged_on: str = ""
+    kept_start: bool = False
 
 
 def linear_figures(design: Design, autopilot=None) -> dict:
@@ -86,8 +96,11 @@ def linear_figures(design: Design, autopilot=None) -> dict:
         L, _, _ = loop_transfer(v, sub, loop)
         w = frequency_grid(ap.dt, 800)
         mg = margins_from_response(frequency_response(L, w, ap.dt), w, ap.dt)
+        if "disk_margin_min" in design.requirements:
+            mg["disk_margin"] = float(np.min(control.disk_margins(L, w)[0]))
         for key in MARGINS:
-            out[key] = min(out.get(key, math.inf), mg[key])
+            if key in mg:
+                out[key] = min(out.get(key, math.inf), mg[key])
     return out
 
 
@@ -131,6 +144,7 @@ def tune(
     max_evaluations: int | None = None,
     seed: int = 0,
     scenarios: str = "steps",
+    monte_carlo: int = 0,
     confirm: int = 6,
     refine: int = 30,
     force: bool = False,
@@ -148,14 +162,17 @@ def tune(
     seed : int
         Seed of the evolutionary search (results are reproducible).
     scenarios : str
-        Verification scenario set of the nonlinear confirmation.
+        Verification scenario set of the nonlinear confirmation (``steps``, ``default``, ...).
+    monte_carlo : int
+        Judge the nonlinear stage on this many Monte Carlo runs (seed ``seed``) instead of
+        ``scenarios``: a candidate passes when every run passes.
     confirm : int
         Best distinct linear candidates flown on the nonlinear model.
     refine : int
         Nonlinear evaluations of the Nelder-Mead refinement from the best of them.
     """
     from .campaign import fly, margin_rows
-    from .scenarios import scenario_set
+    from .scenarios import MonteCarlo, scenario_set
 
     design = load_design(design_file)
     if not design.tune:
@@ -171,33 +188,47 @@ def tune(
     budget = max_evaluations or design.tune["max_evaluations"]
     history: list[tuple[float, dict]] = []
 
+    class Spent(Exception):
+        """The evaluation budget is used up (stops the search where it is)."""
+
     def linear_cost(z):
+        if len(history) + failures[0] >= budget:
+            raise Spent
         values = to_values(z)
         try:
             d = design.with_params(values)
             m = linear_figures(d)
         except RemusControlError:
+            failures[0] += 1
             return 1e6
         if any(k.endswith("_unstable") for k in m):
+            failures[0] += 1
             return 1e5
         pen, _ = _penalty(d, m)
         cost = _objective_value(d, m) + 100.0 * pen
         history.append((cost, values))
         return cost
 
-    popsize = max(2, min(8, budget // (4 * len(keys)) or 2))
+    failures = [0]  # evaluations that gave no figures (an invalid or unstable candidate) count too
+    # The population is popsize x dim (Latin hypercube: no rounding to a power of two, as Sobol
+    # would); the generations are sized to the budget, and the count stops the search exactly at it.
+    popsize = max(1, min(8, budget // (4 * len(keys))))
     maxiter = max(1, budget // (popsize * len(keys)) - 1)
-    differential_evolution(
-        linear_cost,
-        bounds,
-        seed=seed,
-        popsize=popsize,
-        maxiter=maxiter,
-        polish=False,
-        tol=0,
-        init="sobol" if popsize * len(keys) >= 4 else "latinhypercube",
-        updating="immediate",
-    )
+    try:
+        differential_evolution(
+            linear_cost,
+            bounds,
+            seed=seed,
+            popsize=popsize,
+            maxiter=maxiter,
+            polish=False,
+            tol=0,
+            init="latinhypercube",
+            updating="immediate",
+        )
+    except Spent:
+        pass
+    n_linear = len(history) + failures[0]
     history.sort(key=lambda h: h[0])
     candidates, seen = [], set()
     for _cost, values in history:
@@ -211,16 +242,18 @@ def tune(
     def nonlinear(d: Design):
         """Nominal figures, failed requirements, and a cost: objective + weighted violations."""
         ap = d.build_flown()  # judged as it flies: with its companion holding the other axis
-        results = [fly(d, ap, sc) for sc in scenario_set(d, scenarios)]
+        judged = MonteCarlo(monte_carlo, seed).draw(d, 0, monte_carlo) if monte_carlo else scenario_set(d, scenarios)
+        results = [fly(d, ap, sc) for sc in [*([] if not monte_carlo else scenario_set(d, "nominal")), *judged]]
         margins = margin_rows(d, ap)
         nominal = results[0]["metrics"]
         failed = [r["requirement"] for res in results for r in res["rows"] if not r["passed"]]
-        failed += [f"{res['scenario']}: {res['error']}" for res in results if res["error"]]
+        failed += [f"{res['scenario']}: {res['error']}" for res in results if res["error"] and res["status"] != "INFEASIBLE"]
         failed += [r["requirement"] for r in margins if not r["passed"]]
-        penalty = sum(10.0 for res in results if res["error"]) + violation([r for res in results for r in res["rows"]] + margins)
+        errors = sum(10.0 for res in results if res["status"] == "ERROR")
+        penalty = errors + violation([r for res in results for r in res["rows"]] + margins)
         return nominal, failed, _objective_value(d, nominal) + 100.0 * penalty
 
-    before_m, _, _ = nonlinear(design)
+    before_m, before_failed, _ = nonlinear(design)
     obj_before = _objective_value(design, before_m)
     best = None  # (objective, values, metrics) of the best candidate meeting every requirement
     binding_count: dict[str, int] = {}
@@ -228,6 +261,7 @@ def tune(
 
     def consider(values: dict) -> float:
         nonlocal best
+        values = rounded(values)  # what would be written is what is judged
         try:
             d = design.with_params(values)
             m, failed, cost = nonlinear(d)
@@ -241,6 +275,9 @@ def tune(
         evaluated.append((cost, values))
         return cost
 
+    start = {k: design.param(k) for k in keys}
+    if all(v is not None for v in start.values()):
+        candidates.insert(0, start)  # the start competes: a tuned file is never worse than it
     for values in candidates:
         consider(values)
     # refine the best nonlinear candidate on the nonlinear scenarios themselves (Nelder-Mead)
@@ -256,15 +293,22 @@ def tune(
             options={"maxfev": refine, "xatol": 1e-3, "fatol": 1e-3, "initial_simplex": None},
         )
     n_nonlinear = len(evaluated)
+    judged_on = f"{monte_carlo} Monte Carlo runs (seed {seed})" if monte_carlo else f"the '{scenarios}' scenarios"
+    common = {"start_failed": sorted(set(before_failed)), "judged_on": judged_on, "nonlinear_evaluations": n_nonlinear}
     if best is None:
         binding = sorted(binding_count, key=lambda k: -binding_count[k])
-        return TuneResult(
-            design, {}, before_m, {}, obj_before, math.nan, len(history), False, binding, nonlinear_evaluations=n_nonlinear
-        )
+        return TuneResult(design, {}, before_m, {}, obj_before, math.nan, n_linear, False, binding, **common)
     score, values, m = best
+    if not before_failed and score >= obj_before:  # the start meets everything and nothing beat it: keep it
+        return TuneResult(design, {}, before_m, before_m, obj_before, obj_before, n_linear, True, [], kept_start=True, **common)
     tuned = design.with_params(values)
-    _write(design, tuned, values, path_out, len(history), n_nonlinear, seed, scenarios, obj_before, score)
-    return TuneResult(tuned, values, before_m, m, obj_before, score, len(history), True, [], path_out, n_nonlinear)
+    _write(design, tuned, values, path_out, n_linear, n_nonlinear, seed, judged_on, obj_before, score)
+    return TuneResult(tuned, values, before_m, m, obj_before, score, n_linear, True, [], path_out, **common)
+
+
+def rounded(values: dict, digits: int = SIGNIFICANT) -> dict:
+    """Parameter values rounded to ``digits`` significant digits (what a person reads and writes)."""
+    return {k: float(f"{v:.{digits}g}") for k, v in values.items()}
 
 
 def _write(
@@ -275,7 +319,7 @@ def _write(
     n: int,
     n_nl: int,
     seed: int,
-    scenarios: str,
+    judged_on: str,
     before: float,
     after: float,
 ) -> None:
@@ -290,8 +334,9 @@ def _write(
         f"# Tuned by `remus-control tune` from {Path(design.path).name} on {stamp}.",
         f"# Stage 1: scipy differential_evolution (seed {seed}) over {', '.join(values)} on the linear",
         f"# decoupled model, {n} evaluations, requirements as penalties; stage 2: the best candidates flown",
-        f"# on the nonlinear 6-DOF model over the '{scenarios}' scenarios and refined there by Nelder-Mead",
-        f"# ({n_nl} nonlinear evaluations); this one meets every requirement in every scenario.",
+        f"# on the nonlinear 6-DOF model over {judged_on} and refined there by Nelder-Mead",
+        f"# ({n_nl} nonlinear evaluations); rounded to {SIGNIFICANT} significant digits, this one meets every",
+        "# requirement in every run.",
         f"# Objective ({design.tune['objective']}): {before:.4g} before, {after:.4g} after (nonlinear, nominal manoeuvre).",
         "# Tuned values: " + ", ".join(f"{k} = {v:.6g}" for k, v in values.items()),
         "",

@@ -212,3 +212,39 @@ def test_shipped_design_verdicts_are_the_readme_table(name, monkeypatch):
     envelope = verdicts.campaign(path, "envelope", 1)
     readme = _readme_verdicts()[name]
     assert [verdicts.cell(steps), verdicts.cell(default), verdicts.cell(envelope), verdicts.binding(default)] == readme[:4]
+
+
+def test_tune_honours_its_budget_rounds_and_says_the_start_fails(tmp_path, capsys):
+    poor = tmp_path / "heading_pid_poor.toml"
+    shutil.copy(ROOT / "tests/data/heading_pid_poor.toml", poor)
+    out = tmp_path / "tuned.toml"
+    assert main(["tune", str(poor), "--out", str(out), "--max-evaluations", "21"]) in (0, 1)
+    printed = capsys.readouterr().out
+    n_linear = int(re.search(r"(\d+) linear and", printed).group(1))
+    assert 0 < n_linear <= 21
+    assert "the starting design fails its requirements there: " in printed
+    if out.exists():
+        d = load_design(out)
+        for key in d.tune["free"]:
+            v = d.param(key)
+            assert float(f"{v:.4g}") == v, (key, v)  # written to 4 significant digits
+
+
+def test_tune_never_writes_a_design_no_better_than_the_start(tmp_path, capsys):
+    """A start that meets everything, with ranges too narrow to change it after rounding: nothing is written."""
+    tuned = tmp_path / "start.toml"
+    text = (ROOT / "tests/data/heading_pid_poor.toml").read_text()
+    head = text.split("[heading]")[0]
+    rest = text.split("[heading]")[1].split("[manoeuvre]")[1].split("[tune]")[0]
+    tuned.write_text(
+        head
+        + "[heading]\nkp = 1.394\nki_per_s = 0.004977\nkr_s = 2.095\nerror_max_deg = 90.0\n\n[manoeuvre]"
+        + rest
+        + '[tune]\nobjective = "settling_time"\nmax_evaluations = 10\n'
+        + 'free = { "heading.kp" = [1.394, 1.39401], "heading.kr_s" = [2.095, 2.09501] }\n'
+    )
+    out = tmp_path / "x.toml"
+    assert main(["tune", str(tuned), "--out", str(out), "--scenarios", "nominal"]) == 0
+    printed = capsys.readouterr().out
+    assert "no candidate beat its objective" in printed and "nothing written" in printed
+    assert not out.exists()
