@@ -1,7 +1,7 @@
-"""Fin actuator, sensor and environment models of the closed-loop simulation.
+"""Fin actuator and environment models of the closed-loop simulation (sensors: :mod:`remus_control.sensors`).
 
 The actuator is written symbolically (casadi) so that it runs inside the compiled
-closed loop; :class:`Actuator`, :class:`Sensors` and :class:`Environment` hold the
+closed loop; :class:`Actuator` and :class:`Environment` hold the
 numbers (SI units and radians).
 """
 
@@ -14,9 +14,8 @@ import casadi as ca
 import numpy as np
 
 from .layout import Layout
-from .model import STATE_INDEX
 
-__all__ = ["Actuator", "Sensors", "Environment", "fin_servo", "ACTUATOR", "NO_LIMIT"]
+__all__ = ["Actuator", "Environment", "fin_servo", "ACTUATOR", "NO_LIMIT"]
 
 #: A limit that never acts (a rate limit of "none" inside compiled code; a relaxed saturation).
 NO_LIMIT = 1e9
@@ -56,26 +55,6 @@ class Actuator:
         rate = self.rate_limit if math.isfinite(self.rate_limit) else NO_LIMIT
         alpha = 1.0 - math.exp(-dt / self.time_constant) if self.time_constant > 0 else 1.0
         return ACTUATOR.pack(limit=self.limit, rate=rate, lag=alpha, offset=self.offset)
-
-
-@dataclass(frozen=True)
-class Sensors:
-    """Gaussian measurement noise (standard deviations; SI units, rad) and its seed."""
-
-    depth: float = 0.0
-    pitch: float = 0.0
-    heading: float = 0.0
-    seed: int = 0
-
-    def noise(self, n: int) -> np.ndarray:
-        """(n, 12) noise to add to the state at n controller samples (reproducible by seed)."""
-        out = np.zeros((n, len(STATE_INDEX)))
-        if self.depth or self.pitch or self.heading:
-            rng = np.random.default_rng(self.seed)
-            out[:, STATE_INDEX["z"]] = self.depth * rng.standard_normal(n)
-            out[:, STATE_INDEX["theta"]] = self.pitch * rng.standard_normal(n)
-            out[:, STATE_INDEX["psi"]] = self.heading * rng.standard_normal(n)
-        return out
 
 
 @dataclass(frozen=True)

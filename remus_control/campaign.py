@@ -22,7 +22,7 @@ import html
 import json
 from dataclasses import dataclass, field
 
-from .actuators import Actuator, Environment, Sensors
+from .actuators import Actuator, Environment
 from .designs import Design
 from .errors import RemusControlError, TrimError
 from .fileio import json_ready
@@ -82,7 +82,7 @@ def fly_run(design: Design, autopilot, sc: Scenario):
         speed=sc.speed,
         x0_offset=sc.x0_offset,
         actuator=act,
-        sensors=Sensors(*sc.noise, seed=sc.noise_seed),
+        sensors=design.sensors.with_seed(sc.noise_seed, sc.sensor_scale),
         environment=Environment(tuple(sc.current)),
         duration=design.manoeuvre["duration_s"] * factor,
         delay=sc.delay,

@@ -1,10 +1,12 @@
-"""Closed-loop simulation: the RK4 plant at its own step, a sampled autopilot with
-zero-order hold, fin servos, sensor noise and a constant current.
+"""Closed-loop simulation: the RK4 plant at its own step, sensors with their own rates,
+latencies and noise, a sampled autopilot with zero-order hold, fin servos and a
+constant current.
 
 One loop body (compiled once per autopilot structure, see
 :mod:`remus_control.codegen`) advances one plant step::
 
-    at a sample instant:  y = x + noise;  (xc, cmd) = autopilot(xc, y, ref, gains)
+    every plant step:     captured = x + noise where a sensor captures; visible = captured where it releases
+    at a sample instant:  (xc, cmd) = autopilot(xc, visible, ref, gains)
     every plant step:     fins' = servo(fins, cmd);  x' = RK4(x, fins + offset -> fins' + offset)
 
 Linear autopilots (PID, LQR: casadi functions) run inside the compiled loop; an
@@ -20,13 +22,14 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
-from .actuators import ACTUATOR, Actuator, Environment, Sensors, fin_servo
+from .actuators import ACTUATOR, Actuator, Environment, fin_servo
 from .arguments import number, vector
 from .codegen import Loop
 from .errors import ArgumentError, SimulationError
 from .layout import Layout
 from .loops import FIN_NAMES, REFERENCE_NAMES
 from .model import INPUT_INDEX, INPUT_NAMES, NPARAM, STATE_NAMES, model_parameters
+from .sensors import IDEAL, SensorSuite
 from .simulate import THETA_LIMIT, Trajectory, check_trajectory, rk4_step_function
 from .vehicle import Vehicle
 
@@ -61,13 +64,34 @@ class Reference:
 SAMPLE_THRESHOLD = 0.5
 NX, NFIN, NREF = len(STATE_NAMES), len(FIN_NAMES), len(REFERENCE_NAMES)
 #: What changes every plant step: the sample flag, the flag of the instant a delayed command takes
-#: effect, the references, the sensor noise, an external command.
-SEQ = Layout("sample", "apply", ("ref", NREF), ("noise", NX), ("command", NFIN))
+#: effect, the references, which states the sensors capture and release and the capture's noise,
+#: an external command.
+SEQ = Layout("sample", "apply", ("ref", NREF), ("capture", NX), ("release", NX), ("noise", NX), ("command", NFIN))
 
 
 def state_layout(nc: int) -> Layout:
-    """The carried state of the closed loop: plant, servo fins, controller state, the command in effect, the one pending."""
-    return Layout(("x", NX), ("fins", NFIN), ("xc", nc), ("cmd", NFIN), ("pending", NFIN))
+    """The carried state: plant, servo fins, sensors (captured, visible), controller state, command in effect, pending."""
+    return Layout(("x", NX), ("fins", NFIN), ("captured", NX), ("visible", NX), ("xc", nc), ("cmd", NFIN), ("pending", NFIN))
+
+
+@cache
+def measure_function() -> ca.Function:
+    """The sensors over one plant step: ``(captured, visible, x, capture, release, noise) -> (captured', visible')``.
+
+    Flags are 0 or 1 per state; a captured value is the true state plus the capture's
+    noise and bias, and becomes the visible one where released (in the same step when
+    the channel has no latency).
+    """
+    c, v, x, cap, rel, nz = (ca.SX.sym(n, NX) for n in ("captured", "visible", "x", "capture", "release", "noise"))
+    c_next = cap * (x + nz) + (1 - cap) * c
+    v_next = rel * c_next + (1 - rel) * v
+    return ca.Function(
+        "remus_sensors",
+        [c, v, x, cap, rel, nz],
+        [c_next, v_next],
+        ["captured", "visible", "x", "capture", "release", "noise"],
+        ["captured_next", "visible_next"],
+    )
 
 
 def fixed_layout(ng: int) -> Layout:
@@ -88,9 +112,10 @@ def _body(ctrl: ca.Function | None, nc: int, ng: int) -> ca.Function:
     s, seq, fixed = ca.SX.sym("s", S.size), ca.SX.sym("seq", SEQ.size), ca.SX.sym("fixed", F.size)
     st, q, f = S.split(s), SEQ.split(seq), F.split(fixed)
     x, fins, xc, cmd, pending = st["x"], st["fins"], st["xc"], st["cmd"], st["pending"]
+    captured, visible = measure_function()(st["captured"], st["visible"], x, q["capture"], q["release"], q["noise"])
     sample = q["sample"] > SAMPLE_THRESHOLD
     if ctrl is not None:
-        xc_new, cmd_new = ctrl(xc, x + q["noise"], q["ref"], f["gains"])
+        xc_new, cmd_new = ctrl(xc, visible, q["ref"], f["gains"])
         xc_next = ca.if_else(sample, xc_new, xc)
     else:
         xc_next, cmd_new = xc, q["command"]
@@ -105,7 +130,7 @@ def _body(ctrl: ca.Function | None, nc: int, ng: int) -> ca.Function:
     u0 = plant_inputs(fins, off, f)
     u1 = plant_inputs(fins_next, off, f)
     x_next = rk4_step_function()(x, u0, u1, f["p"], f["current"], f["dt"])
-    s_next = ca.vertcat(x_next, fins_next, xc_next, cmd_next, pending_next)
+    s_next = ca.vertcat(x_next, fins_next, captured, visible, xc_next, cmd_next, pending_next)
     name = f"remus_cl_{ctrl.name() if ctrl is not None else 'external'}"
     return ca.Function(name, [s, seq, fixed], [s_next, ca.SX(0, 1)], ["s", "seq", "fixed"], ["s_next", "y"])
 
@@ -130,7 +155,7 @@ def simulate_closed_loop(
     *,
     dt: float = 0.01,
     actuator: Actuator | None = None,
-    sensors: Sensors | None = None,
+    sensors: SensorSuite | None = None,
     environment: Environment | None = None,
     thrust: tuple | None = None,
     fins0=None,
@@ -157,8 +182,8 @@ def simulate_closed_loop(
     actuator : Actuator, optional
         Fin limits, rate limit, servo lag, misalignment; default: the vehicle's
         fin limit and rate limit.
-    sensors : Sensors, optional
-        Measurement noise.
+    sensors : SensorSuite, optional
+        What the autopilot sees (default :data:`~remus_control.sensors.IDEAL`: the state itself).
     environment : Environment, optional
         Constant current.
     thrust : (X_prop, K_prop), optional
@@ -178,7 +203,7 @@ def simulate_closed_loop(
     t_final = number(t_final, "t_final", 0.0, 1e6, open_low=True)
     dt = number(dt, "dt", 0.0, 1.0, open_low=True)
     actuator = actuator or Actuator(limit=vehicle.delta_max, rate_limit=vehicle.delta_rate_max)
-    sensors = sensors or Sensors()
+    sensors = sensors if sensors is not None else IDEAL
     environment = environment or Environment()
     ratio = autopilot.dt / dt
     n_sub = int(round(ratio))
@@ -196,7 +221,7 @@ def simulate_closed_loop(
     X_prop, K_prop = vector(thrust, "thrust", (2,)) if thrust is not None else (trim.u[INPUT_INDEX["X_prop"]], vehicle.K_prop)
     fins = np.array([trim.u[INPUT_INDEX[f]] for f in FIN_NAMES]) if fins0 is None else vector(fins0, "fins0", (NFIN,))
     refs = reference(t)
-    noise = sensors.noise(n_samples)
+    plan = sensors.plan(n, n_sub, dt)
     ctrl = autopilot.casadi_step
     loop = prepare(autopilot)
     gains = autopilot.gains if ctrl is not None else np.zeros(0)
@@ -215,19 +240,28 @@ def simulate_closed_loop(
     if m_delay:
         seq[m_delay::n_sub, SEQ.index("apply")] = 1.0
     seq[:, SEQ.slice("ref")] = refs[:-1]
-    seq[::n_sub, SEQ.slice("noise")] = noise
+    seq[:, SEQ.slice("capture")] = plan.capture
+    seq[:, SEQ.slice("release")] = plan.release
+    seq[:, SEQ.slice("noise")] = plan.noise
     S_layout = state_layout(autopilot.n_state if ctrl is not None else 0)
-    s0 = S_layout.pack(x=x0, fins=fins, xc=autopilot.xc0 if ctrl is not None else [], cmd=fins, pending=fins)
+    xc0 = autopilot.xc0 if ctrl is not None else []
+    s0 = S_layout.pack(x=x0, fins=fins, captured=x0, visible=x0, xc=xc0, cmd=fins, pending=fins)
     if ctrl is not None:
         S, _, done = loop.run(s0, seq, fixed)
     else:
         S = np.zeros((n, len(s0)))
         s = s0
         done = n
+        measure = measure_function()
         for k in range(n_samples):
             a, b = k * n_sub, (k + 1) * n_sub
-            y = s[S_layout.slice("x")] + noise[k]
-            seq[a, SEQ.slice("command")] = autopilot.step(y, refs[a])
+            _, y = measure(
+                s[S_layout.slice("captured")],
+                s[S_layout.slice("visible")],
+                s[S_layout.slice("x")],
+                *(seq[a, SEQ.slice(part)] for part in ("capture", "release", "noise")),
+            )
+            seq[a, SEQ.slice("command")] = autopilot.step(np.array(y).ravel(), refs[a])
             S[a:b], _, d = loop.run(s, seq[a:b], fixed)
             if d < n_sub:
                 done = a + d

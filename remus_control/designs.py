@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .design_checks import check_envelope, check_tune, check_uncertainty, design_requirements
 from .errors import DesignError, ParameterError, TrimError
 from .fileio import check_name, read_toml
 from .loops import LOOPS
@@ -24,15 +25,11 @@ from .parameters import is_number
 from .requirements import REQUIREMENTS
 from .schema import (
     ACTUATOR,
-    ENVELOPE,
-    LIMIT_CYCLE_DEFAULT,
     MANOEUVRE,
-    OFF_AXIS_DEFAULTS,
-    ROLL_DEFAULT,
     TOP,
-    UNCERTAINTY,
     check_table,
 )
+from .sensors import REMUS_SUITE, SensorSuite, suite_from_table
 from .vehicle import Vehicle, load_vehicle
 
 INF = math.inf
@@ -89,6 +86,13 @@ class Design:
         ``speed_min_m_s``, ``speed_max_m_s``, ``speed_step_m_s``: the speeds it is meant for.
     uncertainty : dict
         Ranges (file units) the Monte Carlo draws and the worst-case search explore.
+    sensors : SensorSuite
+        What the autopilot sees when the design is flown (``[sensors]``; default REMUS 100-class).
+    estimator : str
+        ``"kalman"``: the autopilot gets its loop states from a Kalman filter
+        (:mod:`remus_control.autopilots.estimator`); ``"none"``: from the sensors.
+    estimator_fin_noise : float
+        The filter's fin-equivalent process noise (rad).
     digest : str
         SHA-256 of the file's bytes.
     """
@@ -114,6 +118,9 @@ class Design:
     envelope: dict = field(default_factory=dict)
     uncertainty: dict = field(default_factory=dict)
     default_requirements: tuple = ()
+    sensors: SensorSuite = REMUS_SUITE
+    estimator: str = "none"
+    estimator_fin_noise: float = DEG
 
     def envelope_speeds(self) -> list[float]:
         """The speeds of the envelope grid (m/s), both ends included."""
@@ -155,15 +162,18 @@ class Design:
 
         v = vehicle or self.vehicle()
         tp = trim_point or self.trim_point(v)
-        own = self.build(v, tp)
         comp = self.companion_design()
         if comp is None:
-            return own
+            return self.build(v, tp)
         # the companion is designed for the design it accompanies: its trim and its sample time
         comp = dataclasses.replace(comp, sample_time=self.sample_time, plant_dt=self.plant_dt)
-        other = comp.build(v, tp)
-        parts = {self.loops[0]: own, comp.loops[0]: other}
+        parts = {self.loops[0]: self.build(v, tp, estimated=False), comp.loops[0]: comp.build(v, tp, estimated=False)}
         flown = Combined(parts["depth"], parts["heading"])
+        estimated = tuple(lp for lp, d in ((self.loops[0], self), (comp.loops[0], comp)) if d.estimator == "kalman")
+        if estimated:
+            from .autopilots.estimator import Estimated
+
+            flown = Estimated(flown, v, self.sensors, self.estimator_fin_noise, loops=estimated)
         flown.companion_of = self.loops[0]
         return flown
 
@@ -206,7 +216,7 @@ class Design:
             offset=tuple(offset),
         )
 
-    def build(self, vehicle: Vehicle | None = None, trim_point=None):
+    def build(self, vehicle: Vehicle | None = None, trim_point=None, estimated: bool = True):
         """The autopilot, designed by its method on the loops' decoupled linear models at the design's trim.
 
         Parameters
@@ -215,6 +225,8 @@ class Design:
             Design vehicle (default: the file's).
         trim_point : TrimPoint, optional
             Trim to design at (default: level flight at ``speed``).
+        estimated : bool
+            Behind its Kalman filter when the design has one (False: the bare state-feedback law).
         """
         from .autopilots import Combined, DesignSetup
         from .linearize import decouple_loop, linearize
@@ -233,7 +245,12 @@ class Design:
         )
         method = _methods()[self.method]
         built = [method.build(loop, setup, method.settings(loop, self.params[loop])) for loop in self.loops]
-        return Combined(*built) if len(built) == 2 else built[0]
+        ap = Combined(*built) if len(built) == 2 else built[0]
+        if estimated and self.estimator == "kalman":
+            from .autopilots.estimator import Estimated
+
+            ap = Estimated(ap, v, self.sensors, self.estimator_fin_noise)
+        return ap
 
     def param(self, key: str) -> float | None:
         """The file's value of a method parameter by the key ``with_params`` takes (None: not in the file)."""
@@ -339,94 +356,15 @@ def _from_dict(data: dict[str, Any], where: str, digest: str) -> Design:
             f"within [0, sample_time = {d.sample_time}]",
             where=where,
         )
-    d.requirements, d.default_requirements = _requirements(where, d, {k: float(v) for k, v in req.items()})
+    given = {k: float(v) for k, v in req.items()}
+    d.requirements, d.default_requirements = design_requirements(where, d.loops, d.sample_time, d.computation_delay, given)
     d.companion = top["companion"]
     if d.companion and len(d.loops) == len(LOOPS) and d.companion != "none":
         raise DesignError("key 'companion' is for a single-loop design; this one closes both loops", where=where)
-    d.envelope = _check_envelope(where, data.get("envelope", {}), d)
-    d.uncertainty = _check_uncertainty(where, data.get("uncertainty", {}), d, vehicle)
-    d.tune = _check_tune(where, data.get("tune", {}), d)
+    d.envelope = check_envelope(where, data.get("envelope", {}), d.speed)
+    d.sensors = suite_from_table(where, data.get("sensors"), d.sample_time)
+    d.estimator = method.estimator if top["estimator"] == "auto" else top["estimator"]
+    d.estimator_fin_noise = top["estimator_fin_noise_deg"] * DEG
+    d.uncertainty = check_uncertainty(where, data.get("uncertainty", {}), d.envelope, d.sample_time, vehicle.B - vehicle.W)
+    d.tune = check_tune(where, data.get("tune", {}), d.params)
     return d
-
-
-def _requirements(where: str, d: Design, given: dict) -> tuple[dict, tuple]:
-    """The file's requirements plus the defaults a reviewer expects: off-axis motion, roll, fin limit cycle, delay margin."""
-    defaults = {}
-    for loop in LOOPS:
-        if loop not in d.loops:
-            key, bound = OFF_AXIS_DEFAULTS[loop]
-            defaults[key] = bound
-    defaults[ROLL_DEFAULT[0]] = ROLL_DEFAULT[1]
-    defaults[LIMIT_CYCLE_DEFAULT[0]] = LIMIT_CYCLE_DEFAULT[1]
-    least = d.sample_time + d.computation_delay  # one sample of extra delay on top of the declared one
-    given_dm = given.get("delay_margin_s_min")
-    if given_dm is not None and given_dm < least - 1e-12:
-        raise DesignError(
-            f"key 'requirements.delay_margin_s_min' = {given_dm} s is below the least a reviewer accepts: "
-            f"sample_time + computation_delay_s = {least:g} s",
-            where=where,
-        )
-    defaults["delay_margin_s_min"] = least
-    out = {**{k: v for k, v in defaults.items() if k not in given}, **given}
-    return out, tuple(k for k in defaults if k not in given)
-
-
-def _check_envelope(where: str, table, d: Design) -> dict:
-    schema = dict(ENVELOPE, speed_min_m_s=("float", 0.3, 3.0, round(max(0.3, d.speed - 0.25), 10)))
-    schema["speed_max_m_s"] = ("float", 0.3, 3.0, round(min(3.0, d.speed + 0.25), 10))
-    e = check_table(where, table, schema, "envelope")
-    if not e["speed_min_m_s"] <= d.speed <= e["speed_max_m_s"]:
-        raise DesignError(
-            f"[envelope] {e['speed_min_m_s']}..{e['speed_max_m_s']} m/s must contain the design speed {d.speed} m/s", where=where
-        )
-    return e
-
-
-def _check_uncertainty(where: str, table, d: Design, vehicle: Vehicle) -> dict:
-    net = vehicle.B - vehicle.W
-    schema = dict(UNCERTAINTY)
-    schema["speed_m_s"] = ("range", 0.3, 3.0, [d.envelope["speed_min_m_s"], d.envelope["speed_max_m_s"]])
-    schema["net_buoyancy_N"] = ("range", -50.0, 50.0, [round(net - 2.0, 9), round(net + 2.0, 9)])
-    schema["computation_delay_s"] = ("range", 0.0, d.sample_time, [0.0, d.sample_time])
-    u = check_table(where, table, schema, "uncertainty")
-    return u
-
-
-def _check_tune(where: str, table: dict, d: Design) -> dict:
-    if not isinstance(table, dict):
-        raise DesignError("[tune] must be a table", where=where)
-    if not table:
-        return {}
-    allowed = {"free", "objective", "max_evaluations"}
-    for key in table:
-        if key not in allowed:
-            raise DesignError(f"unknown key {'tune.' + key!r} (allowed: {', '.join(sorted(allowed))})", where=where)
-    free = table.get("free", {})
-    if not isinstance(free, dict) or not free:
-        raise DesignError("'tune.free' must be a table of parameter = [low, high]", where=where)
-    out = {}
-    for key, rng in free.items():
-        loop, _, name = key.partition(".")
-        base, bracket, index = name.partition("[")
-        if loop not in d.params or base not in d.params[loop]:
-            raise DesignError(f"{'tune.free.' + key!r}: no such parameter of this design", where=where)
-        value = d.params[loop][base]
-        if bracket:
-            n = len(value) if isinstance(value, list) else 0
-            if not (index.endswith("]") and index[:-1].isdigit() and int(index[:-1]) < n):
-                raise DesignError(f"{'tune.free.' + key!r}: index out of range (the list has {n} entries)", where=where)
-        elif not is_number(value):
-            raise DesignError(
-                f"{'tune.free.' + key!r}: not a number (a whole list is tuned entry by entry, e.g. Q[2])", where=where
-            )
-        ok = isinstance(rng, list) and len(rng) == 2 and all(is_number(v) and math.isfinite(v) for v in rng)
-        if not (ok and rng[0] < rng[1]):
-            raise DesignError(f"{'tune.free.' + key!r} must be [low, high] with low < high, got {rng!r}", where=where)
-        out[key] = (float(rng[0]), float(rng[1]))
-    objective = table.get("objective", "settling_time")
-    if objective not in ("settling_time", "overshoot", "fin_usage"):
-        raise DesignError(f"'tune.objective' = {objective!r}; allowed: settling_time, overshoot, fin_usage", where=where)
-    n = table.get("max_evaluations", 60)
-    if not (isinstance(n, int) and not isinstance(n, bool) and 5 <= n <= 5000):
-        raise DesignError(f"'tune.max_evaluations' must be an integer in [5, 5000], got {n!r}", where=where)
-    return {"free": out, "objective": objective, "max_evaluations": n}

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .actuators import Actuator, Environment, Sensors
+from .actuators import Actuator, Environment
 from .closedloop import Reference, simulate_closed_loop
 from .designs import Design
 from .errors import TrimError
@@ -22,6 +22,7 @@ from .loops import FIN_NAMES, LOOPS
 from .metrics import loop_metrics
 from .model import INPUT_INDEX, STATE_INDEX
 from .requirements import Margins, check_requirements
+from .sensors import SensorSuite
 from .simulate import Trajectory
 from .trim import trim
 from .vehicle import Vehicle
@@ -72,7 +73,7 @@ def run_manoeuvre(
     x0_offset=None,
     fin_offset=(0.0, 0.0),
     actuator: Actuator | None = None,
-    sensors: Sensors | None = None,
+    sensors: SensorSuite | None = None,
     environment: Environment | None = None,
     delay: float | None = None,
 ) -> RunResult:
@@ -100,7 +101,7 @@ def run_manoeuvre(
     fin_offset : (float, float)
         Fin misalignment (rad).
     actuator, sensors, environment : optional
-        Servo model (default: the design's), noise, current.
+        Servo model (default: the design's), sensors (default: the design's, noise seed 0), current.
     delay : float, optional
         Computation delay (s, default the design's ``computation_delay_s``).
     """
@@ -146,7 +147,7 @@ def run_manoeuvre(
         ref,
         dt=design.plant_dt,
         actuator=act,
-        sensors=sensors,
+        sensors=sensors if sensors is not None else design.sensors,
         environment=environment,
         thrust=(start.u[INPUT_INDEX["X_prop"]], plant.K_prop),
         fins0=[start.u[INPUT_INDEX[f]] for f in FIN_NAMES],

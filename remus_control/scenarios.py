@@ -74,7 +74,7 @@ class Scenario:
     current: tuple = (0.0, 0.0, 0.0)
     rate_limit: float | None = None  # rad/s
     servo_lag: float | None = None  # s
-    noise: tuple = (0.0, 0.0, 0.0)  # depth (m), pitch (rad), heading (rad) standard deviations
+    sensor_scale: float = 1.0  # the design's sensor noise times this (0: noise off)
     noise_seed: int = 0
     index: int | None = None
     delay: float | None = None  # computation delay, s
@@ -165,9 +165,7 @@ def scenario_set(design: Design, name: str = "default") -> list[Scenario]:
     out.append(Scenario("neutral buoyancy", "environment", overrides=(("B", W),)))
     out.append(Scenario("buoyancy +1.5 lbf", "environment", overrides=(("B", W + 6.67),)))
     out.append(Scenario("fin rate 20 deg/s, servo lag 0.1 s", "actuators", rate_limit=20 * DEG, servo_lag=0.1))
-    u = design.uncertainty
-    noise = (u["noise_depth_m"], u["noise_pitch_deg"] * DEG, u["noise_heading_deg"] * DEG)
-    out.append(Scenario("sensor noise", "sensors", noise=noise, noise_seed=1))
+    out.append(Scenario("sensor noise x2", "sensors", sensor_scale=2.0, noise_seed=1))
     return out
 
 
@@ -191,7 +189,7 @@ def uncertainty_box(design: Design) -> list[Axis]:
     Speed, net buoyancy, one coefficient factor per equation (X, Y, Z, K, M, N: every
     hydrodynamic coefficient of that equation scaled by it), the two fins'
     misalignment, the current's speed and bearing, the servo lag, the computation delay,
-    and the initial v, w, q, r and roll.
+    the sensor noise (a factor on the design's sensors), and the initial v, w, q, r and roll.
     """
     u = design.uncertainty
     axes = [Axis("speed_m_s", *u["speed_m_s"], "speed_m_s"), Axis("net_buoyancy_N", *u["net_buoyancy_N"], "net_buoyancy_N")]
@@ -200,6 +198,7 @@ def uncertainty_box(design: Design) -> list[Axis]:
     axes += [Axis("current_m_s", *u["current_m_s"], "current_m_s"), Axis("current_bearing_deg", 0.0, 360.0, "current_m_s")]
     axes += [Axis("servo_lag_s", *u["servo_lag_s"], "servo_lag_s")]
     axes += [Axis("computation_delay_s", *u["computation_delay_s"], "computation_delay_s")]
+    axes += [Axis("sensor_noise_scale", *u["sensor_noise_scale"], "sensor_noise_scale")]
     axes += [Axis(key, *u[key], key) for key in DISTURBED.values()]
     return axes
 
@@ -213,7 +212,6 @@ def scenario_at(design: Design, point: dict, name: str, index: int | None = None
         x0[STATE_INDEX[state]] = point[key] * (DEG if key.endswith(("deg_s", "deg")) else 1.0)
     cs, bearing = point["current_m_s"], point["current_bearing_deg"] * DEG
     delay = round(point["computation_delay_s"] / design.plant_dt) * design.plant_dt  # whole plant steps
-    u = design.uncertainty
     return Scenario(
         name,
         "monte-carlo",
@@ -224,7 +222,7 @@ def scenario_at(design: Design, point: dict, name: str, index: int | None = None
         scales=scales,
         current=(cs * math.cos(bearing), cs * math.sin(bearing), 0.0),
         servo_lag=point["servo_lag_s"],
-        noise=(u["noise_depth_m"], u["noise_pitch_deg"] * DEG, u["noise_heading_deg"] * DEG),
+        sensor_scale=point["sensor_noise_scale"],
         noise_seed=noise_seed,
         index=index,
         delay=min(delay, design.sample_time),

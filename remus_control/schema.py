@@ -51,6 +51,9 @@ TOP = {
     "companion": ("str", None, None, ""),
     "envelope": ("table", None, None, None),
     "uncertainty": ("table", None, None, None),
+    "sensors": ("table", None, None, None),
+    "estimator": ("str:auto|kalman|none", None, None, "auto"),
+    "estimator_fin_noise_deg": ("float>", 0.0, 10.0, 1.0),
 }
 ACTUATOR = {
     "fin_limit_deg": ("float", 0.5, None, None),  # high bound: the vehicle's limit
@@ -91,9 +94,7 @@ UNCERTAINTY = {
     "initial_q_deg_s": ("range", -45.0, 45.0, [-5.0, 5.0]),
     "initial_r_deg_s": ("range", -45.0, 45.0, [-5.0, 5.0]),
     "initial_roll_deg": ("range", -45.0, 45.0, [-10.0, 10.0]),
-    "noise_depth_m": ("float", 0.0, 1.0, 0.02),
-    "noise_pitch_deg": ("float", 0.0, 5.0, 0.2),
-    "noise_heading_deg": ("float", 0.0, 5.0, 0.5),
+    "sensor_noise_scale": ("range", 0.0, 10.0, [0.5, 2.0]),
 }
 #: Off-axis requirements a design gets unless it says otherwise: the motion of an axis it does not
 #: command, during its manoeuvre (flown with its companion holding that axis).

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.optimize import differential_evolution
+from scipy.stats.qmc import LatinHypercube
 
 from .campaign import fly
 from .designs import Design, load_design
@@ -179,9 +180,11 @@ def worst_case(
     rng = tuple(sorted((k, tuple(v)) for k, v in (ranges or {}).items()))
     d, ap, box = _context(path, digest, rng)
     dim = len(box)
-    popsize = max(1, min(5, budget // (4 * dim)))  # DE's population is popsize x dim
-    population = popsize * dim
-    maxiter = max(1, budget // population - 1)
+    # the population is a seeded Latin hypercube of our own size (scipy's popsize would make it a
+    # multiple of the dimension, 20 runs at least); generations fill the rest of the budget
+    population = max(5, min(5 * dim, budget // 4))
+    maxiter = max(0, budget // population - 1)
+    init = LatinHypercube(dim, seed=seed).random(population)
     noise_seed = int(np.random.default_rng([seed, 2**20]).integers(0, 2**31 - 1))
     pool, workers = _map(jobs)
     if pool is not None:
@@ -194,11 +197,10 @@ def worst_case(
             [(0.0, 1.0)] * dim,
             args=(path, digest, rng, noise_seed),
             seed=seed,
-            popsize=popsize,
             maxiter=maxiter,
             tol=0,
             polish=False,
-            init="latinhypercube",
+            init=init,
             updating="deferred" if pool is not None else "immediate",
             workers=workers,
         )

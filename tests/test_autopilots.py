@@ -13,10 +13,17 @@ from remus_control.analysis import closed_loop_linear
 from remus_control.closedloop import Reference, simulate_closed_loop
 from remus_control.designs import load_design
 from remus_control.manoeuvre import run_manoeuvre
+from remus_control.sensors import IDEAL
 
 ROOT = Path(__file__).resolve().parents[1]
 DESIGNS = sorted(p.stem for p in (ROOT / "designs").glob("*.toml"))
 OURS = [d for d in DESIGNS if d != "prestero_ch9_pd"]
+
+
+def fly_ideal(design, **kw):
+    """The design's manoeuvre with ideal sensors: these tests check the law on the model, not the sensors."""
+    kw.setdefault("sensors", IDEAL)
+    return run_manoeuvre(design, **kw)
 
 
 def test_shipped_designs_cover_the_issue():
@@ -30,7 +37,7 @@ def runs():
     out = {}
     for name in DESIGNS:
         d = load_design(ROOT / f"designs/{name}.toml")
-        out[name] = run_manoeuvre(d)
+        out[name] = fly_ideal(d)
     return out
 
 
@@ -54,7 +61,7 @@ def test_design_manoeuvre_converges_on_nonlinear_model(runs, name):
 def test_design_holds_trim_with_zero_error(name):
     """No step, the default 7 N buoyant vehicle: the autopilot holds the trim depth and heading."""
     d = load_design(ROOT / f"designs/{name}.toml")
-    r = run_manoeuvre(d, depth_step=0.0, heading_step=0.0, duration=30.0)
+    r = fly_ideal(d, depth_step=0.0, heading_step=0.0, duration=30.0)
     tr = r.trajectory
     if "depth" in d.loops:
         assert np.max(np.abs(tr.z - tr.z[0])) < 1e-3
@@ -81,10 +88,10 @@ def test_prestero_baseline_small_step_offset_and_large_step_limit_cycle(runs):
     bang-bang limit cycle on the nonlinear model (its linear loop is stable)."""
     d = load_design(ROOT / "designs/prestero_ch9_pd.toml")
     neutral = d.vehicle().replace(B=299.0)
-    r0 = run_manoeuvre(d, autopilot=d.build(vehicle=neutral), vehicle=neutral, depth_step=0.1, duration=60.0)
+    r0 = fly_ideal(d, autopilot=d.build(vehicle=neutral), vehicle=neutral, depth_step=0.1, duration=60.0)
     assert abs(r0.trajectory.z_ref[-1] - r0.trajectory.z[-1]) < 0.005
     ap = d.build()
-    r7 = run_manoeuvre(d, autopilot=ap, depth_step=0.1, duration=60.0)
+    r7 = fly_ideal(d, autopilot=ap, depth_step=0.1, duration=60.0)
     tp = ap.trim
     predicted = (tp.x[10] - tp.u[0] / 10.345) / -0.772
     assert predicted > 0.02
@@ -97,13 +104,14 @@ def test_prestero_baseline_small_step_offset_and_large_step_limit_cycle(runs):
 
 
 def _with_other_axis_held(name):
-    """The design's autopilot; a single-loop one gets the other axis from the combined LQR design."""
+    """The design's state-feedback law (no filter: these tests check the law and the model); a single-loop
+    one gets the other axis from the combined LQR design."""
     from remus_control.autopilots import Combined
 
     d = load_design(ROOT / f"designs/{name}.toml")
-    ap = d.build()
+    ap = d.build(estimated=False)
     if len(d.loops) == 1:
-        other = load_design(ROOT / "designs/depth_heading_lqr.toml").build()
+        other = load_design(ROOT / "designs/depth_heading_lqr.toml").build(estimated=False)
         ap = Combined(ap, other.heading) if d.loops == ("depth",) else Combined(other.depth, ap)
     return d, ap
 
@@ -111,7 +119,7 @@ def _with_other_axis_held(name):
 def _step_pair(d, ap, loop, step, full: bool):
     from remus_control.analysis import closed_loop_linear_full
 
-    r = run_manoeuvre(
+    r = fly_ideal(
         d,
         autopilot=ap,
         duration=30.0,
@@ -159,7 +167,7 @@ def test_linear_closed_loop_agrees_with_nonlinear(name):
 def test_heading_wraps_the_short_way():
     """350 deg -> 10 deg is a 20 deg turn to starboard, not 340 deg to port."""
     d = load_design(ROOT / "designs/heading_pid.toml")
-    r = run_manoeuvre(d, initial_heading=math.radians(350), heading_step=math.radians(20), duration=40.0)
+    r = fly_ideal(d, initial_heading=math.radians(350), heading_step=math.radians(20), duration=40.0)
     psi = np.degrees(np.unwrap(r.trajectory.psi))
     assert psi.min() > 349.0 and psi.max() < 350 + 20 * 1.15
     assert abs(math.remainder(math.radians(psi[-1] - 10.0), 2 * math.pi)) < math.radians(0.5)
@@ -170,7 +178,7 @@ def test_anti_windup_large_depth_step(name):
     """A 20 m step keeps a large error for tens of seconds (fins or pitch command at their limits):
     an integrator left running would wind up; it must not overshoot wildly (< 10 %)."""
     d = load_design(ROOT / f"designs/{name}.toml")
-    r = run_manoeuvre(d, depth_step=20.0, duration=240.0)
+    r = fly_ideal(d, depth_step=20.0, duration=240.0)
     tr = r.trajectory
     assert np.sum(np.abs(tr.z - tr.z_ref) > 2.0) * d.plant_dt > 20.0
     assert r.metrics["depth_overshoot_pct"] < 10.0
@@ -191,8 +199,8 @@ def test_pid_without_conditional_integration_would_wind_up():
     e = r_[0] - y[8]
     xn_windup = ca.vertcat(xc[0] + g[0] * e, xn[1:])
     ap.casadi_step = ca.Function("ap_pid_depth_windup", [xc, y, r_, g], [xn_windup, u])
-    bad = run_manoeuvre(d, autopilot=ap, depth_step=20.0, duration=120.0).metrics["depth_overshoot_pct"]
-    good = run_manoeuvre(d, depth_step=20.0, duration=120.0).metrics["depth_overshoot_pct"]
+    bad = fly_ideal(d, autopilot=ap, depth_step=20.0, duration=120.0).metrics["depth_overshoot_pct"]
+    good = fly_ideal(d, depth_step=20.0, duration=120.0).metrics["depth_overshoot_pct"]
     assert bad > good + 5.0
     assert pid  # the module whose law is replaced here
 
@@ -243,7 +251,7 @@ def test_mpc_respects_fin_angle_and_rate(name, solver):
     loop = "depth" if "depth" in name else "heading"
     d = load_design(ROOT / f"designs/{name}.toml").with_params({"actuator.fin_limit_deg": 10.0, f"{loop}.solver": solver})
     kw = {"depth_step": 15.0} if "depth" in name else {"heading_step": math.radians(120)}
-    r = run_manoeuvre(d, duration=40.0, **kw)
+    r = fly_ideal(d, duration=40.0, **kw)
     tr = r.trajectory
     fin = "delta_s_cmd" if "depth" in name else "delta_r_cmd"
     cmd = tr[fin][:: int(round(d.sample_time / d.plant_dt))]
@@ -261,7 +269,7 @@ def test_mpc_infeasible_problem_is_reported():
     x0 = np.zeros(12)
     x0[10] = math.radians(25)
     with pytest.raises(rc.SolverError, match="infeasible|failed"):
-        run_manoeuvre(d, x0_offset=x0, duration=5.0)
+        fly_ideal(d, x0_offset=x0, duration=5.0)
 
 
 def test_mpc_matches_python_control_unconstrained():
@@ -270,7 +278,7 @@ def test_mpc_matches_python_control_unconstrained():
     import scipy.linalg
 
     d = load_design(ROOT / "designs/depth_mpc.toml")
-    ap = d.build()
+    ap = d.build(estimated=False)
     mpc = ap.mpc
     x = np.array([0.001, 0.0005, 0.02, 0.001, 0.0])
     u = mpc.solve(x, 0.0)
@@ -278,7 +286,7 @@ def test_mpc_matches_python_control_unconstrained():
     assert u == pytest.approx(-(Kx @ x), rel=1e-6, abs=1e-9)
     # the DARE terminal weight makes the infinite-horizon LQR (with move weight S = 0) the limit
     d0 = d.with_params({"depth.S": 0.0})
-    mpc0 = d0.build().mpc
+    mpc0 = d0.build(estimated=False).mpc
     A, B = __import__("remus_control.autopilots.lqr", fromlist=["x"]).augmented_model(
         __import__("remus_control.linearize", fromlist=["x"]).decouple(rc_lin(d0))[0], d0.sample_time, "z"
     )

@@ -23,9 +23,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 class ToyMethod(Method):
-    """A static heading law: rudder = trim - kp * (psi_ref - psi) + kr * r."""
+    """A static heading law: rudder = trim - kp * (psi_ref - psi) + kr * r (it reads the sensors: no filter)."""
 
     name = "toy"
+    estimator = "none"
     parameters = {
         "heading": (
             Param("kp", "float", 0.0, 10.0, None, doc="rad of rudder per rad of heading error"),

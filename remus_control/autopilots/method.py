@@ -120,11 +120,16 @@ class Method:
         Loop name -> tuple of :class:`Param`. The loops a method supports are its keys.
     description : str
         One line for the docs.
+    estimator : str
+        What a design of this method flies with unless its file says otherwise:
+        ``"kalman"`` (a state-feedback method: its states come through a Kalman
+        filter) or ``"none"`` (an output-feedback law that reads the sensors directly).
     """
 
     name: ClassVar[str] = ""
     parameters: ClassVar[dict] = {}
     description: ClassVar[str] = ""
+    estimator: ClassVar[str] = "kalman"
 
     @classmethod
     def loops(cls) -> tuple:

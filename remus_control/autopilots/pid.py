@@ -253,6 +253,7 @@ class PresteroPD(Autopilot):
 class PIDMethod(Method):
     """Cascaded PID depth autopilot and PI(D) heading autopilot."""
 
+    estimator = "none"  # reads depth, pitch, pitch rate (heading, yaw rate) from the sensors
     name = "pid"
     description = "depth cascade PID (depth -> pitch -> stern plane) and heading PI with yaw-rate damping"
     parameters = {"depth": PID_DEPTH_PARAMS, "heading": PID_HEADING_PARAMS}
@@ -266,6 +267,7 @@ class PIDMethod(Method):
 class PresteroPDMethod(Method):
     """Prestero's chapter 9 PD depth autopilot (the published baseline)."""
 
+    estimator = "none"  # reads depth, pitch, pitch rate (heading, yaw rate) from the sensors
     name = "prestero-pd"
     description = "the thesis's chapter 9 depth PD with its published gains"
     parameters = {"depth": PRESTERO_PARAMS}

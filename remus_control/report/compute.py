@@ -19,6 +19,7 @@ from ..manoeuvre import check_design, design_margins, loop_autopilot, run_manoeu
 from ..metrics import step_figures
 from ..requirements import check_requirements, margin_requirements
 from ..scenarios import Scenario, scenario_set
+from ..sensors import IDEAL
 from ..trim import trim
 from ..version import __version__
 
@@ -119,11 +120,12 @@ def compute_report(design: Design) -> dict:
         step = run.depth_step if loop == "depth" else run.heading_step
         big_step = big.depth_step if loop == "depth" else big.heading_step
         small_step, demand = small_signal_step(cl, spec, step, h, tp.u[spec.fin_index], design.actuator_model().limit)
-        small = run_manoeuvre(
+        small = run_manoeuvre(  # ideal sensors: this one compares the models, not the noise
             design,
             autopilot=flown,
             depth_step=small_step if loop == "depth" else 0.0,
             heading_step=small_step if loop == "heading" else 0.0,
+            sensors=IDEAL,
         )
         idx = spec.tracked_index
         entry = {}

@@ -1,0 +1,278 @@
+"""State estimation: a steady-state Kalman filter on the decoupled loop models, in front of any autopilot.
+
+The autopilots are designed for the state; the vehicle has sensors
+(:mod:`remus_control.sensors`): a 0.5 deg-noisy compass, a DVL at 5 Hz with 0.1 s of
+latency. :class:`Estimated` puts a discrete Kalman filter between the two. For every
+loop the autopilot closes, it runs on the loop's decoupled model at the trim (depth:
+``w q z theta``; heading: ``v r psi``), zero-order held at the sample time, in the
+*current-estimator* form, once per sample::
+
+    x_pred = Phi x_hat + Gamma (u_prev - u_trim)            # predict with the last command
+    x_hat  = x_pred + M (y - x_pred)                          # correct (heading innovation wrapped)
+    u      = autopilot(x_hat in place of the measured loop states)
+
+``M = P C' (C P C' + R)^-1`` with ``P`` the a-priori covariance of the discrete Riccati
+equation (scipy ``solve_discrete_are``). ``C = I``: each loop state has a sensor. ``R``:
+each sensor's noise variance, times its update period over the sample time (a held
+measurement brings less news than a fresh one). ``Q``: a fin-equivalent disturbance
+``Gamma Gamma' sigma_fin^2`` (everything the decoupled model leaves out enters through
+the fin's column) plus a small diagonal. With an LQR this is LQG.
+
+The filter is a casadi Function like the autopilots' steps, so a linear autopilot with
+its filter still runs inside the compiled closed loop; ``linear()`` is the filter and
+the autopilot interconnected (python-control), so margins are those of the loop with
+the estimator.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import control
+import numpy as np
+from scipy.linalg import solve_discrete_are
+
+from ..actuators import NO_LIMIT
+from ..layout import Layout
+from ..linearize import decouple_loop, linearize
+from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES
+from ..model import STATE_INDEX, STATE_NAMES
+from .base import Autopilot, sat, step_function, wrap
+
+__all__ = ["Estimated", "kalman_gains", "ESTIMATORS", "FIN_NOISE_DEG"]
+
+#: What a design file's ``estimator`` may say.
+ESTIMATORS = ("kalman", "none")
+#: Default standard deviation of the fin-equivalent process disturbance (deg per sample).
+FIN_NOISE_DEG = 1.0
+#: Variance floor of a measurement nobody made noisy (an ideal sensor), rad^2 or m^2.
+R_FLOOR = 1e-10
+
+
+def kalman_gains(vehicle, trim, loop: str, dt: float, sensors, fin_noise: float) -> dict:
+    """Phi, Gamma, the correction gain M and the a-priori covariance P of one loop's filter (SI)."""
+    spec = LOOPS[loop]
+    model = decouple_loop(linearize(vehicle, trim), spec)
+    d = control.c2d(model.sys, dt, method="zoh")
+    Phi, Gamma = np.asarray(d.A), np.asarray(d.B)
+    n = Phi.shape[0]
+    R = np.diag([max(sensors.std(s) ** 2 * max(1.0, sensors.period(s, dt) / dt), R_FLOOR) for s in spec.states])
+    Q = Gamma @ Gamma.T * fin_noise**2 + 1e-9 * np.eye(n)
+    P = solve_discrete_are(Phi.T, np.eye(n), Q, R)
+    M = P @ np.linalg.inv(P + R)
+    return {"Phi": Phi, "Gamma": Gamma, "M": M, "P": P, "R": R, "Q": Q, "states": spec.states}
+
+
+class Estimated(Autopilot):
+    """An autopilot behind Kalman filters of the loops it closes.
+
+    Parameters
+    ----------
+    inner : Autopilot
+        Designed for the state (any method; combined or single-loop).
+    vehicle : Vehicle
+        The model the filter is designed on (the inner autopilot's trim is used).
+    sensors : SensorSuite
+        Noise and update periods the filter's ``R`` comes from.
+    fin_noise : float
+        Fin-equivalent process disturbance (rad per sample).
+    loops : tuple of str, optional
+        The loops whose states are estimated (default: every loop ``inner`` closes); the
+        others' states reach ``inner`` as measured.
+    """
+
+    def __init__(self, inner: Autopilot, vehicle, sensors, fin_noise: float = math.radians(FIN_NOISE_DEG), loops=None):
+        super().__init__(inner.trim, inner.dt, inner.fin_limit)
+        self.inner = inner
+        self.vehicle, self.fin_noise = vehicle, fin_noise
+        self.loops = inner.loops
+        self.estimated = tuple(loops) if loops is not None else tuple(inner.loops)
+        self.method = inner.method
+        self.settings = inner.settings
+        self.declared = inner.declared
+        self.limits = inner.limits
+        self.sensors = sensors
+        self.filters = {lp: kalman_gains(vehicle, inner.trim, lp, inner.dt, sensors, fin_noise) for lp in self.estimated}
+        self.states = tuple(s for lp in self.estimated for s in LOOPS[lp].states)
+        ne = len(self.states)
+        Phi, Gamma, M = np.zeros((ne, ne)), np.zeros((ne, len(FIN_NAMES))), np.zeros((ne, ne))
+        k = 0
+        for lp in self.estimated:
+            f, n = self.filters[lp], len(LOOPS[lp].states)
+            Phi[k : k + n, k : k + n], M[k : k + n, k : k + n] = f["Phi"], f["M"]
+            Gamma[k : k + n, LOOPS[lp].fin_index] = f["Gamma"][:, 0]
+            k += n
+        x_trim = np.array([inner.trim.x[STATE_INDEX[s]] for s in self.states])
+        u_trim = inner.trim_command()
+        self.filter_layout = Layout(
+            ("Phi", ne * ne),
+            ("Gamma", ne * len(FIN_NAMES)),
+            ("M", ne * ne),
+            ("x_trim", ne),
+            ("u_trim", len(FIN_NAMES)),
+            "fin_limit",
+        )
+        self.filter_gains = self.filter_layout.pack(
+            Phi=Phi.ravel(order="F"),
+            Gamma=Gamma.ravel(order="F"),
+            M=M.ravel(order="F"),
+            x_trim=x_trim,
+            u_trim=u_trim,
+            fin_limit=inner.fin_limit,
+        )
+        self.filter = _filter_function(self.states)
+        self.filter_x0 = np.concatenate([np.zeros(ne), u_trim])  # x_hat at trim, last command the trim fins
+        if inner.casadi_step is not None:
+            self._compose()
+        else:
+            self.casadi_step = None
+            self.xc0 = np.zeros(0)
+            self.gains = np.zeros(0)
+
+    def _compose(self) -> None:
+        inner, nf = self.inner, len(self.filter_x0)
+        self.gain_layout = Layout(("inner", len(inner.gains)), ("filter", self.filter_layout.size))
+        xc = ca.SX.sym("xc", nf + inner.n_state)
+        y, ref = ca.SX.sym("y", len(STATE_NAMES)), ca.SX.sym("ref", len(REFERENCE_NAMES))
+        g = ca.SX.sym("gains", self.gain_layout.size)
+        gs = self.gain_layout.split(g)
+        x_hat, y_hat = self.filter(xc[:nf], y, gs["filter"])
+        xi, cmd = inner.casadi_step(xc[nf:], y_hat, ref, gs["inner"])
+        u_used = sat(cmd, self.filter_layout.split(gs["filter"])["fin_limit"])
+        name = f"kf_{inner.casadi_step.name()}"
+        self.casadi_step = step_function(name, xc, y, ref, g, ca.vertcat(x_hat, u_used, xi), cmd)
+        self.gains = self.gain_layout.pack(inner=inner.gains, filter=self.filter_gains)
+        self.xc0 = np.concatenate([self.filter_x0, inner.xc0])
+
+    def reset(self) -> None:
+        super().reset()
+        self.inner.reset()
+        self.fx = np.array(self.filter_x0, float)
+
+    def step(self, y, ref) -> np.ndarray:
+        if self.casadi_step is not None:
+            return super().step(y, ref)
+        if self.xc is None:
+            self.reset()
+        x_hat, y_hat = self.filter(self.fx, np.asarray(y, float), self.filter_gains)
+        cmd = self.inner.step(np.array(y_hat).ravel(), ref)
+        self.fx = np.concatenate([np.array(x_hat).ravel(), np.clip(cmd, -self.fin_limit, self.fin_limit)])
+        return cmd
+
+    def parameters(self) -> dict:
+        out = dict(self.inner.parameters())
+        out["estimator"] = {
+            lp: {"M_diagonal": np.diag(f["M"]).tolist(), "states": list(f["states"])} for lp, f in self.filters.items()
+        }
+        return out
+
+    @property
+    def linearisation_state(self) -> np.ndarray:
+        return self.inner.linearisation_state
+
+    def trim_command(self) -> np.ndarray:
+        return self.inner.trim_command()
+
+    def part(self, loop: str) -> Autopilot:
+        """The autopilot of one loop of a combined ``inner``, behind its own filter when that loop is estimated."""
+        sub = getattr(self.inner, loop)
+        if loop not in self.estimated:
+            return sub
+        return Estimated(sub, self.vehicle, self.sensors, self.fin_noise, loops=(loop,))
+
+    def __getattr__(self, name):
+        # ``depth`` / ``heading`` of a combined autopilot, each with its filter (hasattr is False otherwise)
+        if name in LOOPS and "inner" in self.__dict__ and hasattr(self.__dict__["inner"], name):
+            return self.part(name)
+        raise AttributeError(name)
+
+    def filter_linear(self) -> control.StateSpace:
+        """The filter as a discrete python-control model: inputs the 12 measurements and the fins, outputs the 12 estimates."""
+        nf = len(self.filter_x0)
+        gains = np.array(self.filter_gains, float)
+        gains[self.filter_layout.index("fin_limit")] = NO_LIMIT
+        xf, y, u = ca.SX.sym("xf", nf), ca.SX.sym("y", len(STATE_NAMES)), ca.SX.sym("u", len(FIN_NAMES))
+        x_hat, y_hat = self.filter(xf, y, gains)
+        x_next = ca.vertcat(x_hat, u)  # the command of this sample is the filter's next prediction input
+        J = ca.Function(
+            "J",
+            [xf, y, u],
+            [
+                ca.jacobian(x_next, xf),
+                ca.jacobian(x_next, ca.vertcat(y, u)),
+                ca.jacobian(y_hat, xf),
+                ca.jacobian(y_hat, ca.vertcat(y, u)),
+            ],
+        )
+        A, B, C, D = (np.array(m) for m in J(self.filter_x0, self.trim.x, self.filter_x0[len(self.states) :]))
+        return control.ss(
+            A,
+            B,
+            C,
+            D,
+            self.dt,
+            inputs=[f"y_{s}" for s in STATE_NAMES] + [f"u_{f}" for f in FIN_NAMES],
+            outputs=list(STATE_NAMES),
+            name="kalman",
+        )
+
+    def linear(self) -> control.StateSpace:
+        """Filter and autopilot interconnected: inputs the references and the 12 measurements, outputs the fins.
+
+        The filter's output (estimates) feeds the autopilot; the autopilot's fins feed
+        the filter's prediction of the next sample (through its state: no algebraic loop).
+        """
+        K = self.inner.linear()
+        K = control.ss(
+            K.A,
+            K.B,
+            K.C,
+            K.D,
+            self.dt,
+            inputs=list(REFERENCE_NAMES) + [f"e_{s}" for s in STATE_NAMES],
+            outputs=[f"k_{f}" for f in FIN_NAMES],
+            name="inner",
+        )
+        E = self.filter_linear()
+        E = control.ss(E.A, E.B, E.C, E.D, self.dt, inputs=E.input_labels, outputs=[f"e_{s}" for s in STATE_NAMES], name="kalman")
+        connections = [[f"kalman.u_{f}", f"inner.k_{f}"] for f in FIN_NAMES]
+        connections += [[f"inner.e_{s}", f"kalman.e_{s}"] for s in STATE_NAMES]
+        inplist = [[f"inner.{r}"] for r in REFERENCE_NAMES] + [[f"kalman.y_{s}"] for s in STATE_NAMES]
+        sys = control.interconnect(
+            [K, E],
+            connections=connections,
+            inplist=inplist,
+            outlist=[f"inner.k_{f}" for f in FIN_NAMES],
+            inputs=list(REFERENCE_NAMES + STATE_NAMES),
+            outputs=list(FIN_NAMES),
+            name=f"{self.method}+kalman",
+        )
+        return control.ss(
+            sys.A,
+            sys.B,
+            sys.C,
+            sys.D,
+            self.dt,
+            inputs=list(REFERENCE_NAMES + STATE_NAMES),
+            outputs=list(FIN_NAMES),
+            name=sys.name,
+        )
+
+
+def _filter_function(states: tuple) -> ca.Function:
+    """``(xf, y, gains) -> (xf_next_estimate, y_hat)``: one current-estimator update; ``xf = [x_hat, u_prev]``."""
+    ne, nu = len(states), len(FIN_NAMES)
+    layout = Layout(("Phi", ne * ne), ("Gamma", ne * nu), ("M", ne * ne), ("x_trim", ne), ("u_trim", nu), "fin_limit")
+    xf, y, g = ca.SX.sym("xf", ne + nu), ca.SX.sym("y", len(STATE_NAMES)), ca.SX.sym("gains", layout.size)
+    k = layout.split(g)
+    Phi, Gamma, M = ca.reshape(k["Phi"], ne, ne), ca.reshape(k["Gamma"], ne, nu), ca.reshape(k["M"], ne, ne)
+    x_hat, u_prev = xf[:ne], xf[ne:]
+    x_pred = Phi @ x_hat + Gamma @ (u_prev - k["u_trim"])
+    meas = ca.vertcat(*[y[STATE_INDEX[s]] for s in states]) - k["x_trim"]
+    innovation = meas - x_pred
+    innovation = ca.vertcat(*[wrap(innovation[i]) if s == "psi" else innovation[i] for i, s in enumerate(states)])
+    x_new = x_pred + M @ innovation
+    est = {s: x_new[i] + k["x_trim"][i] for i, s in enumerate(states)}
+    y_hat = ca.vertcat(*[est.get(s, y[STATE_INDEX[s]]) for s in STATE_NAMES])
+    return ca.Function(f"kalman_{'_'.join(states)}", [xf, y, g], [x_new, y_hat], ["xf", "y", "gains"], ["x_hat", "y_hat"])

@@ -1,0 +1,102 @@
+"""Validators of the sections of a design file that are not method parameters.
+
+Each takes the table as read and the few design values it depends on, and returns the
+checked table with its defaults; every error is a :class:`DesignError` naming the file,
+the key and the allowed range.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .errors import DesignError
+from .loops import LOOPS
+from .parameters import is_number
+from .schema import ENVELOPE, LIMIT_CYCLE_DEFAULT, OFF_AXIS_DEFAULTS, ROLL_DEFAULT, UNCERTAINTY, check_table
+
+__all__ = ["design_requirements", "check_envelope", "check_uncertainty", "check_tune"]
+
+
+def design_requirements(where: str, loops: tuple, sample_time: float, delay: float, given: dict) -> tuple[dict, tuple]:
+    """The file's requirements plus the defaults a reviewer expects: off-axis motion, roll, fin limit cycle, delay margin."""
+    defaults = {}
+    for loop in LOOPS:
+        if loop not in loops:
+            key, bound = OFF_AXIS_DEFAULTS[loop]
+            defaults[key] = bound
+    defaults[ROLL_DEFAULT[0]] = ROLL_DEFAULT[1]
+    defaults[LIMIT_CYCLE_DEFAULT[0]] = LIMIT_CYCLE_DEFAULT[1]
+    least = sample_time + delay  # one sample of extra delay on top of the declared one
+    given_dm = given.get("delay_margin_s_min")
+    if given_dm is not None and given_dm < least - 1e-12:
+        raise DesignError(
+            f"key 'requirements.delay_margin_s_min' = {given_dm} s is below the least a reviewer accepts: "
+            f"sample_time + computation_delay_s = {least:g} s",
+            where=where,
+        )
+    defaults["delay_margin_s_min"] = least
+    out = {**{k: v for k, v in defaults.items() if k not in given}, **given}
+    return out, tuple(k for k in defaults if k not in given)
+
+
+def check_envelope(where: str, table, speed: float) -> dict:
+    """The ``[envelope]`` table: defaults around the design speed, which it must contain."""
+    schema = dict(ENVELOPE, speed_min_m_s=("float", 0.3, 3.0, round(max(0.3, speed - 0.25), 10)))
+    schema["speed_max_m_s"] = ("float", 0.3, 3.0, round(min(3.0, speed + 0.25), 10))
+    e = check_table(where, table, schema, "envelope")
+    if not e["speed_min_m_s"] <= speed <= e["speed_max_m_s"]:
+        raise DesignError(
+            f"[envelope] {e['speed_min_m_s']}..{e['speed_max_m_s']} m/s must contain the design speed {speed} m/s", where=where
+        )
+    return e
+
+
+def check_uncertainty(where: str, table, envelope: dict, sample_time: float, net: float) -> dict:
+    """The ``[uncertainty]`` table; defaults: the envelope's speeds, the net buoyancy +- 2 N, up to one sample of delay."""
+    schema = dict(UNCERTAINTY)
+    schema["speed_m_s"] = ("range", 0.3, 3.0, [envelope["speed_min_m_s"], envelope["speed_max_m_s"]])
+    schema["net_buoyancy_N"] = ("range", -50.0, 50.0, [round(net - 2.0, 9), round(net + 2.0, 9)])
+    schema["computation_delay_s"] = ("range", 0.0, sample_time, [0.0, sample_time])
+    u = check_table(where, table, schema, "uncertainty")
+    return u
+
+
+def check_tune(where: str, table: dict, params: dict) -> dict:
+    """The ``[tune]`` table: free parameters (which must exist in ``params``) and their ranges, objective, budget."""
+    if not isinstance(table, dict):
+        raise DesignError("[tune] must be a table", where=where)
+    if not table:
+        return {}
+    allowed = {"free", "objective", "max_evaluations"}
+    for key in table:
+        if key not in allowed:
+            raise DesignError(f"unknown key {'tune.' + key!r} (allowed: {', '.join(sorted(allowed))})", where=where)
+    free = table.get("free", {})
+    if not isinstance(free, dict) or not free:
+        raise DesignError("'tune.free' must be a table of parameter = [low, high]", where=where)
+    out = {}
+    for key, rng in free.items():
+        loop, _, name = key.partition(".")
+        base, bracket, index = name.partition("[")
+        if loop not in params or base not in params[loop]:
+            raise DesignError(f"{'tune.free.' + key!r}: no such parameter of this design", where=where)
+        value = params[loop][base]
+        if bracket:
+            n = len(value) if isinstance(value, list) else 0
+            if not (index.endswith("]") and index[:-1].isdigit() and int(index[:-1]) < n):
+                raise DesignError(f"{'tune.free.' + key!r}: index out of range (the list has {n} entries)", where=where)
+        elif not is_number(value):
+            raise DesignError(
+                f"{'tune.free.' + key!r}: not a number (a whole list is tuned entry by entry, e.g. Q[2])", where=where
+            )
+        ok = isinstance(rng, list) and len(rng) == 2 and all(is_number(v) and math.isfinite(v) for v in rng)
+        if not (ok and rng[0] < rng[1]):
+            raise DesignError(f"{'tune.free.' + key!r} must be [low, high] with low < high, got {rng!r}", where=where)
+        out[key] = (float(rng[0]), float(rng[1]))
+    objective = table.get("objective", "settling_time")
+    if objective not in ("settling_time", "overshoot", "fin_usage"):
+        raise DesignError(f"'tune.objective' = {objective!r}; allowed: settling_time, overshoot, fin_usage", where=where)
+    n = table.get("max_evaluations", 60)
+    if not (isinstance(n, int) and not isinstance(n, bool) and 5 <= n <= 5000):
+        raise DesignError(f"'tune.max_evaluations' must be an integer in [5, 5000], got {n!r}", where=where)
+    return {"free": out, "objective": objective, "max_evaluations": n}
