@@ -86,6 +86,7 @@ def fly_run(design: Design, autopilot, sc: Scenario):
         environment=Environment(tuple(sc.current)),
         duration=design.manoeuvre["duration_s"] * factor,
         delay=sc.delay,
+        speed_profile=sc.speed_profile or None,
     )
 
 

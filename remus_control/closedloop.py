@@ -66,7 +66,7 @@ NX, NFIN, NREF = len(STATE_NAMES), len(FIN_NAMES), len(REFERENCE_NAMES)
 #: What changes every plant step: the sample flag, the flag of the instant a delayed command takes
 #: effect, the references, which states the sensors capture and release and the capture's noise,
 #: an external command.
-SEQ = Layout("sample", "apply", ("ref", NREF), ("capture", NX), ("release", NX), ("noise", NX), ("command", NFIN))
+SEQ = Layout("sample", "apply", ("ref", NREF), ("capture", NX), ("release", NX), ("noise", NX), ("command", NFIN), "X_prop")
 
 
 def state_layout(nc: int) -> Layout:
@@ -95,14 +95,12 @@ def measure_function() -> ca.Function:
 
 
 def fixed_layout(ng: int) -> Layout:
-    """What stays fixed through a run: model parameters, current, plant step, propeller, servo, delay mode, gains."""
-    return Layout(
-        ("p", NPARAM), ("current", 3), "dt", "X_prop", "K_prop", ("actuator", ACTUATOR.size), "immediate", ("gains", ng)
-    )
+    """What stays fixed through a run: model parameters, current, plant step, propeller torque, servo, delay mode, gains."""
+    return Layout(("p", NPARAM), ("current", 3), "dt", "K_prop", ("actuator", ACTUATOR.size), "immediate", ("gains", ng))
 
 
 def plant_inputs(fins, offset, f: dict):
-    """The model's input vector by name: fins plus misalignment, the propeller's thrust and torque."""
+    """The model's input vector by name: fins plus misalignment, the propeller's thrust and torque (from ``f``)."""
     return ca.vertcat(*[fins[FIN_NAMES.index(n)] + offset[FIN_NAMES.index(n)] if n in FIN_NAMES else f[n] for n in INPUT_NAMES])
 
 
@@ -127,8 +125,9 @@ def _body(ctrl: ca.Function | None, nc: int, ng: int) -> ca.Function:
     pending_next = ca.if_else(sample, cmd_new, pending)
     fins_next = fin_servo(fins, cmd_next, f["actuator"], f["dt"])
     off = ACTUATOR.split(f["actuator"])["offset"]
-    u0 = plant_inputs(fins, off, f)
-    u1 = plant_inputs(fins_next, off, f)
+    prop = {"X_prop": q["X_prop"], "K_prop": f["K_prop"]}  # thrust held over the step (a speed change steps it)
+    u0 = plant_inputs(fins, off, prop)
+    u1 = plant_inputs(fins_next, off, prop)
     x_next = rk4_step_function()(x, u0, u1, f["p"], f["current"], f["dt"])
     s_next = ca.vertcat(x_next, fins_next, captured, visible, xc_next, cmd_next, pending_next)
     name = f"remus_cl_{ctrl.name() if ctrl is not None else 'external'}"
@@ -187,7 +186,8 @@ def simulate_closed_loop(
     environment : Environment, optional
         Constant current.
     thrust : (X_prop, K_prop), optional
-        Propeller; default the autopilot's trim thrust and the vehicle's torque.
+        Propeller; default the autopilot's trim thrust and the vehicle's torque. ``X_prop``
+        may be a function of time (N; a speed profile's thrust), held over each plant step.
     fins0 : array_like, shape (2,), optional
         Initial fin angles; default the autopilot's trim fins.
     delay : float
@@ -218,7 +218,11 @@ def simulate_closed_loop(
     t = np.arange(n + 1) * dt
     autopilot.reset()
     trim = autopilot.trim
-    X_prop, K_prop = vector(thrust, "thrust", (2,)) if thrust is not None else (trim.u[INPUT_INDEX["X_prop"]], vehicle.K_prop)
+    if thrust is not None and callable(thrust[0]):
+        X_prop, K_prop = np.asarray(thrust[0](t), float), float(thrust[1])
+    else:
+        X_prop, K_prop = vector(thrust, "thrust", (2,)) if thrust is not None else (trim.u[INPUT_INDEX["X_prop"]], vehicle.K_prop)
+        X_prop = np.full(len(t), X_prop)
     fins = np.array([trim.u[INPUT_INDEX[f]] for f in FIN_NAMES]) if fins0 is None else vector(fins0, "fins0", (NFIN,))
     refs = reference(t)
     plan = sensors.plan(n, n_sub, dt)
@@ -229,7 +233,6 @@ def simulate_closed_loop(
         p=model_parameters(vehicle),
         current=environment.vector(),
         dt=dt,
-        X_prop=X_prop,
         K_prop=K_prop,
         actuator=actuator.vector(dt),
         immediate=1.0 if m_delay == 0 else 0.0,
@@ -243,6 +246,7 @@ def simulate_closed_loop(
     seq[:, SEQ.slice("capture")] = plan.capture
     seq[:, SEQ.slice("release")] = plan.release
     seq[:, SEQ.slice("noise")] = plan.noise
+    seq[:, SEQ.index("X_prop")] = X_prop[:-1]
     S_layout = state_layout(autopilot.n_state if ctrl is not None else 0)
     xc0 = autopilot.xc0 if ctrl is not None else []
     s0 = S_layout.pack(x=x0, fins=fins, captured=x0, visible=x0, xc=xc0, cmd=fins, pending=fins)

@@ -14,7 +14,7 @@ from .loops import LOOPS
 from .parameters import is_number
 from .schema import ENVELOPE, LIMIT_CYCLE_DEFAULT, OFF_AXIS_DEFAULTS, ROLL_DEFAULT, UNCERTAINTY, check_table
 
-__all__ = ["design_requirements", "check_envelope", "check_uncertainty", "check_tune"]
+__all__ = ["design_requirements", "check_envelope", "check_uncertainty", "check_tune", "check_schedule"]
 
 
 def design_requirements(where: str, loops: tuple, sample_time: float, delay: float, given: dict) -> tuple[dict, tuple]:
@@ -100,3 +100,28 @@ def check_tune(where: str, table: dict, params: dict) -> dict:
     if not (isinstance(n, int) and not isinstance(n, bool) and 5 <= n <= 5000):
         raise DesignError(f"'tune.max_evaluations' must be an integer in [5, 5000], got {n!r}", where=where)
     return {"free": out, "objective": objective, "max_evaluations": n}
+
+
+def check_schedule(where: str, table, speed: float) -> tuple[tuple, bool]:
+    """The ``[schedule]`` table: ``speeds_m_s`` (increasing, within [0.3, 3.0] m/s, holding the design
+    speed) and ``authority_aware`` (default false); returns both."""
+    if table is None:
+        return (), False
+    if not isinstance(table, dict):
+        raise DesignError("[schedule] must be a table", where=where)
+    for key in table:
+        if key not in ("speeds_m_s", "authority_aware"):
+            raise DesignError(f"unknown key 'schedule.{key}' (allowed: authority_aware, speeds_m_s)", where=where)
+    aware = table.get("authority_aware", False)
+    if not isinstance(aware, bool):
+        raise DesignError(f"key 'schedule.authority_aware' must be true or false, got {aware!r}", where=where)
+    speeds = table.get("speeds_m_s")
+    ok = isinstance(speeds, list) and len(speeds) >= 2 and all(is_number(v) and math.isfinite(v) for v in speeds)
+    if not ok:
+        raise DesignError(f"key 'schedule.speeds_m_s' must be a list of at least 2 speeds (m/s), got {speeds!r}", where=where)
+    speeds = [float(v) for v in speeds]
+    if any(b <= a for a, b in zip(speeds, speeds[1:])) or not (0.3 <= speeds[0] and speeds[-1] <= 3.0):
+        raise DesignError(f"key 'schedule.speeds_m_s' = {speeds} must increase within [0.3, 3.0] m/s", where=where)
+    if not any(abs(s - speed) < 1e-9 for s in speeds):
+        raise DesignError(f"key 'schedule.speeds_m_s' = {speeds} must hold the design speed {speed} m/s", where=where)
+    return tuple(speeds), aware

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .design_checks import check_envelope, check_tune, check_uncertainty, design_requirements
+from .design_checks import check_envelope, check_schedule, check_tune, check_uncertainty, design_requirements
 from .errors import DesignError, ParameterError, TrimError
 from .fileio import check_name, read_toml
 from .loops import LOOPS
@@ -93,6 +93,11 @@ class Design:
         (:mod:`remus_control.autopilots.estimator`); ``"none"``: from the sensors.
     estimator_fin_noise : float
         The filter's fin-equivalent process noise (rad).
+    schedule : tuple
+        Scheduled speeds (m/s; ``[schedule] speeds_m_s``): the design is made at each one's
+        trim and its gains interpolated on the measured surge speed (empty: one design).
+    authority_aware : bool
+        ``[schedule] authority_aware``: scale the depth command limit with the fin left at each trim.
     digest : str
         SHA-256 of the file's bytes.
     """
@@ -121,6 +126,8 @@ class Design:
     sensors: SensorSuite = REMUS_SUITE
     estimator: str = "none"
     estimator_fin_noise: float = DEG
+    schedule: tuple = ()
+    authority_aware: bool = False
 
     def envelope_speeds(self) -> list[float]:
         """The speeds of the envelope grid (m/s), both ends included."""
@@ -161,6 +168,8 @@ class Design:
         from .autopilots import Combined
 
         v = vehicle or self.vehicle()
+        if self.schedule and trim_point is None:
+            return self.scheduled(v, lambda d, tp: d.build_flown(v, tp))
         tp = trim_point or self.trim_point(v)
         comp = self.companion_design()
         if comp is None:
@@ -204,6 +213,42 @@ class Design:
         except TrimError as exc:
             raise DesignError(f"key 'speed' = {self.speed} m/s: {exc}", where=self.path) from None
 
+    def scheduled(self, vehicle: Vehicle, make):
+        """The gain schedule: ``make(design, trim)`` at the trim of every scheduled speed, interpolated on the measured speed.
+
+        With ``[schedule] authority_aware = true`` each member's depth command limit (the
+        method's ``authority_keys``: the depth error or pitch command a dive is flown at)
+        is scaled by the stern-plane authority left at its trim, ``fin limit - |trim
+        delta_s|``, over the design speed's, at most 1: where less fin is left, the vehicle
+        dives more gently and can still level off.
+        """
+        from .autopilots.schedule import Scheduled
+        from .model import STATE_INDEX
+        from .trim import trim
+
+        design_trim = self.trim_point(vehicle)
+        depth = design_trim.x[STATE_INDEX["z"]]
+        members = []
+        for s in self.schedule:
+            try:
+                tp = trim(vehicle, s, depth=depth)
+            except TrimError as exc:
+                why = exc.detail or str(exc)
+                raise DesignError(f"key 'schedule.speeds_m_s': no trim at {s} m/s: {why}", where=self.path) from None
+            members.append(make(self._authority_scaled(tp, design_trim), tp))
+        return Scheduled(self.schedule, members, self.speed, lambda s: trim(vehicle, s, depth=depth))
+
+    def _authority_scaled(self, tp, design_trim) -> Design:
+        key = _methods()[self.method].authority_keys.get("depth")
+        if not self.authority_aware or key is None or "depth" not in self.loops:
+            return self
+        limit = self.actuator["fin_limit_deg"] * DEG
+        ratio = min(1.0, max(0.05, (limit - abs(tp.u[0])) / (limit - abs(design_trim.u[0]))))
+        base = self.param(f"depth.{key}")
+        if base is None:
+            base = next(p.default for p in _methods()[self.method].parameters["depth"] if p.key == key)
+        return self.with_params({f"depth.{key}": base * ratio})
+
     def actuator_model(self, offset=(0.0, 0.0)):
         """The design's fin servos (limit, rate limit, lag) with a misalignment ``offset`` (rad)."""
         from .actuators import Actuator
@@ -232,6 +277,8 @@ class Design:
         from .linearize import decouple_loop, linearize
 
         v = vehicle or self.vehicle()
+        if self.schedule and trim_point is None:
+            return self.scheduled(v, lambda d, tp: d.build(v, tp, estimated))
         tp = trim_point or self.trim_point(v)
         full = linearize(v, tp)
         setup = DesignSetup(
@@ -242,6 +289,7 @@ class Design:
             fin_limit=self.actuator["fin_limit_deg"] * DEG,
             fin_rate=self.actuator["fin_rate_limit_deg_s"] * DEG,
             where=self.path,
+            design_speed=self.speed,
         )
         method = _methods()[self.method]
         built = [method.build(loop, setup, method.settings(loop, self.params[loop])) for loop in self.loops]
@@ -365,6 +413,7 @@ def _from_dict(data: dict[str, Any], where: str, digest: str) -> Design:
     d.sensors = suite_from_table(where, data.get("sensors"), d.sample_time)
     d.estimator = method.estimator if top["estimator"] == "auto" else top["estimator"]
     d.estimator_fin_noise = top["estimator_fin_noise_deg"] * DEG
+    d.schedule, d.authority_aware = check_schedule(where, data.get("schedule"), d.speed)
     d.uncertainty = check_uncertainty(where, data.get("uncertainty", {}), d.envelope, d.sample_time, vehicle.B - vehicle.W)
     d.tune = check_tune(where, data.get("tune", {}), d.params)
     return d

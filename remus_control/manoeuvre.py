@@ -76,6 +76,7 @@ def run_manoeuvre(
     sensors: SensorSuite | None = None,
     environment: Environment | None = None,
     delay: float | None = None,
+    speed_profile=None,
 ) -> RunResult:
     """Fly the design's step manoeuvre (or a variation) on the full nonlinear model.
 
@@ -104,6 +105,10 @@ def run_manoeuvre(
         Servo model (default: the design's), sensors (default: the design's, noise seed 0), current.
     delay : float, optional
         Computation delay (s, default the design's ``computation_delay_s``).
+    speed_profile : sequence of (t, speed), optional
+        Commanded speed from each time on (s, m/s), the first at t = 0: the thrust is the
+        trim thrust at the commanded speed (open loop, stepped at each change), the
+        vehicle's speed follows with its own dynamics. The run starts at the first speed's trim.
     """
     plant = vehicle or design.vehicle()
     ap = autopilot or design.build_flown()
@@ -113,6 +118,8 @@ def run_manoeuvre(
     psi0 = math.radians(m["initial_heading_deg"]) if initial_heading is None else initial_heading
     T = m["duration_s"] if duration is None else duration
     fly_speed = design.speed if speed is None else speed
+    if speed_profile:
+        fly_speed = float(speed_profile[0][1])
     z, psi = STATE_INDEX["z"], STATE_INDEX["psi"]
     try:
         start = trim(plant, fly_speed, depth=ap.trim.x[z])
@@ -149,7 +156,10 @@ def run_manoeuvre(
         actuator=act,
         sensors=sensors if sensors is not None else design.sensors,
         environment=environment,
-        thrust=(start.u[INPUT_INDEX["X_prop"]], plant.K_prop),
+        thrust=(
+            _thrust_profile(plant, speed_profile, ap.trim.x[z]) if speed_profile else start.u[INPUT_INDEX["X_prop"]],
+            plant.K_prop,
+        ),
         fins0=[start.u[INPUT_INDEX[f]] for f in FIN_NAMES],
         delay=design.computation_delay if delay is None else delay,
     )
@@ -167,8 +177,23 @@ def design_margins(design: Design, autopilot, vehicle: Vehicle | None = None, pl
     from .analysis import analyse_loop
 
     v = vehicle or design.vehicle()
+    if hasattr(autopilot, "frozen"):  # a gain schedule: its law frozen at the speed analysed
+        autopilot = autopilot.frozen(None if plant_trim is None else float(plant_trim.x[0]))
     subs = {loop: loop_autopilot(autopilot, loop) for loop in design.loops}
     return Margins({loop: analyse_loop(v, sub, loop, plant_trim=plant_trim) for loop, sub in subs.items()})
+
+
+def _thrust_profile(plant, profile, depth: float):
+    """Thrust (N) as a function of time: the trim thrust of the speed commanded from each time on."""
+    times = np.array([float(t) for t, _ in profile])
+    thrusts = []
+    for _, s in profile:
+        try:
+            thrusts.append(trim(plant, float(s), depth=depth).u[INPUT_INDEX["X_prop"]])
+        except TrimError as exc:
+            raise TrimError(f"no trim at the commanded {s} m/s: {exc}", exc.condition, exc.closest, detail=exc.detail) from None
+    thrusts = np.array(thrusts)
+    return lambda t: thrusts[np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 1)]
 
 
 def loop_autopilot(autopilot, loop: str):

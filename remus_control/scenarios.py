@@ -78,6 +78,7 @@ class Scenario:
     noise_seed: int = 0
     index: int | None = None
     delay: float | None = None  # computation delay, s
+    speed_profile: tuple = ()  # ((t, commanded speed), ...): thrust steps to each speed's trim thrust
     draws: tuple = ()  # ((uncertainty axis, value in file units), ...) of a drawn scenario
 
     def to_dict(self) -> dict:
@@ -89,17 +90,21 @@ class Scenario:
 
 
 def _step_scenarios(design: Design) -> list[Scenario]:
+    """Every step size of each loop the design closes; a combined design holds the other axis (its step 0)
+    in these, so each figure is that loop's (the nominal scenario flies both at once)."""
     out = []
+    hold = {"depth_step": 0.0, "heading_step": 0.0} if len(design.loops) > 1 else {}
     if "depth" in design.loops:
         for dz in DEPTH_STEPS_M:
             for sgn in (1, -1):
-                out.append(Scenario(f"depth step {sgn * dz:+g} m", "steps", depth_step=sgn * dz))
+                out.append(Scenario(f"depth step {sgn * dz:+g} m", "steps", **{**hold, "depth_step": sgn * dz}))
     if "heading" in design.loops:
         for dpsi in HEADING_STEPS_DEG:
             for sgn in (1, -1):
-                out.append(Scenario(f"heading step {sgn * dpsi:+g} deg", "steps", heading_step=sgn * dpsi * DEG))
-        out.append(Scenario("heading 350 -> 10 deg (across north)", "steps", initial_heading=350 * DEG, heading_step=20 * DEG))
-        out.append(Scenario("heading 10 -> 350 deg (across north)", "steps", initial_heading=10 * DEG, heading_step=-20 * DEG))
+                out.append(Scenario(f"heading step {sgn * dpsi:+g} deg", "steps", **{**hold, "heading_step": sgn * dpsi * DEG}))
+        for a, b in ((350, 20), (10, -20)):
+            name = f"heading {a} -> {(a + b) % 360} deg (across north)"
+            out.append(Scenario(name, "steps", **{**hold, "initial_heading": a * DEG, "heading_step": b * DEG}))
     return out
 
 
@@ -120,7 +125,8 @@ def scenario_set(design: Design, name: str = "default") -> list[Scenario]:
     0.5, 1, 2, 5, 10 m up and down; heading 2, 5, 10, 45, 90, 180 deg both ways and
     across north). ``envelope``: the manoeuvre at every speed of the design's envelope
     (flown from that speed's own trim). ``default``: the steps, the envelope, one sample of
-    computation delay, fin misalignment +-2.5 deg on each fin, initial conditions (v, w,
+    computation delay, a speed change (thrust stepped to 2 m/s at 15 s and to 1.25 m/s at 30 s,
+    depth and heading held), fin misalignment +-2.5 deg on each fin, initial conditions (v, w,
     q, r, roll), the other published parameter sets, coefficients +-20 %, current 0.25 m/s
     from four directions, neutral and +1.5 lbf buoyancy, a 20 deg/s fin rate limit with
     0.1 s servo lag, sensor noise. ``seed``: ``default`` plus the seed paper's worst
@@ -138,6 +144,15 @@ def scenario_set(design: Design, name: str = "default") -> list[Scenario]:
         return out
     out += _envelope_scenarios(design, include_design_speed=False)
     out.append(Scenario(f"computation delay one sample ({design.sample_time:g} s)", "delay", delay=design.sample_time))
+    out.append(
+        Scenario(
+            f"speed {design.speed:g} -> 2 -> 1.25 m/s, depth and heading held",
+            "speed",
+            depth_step=0.0,
+            heading_step=0.0,
+            speed_profile=((0.0, design.speed), (15.0, 2.0), (30.0, 1.25)),
+        )
+    )
     offsets = [2.5] + ([5.0] if name == "seed" else [])
     for a in offsets:
         for sgn in (1, -1):

@@ -53,6 +53,7 @@ TOP = {
     "uncertainty": ("table", None, None, None),
     "sensors": ("table", None, None, None),
     "estimator": ("str:auto|kalman|none", None, None, "auto"),
+    "schedule": ("table", None, None, None),
     "estimator_fin_noise_deg": ("float>", 0.0, 10.0, 1.0),
 }
 ACTUATOR = {

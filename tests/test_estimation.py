@@ -90,7 +90,7 @@ def test_estimated_linear_model_is_the_jacobian_of_its_compiled_step():
     """linear() interconnects filter and law with python-control; the casadi step that flies is composed by hand.
     The two must be the same controller."""
     d = load_design(DESIGNS / "depth_heading_lqr.toml")
-    ap = d.build()
+    ap = d.build().base  # the design speed's member of its schedule
     assert isinstance(ap, Estimated)
     lin = ap.linear()
     xc, y, r = ca.SX.sym("xc", ap.n_state), ca.SX.sym("y", 12), ca.SX.sym("r", 2)

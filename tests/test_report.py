@@ -250,6 +250,7 @@ def test_small_step_stays_linear_and_the_design_step_saturates(report):
 
 def test_envelope_and_steps_sections_agree_with_verify(report):
     """The report's envelope and every-step tables are what `verify` says for the same sets."""
+    from remus_control.campaign import margin_rows
     from remus_control.executors import run_campaign
     from remus_control.scenarios import scenario_set
 
@@ -259,7 +260,10 @@ def test_envelope_and_steps_sections_agree_with_verify(report):
     runs = run_campaign(path, scenario_set(d, "steps"))
     assert [r["status"] for r in runs] == [r["status"] for r in m["verification"]["rows"]]
     env = run_campaign(path, scenario_set(d, "envelope"))
-    assert [r["status"] for r in env] == [r["status"] for r in m["envelope"]]  # its margins pass at every speed
+    margins = margin_rows(d, d.build(), d.envelope_speeds())
+    failed_at = {r["speed"] for r in margins if r["status"] == "FAIL"}
+    expect = ["FAIL" if s in failed_at and r["status"] == "PASS" else r["status"] for s, r in zip(d.envelope_speeds(), env)]
+    assert [r["status"] for r in m["envelope"]] == expect  # the run's verdict, and FAIL where a margin fails there
     assert [r["speed_m_s"] for r in m["envelope"]] == d.envelope_speeds()
     assert m["summary"]["companion"].startswith("none needed")
 

@@ -6,6 +6,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+import pytest
+
 PACKAGE = Path(__file__).resolve().parents[1] / "remus_control"
 #: Modules that present results (figures, pages, the command line); computation must not import them.
 PRESENTATION = ("remus_control.report", "remus_control.cli", "remus_control.commands")
@@ -59,3 +61,32 @@ def test_computation_never_imports_presentation():
 def test_no_module_over_about_400_lines():
     sizes = {name: len(path.read_text().splitlines()) for name, path, _ in _modules()}
     assert max(sizes.values()) <= 450, sorted(sizes.items(), key=lambda kv: -kv[1])[:3]
+
+
+HEAVY = ("control", "scipy.signal", "scipy.stats", "matplotlib", "matplotlib.pyplot", "casadi")
+
+
+@pytest.mark.parametrize(
+    ("statement", "allowed"),
+    [
+        ("import remus_control", ()),
+        ("import remus_control.cli", ()),
+        ("from remus_control import load_vehicle", ("casadi",)),
+        ("from remus_control.trim import trim", ("casadi",)),
+        # python-control imports matplotlib.pyplot itself: whatever needs a StateSpace pays for it
+        (
+            "from remus_control.sweep import sweep",
+            ("casadi", "control", "scipy.signal", "scipy.stats", "matplotlib", "matplotlib.pyplot"),
+        ),
+    ],
+)
+def test_imports_load_only_what_they_use(statement, allowed):
+    """Start-up: the package and the CLI import no numerics until a command needs them; trim needs casadi
+    alone (python-control, which pulls scipy.signal, scipy.stats and matplotlib.pyplot, costs ~1 s)."""
+    import subprocess
+    import sys
+
+    code = f"import sys; {statement}; print(','.join(m for m in {HEAVY!r} if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    loaded = set(filter(None, out.split(",")))
+    assert loaded <= set(allowed), (statement, loaded - set(allowed))

@@ -208,8 +208,8 @@ def test_shipped_design_verdicts_are_the_readme_table(name, monkeypatch):
     import verdicts
 
     path = ROOT / f"designs/{name}.toml"
-    steps, default = verdicts.campaign(path, "steps", 1), verdicts.campaign(path, "default", 1)
-    envelope = verdicts.campaign(path, "envelope", 1)
+    steps, default = verdicts.campaign(path, "steps", 2), verdicts.campaign(path, "default", 2)
+    envelope = verdicts.campaign(path, "envelope", 2)
     readme = _readme_verdicts()[name]
     assert [verdicts.cell(steps), verdicts.cell(default), verdicts.cell(envelope), verdicts.binding(default)] == readme[:4]
 

@@ -80,9 +80,13 @@ class Estimated(Autopilot):
     loops : tuple of str, optional
         The loops whose states are estimated (default: every loop ``inner`` closes); the
         others' states reach ``inner`` as measured.
+    filters : dict, optional
+        Loop -> filter matrices (as :func:`kalman_gains` returns) to use instead of designing them.
     """
 
-    def __init__(self, inner: Autopilot, vehicle, sensors, fin_noise: float = math.radians(FIN_NOISE_DEG), loops=None):
+    def __init__(
+        self, inner: Autopilot, vehicle, sensors, fin_noise: float = math.radians(FIN_NOISE_DEG), loops=None, filters=None
+    ):
         super().__init__(inner.trim, inner.dt, inner.fin_limit)
         self.inner = inner
         self.vehicle, self.fin_noise = vehicle, fin_noise
@@ -93,7 +97,11 @@ class Estimated(Autopilot):
         self.declared = inner.declared
         self.limits = inner.limits
         self.sensors = sensors
-        self.filters = {lp: kalman_gains(vehicle, inner.trim, lp, inner.dt, sensors, fin_noise) for lp in self.estimated}
+        filters = filters or {}
+        self.filters = {
+            lp: filters[lp] if lp in filters else kalman_gains(vehicle, inner.trim, lp, inner.dt, sensors, fin_noise)
+            for lp in self.estimated
+        }
         self.states = tuple(s for lp in self.estimated for s in LOOPS[lp].states)
         ne = len(self.states)
         Phi, Gamma, M = np.zeros((ne, ne)), np.zeros((ne, len(FIN_NAMES))), np.zeros((ne, ne))
@@ -179,7 +187,7 @@ class Estimated(Autopilot):
         sub = getattr(self.inner, loop)
         if loop not in self.estimated:
             return sub
-        return Estimated(sub, self.vehicle, self.sensors, self.fin_noise, loops=(loop,))
+        return Estimated(sub, self.vehicle, self.sensors, self.fin_noise, loops=(loop,), filters={loop: self.filters[loop]})
 
     def __getattr__(self, name):
         # ``depth`` / ``heading`` of a combined autopilot, each with its filter (hasattr is False otherwise)

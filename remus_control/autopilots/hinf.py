@@ -189,12 +189,14 @@ def _params(unit: str, error_max_default: float, factor: float) -> tuple:
 class HinfMethod(Method):
     """H-infinity mixed sensitivity (S/KS, python-control mixsyn) on each loop, sampled by Tustin."""
 
+    authority_keys = {"depth": "error_max_m"}
     name = "hinf"
     description = "H-infinity mixed sensitivity (S/KS) on the fin -> (tracked, inner) plant; LTI autopilot with anti-windup"
     parameters = {"depth": _params("m", 2.0, 1.0), "heading": _params("deg", 30.0, DEG)}
 
     @classmethod
     def build(cls, loop, setup, settings):
+        settings = dict(settings, ks_gain=settings["ks_gain"] * setup.pressure_ratio)  # the fin's force is weighed
         K, gamma = mixed_sensitivity(setup.models[loop], loop, settings, setup.dt, setup.where)
         ap = LTIAutopilot(
             setup.trim,

@@ -149,12 +149,15 @@ LQR_PARAMS = {
 class LQRMethod(Method):
     """Discrete LQR with integral action on the decoupled model of each loop."""
 
+    authority_keys = {"depth": "error_max_m"}
     name = "lqr"
     description = "discrete LQR with integral action (python-control dlqr) on the loop's decoupled ZOH model"
     parameters = LQR_PARAMS
 
     @classmethod
     def build(cls, loop, setup, settings):
+        s = dict(settings)
+        s["R"] = s["R"] * setup.pressure_ratio**2  # the fin's force is weighed: same bandwidth at every scheduled speed
         return LQRAutopilot(
-            setup.trim, setup.dt, setup.fin_limit, spec=LOOPS[loop], model=setup.models[loop], where=setup.where, **settings
+            setup.trim, setup.dt, setup.fin_limit, spec=LOOPS[loop], model=setup.models[loop], where=setup.where, **s
         )

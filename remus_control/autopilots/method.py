@@ -98,6 +98,10 @@ class DesignSetup:
         Fin rate limit (rad/s; inf: none).
     where : str
         The design file (for error messages).
+    design_speed : float or None
+        The speed the file's gains and weights are meant at (None: the trim's). A gain
+        schedule builds members at other trims; :attr:`pressure_ratio` tells a method how
+        much more (or less) force its fins make there.
     """
 
     trim: Any
@@ -107,6 +111,20 @@ class DesignSetup:
     fin_limit: float
     fin_rate: float = math.inf
     where: str = "design"
+    design_speed: float | None = None
+
+    @property
+    def pressure_ratio(self) -> float:
+        """Dynamic pressure at the trim over that at the design speed, ``(u / u_design)^2``: fin force per rad scales with it.
+
+        Methods keep the loop's bandwidth across a schedule with it: the PID divides its
+        fin gains by it (and its depth-to-pitch gains by its square root: depth rate per
+        pitch grows with speed), LQR and MPC weigh the fin *force* (``R`` and ``S`` times its
+        square), the H-infinity fin weight is multiplied by it.
+        """
+        if self.design_speed is None:
+            return 1.0
+        return (float(self.trim.x[0]) / self.design_speed) ** 2
 
 
 class Method:
@@ -120,6 +138,8 @@ class Method:
         Loop name -> tuple of :class:`Param`. The loops a method supports are its keys.
     description : str
         One line for the docs.
+    authority_keys : dict
+        Loop -> file key of the command limit a gain schedule scales with the fin authority.
     estimator : str
         What a design of this method flies with unless its file says otherwise:
         ``"kalman"`` (a state-feedback method: its states come through a Kalman
@@ -130,6 +150,9 @@ class Method:
     parameters: ClassVar[dict] = {}
     description: ClassVar[str] = ""
     estimator: ClassVar[str] = "kalman"
+    #: Loop -> the file key of the command limit a gain schedule scales with the fin authority left at
+    #: each speed's trim (the depth error or pitch command a dive is flown at); see ``Design.scheduled``.
+    authority_keys: ClassVar[dict] = {}
 
     @classmethod
     def loops(cls) -> tuple:

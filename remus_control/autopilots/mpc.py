@@ -355,6 +355,7 @@ MPC_PARAMS = {
 class MPCMethod(Method):
     """Linear MPC (condensed QP, DAQP or qpOASES) on each loop's decoupled model."""
 
+    authority_keys = {"depth": "theta_max_deg"}
     name = "mpc"
     description = "linear MPC: condensed QP, hard fin angle and rate limits, soft pitch or yaw-rate limit, integral action"
     parameters = MPC_PARAMS
@@ -362,6 +363,7 @@ class MPCMethod(Method):
     @classmethod
     def build(cls, loop, setup, settings):
         s = dict(settings)
+        s["R"], s["S"] = s["R"] * setup.pressure_ratio**2, s["S"] * setup.pressure_ratio**2  # the fin's force is weighed
         hard = s.pop("pitch_limit", "soft") == "hard"
         mpc = MPCSettings(Q=tuple(s.pop("Q")), hard=hard, fin_rate=setup.fin_rate, **s)
         return MPCAutopilot(

@@ -254,6 +254,7 @@ class PIDMethod(Method):
     """Cascaded PID depth autopilot and PI(D) heading autopilot."""
 
     estimator = "none"  # reads depth, pitch, pitch rate (heading, yaw rate) from the sensors
+    authority_keys = {"depth": "theta_max_deg"}
     name = "pid"
     description = "depth cascade PID (depth -> pitch -> stern plane) and heading PI with yaw-rate damping"
     parameters = {"depth": PID_DEPTH_PARAMS, "heading": PID_HEADING_PARAMS}
@@ -261,7 +262,15 @@ class PIDMethod(Method):
     @classmethod
     def build(cls, loop, setup, settings):
         klass = PIDDepth if loop == "depth" else PIDHeading
-        return klass(setup.trim, setup.dt, setup.fin_limit, **settings)
+        q = setup.pressure_ratio  # 1 at the design speed; a schedule's members keep the loop's bandwidth
+        s = dict(settings)
+        fin_gains = ("kp_theta", "ki_theta", "kq") if loop == "depth" else ("kp", "ki", "kr")
+        for k in fin_gains:
+            s[k] = s[k] / q
+        if loop == "depth":
+            for k in ("kp_z", "ki_z", "kd_z"):
+                s[k] = s[k] / math.sqrt(q)
+        return klass(setup.trim, setup.dt, setup.fin_limit, **s)
 
 
 class PresteroPDMethod(Method):

@@ -11,12 +11,14 @@ import base64
 import datetime
 import json
 import math
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..designs import load_design
-from ..errors import DesignError, RemusControlError
+from ..errors import ArgumentError, DesignError, RemusControlError
+from ..executors import process_pool
 from ..fileio import OutputFolder
 from ..formatting import format_value
 from ..version import __version__
@@ -184,14 +186,18 @@ def _hex(name: str) -> str:
     return f"#{int(r * 255):02x}{int(g * 255):02x}{int(b * 255):02x}"
 
 
-def build_all(folder: str | Path, out: str | Path = "reports", progress: bool | None = None) -> list[ReportResult]:
+def build_all(
+    folder: str | Path, out: str | Path | OutputFolder = "reports", progress: bool | None = None, jobs: int | None = None
+) -> list[ReportResult]:
     """A report for every ``*.toml`` design in ``folder`` and the comparison page ``out/index.html``.
 
     A design that fails is listed on the comparison page with its error; the
     others are still built. Two designs of one name are an error before anything is
     written. If the batch stops early (an error outside the package, Ctrl-C), the
     comparison page is still rewritten to say which designs were not rebuilt.
-    Progress is shown on a terminal only.
+    Progress is shown on a terminal only. ``jobs`` worker processes build the reports
+    side by side (default: one per core, at most one per design); the pages are the
+    same bytes whatever the number (each report is computed and drawn whole in one process).
     """
     from tqdm import tqdm
 
@@ -215,23 +221,42 @@ def build_all(folder: str | Path, out: str | Path = "reports", progress: bool | 
         names[name] = f
     target = out if isinstance(out, OutputFolder) else OutputFolder(out)
     target.check("index.html", *names)  # refuse before the first report, not after the last
-    figures.set_designs(f.stem for f in files)
+    figures.set_designs(f.stem for f in files)  # before the workers fork: every page colours a design alike
     if progress is None:
         progress = sys.stderr.isatty()
+    if jobs is None:
+        jobs = min(len(files), os.cpu_count() or 1)
+    if not (isinstance(jobs, int) and jobs >= 1):
+        raise ArgumentError(f"must be an integer >= 1, got {jobs!r}", where="jobs")
     results: list[ReportResult] = []
+    pool = process_pool(min(jobs, len(files))) if jobs > 1 and len(files) > 1 else None
     try:
-        for f in tqdm(files, desc="reports", unit="design", disable=not progress):
-            try:
-                results.append(build_report(f, target))
-            except RemusControlError as exc:
-                results.append(ReportResult(f.stem, None, error=f"{type(exc).__name__}: {exc}"))
+        tasks = [(str(f), str(target.path), target.flag) for f in files]
+        built = pool.imap(_build_one, tasks) if pool is not None else map(_build_one, tasks)
+        for res in tqdm(built, total=len(files), desc="reports", unit="design", disable=not progress):
+            results.append(res)
     except BaseException as exc:
+        if pool is not None:
+            pool.terminate()  # Ctrl-C or a bug: stop every worker now
         why = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
         rest = [ReportResult(f.stem, None, error=f"not rebuilt: the batch stopped ({why})") for f in files[len(results) :]]
         _write_index(target, results + rest)
         raise
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
     _write_index(target, results)
     return results
+
+
+def _build_one(task) -> ReportResult:
+    """One design's report (in a worker process or here); an expected failure is a row of the comparison page."""
+    path, out, flag = task
+    try:
+        return build_report(path, OutputFolder(out, flag))
+    except RemusControlError as exc:
+        return ReportResult(Path(path).stem, None, error=f"{type(exc).__name__}: {exc}")
 
 
 def _write_index(target: OutputFolder, results: list[ReportResult]) -> Path:
@@ -244,6 +269,10 @@ def _write_index(target: OutputFolder, results: list[ReportResult]) -> Path:
             comp.append(
                 {"title": f"{loop} steps", "alt": f"overlaid {loop} step responses", "b64": base64.b64encode(png).decode()}
             )
+    env_entries = [(r.name, r.metrics["envelope"]) for r in results if r.metrics and r.metrics.get("envelope")]
+    if env_entries:
+        png = figures.png_bytes(figures.envelope_comparison(env_entries))
+        comp.append({"title": "margins vs speed", "alt": "margins vs speed, every design", "b64": base64.b64encode(png).decode()})
     generated = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     html = environment().get_template("index.html.j2").render(rows=rows, figs=comp, generated=generated, version=__version__)
     return target.write("index.html", html)

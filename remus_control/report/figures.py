@@ -28,6 +28,7 @@ __all__ = [
     "off_axis",
     "pole_zero",
     "envelope",
+    "envelope_comparison",
     "comparison",
 ]
 
@@ -368,6 +369,34 @@ def envelope(name, rows, requirements):
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.4)
     fig.suptitle(f"{name}: margins at each speed's own trim, and the manoeuvre flown there", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def envelope_comparison(entries):
+    """Margins at each speed's own trim for every design, overlaid (scheduled and unscheduled side by side).
+
+    ``entries``: (name, envelope rows of its report). A speed without trim is left out
+    of a design's line (NaN breaks it).
+    """
+    keys = (
+        ("gain_margin_db", "gain margin (dB)"),
+        ("phase_margin_deg", "phase margin (deg)"),
+        ("delay_margin_s", "delay margin (s)"),
+    )
+    fig, axs = plt.subplots(1, 3, figsize=(13, 3.8))
+    for name, rows in entries:
+        s = [r["speed_m_s"] for r in rows]
+        for ax, (key, _) in zip(axs, keys):
+            y = [r["margins"].get(key, np.nan) if r["status"] != "INFEASIBLE" else np.nan for r in rows]
+            y = [np.nan if isinstance(v, str) else v for v in y]
+            ax.plot(s, y, "o-", color=colour(name), label=name, ms=3)
+    for ax, (_, label) in zip(axs, keys):
+        ax.set_xlabel("speed (m/s)")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.4)
+    axs[0].legend(fontsize=7, loc="best")
+    fig.suptitle("margins at each speed's own trim, every design (its gains, or its schedule frozen there)", fontsize=10)
     fig.tight_layout()
     return fig
 

@@ -1,0 +1,125 @@
+"""Gain scheduling on the measured surge speed: bumpless, frozen-gain analysis, and what it buys at 2.5 m/s."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from remus_control.autopilots.schedule import Scheduled, interpolation_weights
+from remus_control.campaign import fly, margin_rows
+from remus_control.designs import load_design
+from remus_control.errors import DesignError
+from remus_control.manoeuvre import design_margins
+from remus_control.model import STATE_INDEX
+from remus_control.scenarios import Scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+DESIGNS = ROOT / "designs"
+ENVELOPE = "\n[envelope]\nspeed_min_m_s = 1.25\nspeed_max_m_s = 2.5\n"
+SCHEDULE = "\n[schedule]\nspeeds_m_s = [1.25, 1.5, 1.75, 2.0, 2.25, 2.5]\nauthority_aware = true\n"
+
+
+def _pair(tmp_path):
+    base = (DESIGNS / "depth_lqr.toml").read_text() + ENVELOPE
+    (tmp_path / "fixed.toml").write_text(base)
+    (tmp_path / "scheduled.toml").write_text(base + SCHEDULE)
+    return load_design(tmp_path / "fixed.toml"), load_design(tmp_path / "scheduled.toml")
+
+
+def test_weights_are_hat_functions_clamped_to_the_grid():
+    grid = [1.25, 1.5, 2.0]
+    assert list(interpolation_weights(grid, 1.0)) == [1.0, 0.0, 0.0]
+    assert list(interpolation_weights(grid, 1.375)) == pytest.approx([0.5, 0.5, 0.0])
+    assert list(interpolation_weights(grid, 1.75)) == pytest.approx([0.0, 0.5, 0.5])
+    assert list(interpolation_weights(grid, 3.0)) == [0.0, 0.0, 1.0]
+
+
+def test_the_scheduled_command_is_continuous_across_a_grid_point(tmp_path):
+    """Bumpless: across 1.75 m/s the command changes in proportion to the speed change, though the two
+    neighbouring members command visibly different fins there (a switched schedule would jump)."""
+    _, d = _pair(tmp_path)
+    ap = d.build()
+    assert isinstance(ap, Scheduled) and ap.interpolated
+    y = ap.trim.x.copy()
+    y[STATE_INDEX["z"]] += 0.3  # a depth error, so the fins move
+    ref = np.array([ap.trim.x[STATE_INDEX["z"]], 0.0])
+
+    def command(autopilot, u):
+        autopilot.reset()
+        yy = y.copy()
+        yy[STATE_INDEX["u"]] = u
+        return autopilot.step(yy, ref)
+
+    def gap(eps):
+        return np.max(np.abs(command(ap, 1.75 + eps) - command(ap, 1.75 - eps)))
+
+    # the gap closes in proportion to the speed difference: no step at the grid point
+    assert gap(1e-5) == pytest.approx(gap(1e-3) / 100, rel=0.05)
+    k = d.schedule.index(1.75)
+    jump = np.max(np.abs(command(ap.members[k - 1], 1.75) - command(ap.members[k], 1.75)))
+    assert jump > 1000 * gap(1e-5)
+
+
+def test_frozen_gains_are_the_members_at_grid_points_and_their_mean_between(tmp_path):
+    _, d = _pair(tmp_path)
+    ap = d.build()
+    k = d.schedule.index(2.0)
+    assert np.array_equal(ap.frozen(2.0).gains, ap.members[k].gains)
+    mid = ap.frozen(2.125).gains
+    np.testing.assert_allclose(mid, 0.5 * (ap.members[k].gains + ap.members[k + 1].gains), rtol=1e-12)
+    assert ap.frozen(2.125).trim.x[0] == pytest.approx(2.125, abs=0.01)
+
+
+def test_unscheduled_design_fails_at_2_5_m_s_where_the_scheduled_one_passes(tmp_path):
+    """depth_lqr designed at 1.5 m/s alone: at 2.5 m/s its 5 m dive overshoots ~20 % and its delay margin
+    falls to 0.06 s; designed at every 0.25 m/s and interpolated, it passes there."""
+    fixed, sched = _pair(tmp_path)
+    bad = fly(fixed, fixed.build_flown(), Scenario("fast", speed=2.5))
+    good = fly(sched, sched.build_flown(), Scenario("fast", speed=2.5))
+    assert bad["status"] == "FAIL" and bad["metrics"]["depth_overshoot_pct"] > 10
+    assert good["status"] == "PASS"
+    dm_fixed = [r for r in margin_rows(fixed, fixed.build(), [2.5]) if r["metric"] == "delay_margin_s"][0]
+    dm_sched = [r for r in margin_rows(sched, sched.build(), [2.5]) if r["metric"] == "delay_margin_s"][0]
+    assert not dm_fixed["passed"] and dm_sched["passed"]
+
+
+def test_frozen_midpoints_catch_a_blend_the_grid_points_miss():
+    """depth_heading_hinf blends H-infinity controllers of different order: stable at every scheduled
+    speed, but the blend halfway between duplicates each member's integrator; the frozen-gain check
+    at the midpoint reports it (a closed-loop mode on the unit circle), which grid points alone would not."""
+    d = load_design(DESIGNS / "depth_heading_hinf.toml")
+    ap = d.build()
+    assert isinstance(ap, Scheduled) and not ap.interpolated
+    at_grid = design_margins(d, ap, plant_trim=ap.trim_at(1.75))
+    at_mid = design_margins(d, ap, plant_trim=ap.trim_at(1.625))
+    assert all(a.closed_loop_stable for a in at_grid.loops.values())
+    assert not all(a.closed_loop_stable for a in at_mid.loops.values())
+
+
+@pytest.mark.parametrize(
+    ("table", "message"),
+    [
+        ("[schedule]\nspeeds_m_s = [1.25, 1.75]\n", r"must hold the design speed 1.5"),
+        ("[schedule]\nspeeds_m_s = [1.5, 1.25]\n", r"must increase"),
+        ("[schedule]\nspeeds_m_s = [1.5]\n", r"at least 2 speeds"),
+        ("[schedule]\nspeeds_m_s = [1.0, 1.5]\n", r"schedule.speeds_m_s': no trim at 1.0 m/s"),
+        ("[schedule]\nspeeds_m_s = [1.5, 2.0]\nauthority_aware = 1\n", r"authority_aware' must be true or false"),
+        ("[schedule]\nspeeds = [1.5, 2.0]\n", r"unknown key 'schedule.speeds'"),
+    ],
+)
+def test_schedule_errors_name_the_key(tmp_path, table, message):
+    p = tmp_path / "d.toml"
+    p.write_text((DESIGNS / "depth_lqr.toml").read_text() + "\n" + table)
+    with pytest.raises(DesignError, match=message):
+        load_design(p).build()
+
+
+def test_pressure_scaling_keeps_the_loop_bandwidth(tmp_path):
+    """A member at 2.5 m/s weighs the fin force: its crossover stays near the design speed's, where the
+    unscaled LQR at 2.5 m/s would cross over ~ (2.5/1.5)^2 faster."""
+    fixed, sched = _pair(tmp_path)
+    ap = sched.build()
+    wc_design = design_margins(sched, ap).loops["depth"].gain_crossover_rad_s
+    wc_fast = design_margins(sched, ap, plant_trim=ap.trim_at(2.5)).loops["depth"].gain_crossover_rad_s
+    wc_fixed_fast = design_margins(fixed, fixed.build(), plant_trim=ap.trim_at(2.5)).loops["depth"].gain_crossover_rad_s
+    assert wc_fast < 1.6 * wc_design < wc_fixed_fast
