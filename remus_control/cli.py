@@ -16,7 +16,8 @@ import sys
 import traceback
 import warnings
 
-from .commands import cmd_linearize, cmd_report, cmd_run, cmd_simulate, cmd_sweep, cmd_trim, cmd_tune, cmd_verify
+from .commands import cmd_linearize, cmd_report, cmd_run, cmd_simulate, cmd_sweep, cmd_trim, cmd_verify
+from .commands_design import cmd_export, cmd_tune
 from .errors import RemusControlError, UsageError
 
 EXIT_OK, EXIT_FAILED, EXIT_ERROR, EXIT_BUG, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
@@ -96,6 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("report", help="design report(s): HTML, Markdown, metrics.json")
     s.add_argument("target", help="a design file, or a folder of designs (adds the comparison page)")
     s.add_argument("--out", default="reports", help="output folder (default: reports/)")
+    s.add_argument("--jobs", type=_int_in(1, 256), default=None, help="worker processes for a folder (default: one per core)")
     s.set_defaults(func=cmd_report)
 
     s = sub.add_parser("verify", help="closed-loop verification campaign on the nonlinear model (exit 0: all pass)")
@@ -143,6 +145,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--monte-carlo", type=_int_in(1, 10_000), default=0, metavar="N", help="judge on N Monte Carlo runs instead")
     s.add_argument("--force", action="store_true", help="replace an existing output file")
     s.set_defaults(func=cmd_tune)
+
+    s = sub.add_parser("export", help="the design's autopilot as self-contained C99 (header, source, README)")
+    s.add_argument("design")
+    s.add_argument("--out", default="export", help="output folder (default: export/); the files go into <out>/<name>/")
+    s.add_argument("--check", action="store_true", help="compile it and require the Python autopilot's commands and trajectory")
+    s.set_defaults(func=cmd_export)
     return p
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from .errors import ParameterError, UsageError
 from .formatting import format_value
 
-__all__ = ["cmd_simulate", "cmd_trim", "cmd_linearize", "cmd_sweep", "cmd_run", "cmd_report", "cmd_verify", "cmd_tune"]
+__all__ = ["cmd_simulate", "cmd_trim", "cmd_linearize", "cmd_sweep", "cmd_run", "cmd_report", "cmd_verify"]
 
 
 def _print_table(rows: dict, fmt: str = "{:>12.5g}") -> None:
@@ -250,7 +250,7 @@ def cmd_report(args) -> int:
 
     target = Path(args.target)
     if target.is_dir():  # a folder of designs: one report each and the comparison page
-        results = build_all(target, args.out)
+        results = build_all(target, args.out, jobs=args.jobs)
         failed = [r for r in results if r.error]
         for r in results:
             status = "FAILED: " + r.error if r.error else ("PASS" if r.metrics["passed"] else "FAIL (requirements)")
@@ -404,43 +404,3 @@ def _worst_case(args, d, ranges: dict) -> int:
         print(f"wrote {out.write(f'{d.name}_worst_case.csv', run.trajectory.csv_text())}")
         print(f"wrote {out.write(f'{d.name}_worst_case.png', png_bytes(fig))}")
     return 1 if w.found_failure else 0
-
-
-def cmd_tune(args) -> int:
-    from .tune import tune
-
-    res = tune(
-        args.design,
-        args.out,
-        max_evaluations=args.max_evaluations,
-        seed=args.seed,
-        scenarios=args.scenarios,
-        monte_carlo=args.monte_carlo,
-        force=args.force,
-    )
-    d = res.design
-    print(
-        f"tune {d.name}: objective {d.tune['objective']}, {res.evaluations} linear and "
-        f"{res.nonlinear_evaluations} nonlinear evaluations, judged on {res.judged_on}"
-    )
-    if res.start_failed:
-        shown = ", ".join(res.start_failed[:6]) + (", ..." if len(res.start_failed) > 6 else "")
-        print(f"  the starting design fails its requirements there: {shown}")
-    if res.kept_start:
-        print(
-            f"  the starting design meets every requirement and no candidate beat its objective "
-            f"({format_value(res.objective_before)}): nothing written"
-        )
-        return 0
-    if not res.passed:
-        print(f"  no candidate met every requirement on the nonlinear model; binding: {', '.join(res.binding[:5])}")
-        return 1
-    for k, v in res.values.items():
-        print(f"  {k:<32} -> {v:.6g}")
-    keys = [k for k in res.before if k in res.after]
-    print(f"  {'figure':<32} {'before':>12} {'after':>12}")
-    for k in keys:
-        print(f"  {k:<32} {format_value(res.before[k]):>12} {format_value(res.after[k]):>12}")
-    print(f"  objective {format_value(res.objective_before)} -> {format_value(res.objective_after)}")
-    print(f"wrote {res.path}")
-    return 0

@@ -20,6 +20,7 @@ __all__ = [
     "UsageError",
     "OutputError",
     "SimulationError",
+    "ExportError",
     "TrimError",
     "SolverError",
     "RemusControlWarning",
@@ -85,6 +86,12 @@ class OutputError(RemusControlError, OSError):
     """An output cannot be written, or writing it would replace or escape what it must not."""
 
     what = "cannot write output"
+
+
+class ExportError(RemusControlError, RuntimeError):
+    """A design cannot be exported as C, or its export does not match the Python autopilot."""
+
+    what = "cannot export"
 
 
 class SimulationError(RemusControlError, RuntimeError):

@@ -1,0 +1,375 @@
+"""Autopilots as embeddable C99: the step that was verified, as code a vehicle can run.
+
+:func:`export_design` writes, for a design's autopilot *as it flies* (companion,
+Kalman filter, gain schedule and saturations included), three files into a folder:
+
+``<name>.h``
+    Plain structs for the measured signals (one named field per signal the autopilot
+    reads, SI units, the sensor that provides it), the references and the fin
+    commands; the autopilot's state (fixed size: controller state, the last command
+    and casadi's work arrays); ``init``/``reset``/``step``.
+``<name>.c``
+    casadi's C code generation of the autopilot step (the very casadi Function that
+    runs inside the compiled closed loop of every verification), its gain table (every
+    entry named: schedule grid, member gains, filter matrices, trim, limits) and the
+    initial controller state, written with round-trip precision; no allocation, no
+    dependency beyond ``libm``.
+``README.md``
+    How to call it, what each signal is, the limits the design was verified under and
+    the SHA-256 of the design file (the one its report shows).
+
+:func:`remus_control.export_check.check_export` proves the export is the verified autopilot.
+
+A method whose step is not a casadi Function (linear MPC: a QP per sample in Python)
+cannot be exported; the error says so.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+
+from .designs import Design
+from .errors import ExportError
+from .fileio import OutputFolder
+from .loops import REFERENCE_NAMES
+from .model import STATE_INDEX, STATE_NAMES
+from .version import __version__
+
+__all__ = ["Export", "export_design", "c_identifier", "gain_labels", "SIGNALS", "REFERENCES", "COMMANDS"]
+
+#: Meaning and SI unit of each state a measured struct may carry.
+SIGNALS = {
+    "u": ("m/s", "surge velocity, body x"),
+    "v": ("m/s", "sway velocity, body y"),
+    "w": ("m/s", "heave velocity, body z (down)"),
+    "p": ("rad/s", "roll rate"),
+    "q": ("rad/s", "pitch rate"),
+    "r": ("rad/s", "yaw rate"),
+    "x": ("m", "north position"),
+    "y": ("m", "east position"),
+    "z": ("m", "depth, positive down"),
+    "phi": ("rad", "roll angle"),
+    "theta": ("rad", "pitch angle, nose up positive"),
+    "psi": ("rad", "heading"),
+}
+REFERENCES = {"z_ref": ("m", "commanded depth, positive down"), "psi_ref": ("rad", "commanded heading")}
+COMMANDS = {"delta_s": ("rad", "stern-plane (elevator) angle, absolute"), "delta_r": ("rad", "rudder angle, absolute")}
+
+
+def c_identifier(name: str) -> str:
+    """A C identifier prefix from a design name (lower case, ``[a-z0-9_]``, not starting with a digit)."""
+    ident = re.sub(r"[^0-9a-zA-Z_]", "_", name).lower().strip("_") or "autopilot"
+    return f"ap_{ident}" if ident[0].isdigit() else ident[:48]
+
+
+def _leaf_labels(layout) -> list[str]:
+    out = []
+    for name in layout.names:
+        s = layout.slice(name)
+        n = s.stop - s.start
+        out += [name] if n == 1 else [f"{name}[{k}]" for k in range(n)]
+    return out
+
+
+def gain_labels(ap) -> list[str]:
+    """A name for every entry of an autopilot's gain vector (``schedule.speed[0]``, ``u_1.50.inner.depth.kp``, ...)."""
+    if hasattr(ap, "members"):  # scheduled: the speed grid, then each member's gains
+        head = [f"schedule.speed_m_s[{i}]" for i in range(len(ap.speeds))]
+        return head + [f"at_{s:.2f}_m_s.{lab}" for s, m in zip(ap.speeds, ap.members) for lab in gain_labels(m)]
+    if hasattr(ap, "filter_layout") and ap.casadi_step is not None:  # Kalman filter in front
+        return [f"inner.{lab}" for lab in gain_labels(ap.inner)] + [f"filter.{lab}" for lab in _leaf_labels(ap.filter_layout)]
+    if hasattr(ap, "depth") and hasattr(ap, "heading"):
+        return [f"depth.{lab}" for lab in gain_labels(ap.depth)] + [f"heading.{lab}" for lab in gain_labels(ap.heading)]
+    labels = _leaf_labels(ap.gain_layout)
+    return labels if len(labels) == len(ap.gains) else [f"gains[{k}]" for k in range(len(ap.gains))]
+
+
+@dataclass
+class Export:
+    """What :func:`export_design` wrote."""
+
+    design: Design
+    folder: Path
+    c_name: str
+    files: dict
+    signals: tuple
+    n_state: int
+    sizes: dict
+    autopilot: object = field(repr=False, default=None)
+
+
+def _core(ap, c_name: str) -> ca.Function:
+    step = ap.casadi_step
+    if step is None:
+        raise ExportError(
+            f"method {ap.method!r} has no casadi step to generate C from: linear MPC solves its QP with DAQP each sample, "
+            "whose casadi code generation needs DAQP's own C library; PID, LQR, H-infinity and their scheduled, "
+            "filtered and combined forms export",
+            where="method",
+        )
+    xc, y = ca.SX.sym("xc", ap.n_state), ca.SX.sym("y", len(STATE_NAMES))
+    ref, g = ca.SX.sym("ref", len(REFERENCE_NAMES)), ca.SX.sym("gains", len(ap.gains))
+    xn, cmd = step(xc, y, ref, g)
+    return ca.Function(f"{c_name}_core", [xc, y, ref, g], [xn, cmd], ["xc", "y", "ref", "gains"], ["xc_next", "cmd"])
+
+
+def _used_signals(core: ca.Function) -> tuple:
+    xc, y = ca.SX.sym("xc", core.size1_in(0)), ca.SX.sym("y", core.size1_in(1))
+    ref, g = ca.SX.sym("ref", core.size1_in(2)), ca.SX.sym("g", core.size1_in(3))
+    out = ca.vertcat(*core(xc, y, ref, g))
+    return tuple(s for s in STATE_NAMES if ca.depends_on(out, y[STATE_INDEX[s]]))
+
+
+def _num(v: float) -> str:
+    """A double literal that reads back to the same bits."""
+    r = repr(float(v))
+    return r if any(c in r for c in ".eEn") else r + ".0"
+
+
+def _sensor_of(design: Design, state: str) -> str:
+    for c in design.sensors.channels:
+        if state in c.states:
+            rate = "every sample" if c.period_s is None else f"{1 / c.period_s:g} Hz"
+            return f"{c.name}, {rate}, latency {c.latency_s:g} s"
+    return "ideal (no sensor model)"
+
+
+def _header(design: Design, c: str, signals, n_state: int, sizes: dict) -> str:
+    C = c.upper()
+    field_lines = "\n".join(f"    double {s};  /* {SIGNALS[s][0]}: {SIGNALS[s][1]} ({_sensor_of(design, s)}) */" for s in signals)
+    ref_lines = "\n".join(f"    double {k};  /* {u}: {what} */" for k, (u, what) in REFERENCES.items())
+    cmd_lines = "\n".join(f"    double {k};  /* {u}: {what} */" for k, (u, what) in COMMANDS.items())
+    return f"""/* {c}.h: the {design.name!s} autopilot as C99, generated by remus-control {__version__}.
+ * Design file SHA-256 {design.digest}. Do not edit: export the design again.
+ * Call {c}_step once every {C}_SAMPLE_TIME_S seconds. No allocation; depends on libm only. */
+#ifndef {C}_H
+#define {C}_H
+
+#ifdef __cplusplus
+extern "C" {{
+#endif
+
+#define {C}_SAMPLE_TIME_S {_num(design.sample_time)}
+#define {C}_FIN_LIMIT_RAD {_num(design.actuator["fin_limit_deg"] * math.pi / 180)}
+#define {C}_N_STATE {n_state}
+
+/* The latest value of every signal the autopilot reads (hold a value between sensor updates). */
+typedef struct {{
+{field_lines}
+}} {c}_measured;
+
+typedef struct {{
+{ref_lines}
+}} {c}_reference;
+
+typedef struct {{
+{cmd_lines}
+}} {c}_command;
+
+/* Everything the autopilot keeps between samples: fixed size, owned by the caller. */
+typedef struct {{
+    double xc[{max(n_state, 1)}];  /* controller state (integrators, filter, estimator) */
+    double last[2];  /* last command given, rad */
+    long long int iw[{max(sizes["iw"], 1)}];  /* work (casadi) */
+    double w[{max(sizes["w"], 1)}];  /* work (casadi) */
+}} {c}_state;
+
+/* Initialise a state (work arrays cleared, controller at its initial state). */
+void {c}_init({c}_state *s);
+/* Back to the initial controller state (integrators, filter estimate, last command = trim fins). */
+void {c}_reset({c}_state *s);
+/* One sample: measurements and references in, fin commands out. Returns 0; returns 1, holds the
+ * last command and leaves the state untouched if any input is not finite. */
+int {c}_step({c}_state *s, const {c}_measured *m, const {c}_reference *ref, {c}_command *cmd);
+
+#ifdef __cplusplus
+}}
+#endif
+
+#endif /* {C}_H */
+"""
+
+
+def _source(design: Design, ap, core: ca.Function, c: str, signals, sizes: dict) -> str:
+    gen = ca.CodeGenerator(
+        f"{c}.c", {"with_header": False, "prefix": f"{c}_", "casadi_real": "double", "casadi_int": "long long int"}
+    )
+    gen.add(core)
+    casadi_code = gen.dump()
+    labels = gain_labels(ap)
+    gains = "\n".join(f"    {_num(v)},  /* {k}: {lab} */" for k, (v, lab) in enumerate(zip(ap.gains, labels)))
+    xc0 = ", ".join(_num(v) for v in ap.xc0) or "0.0"
+    trim = ap.trim_command()
+    inputs = [f"m->{s}" for s in signals] + ["ref->z_ref", "ref->psi_ref"]
+    finite = " && ".join(f"isfinite({v})" for v in inputs) or "1"
+    y_fill = "\n".join(f"    y[{STATE_INDEX[s]}] = m->{s};" for s in signals)
+    n = ap.n_state
+    loops = "/".join(ap.loops)
+    return f"""/* {c}.c: the {design.name} autopilot ({ap.method}, loops {loops}), generated by remus-control {__version__}.
+ * Design file SHA-256 {design.digest}. Do not edit: export the design again.
+ * The step below is casadi's code generation of the autopilot step that the verification flew. */
+#include <math.h>
+#include "{c}.h"
+
+/* ---- casadi code generation of {c}_core: (xc, y[12], ref[2], gains) -> (xc_next, cmd[2]) ---- */
+{casadi_code}
+/* ---- the design's numbers ---- */
+static const double {c}_gains[{max(len(ap.gains), 1)}] = {{
+{gains if len(ap.gains) else "    0.0,"}
+}};
+static const double {c}_xc0[{max(n, 1)}] = {{{xc0}}};
+static const double {c}_trim_fins[2] = {{{_num(trim[0])}, {_num(trim[1])}}};  /* delta_s, delta_r at the design trim, rad */
+
+/* ---- the API ---- */
+void {c}_reset({c}_state *s) {{
+    int i;
+    for (i = 0; i < {n}; ++i) s->xc[i] = {c}_xc0[i];
+    s->last[0] = {c}_trim_fins[0];
+    s->last[1] = {c}_trim_fins[1];
+}}
+
+void {c}_init({c}_state *s) {{
+    int i;
+    for (i = 0; i < {max(sizes["iw"], 1)}; ++i) s->iw[i] = 0;
+    for (i = 0; i < {max(sizes["w"], 1)}; ++i) s->w[i] = 0.0;
+    for (i = 0; i < {max(n, 1)}; ++i) s->xc[i] = 0.0;
+    {c}_reset(s);
+}}
+
+int {c}_step({c}_state *s, const {c}_measured *m, const {c}_reference *ref, {c}_command *cmd) {{
+    double y[{len(STATE_NAMES)}] = {{0.0}};
+    double r[2];
+    double xn[{max(n, 1)}];
+    double u[2];
+    const double *arg[{max(sizes["arg"], 4)}];
+    double *res[{max(sizes["res"], 2)}];
+    int i;
+    if (!({finite})) {{
+        cmd->delta_s = s->last[0];
+        cmd->delta_r = s->last[1];
+        return 1;
+    }}
+{y_fill}
+    r[0] = ref->z_ref;
+    r[1] = ref->psi_ref;
+    arg[0] = s->xc;
+    arg[1] = y;
+    arg[2] = r;
+    arg[3] = {c}_gains;
+    res[0] = xn;
+    res[1] = u;
+    {c}_core(arg, res, s->iw, s->w, 0);
+    for (i = 0; i < {n}; ++i) s->xc[i] = xn[i];
+    s->last[0] = u[0];
+    s->last[1] = u[1];
+    cmd->delta_s = u[0];
+    cmd->delta_r = u[1];
+    return 0;
+}}
+"""
+
+
+def _readme(design: Design, ap, c: str, signals, n_state: int, sizes: dict) -> str:
+    deg = 180 / math.pi
+    rows = "\n".join(f"| `{s}` | {SIGNALS[s][0]} | {SIGNALS[s][1]} | {_sensor_of(design, s)} |" for s in signals)
+    sched = getattr(ap, "speeds", None)
+    lines = [
+        f"# `{c}`: the {design.name} autopilot as C99",
+        "",
+        f"Generated by remus-control {__version__} from `{Path(design.path).name}`, "
+        f"design file SHA-256 `{design.digest}` (the hash its report shows). Export the design again rather than editing.",
+        "",
+        f"Method {ap.method}, loops {' and '.join(ap.loops)}"
+        + (
+            f" (the {'/'.join(lp for lp in ap.loops if lp not in design.loops)} loop by the design's companion)"
+            if set(ap.loops) != set(design.loops)
+            else ""
+        )
+        + (", behind a steady-state Kalman filter" if design.estimator == "kalman" else "")
+        + (f", gain-scheduled on the measured surge speed u over {', '.join(f'{s:g}' for s in sched)} m/s" if sched else "")
+        + ".",
+        "",
+        "## Calling it",
+        "",
+        "```c",
+        f'#include "{c}.h"',
+        f"static {c}_state ap;              /* {c}_init(&ap) once, {c}_reset(&ap) to restart */",
+        f"/* every {design.sample_time:g} s ({c.upper()}_SAMPLE_TIME_S): */",
+        f"{c}_measured m = {{ ... }};      /* the latest value of each sensor, held between updates */",
+        f"{c}_reference ref = {{ z_ref, psi_ref }};",
+        f"{c}_command cmd;",
+        f"if ({c}_step(&ap, &m, &ref, &cmd) != 0) {{ /* a non-finite input: cmd is the last command */ }}",
+        "/* send cmd.delta_s, cmd.delta_r to the fin servos */",
+        "```",
+        "",
+        f"Compile `{c}.c` with any C99 compiler and link `-lm`; nothing else is needed. "
+        f"The state struct holds {n_state} controller states and casadi's work arrays "
+        f"({sizes['w']} doubles, {sizes['iw']} integers); no memory is allocated.",
+        "",
+        "## Signals (SI units: m, m/s, rad, rad/s)",
+        "",
+        "| measured | unit | what | sensor the design was verified with |",
+        "|---|---|---|---|",
+        rows,
+        "",
+        "References: `z_ref` (m, positive down), `psi_ref` (rad; the heading error is wrapped: 350 -> 10 deg turns +20 deg). "
+        "Commands: `delta_s`, `delta_r` (rad), absolute fin angles including the trim.",
+        "",
+        "## Verified under",
+        "",
+        f"- sample time {design.sample_time:g} s, computation delay {design.computation_delay:g} s",
+        f"- fin limit +-{design.actuator['fin_limit_deg']:g} deg ({design.actuator['fin_limit_deg'] / deg:.6g} rad; "
+        "the autopilot's commands are saturated there), "
+        f"fin rate limit {design.actuator['fin_rate_limit_deg_s']:g} deg/s (of the servo the plant was flown with)",
+        f"- design speed {design.speed:g} m/s"
+        + (f", envelope {design.envelope_speeds()[0]:g}-{design.envelope_speeds()[-1]:g} m/s" if design.envelope else ""),
+        f"- sensors: suite `{design.sensors.name}` (rates, latency and noise above; docs/sensors.md of remus-control)",
+        "",
+        f"Whether it met its requirements there is in the design's report (`remus-control report {Path(design.path).name}`) "
+        f"and `remus-control verify {Path(design.path).name}`; `remus-control export --check` proves this C equals "
+        "the autopilot that was verified.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def export_design(design: Design, out, *, autopilot=None) -> Export:
+    """Write the C99 export of a design's autopilot (as flown) into ``out/<name>/``.
+
+    Parameters
+    ----------
+    design : Design
+    out : str or Path or OutputFolder
+        The output folder; the export goes into a sub-folder named after the design,
+        which this package owns (it replaces only what it wrote).
+    autopilot : Autopilot, optional
+        Default ``design.build_flown()``.
+
+    Raises
+    ------
+    ExportError
+        The method has no casadi step (linear MPC).
+    """
+    ap = autopilot if autopilot is not None else design.build_flown()
+    c = c_identifier(design.name)
+    try:
+        core = _core(ap, c)
+    except ExportError as exc:
+        raise ExportError(exc.why, where=f"{design.path}: key '{exc.where}'") from None
+    sizes = {"arg": core.sz_arg(), "res": core.sz_res(), "iw": core.sz_iw(), "w": core.sz_w()}
+    signals = _used_signals(core)
+    texts = {
+        f"{c}.h": _header(design, c, signals, ap.n_state, sizes),
+        f"{c}.c": _source(design, ap, core, c, signals, sizes),
+        "README.md": _readme(design, ap, c, signals, ap.n_state, sizes),
+    }
+    folder = out if isinstance(out, OutputFolder) else OutputFolder(out)
+    sub = folder.subfolder(design.name, "export")
+    sub.check(*texts)
+    files = {name: sub.write(name, text) for name, text in texts.items()}
+    return Export(design, sub.path, c, files, signals, ap.n_state, sizes, ap)

@@ -1,0 +1,133 @@
+"""C99 export: the generated autopilot is the verified one, to the bit, and the export stays in its folder."""
+
+import ctypes
+import math
+import re
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from remus_control.cli import main
+from remus_control.codegen import compiler_available
+from remus_control.designs import load_design
+from remus_control.errors import ExportError, OutputError
+from remus_control.export import c_identifier, export_design
+from remus_control.export_check import COMMAND_TOL, TRAJECTORY_TOL, CompiledAutopilot, build_library, check_export
+
+ROOT = Path(__file__).resolve().parents[1]
+DESIGNS = ROOT / "designs"
+needs_cc = pytest.mark.skipif(compiler_available() is None, reason="no C compiler")
+#: What the generated code may call: libm (gcc folds sin+cos into sincos).
+LIBM = {"atan2", "sin", "cos", "sincos", "fmin", "fmax", "fabs", "sqrt", "tanh", "exp", "log", "pow", "floor", "ceil"}
+
+
+@needs_cc
+@pytest.mark.parametrize(
+    "name",
+    [
+        "depth_heading_lqr",  # scheduled on u, Kalman filter, both loops: LQG
+        "depth_pid",  # PID with its LQR heading companion and the heading filter
+        "depth_hinf",  # a generic discrete LTI controller
+        "prestero_ch9_pd",  # the published baseline
+    ],
+)
+def test_export_equals_the_python_autopilot(tmp_path, name):
+    e = export_design(load_design(DESIGNS / f"{name}.toml"), tmp_path)
+    assert sorted(p.name for p in e.folder.iterdir() if not p.name.startswith(".")) == sorted(
+        [f"{e.c_name}.c", f"{e.c_name}.h", "README.md"]
+    )
+    r = check_export(e)
+    assert r.samples >= 600
+    assert r.command_error <= COMMAND_TOL, r.text()
+    assert r.trajectory_error <= TRAJECTORY_TOL, r.text()
+    assert r.passed
+    assert set(r.undefined_symbols) <= LIBM, r.undefined_symbols  # no dependency beyond libm
+    if name == "depth_heading_lqr":
+        assert len(r.runs) == 2  # the speed change drives the schedule across its grid
+    readme = (e.folder / "README.md").read_text()
+    assert e.design.digest in readme and len(e.design.digest) == 64
+    header = (e.folder / f"{e.c_name}.h").read_text()
+    for s in e.signals:
+        assert re.search(rf"double {s};  /\* (m|m/s|rad|rad/s): ", header), s
+
+
+@needs_cc
+def test_a_changed_gain_fails_the_check(tmp_path):
+    """The check can fail: one digit of one gain in the generated C is enough."""
+    e = export_design(load_design(DESIGNS / "depth_pid.toml"), tmp_path)
+    src = e.folder / f"{e.c_name}.c"
+    text = src.read_text()
+    m = re.search(r"\n    (-?\d+\.\d+),  /\* \d+: inner\.depth\.kp", text) or re.search(
+        r"\n    (-?[1-9]\d*\.\d+),  /\* \d+: ", text
+    )
+    assert m, "no gain table found"
+    src.write_text(text[: m.start(1)] + repr(float(m.group(1)) * 1.001) + text[m.end(1) :])
+    r = check_export(e)
+    assert not r.passed and r.command_error > COMMAND_TOL
+
+
+@needs_cc
+def test_compiled_step_holds_on_a_non_finite_input_and_resets(tmp_path):
+    e = export_design(load_design(DESIGNS / "depth_heading_pid.toml"), tmp_path)
+    with tempfile.TemporaryDirectory() as tmp:
+        lib, _, _ = build_library(e, compiler_available(), Path(tmp))
+        ap = CompiledAutopilot(e, lib)
+        y = e.autopilot.trim.x.copy()
+        ref = np.array([y[8] + 0.05, y[11] + math.radians(0.5)])  # small: no fin saturates
+        first = ap.step(y, ref)
+        assert np.all(
+            np.abs(first) <= load_design(DESIGNS / "depth_heading_pid.toml").actuator["fin_limit_deg"] * math.pi / 180 + 1e-15
+        )
+        y_bad = y.copy()
+        y_bad[8] = float("nan")
+        with pytest.raises(ExportError, match="non-finite"):
+            ap.step(y_bad, ref)
+        cmd = ap._C()  # noqa: SLF001
+        rc = ap._step(ctypes.byref(ap._state), ctypes.byref(ap._m), ctypes.byref(ap._r), ctypes.byref(cmd))  # noqa: SLF001
+        assert rc == 1 and [cmd.delta_s, cmd.delta_r] == list(first)  # the last good command is held
+        second = ap.step(y, ref)
+        ap.reset()
+        assert np.array_equal(ap.step(y, ref), first)  # reset: the same first sample again
+        assert not np.array_equal(second, first)  # the integrators moved in between
+
+
+def test_linear_mpc_does_not_export_and_says_why(tmp_path, capsys):
+    rc = main(["export", str(DESIGNS / "depth_mpc.toml"), "--out", str(tmp_path)])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1
+    assert "DAQP" in err and "depth_mpc.toml" in err
+    assert not any(tmp_path.iterdir())
+
+
+def test_export_never_replaces_a_file_it_did_not_write(tmp_path):
+    d = load_design(DESIGNS / "depth_pid.toml")
+    folder = tmp_path / d.name
+    folder.mkdir()
+    (folder / "README.md").write_text("my notes")
+    with pytest.raises(OutputError):
+        export_design(d, tmp_path)
+    assert (folder / "README.md").read_text() == "my notes"
+
+
+def test_export_twice_replaces_its_own_files(tmp_path):
+    d = load_design(DESIGNS / "depth_pid.toml")
+    a = export_design(d, tmp_path)
+    first = {k: p.read_bytes() for k, p in a.files.items()}
+    b = export_design(d, tmp_path)
+    assert {k: p.read_bytes() for k, p in b.files.items()} == first  # reproducible, byte for byte
+
+
+def test_c_identifier():
+    assert c_identifier("depth-heading lqr") == "depth_heading_lqr"
+    assert c_identifier("9lives") == "ap_9lives"
+    assert re.fullmatch(r"[a-z_][a-z0-9_]*", c_identifier("Ünïcode ☃ name"))
+
+
+@needs_cc
+def test_cli_export_check(tmp_path, capsys):
+    rc = main(["export", str(DESIGNS / "heading_pid.toml"), "--out", str(tmp_path), "--check"])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "PASS  heading_pid" in out and "largest command difference C vs Python" in out
