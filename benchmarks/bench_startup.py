@@ -1,0 +1,63 @@
+"""Start-up: `import remus_control`, `remus-control --help` and `trim`, against `python -c pass` (figures, not a test).
+
+Run: python benchmarks/bench_startup.py [--before REV]    Target: import and --help <= 0.3 s.
+
+With ``--before REV`` the same commands also run on a git worktree of revision REV (for
+example the commit before the lazy imports, e9ce2d8), so before and after print in one run.
+Each figure is the best of 5 fresh processes (wall time).
+"""
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMANDS = {
+    "python -c pass": ["-c", "pass"],
+    "import remus_control": ["-c", "import remus_control"],
+    "remus-control --help": ["-m", "remus_control.cli", "--help"],
+    "remus-control trim --speed 1.5": ["-m", "remus_control.cli", "trim", "--speed", "1.5"],
+}
+
+
+def best_wall(args, src: Path, repeat: int = 5) -> float:
+    env = dict(os.environ, PYTHONPATH=str(src), PYTHONDONTWRITEBYTECODE="1")
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, *args], env=env, cwd=src, capture_output=True, check=True)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--before", default=None, metavar="REV", help="also time a worktree of this git revision")
+    args = ap.parse_args(argv)
+    trees = {"now": ROOT}
+    tmp = None
+    if args.before:
+        tmp = tempfile.mkdtemp(prefix="remus-before-")
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", tmp, args.before], check=True, capture_output=True)
+        trees = {args.before: Path(tmp), "now": ROOT}
+    try:
+        for name in COMMANDS:  # compile the loops once so the figures are start-up, not code generation
+            for src in trees.values():
+                best_wall(COMMANDS[name], src, repeat=1)
+        print(f"{'command':<34}" + "".join(f"{k:>14}" for k in trees) + ("   before/now" if args.before else ""))
+        for name, cmd in COMMANDS.items():
+            t = {k: best_wall(cmd, src) for k, src in trees.items()}
+            ratio = f"   {t[args.before] / t['now']:.1f}x" if args.before else ""
+            print(f"{name:<34}" + "".join(f"{v:>12.3f} s" for v in t.values()) + ratio)
+        print("target: import remus_control and --help <= 0.3 s")
+    finally:
+        if tmp:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", tmp], capture_output=True)
+
+
+if __name__ == "__main__":
+    main()
