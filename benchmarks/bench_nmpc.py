@@ -1,0 +1,191 @@
+"""Nonlinear MPC on the package's casadi model: per-sample solve time and constraints, a 5 m dive plus a 90 deg turn.
+
+Run: python benchmarks/bench_nmpc.py [--horizon 20] [--schemes rti-qrqp,rti-osqp,ipopt]
+Target (issue 13): median <= 5 ms, p99 <= 20 ms per sample for N = 20 at 0.1 s, constraints active.
+
+A prototype for the ``nmpc`` method, not a shipped autopilot. Prediction model: the one
+casadi model (``model.symbolic()``), x and y dropped (nothing depends on them: 10
+states), thrust held at the trim's, one RK4 step of 0.1 s per shooting interval;
+multiple shooting over N intervals; decision variables the states, the fin angles and
+one slack of the pitch limit per node. Hard: fin angle and fin rate. Soft: pitch within
++-30 deg of trim. Cost: depth and wrapped heading error, w/q/r, fin and fin-move weights.
+Schemes: ``rti-*`` is a real-time iteration (casadi ``sqpmethod`` with ``max_iter`` 1,
+exact Hessian, warm-started from the shifted previous solution and multipliers) with the
+named QP solver; ``ipopt`` solves each sample to convergence, warm-started. The plant is
+the same model at 0.01 s RK4 (the simulator's step). Every figure is printed, not asserted.
+"""
+
+import argparse
+import math
+import time
+
+import casadi as ca
+import numpy as np
+
+from remus_control.model import INPUT_INDEX, NPARAM, STATE_INDEX, model_parameters, symbolic
+from remus_control.simulate import rk4_step_function
+from remus_control.trim import trim
+from remus_control.vehicle import load_vehicle
+
+KEEP = ("u", "v", "w", "p", "q", "r", "z", "phi", "theta", "psi")  # x, y do not enter the dynamics
+DEG = math.pi / 180
+#: Fin rate limit of the shipped designs' servo (deg/s in their files), rad/s.
+RATE_LIMIT = 40 * DEG
+
+
+def build(vehicle, tp, N: int, dt: float, scheme: str):
+    sym = symbolic()
+    f = sym["f"]
+    p = model_parameters(vehicle)
+    nx, nu = len(KEEP), 2
+    X_prop, K_prop = tp.u[INPUT_INDEX["X_prop"]], vehicle.K_prop
+
+    xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+
+    def full(xr):
+        x12 = [0] * 12
+        for k, name in enumerate(KEEP):
+            x12[STATE_INDEX[name]] = xr[k]
+        return ca.vertcat(*x12)
+
+    def fr(xr, u):
+        xd = f(full(xr), ca.vertcat(u[0], u[1], X_prop, K_prop), p, ca.DM.zeros(3))
+        return ca.vertcat(*[xd[STATE_INDEX[n]] for n in KEEP])
+
+    k1 = fr(xs, us)
+    k2 = fr(xs + dt / 2 * k1, us)
+    k3 = fr(xs + dt / 2 * k2, us)
+    k4 = fr(xs + dt * k3, us)
+    F = ca.Function("F", [xs, us], [xs + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+
+    opti_x = ca.SX.sym("X", nx, N + 1)
+    opti_u = ca.SX.sym("U", nu, N)
+    slack = ca.SX.sym("s", N)
+    par = ca.SX.sym("par", nx + nu + 2)  # x0, last command, z_ref, psi_ref
+    x0, u_last, z_ref, psi_ref = par[:nx], par[nx : nx + nu], par[nx + nu], par[nx + nu + 1]
+    iz, ipsi, itheta = KEEP.index("z"), KEEP.index("psi"), KEEP.index("theta")
+    iw, iq, ir = KEEP.index("w"), KEEP.index("q"), KEEP.index("r")
+    theta0 = tp.x[STATE_INDEX["theta"]]
+    u_trim = np.array([tp.u[INPUT_INDEX["delta_s"]], tp.u[INPUT_INDEX["delta_r"]]])
+    J = 0
+    g, lbg, ubg = [opti_x[:, 0] - x0], [0] * nx, [0] * nx
+    rate = RATE_LIMIT * dt
+    for k in range(N):
+        xk, uk = opti_x[:, k + 1], opti_u[:, k]
+        g.append(opti_x[:, k + 1] - F(opti_x[:, k], uk))
+        lbg += [0] * nx
+        ubg += [0] * nx
+        du = uk - (u_last if k == 0 else opti_u[:, k - 1])
+        g.append(du)
+        lbg += [-rate] * nu
+        ubg += [rate] * nu
+        g.append(xk[itheta] - theta0 - slack[k])
+        lbg += [-30 * DEG]
+        ubg += [30 * DEG]
+        e_psi = ca.atan2(ca.sin(xk[ipsi] - psi_ref), ca.cos(xk[ipsi] - psi_ref))
+        J += 1.0 * (xk[iz] - z_ref) ** 2 + 20.0 * e_psi**2 + 5.0 * xk[iw] ** 2 + 20.0 * xk[iq] ** 2 + 20.0 * xk[ir] ** 2
+        J += 1.0 * ca.sumsqr(uk - u_trim) + 50.0 * ca.sumsqr(du) + 1e4 * slack[k] ** 2 + 1e2 * slack[k]
+    w = ca.vertcat(ca.vec(opti_x), ca.vec(opti_u), slack)
+    lim = vehicle.delta_max
+    lbw = np.concatenate([np.full(nx * (N + 1), -np.inf), np.full(nu * N, -lim), np.zeros(N)])
+    ubw = np.concatenate([np.full(nx * (N + 1), np.inf), np.full(nu * N, lim), np.full(N, np.inf)])
+    nlp = {"x": w, "p": par, "f": J, "g": ca.vertcat(*g)}
+    if scheme == "ipopt":
+        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.warm_start_init_point": "yes", "ipopt.sb": "yes"}
+        solver = ca.nlpsol("nmpc", "ipopt", nlp, opts)
+    else:
+        qp = scheme.split("-", 1)[1]
+        qp_opts = {"qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False}}.get(
+            qp, {"verbose": False, "error_on_fail": False} if qp == "osqp" else {"error_on_fail": False}
+        )
+        if qp == "osqp":
+            qp_opts = {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6}, "error_on_fail": False}
+        opts = {
+            "qpsol": qp,
+            "qpsol_options": qp_opts,
+            "max_iter": 1,
+            "print_header": False,
+            "print_iteration": False,
+            "print_status": False,
+            "print_time": False,
+            "error_on_fail": False,
+            "convexify_strategy": "regularize",
+        }
+        solver = ca.nlpsol("nmpc", "sqpmethod", nlp, opts)
+    return solver, F, lbw, ubw, np.array(lbg, float), np.array(ubg, float), nx, nu
+
+
+def closed_loop(scheme: str, N: int, T: float = 60.0, dt: float = 0.1):
+    v = load_vehicle()
+    tp = trim(v, 1.5)
+    solver, F, lbw, ubw, lbg, ubg, nx, nu = build(v, tp, N, dt, scheme)
+    step = rk4_step_function()
+    p = model_parameters(v)
+    assert len(p) == NPARAM
+    x = tp.x.copy()
+    z_ref, psi_ref = x[STATE_INDEX["z"]] + 5.0, x[STATE_INDEX["psi"]] + 90 * DEG
+    u = np.array([tp.u[INPUT_INDEX["delta_s"]], tp.u[INPUT_INDEX["delta_r"]]])
+    xr = np.array([x[STATE_INDEX[n]] for n in KEEP])
+    w0 = np.concatenate([np.tile(xr, N + 1), np.tile(u, N), np.zeros(N)])
+    lam_x, lam_g = np.zeros(len(w0)), np.zeros(len(lbg))
+    times, fins, rates, thetas, z_hist, psi_hist = [], [], [], [], [], []
+    for _k in range(int(round(T / dt))):
+        xr = np.array([x[STATE_INDEX[n]] for n in KEEP])
+        par = np.concatenate([xr, u, [z_ref, psi_ref]])
+        t0 = time.perf_counter()
+        sol = solver(x0=w0, p=par, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, lam_x0=lam_x, lam_g0=lam_g)
+        times.append(time.perf_counter() - t0)
+        wopt = np.array(sol["x"]).ravel()
+        lam_x, lam_g = np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel()
+        U = wopt[nx * (N + 1) : nx * (N + 1) + nu * N].reshape(N, nu)
+        u_new = np.clip(U[0], -v.delta_max, v.delta_max)
+        rates.append(np.max(np.abs(u_new - u)) / dt)
+        u = u_new
+        # shift the guess one interval
+        Xo = wopt[: nx * (N + 1)].reshape(N + 1, nx)
+        w0 = np.concatenate([np.vstack([Xo[1:], Xo[-1:]]).ravel(), np.vstack([U[1:], U[-1:]]).ravel(), np.zeros(N)])
+        uin = np.array([u[0], u[1], tp.u[INPUT_INDEX["X_prop"]], v.K_prop])
+        for _ in range(int(round(dt / 0.01))):
+            x = np.array(step(x, uin, uin, p, np.zeros(3), 0.01)).ravel()
+        fins.append(np.max(np.abs(u)))
+        thetas.append(abs(x[STATE_INDEX["theta"]] - tp.x[STATE_INDEX["theta"]]))
+        z_hist.append(x[STATE_INDEX["z"]] - z_ref)
+        psi_hist.append(
+            math.degrees(math.atan2(math.sin(x[STATE_INDEX["psi"]] - psi_ref), math.cos(x[STATE_INDEX["psi"]] - psi_ref)))
+        )
+    t = np.array(times) * 1e3
+    return {
+        "median_ms": float(np.median(t)),
+        "p99_ms": float(np.percentile(t, 99)),
+        "max_ms": float(np.max(t)),
+        "peak_fin_deg": math.degrees(max(fins)),
+        "fin_limit_deg": math.degrees(v.delta_max),
+        "peak_rate_deg_s": math.degrees(max(rates)),
+        "rate_limit_deg_s": math.degrees(RATE_LIMIT),
+        "peak_pitch_dev_deg": math.degrees(max(thetas)),
+        "final_depth_error_m": float(abs(z_hist[-1])),
+        "final_heading_error_deg": float(abs(psi_hist[-1])),
+        "saturated_samples": int(sum(f >= v.delta_max - 1e-9 for f in fins)),
+    }
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--horizon", type=int, default=20)
+    ap.add_argument("--schemes", default="rti-qrqp,rti-osqp,ipopt")
+    args = ap.parse_args(argv)
+    print(f"NMPC, N = {args.horizon} at 0.1 s, 10-state casadi model, 5 m dive + 90 deg turn at 1.5 m/s, 60 s")
+    for scheme in args.schemes.split(","):
+        r = closed_loop(scheme, args.horizon)
+        print(
+            f"{scheme:<10} median {r['median_ms']:7.2f} ms  p99 {r['p99_ms']:7.2f} ms  max {r['max_ms']:7.2f} ms | "
+            f"fin peak {r['peak_fin_deg']:.2f}/{r['fin_limit_deg']:.1f} deg ({r['saturated_samples']} samples at the limit), "
+            f"rate peak {r['peak_rate_deg_s']:.1f}/{r['rate_limit_deg_s']:.0f} deg/s, "
+            f"pitch dev {r['peak_pitch_dev_deg']:.1f} deg, "
+            f"final errors {r['final_depth_error_m']:.3f} m / {r['final_heading_error_deg']:.2f} deg"
+        )
+    print("target: median <= 5 ms, p99 <= 20 ms")
+
+
+if __name__ == "__main__":
+    main()
