@@ -169,10 +169,35 @@ def closed_loop(scheme: str, N: int, T: float = 60.0, dt: float = 0.1):
     }
 
 
+def shipped(path: str) -> None:
+    """The shipped method (Gauss-Newton RTI, OSQP) as it flies: Kalman filter, REMUS sensors, the same manoeuvre."""
+    from remus_control.designs import load_design
+    from remus_control.manoeuvre import run_manoeuvre
+
+    d = load_design(path)
+    ap = d.build_flown()
+    res = run_manoeuvre(d, autopilot=ap, depth_step=5.0, heading_step=90 * DEG)
+    inner = getattr(ap, "inner", ap)
+    t = np.array(inner.solve_times) * 1e3
+    n = int(round(d.sample_time / d.plant_dt))
+    cmd = np.column_stack([res.trajectory.extra["delta_s_cmd"][::n], res.trajectory.extra["delta_r_cmd"][::n]])
+    lim = math.radians(d.actuator["fin_limit_deg"])
+    theta = np.abs(res.trajectory.x[:, STATE_INDEX["theta"]] - ap.trim.x[STATE_INDEX["theta"]])
+    print(
+        f"{'shipped':<10} median {np.median(t):7.2f} ms  p99 {np.percentile(t, 99):7.2f} ms  max {t.max():7.2f} ms | "
+        f"fin peak {math.degrees(np.abs(cmd).max()):.2f}/{math.degrees(lim):.1f} deg "
+        f"({int(np.sum(np.abs(cmd).max(axis=1) >= lim - 1e-9))} samples at the limit), "
+        f"rate peak {math.degrees(np.abs(np.diff(cmd, axis=0)).max() / d.sample_time):.1f}/"
+        f"{d.actuator['fin_rate_limit_deg_s']:.0f} deg/s, pitch dev {math.degrees(theta.max()):.1f} deg, "
+        f"final errors {res.metrics['depth_error_m']:.3f} m / {res.metrics['heading_error_deg']:.2f} deg  ({path})"
+    )
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--horizon", type=int, default=20)
     ap.add_argument("--schemes", default="rti-qrqp,rti-osqp,ipopt")
+    ap.add_argument("--design", default="designs/depth_heading_nmpc.toml", help="also time this shipped nmpc design")
     args = ap.parse_args(argv)
     print(f"NMPC, N = {args.horizon} at 0.1 s, 10-state casadi model, 5 m dive + 90 deg turn at 1.5 m/s, 60 s")
     for scheme in args.schemes.split(","):
@@ -184,6 +209,8 @@ def main(argv=None):
             f"pitch dev {r['peak_pitch_dev_deg']:.1f} deg, "
             f"final errors {r['final_depth_error_m']:.3f} m / {r['final_heading_error_deg']:.2f} deg"
         )
+    if args.design:
+        shipped(args.design)
     print("target: median <= 5 ms, p99 <= 20 ms")
 
 

@@ -20,6 +20,7 @@ import scipy.linalg
 
 from .linearize import decouple_loop, linearize
 from .loops import FIN_NAMES, LoopSpec, loop_spec
+from .model import STATE_NAMES
 
 __all__ = [
     "LoopAnalysis",
@@ -130,9 +131,49 @@ def loop_transfer(vehicle, autopilot, loop: str | LoopSpec, plant_trim=None):
     """
     spec = loop_spec(loop)
     h = autopilot.dt
+    if getattr(autopilot, "joint", False):
+        return _joint_loop_transfer(vehicle, autopilot, spec, plant_trim)
     P = control.c2d(_plant(vehicle, autopilot, spec, plant_trim).sys, h, method="zoh")
     Ky = _controller_part(autopilot.linear(), spec, spec.states, h)
     return control.ss(-Ky * P), P, Ky
+
+
+def _full_plant(vehicle, autopilot, plant_trim=None) -> control.StateSpace:
+    """The full 12-state model, ZOH at the sample time, fins as inputs, the states as outputs (named)."""
+    h = autopilot.dt
+    full = linearize(vehicle, plant_trim or autopilot.trim).sys
+    P = control.c2d(full, h, method="zoh")
+    fins = [list(full.input_labels).index(f) for f in FIN_NAMES]
+    return control.ss(
+        P.A,
+        P.B[:, fins],
+        P.C,
+        P.D[:, fins],
+        h,
+        inputs=list(FIN_NAMES),
+        outputs=list(full.output_labels),
+        states=[f"p_{s}" for s in full.state_labels],
+        name="plant",
+    )
+
+
+def _joint_loop_transfer(vehicle, autopilot, spec: LoopSpec, plant_trim=None):
+    """A controller of both loops at once (nonlinear MPC): the loop broken at this fin, the other loop closed,
+    on the full 12-state model (loop-at-a-time margins of a MIMO law)."""
+    h = autopilot.dt
+    P = _full_plant(vehicle, autopilot, plant_trim)
+    K = autopilot.linear()
+    cols = [list(K.input_labels).index(s) for s in STATE_NAMES]
+    cmd = [f"{f}_cmd" if f == spec.fin else f for f in FIN_NAMES]
+    Ky = control.ss(K.A, K.B[:, cols], K.C, K.D[:, cols], h, inputs=list(STATE_NAMES), outputs=cmd, name="autopilot")
+    fin_in = [f"{f}_in" if f == spec.fin else f for f in FIN_NAMES]
+    Pn = control.ss(P.A, P.B, P.C, P.D, h, inputs=fin_in, outputs=list(P.output_labels), name="plant")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # python-control lists the signals left open (the references)
+        L = control.interconnect([Pn, Ky], inputs=[f"{spec.fin}_in"], outputs=[f"{spec.fin}_cmd"], name="loop")
+        Pi = control.interconnect([Pn, Ky], inputs=[f"{spec.fin}_in"], outputs=list(spec.states), name="plant_other_closed")
+    Ki = _controller_part(K, spec, spec.states, h)
+    return control.ss(L.A, L.B, -L.C, -L.D, h), Pi, Ki  # L = -(fin in -> fin command)
 
 
 def analyse_loop(vehicle, autopilot, loop: str | LoopSpec, plant_trim=None) -> LoopAnalysis:
@@ -281,6 +322,15 @@ def closed_loop_linear(vehicle, autopilot, loop: str | LoopSpec, plant_trim=None
     """Discrete linear closed loop from the reference of ``loop`` to the plant states and the fin."""
     spec = loop_spec(loop)
     h = autopilot.dt
+    if getattr(autopilot, "joint", False):  # one law of both loops: both closed, on the full model
+        P = _full_plant(vehicle, autopilot, plant_trim)
+        K = autopilot.linear()
+        K = control.ss(K.A, K.B, K.C, K.D, h, inputs=list(K.input_labels), outputs=list(FIN_NAMES), name="autopilot")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the other loop's reference is left at zero
+            return control.interconnect(
+                [P, K], inputs=[spec.reference], outputs=list(spec.states) + [spec.fin], name="closed_loop"
+            )
     P = control.c2d(_plant(vehicle, autopilot, spec, plant_trim).sys, h, method="zoh")
     P = control.ss(
         P.A, P.B, P.C, P.D, h, inputs=[spec.fin], outputs=list(spec.states), states=[f"p_{s}" for s in spec.states], name="plant"

@@ -290,10 +290,14 @@ class Design:
             fin_rate=self.actuator["fin_rate_limit_deg_s"] * DEG,
             where=self.path,
             design_speed=self.speed,
+            vehicle=v,
         )
         method = _methods()[self.method]
-        built = [method.build(loop, setup, method.settings(loop, self.params[loop])) for loop in self.loops]
-        ap = Combined(*built) if len(built) == 2 else built[0]
+        if method.joint:
+            ap = method.build_joint(setup, {loop: method.settings(loop, self.params[loop]) for loop in self.loops})
+        else:
+            built = [method.build(loop, setup, method.settings(loop, self.params[loop])) for loop in self.loops]
+            ap = Combined(*built) if len(built) == 2 else built[0]
         if estimated and self.estimator == "kalman":
             from .autopilots.estimator import Estimated
 
@@ -375,6 +379,11 @@ def _from_dict(data: dict[str, Any], where: str, digest: str) -> Design:
     if d.method not in methods:
         raise DesignError(f"key 'method' = {d.method!r}; allowed: {', '.join(sorted(methods))}", where=where)
     method = methods[d.method]
+    if method.joint and set(d.loops) != set(method.loops()):
+        raise DesignError(
+            f"key 'loop' = {d.loop!r}: method {d.method!r} controls {' and '.join(method.loops())} together; use loop = \"both\"",
+            where=where,
+        )
     for loop in LOOPS:
         if loop in d.loops:
             if loop not in method.loops():

@@ -106,10 +106,14 @@ class Export:
 def _core(ap, c_name: str) -> ca.Function:
     step = ap.casadi_step
     if step is None:
+        why = (
+            "nonlinear MPC runs casadi's sqpmethod with OSQP each sample, and OSQP's generated code needs OSQP's library"
+            if "nmpc" in ap.method
+            else "linear MPC solves its QP with DAQP each sample, whose casadi code generation needs DAQP's own C library"
+        )
         raise ExportError(
-            f"method {ap.method!r} has no casadi step to generate C from: linear MPC solves its QP with DAQP each sample, "
-            "whose casadi code generation needs DAQP's own C library; PID, LQR, H-infinity and their scheduled, "
-            "filtered and combined forms export",
+            f"method {ap.method!r} has no casadi step to generate C from: {why}; PID, LQR, H-infinity and their "
+            "scheduled, filtered and combined forms export",
             where="method",
         )
     xc, y = ca.SX.sym("xc", ap.n_state), ca.SX.sym("y", len(STATE_NAMES))

@@ -1,6 +1,6 @@
 """The verdict of every shipped design on every check (the table in the README comes from here).
 
-Run: python scripts/verdicts.py [--jobs N] [--budget N]
+Run: python scripts/verdicts.py [--jobs N] [--budget N] [design ...]
 
 For each design in designs/: the ``steps`` set, the ``envelope`` set, the ``default`` set (steps, envelope,
 one sample of computation delay, misalignment, initial conditions, coefficients,
@@ -57,6 +57,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--budget", type=int, default=200)
+    ap.add_argument("designs", nargs="*", help="design names (default: every file in designs/)")
     args = ap.parse_args(argv)
     head = (
         "| design | steps | default | envelope | failed most (default) "
@@ -64,7 +65,8 @@ def main(argv=None) -> int:
     )
     print(head)
     print("|---|---|---|---|---|---|---|")
-    for path in sorted((ROOT / "designs").glob("*.toml")):
+    paths = [ROOT / f"designs/{n}.toml" for n in args.designs] or sorted((ROOT / "designs").glob("*.toml"))
+    for path in paths:
         steps = campaign(path, "steps", args.jobs)
         default = campaign(path, "default", args.jobs)
         envelope = campaign(path, "envelope", args.jobs)

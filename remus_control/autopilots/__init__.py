@@ -17,6 +17,7 @@ from .lqr import LQRAutopilot, LQRMethod
 from .lti import LTIAutopilot
 from .method import DesignSetup, Method, Param
 from .mpc import LinearMPC, MPCAutopilot, MPCMethod, MPCSettings
+from .nmpc import NMPCAutopilot, NMPCMethod, NMPCSettings
 from .pid import PIDDepth, PIDHeading, PIDMethod, PresteroPD, PresteroPDMethod
 
 #: Design method name -> its class (the registry; ``designs`` reads its schema from here).
@@ -26,6 +27,7 @@ METHODS: dict[str, type[Method]] = {
     "mpc": MPCMethod,
     "prestero-pd": PresteroPDMethod,
     "hinf": HinfMethod,
+    "nmpc": NMPCMethod,
 }
 
 __all__ = [
@@ -43,4 +45,6 @@ __all__ = [
     "MPCSettings",
     "LinearMPC",
     "LTIAutopilot",
+    "NMPCAutopilot",
+    "NMPCSettings",
 ]

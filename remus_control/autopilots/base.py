@@ -12,6 +12,10 @@ the controller that runs.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
+
 import casadi as ca
 import control
 import numpy as np
@@ -22,10 +26,28 @@ from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES
 from ..model import STATE_NAMES
 from ..trim import TrimPoint
 
-__all__ = ["Autopilot", "Combined", "wrap", "sat", "step_function", "SAT_TOL", "NO_LIMIT"]
+__all__ = ["Autopilot", "Combined", "wrap", "sat", "step_function", "quiet_c_stdout", "SAT_TOL", "NO_LIMIT"]
 
 #: A command counts as unsaturated when within this of its saturated value (rad, or the command's unit).
 SAT_TOL = 1e-12
+
+
+@contextlib.contextmanager
+def quiet_c_stdout(active: bool):
+    """Silence what C code writes to file descriptor 1 (not Python's sys.stdout) inside the block."""
+    if not active:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(devnull)
+        os.close(saved)
 
 
 def wrap(angle):

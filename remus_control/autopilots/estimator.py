@@ -96,6 +96,7 @@ class Estimated(Autopilot):
         self.settings = inner.settings
         self.declared = inner.declared
         self.limits = inner.limits
+        self.joint = getattr(inner, "joint", False)  # one law of both loops (analysis breaks it on the full model)
         self.sensors = sensors
         filters = filters or {}
         self.filters = {

@@ -112,6 +112,8 @@ class DesignSetup:
     fin_rate: float = math.inf
     where: str = "design"
     design_speed: float | None = None
+    #: The design vehicle (a method whose prediction model is the nonlinear one needs it).
+    vehicle: Any = None
 
     @property
     def pressure_ratio(self) -> float:
@@ -153,6 +155,9 @@ class Method:
     #: Loop -> the file key of the command limit a gain schedule scales with the fin authority left at
     #: each speed's trim (the depth error or pitch command a dive is flown at); see ``Design.scheduled``.
     authority_keys: ClassVar[dict] = {}
+    #: One controller for every loop it lists (``build_joint``), instead of one per loop (``build``);
+    #: a design of such a method must close all of them (``loop = "both"``).
+    joint: ClassVar[bool] = False
 
     @classmethod
     def loops(cls) -> tuple:
@@ -177,3 +182,8 @@ class Method:
     def build(cls, loop: str, setup: DesignSetup, settings: dict):
         """The autopilot of ``loop``; subclasses implement it."""
         raise NotImplementedError(f"method {cls.name!r} does not build a {loop} loop")
+
+    @classmethod
+    def build_joint(cls, setup: DesignSetup, settings: dict):
+        """The one autopilot of every loop (``joint`` methods): ``settings`` maps loop -> its SI settings."""
+        raise NotImplementedError(f"method {cls.name!r} does not build a joint autopilot")

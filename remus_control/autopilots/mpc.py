@@ -16,10 +16,7 @@ sample and warm-starts the solver.
 
 from __future__ import annotations
 
-import contextlib
 import math
-import os
-import sys
 import time
 from dataclasses import dataclass
 
@@ -32,7 +29,7 @@ from ..errors import DesignError, SolverError
 from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES, LoopSpec
 from ..model import STATE_NAMES
 from ..trim import TrimPoint
-from .base import Autopilot, wrap
+from .base import Autopilot, quiet_c_stdout, wrap
 from .lqr import augmented_model
 from .method import DEG, Method, Param
 
@@ -65,24 +62,6 @@ class MPCSettings:
     error_max: float = math.inf
     #: fin rate limit (rad/s; inf: none)
     fin_rate: float = math.inf
-
-
-@contextlib.contextmanager
-def _quiet_c_stdout(active: bool):
-    """Silence what C code writes to file descriptor 1 (not Python's sys.stdout) inside the block."""
-    if not active:
-        yield
-        return
-    sys.stdout.flush()
-    saved = os.dup(1)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(devnull)
-        os.close(saved)
 
 
 @dataclass(frozen=True)
@@ -173,7 +152,7 @@ class LinearMPC:
         self.qp = condense(A, B, settings, u_min=u_min, u_max=u_max, du_max=du_max, soft_index=soft_index)
         self.N, self.solver_name = self.qp.horizon, settings.solver
         opts = {"printLevel": "none", "error_on_fail": False} if settings.solver == "qpoases" else {"error_on_fail": False}
-        with _quiet_c_stdout(settings.solver == "qpoases"):  # qpOASES prints its licence banner when it is created
+        with quiet_c_stdout(settings.solver == "qpoases"):  # qpOASES prints its licence banner when it is created
             self.solver = ca.conic(
                 "mpc", settings.solver, {"h": ca.DM(self.qp.H).sparsity(), "a": ca.DM(self.qp.Acon).sparsity()}, opts
             )

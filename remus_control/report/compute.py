@@ -94,7 +94,7 @@ def compute_report(design: Design) -> dict:
     h = ap.dt
     for loop in design.loops:
         spec = LOOPS[loop]
-        sub = ap if len(design.loops) == 1 else getattr(ap, loop)
+        sub = ap if len(design.loops) == 1 else loop_autopilot(ap, loop)
         a = margins.loops[loop]
         fin, out = spec.fin, spec.tracked
         parts = {}

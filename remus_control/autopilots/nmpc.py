@@ -1,0 +1,428 @@
+"""Nonlinear MPC of depth and heading together, on the package's one casadi model.
+
+Prediction model: :func:`remus_control.model.symbolic`'s dynamics, reduced to the ten
+states they depend on (``u v w p q r z phi theta psi``: nothing depends on x and y),
+plus the integrals of the depth and heading errors (offset-free action), one RK4 step
+per shooting interval of the sample time. The propeller thrust is a parameter: the trim
+thrust at the *measured* surge speed (from a trim table made at design time; the surge
+loop is the thrust's, as the issue allows), so the prediction flies at the speed the
+vehicle flies. Multiple shooting over ``horizon`` intervals; decision variables the
+states, both fin angles and one slack of the soft pitch limit per node. Hard: fin
+angle (bounds) and fin rate (first move against the last command). Soft: pitch within
+``theta_max`` of the trim pitch. Cost: depth, wrapped heading, w/q/theta and v/r
+deviations from trim, the integrals, fin deviations and fin moves.
+
+Scheme (chosen by measurement, ``docs/nmpc.md``): a Gauss-Newton real-time iteration —
+casadi's ``sqpmethod`` with one iteration and OSQP, warm-started from the shifted
+previous solution, its multipliers started at zero so the QP's Hessian is the cost's
+(the Gauss-Newton Hessian: the exact Hessian with warm-started multipliers let sensor
+noise make the QP indefinite and the vehicle diverge, measured). It flies behind the
+design's Kalman filter (the DVL is 5 Hz and 0.1 s late; raw, it breaks the prediction).
+No gain schedule: the model is the nonlinear one.
+
+``linear()`` is the linearisation of the first-iteration control law at the trim, with
+the constraints inactive: the sensitivity of the first fin move to the measured state,
+the references, the integrals and the last command, from the KKT system of the
+equality-constrained problem at the trim (exact; at the trim the cost gradient and the
+multipliers are zero). That is the loop the margins are computed on.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import control
+import numpy as np
+
+from ..errors import DesignError, SolverError, TrimError
+from ..loops import FIN_NAMES, REFERENCE_NAMES
+from ..model import INPUT_INDEX, STATE_INDEX, STATE_NAMES, model_parameters, symbolic
+from .base import Autopilot, quiet_c_stdout, wrap
+from .method import DEG, Method, Param
+
+__all__ = ["NMPCSettings", "NMPCAutopilot", "NMPCMethod", "PREDICTED"]
+
+#: The prediction model's plant states (x and y do not enter the dynamics), then the two integrals.
+PREDICTED = ("u", "v", "w", "p", "q", "r", "z", "phi", "theta", "psi")
+INTEGRALS = ("int_z", "int_psi")
+#: Levenberg-Marquardt weight added to the QP Hessian of the real-time iteration (per variable).
+REGULARISATION = 1e-6
+#: Largest violation of the linearised constraints (rad, m, ...) of an iterate OSQP did not finish, for it to be used.
+QP_TOLERANCE = 1e-4
+
+
+@dataclass(frozen=True)
+class NMPCSettings:
+    """What the nonlinear MPC is asked to do (SI, rad)."""
+
+    horizon: int
+    #: depth weights: z, w, q, theta, int_z
+    Q_depth: tuple
+    #: heading weights: psi, v, r, int_psi
+    Q_heading: tuple
+    #: fin weights (stern plane, rudder), rad^-2
+    R: tuple
+    #: fin-move weight, rad^-2
+    S: float
+    #: soft pitch limit about the trim pitch (rad) and the penalty of its slack
+    theta_max: float
+    soft_weight: float
+    #: largest depth / heading error the prediction is given (m, rad): a long step flies at the limit
+    error_max_z: float
+    error_max_psi: float
+    #: integrate only within these errors (m, rad)
+    band_z: float
+    band_psi: float
+    fin_rate: float = math.inf
+    #: the state cost of the last node, times this (the tail beyond the horizon)
+    terminal_weight: float = 1.0
+    #: the QP solver of the real-time iteration: osqp or qrqp (docs/nmpc.md)
+    qp_solver: str = "osqp"
+
+
+def thrust_table(vehicle, trim_fn, speeds) -> tuple[np.ndarray, np.ndarray]:
+    """Trim thrust (N) at each speed that trims (m/s): what the thrust loop holds at that speed."""
+    us, xs = [], []
+    for s in speeds:
+        try:
+            tp = trim_fn(vehicle, float(s))
+        except TrimError:
+            continue
+        us.append(float(s))
+        xs.append(float(tp.u[INPUT_INDEX["X_prop"]]))
+    return np.array(us), np.array(xs)
+
+
+class NMPCAutopilot(Autopilot):
+    """Depth and heading by one nonlinear MPC (real-time iteration, OSQP); see the module docstring."""
+
+    method = "nmpc"
+    loops = ("depth", "heading")
+    casadi_step = None
+    #: one law of both loops: margins break each loop on the full model with the other closed
+    joint = True
+
+    def __init__(self, trim, dt: float, fin_limit: float, *, vehicle, settings: NMPCSettings, thrust, where="NMPC"):
+        super().__init__(trim, dt, fin_limit)
+        self.s, self.vehicle, self.where = settings, vehicle, where
+        self.declared = NMPCMethod.parameters["depth"] + NMPCMethod.parameters["heading"]
+        self.table_u, self.table_X = thrust
+        if len(self.table_u) < 2:
+            raise DesignError("the thrust table needs at least two speeds that trim", where=where)
+        self.u_trim = np.array([trim.u[INPUT_INDEX[f]] for f in FIN_NAMES])
+        self.nx, self.nu, self.N = len(PREDICTED) + len(INTEGRALS), len(FIN_NAMES), settings.horizon
+        self._build()
+        self.xc0 = np.concatenate([np.zeros(len(INTEGRALS)), self.u_trim])  # integrals, last command
+
+    # -- the problem ------------------------------------------------------------
+    def _model(self):
+        f, p = symbolic()["f"], model_parameters(self.vehicle)
+        x, u, thrust = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.nu), ca.SX.sym("X_prop")
+        refs = ca.SX.sym("ref", 2)
+
+        def xdot(xr):
+            full = [0] * len(STATE_NAMES)
+            for k, name in enumerate(PREDICTED):
+                full[STATE_INDEX[name]] = xr[k]
+            d = f(ca.vertcat(*full), ca.vertcat(u[0], u[1], thrust, self.vehicle.K_prop), p, ca.DM.zeros(3))
+            e_z = xr[PREDICTED.index("z")] - refs[0]
+            e_psi = wrap(xr[PREDICTED.index("psi")] - refs[1])
+            return ca.vertcat(*[d[STATE_INDEX[n]] for n in PREDICTED], e_z, e_psi)
+
+        h = self.dt
+        k1 = xdot(x)
+        k2 = xdot(x + h / 2 * k1)
+        k3 = xdot(x + h / 2 * k2)
+        k4 = xdot(x + h * k3)
+        return ca.Function("F", [x, u, thrust, refs], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+
+    def _build(self) -> None:
+        s, N, nx, nu = self.s, self.N, self.nx, self.nu
+        F = self._model()
+        X, U, slack = ca.SX.sym("X", nx, N + 1), ca.SX.sym("U", nu, N), ca.SX.sym("s", N)
+        par = ca.SX.sym("par", nx + nu + 3)  # x0, last command, z_ref, psi_ref, thrust
+        x0, u_last, refs, thrust = par[:nx], par[nx : nx + nu], par[nx + nu : nx + nu + 2], par[nx + nu + 2]
+        t = self.trim.x
+        i = {n: k for k, n in enumerate(PREDICTED + INTEGRALS)}
+        Qd, Qh, R = s.Q_depth, s.Q_heading, s.R
+        J, g, lbg, ubg = 0, [X[:, 0] - x0], [0.0] * nx, [0.0] * nx
+        for k in range(N):
+            xk, uk = X[:, k + 1], U[:, k]
+            g.append(X[:, k + 1] - F(X[:, k], uk, thrust, refs))
+            lbg += [0.0] * nx
+            ubg += [0.0] * nx
+            du = uk - (u_last if k == 0 else U[:, k - 1])
+            if math.isfinite(s.fin_rate):
+                g.append(du)
+                lbg += [-s.fin_rate * self.dt] * nu
+                ubg += [s.fin_rate * self.dt] * nu
+            dtheta = xk[i["theta"]] - t[STATE_INDEX["theta"]]  # soft on both sides: nose up and nose down
+            g.append(ca.vertcat(dtheta - slack[k], dtheta + slack[k]))
+            lbg += [-math.inf, -s.theta_max]
+            ubg += [s.theta_max, math.inf]
+            e_psi = wrap(xk[i["psi"]] - refs[1])
+            Jk = Qd[0] * (xk[i["z"]] - refs[0]) ** 2 + Qd[1] * (xk[i["w"]] - t[STATE_INDEX["w"]]) ** 2
+            Jk += Qd[2] * xk[i["q"]] ** 2 + Qd[3] * (xk[i["theta"]] - t[STATE_INDEX["theta"]]) ** 2 + Qd[4] * xk[i["int_z"]] ** 2
+            Jk += Qh[0] * e_psi**2 + Qh[1] * (xk[i["v"]] - t[STATE_INDEX["v"]]) ** 2 + Qh[2] * xk[i["r"]] ** 2
+            Jk += Qh[3] * xk[i["int_psi"]] ** 2
+            J += Jk * (s.terminal_weight if k == N - 1 else 1.0)  # the last node stands for the tail beyond the horizon
+            J += R[0] * (uk[0] - self.u_trim[0]) ** 2 + R[1] * (uk[1] - self.u_trim[1]) ** 2 + s.S * ca.sumsqr(du)
+            J += s.soft_weight * (slack[k] ** 2 + slack[k])
+        self._w = ca.vertcat(ca.vec(X), ca.vec(U), slack)
+        self._par, self._J, self._g = par, J, ca.vertcat(*g)
+        self._n_dyn = nx * (N + 1)
+        lim = self.fin_limit
+        self.lbw = np.concatenate([np.full(nx * (N + 1), -np.inf), np.full(nu * N, -lim), np.zeros(N)])
+        self.ubw = np.concatenate([np.full(nx * (N + 1), np.inf), np.full(nu * N, lim), np.full(N, np.inf)])
+        self.lbg, self.ubg = np.array(lbg), np.array(ubg)
+        # Gauss-Newton real-time iteration, built by hand: one function gives the constraints, their
+        # Jacobian, the cost gradient and the cost's Hessian at the guess; one QP in the step.
+        w = self._w
+        # a small Levenberg-Marquardt term keeps the QP strictly convex in the variables the cost does not
+        # weigh (the initial node): OSQP's factorisation otherwise reports a matrix that is not quasidefinite
+        H_reg = ca.hessian(J, w)[0] + REGULARISATION * ca.DM.eye(w.numel())
+        self.linearised = ca.Function(
+            "nmpc_qp_data",
+            [w, par],
+            [self._g, ca.jacobian(self._g, w), ca.gradient(J, w), H_reg],
+            ["w", "par"],
+            ["g", "G", "grad", "H"],
+        )
+        H_sp, G_sp = H_reg.sparsity(), ca.jacobian(self._g, w).sparsity()
+        qp_options = {
+            "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "polish": False}, "error_on_fail": False},
+            "qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
+        }[s.qp_solver]
+        self.solver = ca.conic("nmpc_qp", s.qp_solver, {"h": H_sp, "a": G_sp}, qp_options)
+
+    def _trim_guess(self) -> np.ndarray:
+        xt = np.concatenate([[self.trim.x[STATE_INDEX[n]] for n in PREDICTED], np.zeros(len(INTEGRALS))])
+        return np.concatenate([np.tile(xt, self.N + 1), np.tile(self.u_trim, self.N), np.zeros(self.N)])
+
+    def _qp(self, par):
+        """One Gauss-Newton QP about the guess; raises FloatingPointError on a non-finite linearisation."""
+        g, G, grad, H = self.linearised(self.guess, par)
+        g = np.array(g).ravel()
+        if not (np.all(np.isfinite(g)) and np.all(np.isfinite(G.nonzeros())) and np.all(np.isfinite(grad.nonzeros()))):
+            raise FloatingPointError("non-finite linearisation")
+        with quiet_c_stdout(True):  # OSQP prints a line when it rejects a QP; the restart below says it instead
+            sol = self.solver(
+                h=H,
+                g=grad,
+                a=G,
+                lba=self.lbg - g,
+                uba=self.ubg - g,
+                lbx=self.lbw - self.guess,
+                ubx=self.ubw - self.guess,
+                x0=np.zeros(len(self.guess)),
+            )
+        stats = self.solver.stats()
+        if not stats.get("success", False):
+            # OSQP stops at its iteration limit (or "solved inaccurate") on hard samples; such an iterate is used
+            # only if it meets the linearised constraints to QP_TOLERANCE, else the sample restarts
+            dw = np.array(sol["x"]).ravel()
+            Gdw = np.array(G @ ca.DM(dw)).ravel()
+            lba, uba = self.lbg - g, self.ubg - g
+            viol = max(
+                float(np.max(np.maximum(lba - Gdw, 0), initial=0)),
+                float(np.max(np.maximum(Gdw - uba, 0), initial=0)),
+                float(np.max(np.maximum(self.lbw - self.guess - dw, 0), initial=0)),
+                float(np.max(np.maximum(dw - (self.ubw - self.guess), 0), initial=0)),
+            )
+            if not (np.all(np.isfinite(dw)) and viol <= QP_TOLERANCE):
+                raise RuntimeError(f"QP not solved: {stats.get('return_status', 'unknown status')} (violation {viol:.2g})")
+            self.inexact += 1
+        return sol
+
+    def _held_guess(self, par) -> np.ndarray:
+        x0 = np.asarray(par[: self.nx], float)
+        return np.concatenate([np.tile(x0, self.N + 1), np.tile(self.u_trim, self.N), np.zeros(self.N)])
+
+    def thrust(self, u: float) -> float:
+        """Trim thrust at surge speed ``u`` (N), from the design's trim table (clamped to its ends)."""
+        return float(np.interp(u, self.table_u, self.table_X))
+
+    # -- running ----------------------------------------------------------------
+    def reset(self) -> None:
+        super().reset()
+        self.guess = self._trim_guess()
+        self.solve_times: list[float] = []
+        #: samples whose iteration had to restart from the measured state (see ``step``)
+        self.restarts = 0
+        #: samples flown on an iterate OSQP stopped early (within ``QP_TOLERANCE`` of the constraints)
+        self.inexact = 0
+
+    def _parameters(self, y, ref) -> tuple[np.ndarray, float, float]:
+        s = self.s
+        z, psi = y[STATE_INDEX["z"]], y[STATE_INDEX["psi"]]
+        e_z, e_psi = z - ref[0], float(wrap(psi - ref[1]))
+        z_ref = z - min(max(e_z, -s.error_max_z), s.error_max_z)
+        psi_ref = psi - min(max(e_psi, -s.error_max_psi), s.error_max_psi)
+        x0 = np.concatenate([[y[STATE_INDEX[n]] for n in PREDICTED], self.xc[: len(INTEGRALS)]])
+        par = np.concatenate([x0, self.xc[len(INTEGRALS) :], [z_ref, psi_ref, self.thrust(y[STATE_INDEX["u"]])]])
+        return par, e_z, e_psi
+
+    def step(self, y, ref) -> np.ndarray:
+        import time
+
+        if self.xc is None:
+            self.reset()
+        y = np.asarray(y, float)
+        par, e_z, e_psi = self._parameters(y, ref)
+        t0 = time.perf_counter()
+        try:
+            sol = self._qp(par)
+        except (RuntimeError, FloatingPointError):
+            # a guess the prediction ran away from (non-finite Jacobian, or a QP its solver rejects): restart
+            # the iteration from the measured state held constant at the trim fins, once
+            self.guess = self._held_guess(par)
+            self.restarts += 1
+            try:
+                sol = self._qp(par)
+            except (RuntimeError, FloatingPointError) as exc:
+                why = str(exc).splitlines()[-1] if str(exc) else type(exc).__name__
+                raise SolverError(f"NMPC QP ({self.s.qp_solver}) failed: {why}", where=self.where) from None
+        self.solve_times.append(time.perf_counter() - t0)
+        w = self.guess + np.array(sol["x"]).ravel()
+        if not np.all(np.isfinite(w)):
+            raise SolverError("NMPC real-time iteration returned a non-finite solution", where=self.where)
+        nx, nu, N, nd = self.nx, self.nu, self.N, self._n_dyn
+        Xo, Uo = w[:nd].reshape(N + 1, nx), w[nd : nd + nu * N].reshape(N, nu)
+        cmd = np.clip(Uo[0], -self.fin_limit, self.fin_limit)
+        self.guess = np.concatenate([np.vstack([Xo[1:], Xo[-1:]]).ravel(), np.vstack([Uo[1:], Uo[-1:]]).ravel(), np.zeros(N)])
+        if abs(e_z) <= self.s.band_z:
+            self.xc[0] += self.dt * e_z
+        if abs(e_psi) <= self.s.band_psi:
+            self.xc[1] += self.dt * e_psi
+        self.xc[len(INTEGRALS) :] = cmd
+        return cmd
+
+    # -- the linear equivalent ----------------------------------------------------
+    def linear(self) -> control.StateSpace:
+        """The first-iteration law linearised at the trim, constraints inactive (module docstring)."""
+        nx, nu, N, nd = self.nx, self.nu, self.N, self._n_dyn
+        w_full = self._w
+        keep = w_full[: nd + nu * N]  # the slacks sit at their active bound 0; the other bounds are inactive
+        slack0 = ca.DM.zeros(N)
+        J = ca.substitute(self._J, w_full[nd + nu * N :], slack0)
+        g_dyn = ca.substitute(self._g, w_full[nd + nu * N :], slack0)
+        rows = _dynamics_rows(nx, nu, N, math.isfinite(self.s.fin_rate))
+        g_eq = g_dyn[rows]
+        grad = ca.gradient(J, keep)
+        fun = ca.Function(
+            "kkt",
+            [keep, self._par],
+            [ca.hessian(J, keep)[0], ca.jacobian(g_eq, keep), ca.jacobian(grad, self._par), ca.jacobian(g_eq, self._par)],
+        )
+        w0 = self._trim_guess()[: nd + nu * N]
+        par0 = np.concatenate(
+            [
+                w0[:nx],
+                self.u_trim,
+                [self.trim.x[STATE_INDEX["z"]], self.trim.x[STATE_INDEX["psi"]]],
+                [self.thrust(self.trim.x[STATE_INDEX["u"]])],
+            ]
+        )
+        H, G, Jwp, Gp = (np.array(m) for m in fun(w0, par0))
+        m = G.shape[0]
+        K = np.block([[H, G.T], [G, np.zeros((m, m))]])
+        sens = -np.linalg.solve(K, np.vstack([Jwp, Gp]))[: len(w0)]  # dw / dpar
+        Ku = sens[nd : nd + nu]  # the first move, (2, npar)
+        slope = np.gradient(self.table_X, self.table_u)
+        dX_du = float(np.interp(self.trim.x[STATE_INDEX["u"]], self.table_u, slope))
+        nref, ny, ni = len(REFERENCE_NAMES), len(STATE_NAMES), len(INTEGRALS)
+        D = np.zeros((nu, nref + ny))
+        for k, name in enumerate(PREDICTED):
+            D[:, nref + STATE_INDEX[name]] += Ku[:, k]
+        D[:, nref + STATE_INDEX["u"]] += Ku[:, nx + nu + 2] * dX_du
+        D[:, :nref] = Ku[:, nx + nu : nx + nu + 2]
+        C = np.hstack([Ku[:, len(PREDICTED) : nx], Ku[:, nx : nx + nu]])  # integrals, last command
+        A = np.zeros((ni + nu, ni + nu))
+        B = np.zeros((ni + nu, nref + ny))
+        A[:ni, :ni] = np.eye(ni)
+        B[0, nref + STATE_INDEX["z"]], B[0, 0] = self.dt, -self.dt
+        B[1, nref + STATE_INDEX["psi"]], B[1, 1] = self.dt, -self.dt
+        A[ni:], B[ni:] = C, D  # the last command is the command
+        return control.ss(A, B, C, D, self.dt, inputs=list(REFERENCE_NAMES + STATE_NAMES), outputs=list(FIN_NAMES), name="nmpc")
+
+    def parameters(self) -> dict:
+        s = self.s
+        return {
+            "N": s.horizon,
+            "Q_depth": list(s.Q_depth),
+            "Q_heading": list(s.Q_heading),
+            "R": list(s.R),
+            "S": s.S,
+            "theta_max_deg": math.degrees(s.theta_max),
+            "soft_weight": s.soft_weight,
+            "scheme": "real-time iteration, sqpmethod + OSQP",
+        }
+
+
+def _dynamics_rows(nx: int, nu: int, N: int, rate: bool) -> list[int]:
+    """Rows of the constraint vector that are equalities (initial state and shooting gaps)."""
+    rows, pos = list(range(nx)), nx
+    for _ in range(N):
+        rows += list(range(pos, pos + nx))
+        pos += nx + (nu if rate else 0) + 2
+    return rows
+
+
+NMPC_PARAMS = {
+    "depth": (
+        Param("horizon", "int", 2, 100, 20, doc="prediction horizon (steps of the sample time), both loops"),
+        Param("Q", "list:5", 0.0, None, None, attr="Q_depth", doc="weights of z, w, q, theta, int_z"),
+        Param("R", "float>", 0.0, None, None, attr="R_depth", doc="stern-plane weight (rad^-2)"),
+        Param("S", "float", 0.0, None, 10.0, doc="fin-move weight, both fins (rad^-2)"),
+        Param("theta_max_deg", "float", 1.0, 45.0, 20.0, DEG, "theta_max", "soft pitch limit about trim"),
+        Param("soft_weight", "float", 0.0, None, 1e4, doc="penalty of the pitch slack"),
+        Param("error_max_m", "float", 0.1, 1000.0, 2.0, attr="error_max_z", doc="depth error the prediction is given at most"),
+        Param("integral_band_m", "float", 0.0, 100.0, 1.0, attr="band_z", doc="integrate only within this depth error"),
+        Param("terminal_weight", "float", 1.0, 1e4, 1.0, doc="state cost of the last node, times this"),
+        Param("qp_solver", "str:osqp|qrqp", None, None, "osqp", doc="QP solver of the real-time iteration"),
+    ),
+    "heading": (
+        Param("Q", "list:4", 0.0, None, None, attr="Q_heading", doc="weights of psi, v, r, int_psi"),
+        Param("R", "float>", 0.0, None, None, attr="R_heading", doc="rudder weight (rad^-2)"),
+        Param("error_max_deg", "float", 1.0, 180.0, 30.0, DEG, "error_max_psi", "heading error the prediction is given at most"),
+        Param("integral_band_deg", "float", 0.0, 180.0, 5.0, DEG, "band_psi", "integrate only within this heading error"),
+    ),
+}
+
+
+class NMPCMethod(Method):
+    """Nonlinear MPC of both loops on the casadi model (one controller; ``loop = "both"``)."""
+
+    name = "nmpc"
+    description = "nonlinear MPC of depth and heading on the 6-DOF casadi model: real-time iteration, hard fin limits"
+    parameters = NMPC_PARAMS
+    estimator = "none"
+    joint = True
+
+    @classmethod
+    def build_joint(cls, setup, settings: dict):
+        from ..trim import trim
+
+        d, h = settings["depth"], settings["heading"]
+        s = NMPCSettings(
+            horizon=d["horizon"],
+            Q_depth=tuple(d["Q_depth"]),
+            Q_heading=tuple(h["Q_heading"]),
+            R=(d["R_depth"], h["R_heading"]),
+            S=d["S"],
+            theta_max=d["theta_max"],
+            soft_weight=d["soft_weight"],
+            error_max_z=d["error_max_z"],
+            error_max_psi=h["error_max_psi"],
+            band_z=d["band_z"],
+            band_psi=h["band_psi"],
+            fin_rate=setup.fin_rate,
+            qp_solver=d["qp_solver"],
+            terminal_weight=d["terminal_weight"],
+        )
+        table = thrust_table(setup.vehicle, trim, np.arange(0.75, 3.01, 0.25))
+        return NMPCAutopilot(
+            setup.trim, setup.dt, setup.fin_limit, vehicle=setup.vehicle, settings=s, thrust=table, where=setup.where
+        )

@@ -1,0 +1,119 @@
+"""Nonlinear MPC: its linear equivalent is the law that runs, its margins break a MIMO law correctly, its limits hold."""
+
+import math
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+
+from remus_control.analysis import closed_loop_linear, frequency_response, internally_stable, loop_transfer
+from remus_control.autopilots import METHODS
+from remus_control.cli import main
+from remus_control.designs import load_design
+from remus_control.errors import DesignError
+from remus_control.loops import FIN_NAMES, REFERENCE_NAMES
+from remus_control.manoeuvre import check_design, design_margins, run_manoeuvre
+from remus_control.model import STATE_NAMES
+
+ROOT = Path(__file__).resolve().parents[1]
+NMPC = ROOT / "designs/depth_heading_nmpc.toml"
+
+
+def _variant(tmp_path, old: str, new: str) -> Path:
+    text = NMPC.read_text()
+    assert old in text
+    p = tmp_path / "nmpc.toml"
+    p.write_text(text.replace(old, new))
+    return p
+
+
+def test_nmpc_is_a_registered_joint_method_of_both_loops(tmp_path):
+    assert METHODS["nmpc"].joint and set(METHODS["nmpc"].loops()) == {"depth", "heading"}
+    bad = _variant(tmp_path, 'loop = "both"', 'loop = "depth"')
+    with pytest.raises(DesignError, match="controls depth and heading together"):
+        load_design(bad)
+
+
+def test_linear_equivalent_is_the_first_iteration_law(tmp_path):
+    """Central differences of the real-time iteration at the trim (an exact active-set QP, qrqp) equal
+    linear(): the KKT sensitivity of the first move."""
+    d = load_design(_variant(tmp_path, 'qp_solver = "osqp"', 'qp_solver = "qrqp"'))
+    ap = d.build(estimated=False)
+    L = ap.linear()
+    y0 = ap.trim.x.copy()
+    r0 = np.array([y0[STATE_NAMES.index("z")], y0[STATE_NAMES.index("psi")]])
+
+    def first_move(y, r):
+        ap.reset()
+        return ap.step(y, r)
+
+    h = 1e-5
+    for name in ("z", "w", "q", "theta", "psi", "v", "r", "u", "phi", "p"):
+        i = STATE_NAMES.index(name)
+        e = np.zeros(12)
+        e[i] = h
+        fd = (first_move(y0 + e, r0) - first_move(y0 - e, r0)) / (2 * h)
+        np.testing.assert_allclose(fd, L.D[:, len(REFERENCE_NAMES) + i], rtol=1e-3, atol=1e-5, err_msg=name)
+    for k, name in enumerate(REFERENCE_NAMES):
+        e = np.zeros(2)
+        e[k] = h
+        fd = (first_move(y0, r0 + e) - first_move(y0, r0 - e)) / (2 * h)
+        np.testing.assert_allclose(fd, L.D[:, k], rtol=1e-3, atol=1e-5, err_msg=name)
+
+
+def test_joint_loop_at_a_time_break_equals_the_mimo_formula():
+    """With G = K P (fin commands from plant fin inputs, full model), the loop broken at fin i with fin j closed is
+    L_i = -(G_ii + G_ij G_ji / (1 - G_jj)); by hand from the frequency responses, it equals the interconnected
+    loop the margins are computed on."""
+    d = load_design(NMPC)
+    ap = d.build(estimated=False)
+    v = d.vehicle()
+    h = ap.dt
+    from remus_control.linearize import linearize
+
+    full = linearize(v, ap.trim).sys
+    P = control.c2d(full, h, method="zoh")
+    fins = [list(full.input_labels).index(f) for f in FIN_NAMES]
+    K = ap.linear()
+    cols = [list(K.input_labels).index(s) for s in STATE_NAMES]
+    w = np.array([0.05, 0.3, 1.0, 3.0])
+    for i, loop in enumerate(("depth", "heading")):
+        L, _, _ = loop_transfer(v, ap, loop)
+        Lw = frequency_response(L, w, h)
+        j = 1 - i
+        for k, wk in enumerate(w):
+            z = np.exp(1j * wk * h)
+            Pz = P.C @ np.linalg.solve(z * np.eye(P.nstates) - P.A, P.B[:, fins]) + P.D[:, fins]
+            nk = K.nstates
+            Kz = K.C @ np.linalg.solve(z * np.eye(nk) - K.A, K.B[:, cols]) + K.D[:, cols]
+            G = Kz @ Pz  # fins <- fins, through the plant and the law (u = G u_plant)
+            by_hand = -(G[i, i] + G[i, j] * G[j, i] / (1 - G[j, j]))
+            assert Lw[k] == pytest.approx(by_hand, rel=1e-6, abs=1e-9)
+    cl = closed_loop_linear(v, ap, "depth")  # both loops closed on the full model
+    assert internally_stable(cl)
+    lam = np.linalg.eigvals(cl.A)
+    assert sum(abs(lam) >= 1 - 1e-9) == 2  # only x and y, which nothing sees
+
+
+def test_design_manoeuvre_holds_the_hard_limits_and_its_requirements():
+    d = load_design(NMPC)
+    res = run_manoeuvre(d)
+    tr = res.trajectory
+    limit = math.radians(d.actuator["fin_limit_deg"])
+    rate = math.radians(d.actuator["fin_rate_limit_deg_s"])
+    n = int(round(d.sample_time / d.plant_dt))
+    for f in FIN_NAMES:
+        cmd = tr.extra[f"{f}_cmd"][::n]
+        assert np.max(np.abs(cmd)) <= limit + 1e-12
+        assert np.max(np.abs(np.diff(cmd))) <= rate * d.sample_time * (1 + 1e-3)  # hard move limit (QP tolerance)
+    failed = [r["metric"] for r in check_design(d, res.metrics) if not r["passed"]]
+    assert not failed, failed
+    m = design_margins(d, res.autopilot)
+    assert m.stable and m.worst["phase_margin_deg"] >= 45 and m.worst["delay_margin_s"] >= 0.2
+
+
+def test_nmpc_does_not_export_and_says_why(tmp_path, capsys):
+    assert main(["export", str(NMPC), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "OSQP" in err and len(err.strip().splitlines()) == 1
