@@ -14,6 +14,7 @@ import math
 import os
 import signal
 from collections import deque
+from collections.abc import Iterator
 from concurrent.futures import Executor
 from functools import lru_cache
 from pathlib import Path
@@ -23,7 +24,7 @@ from .designs import load_design
 from .errors import ArgumentError, DesignError, UsageError
 from .scenarios import MonteCarlo
 
-__all__ = ["run_campaign", "process_pool"]
+__all__ = ["run_campaign", "iter_campaign", "process_pool"]
 
 
 @lru_cache(maxsize=4)
@@ -104,7 +105,7 @@ class _DaskExecutor:
         self.client.close()
 
 
-def run_campaign(
+def iter_campaign(
     design_file: str | Path,
     scenarios,
     *,
@@ -113,8 +114,11 @@ def run_campaign(
     scheduler: str | None = None,
     progress: bool = False,
     chunk: int | None = None,
-) -> list[dict]:
-    """Fly every scenario; results in scenario order, identical for any ``jobs`` or executor.
+) -> Iterator[dict]:
+    """Fly every scenario, yielding each run's result in scenario order (identical for any ``jobs`` or executor).
+
+    Nothing per run is kept: a campaign of any size runs in flat memory when the caller
+    folds the results as they come (:func:`run_campaign` keeps them in a list).
 
     Parameters
     ----------
@@ -144,7 +148,6 @@ def run_campaign(
     size = chunk or max(1, min(64, math.ceil(n / (workers * 4))))
     tasks = _tasks(path, digest, scenarios, size)
     window = 2 * workers + 2
-    results: list[dict] = []
     bar = tqdm(total=n, desc=f"verify {design.name}", unit="run", disable=not progress)
     try:
         if executor == "dask":
@@ -153,16 +156,16 @@ def run_campaign(
             ex = _DaskExecutor(scheduler)
             try:
                 for res in _in_order(ex.submit, tasks, max(window, 16), ex.cancel):
-                    results.extend(res)
                     bar.update(len(res))
+                    yield from res
             finally:
                 ex.close()
         elif isinstance(executor, Executor):
             submit = lambda task: executor.submit(_run_chunk, *task)  # noqa: E731
             cancel = lambda futs: [f.cancel() for f in futs]  # noqa: E731
             for res in _in_order(submit, tasks, window, cancel):
-                results.extend(res)
                 bar.update(len(res))
+                yield from res
         elif executor != "process":
             raise ArgumentError(f"must be 'process', 'dask' or a concurrent.futures.Executor, got {executor!r}", where="executor")
         elif workers > 1:
@@ -173,8 +176,8 @@ def run_campaign(
             try:
                 submit = lambda task: pool.apply_async(_run_chunk, task)  # noqa: E731
                 for res in _in_order(submit, tasks, window, lambda _: pool.terminate()):
-                    results.extend(res)
                     bar.update(len(res))
+                    yield from res
                 pool.close()
             finally:
                 pool.terminate()
@@ -182,11 +185,15 @@ def run_campaign(
         else:
             for task in tasks:
                 res = _run_chunk(*task)
-                results.extend(res)
                 bar.update(len(res))
+                yield from res
     finally:
         bar.close()
-    return results
+
+
+def run_campaign(design_file: str | Path, scenarios, **kw) -> list[dict]:
+    """Every run's result of :func:`iter_campaign`, in scenario order, as a list (same arguments)."""
+    return list(iter_campaign(design_file, scenarios, **kw))
 
 
 def process_pool(workers: int):

@@ -71,6 +71,22 @@ def test_monte_carlo_same_seed_same_results_and_jobs_agree():
     assert _key(c) != _key(a)
 
 
+def test_campaign_results_stream_without_flying_ahead(monkeypatch):
+    """iter_campaign yields runs as they finish: taking 3 results of a 100,000-run campaign flies one chunk,
+    not the campaign (what keeps a million-run campaign's memory flat)."""
+    import remus_control.executors as ex
+    from remus_control.scenarios import MonteCarlo
+
+    flown = []
+    real = ex.fly
+    monkeypatch.setattr(ex, "fly", lambda d, ap, sc: flown.append(1) or real(d, ap, sc))
+    it = ex.iter_campaign(HEADING_LQR, MonteCarlo(100_000, 0), jobs=1)
+    first = [next(it) for _ in range(3)]
+    it.close()
+    assert len(first) == 3 and all("passed" in r for r in first)
+    assert 3 <= len(flown) <= 64  # one chunk at most
+
+
 def test_sample_is_reproducible_and_covers_the_uncertainty_box():
     """Monte Carlo draws fill the design's [uncertainty] box, which contains the nominal point,
     and every run carries its draws."""
