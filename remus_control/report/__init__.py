@@ -272,7 +272,13 @@ def _write_index(target: OutputFolder, results: list[ReportResult]) -> Path:
     env_entries = [(r.name, r.metrics["envelope"]) for r in results if r.metrics and r.metrics.get("envelope")]
     if env_entries:
         png = figures.png_bytes(figures.envelope_comparison(env_entries))
-        comp.append({"title": "margins vs speed", "alt": "margins vs speed, every design", "b64": base64.b64encode(png).decode()})
+        comp.append(
+            {
+                "title": "margins and steps vs speed",
+                "alt": "margins and design-step figures vs speed, every design",
+                "b64": base64.b64encode(png).decode(),
+            }
+        )
     generated = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     html = environment().get_template("index.html.j2").render(rows=rows, figs=comp, generated=generated, version=__version__)
     return target.write("index.html", html)

@@ -374,29 +374,39 @@ def envelope(name, rows, requirements):
 
 
 def envelope_comparison(entries):
-    """Margins at each speed's own trim for every design, overlaid (scheduled and unscheduled side by side).
+    """Margins and step figures at each speed's own trim for every design, overlaid (scheduled and unscheduled
+    side by side).
 
-    ``entries``: (name, envelope rows of its report). A speed without trim is left out
-    of a design's line (NaN breaks it).
+    ``entries``: (name, envelope rows of its report). A speed without trim, or a figure the
+    run does not have (a step that never settles), is left out of a design's line (NaN breaks it).
     """
     keys = (
-        ("gain_margin_db", "gain margin (dB)"),
-        ("phase_margin_deg", "phase margin (deg)"),
-        ("delay_margin_s", "delay margin (s)"),
+        ("margins", "gain_margin_db", "gain margin (dB)"),
+        ("margins", "phase_margin_deg", "phase margin (deg)"),
+        ("margins", "delay_margin_s", "delay margin (s)"),
+        ("metrics", "depth_settling_time_s", "depth settling time (s)"),
+        ("metrics", "depth_overshoot_m", "depth overshoot (m)"),
+        ("metrics", "heading_settling_time_s", "heading settling time (s)"),
     )
-    fig, axs = plt.subplots(1, 3, figsize=(13, 3.8))
+    fig, axs = plt.subplots(2, 3, figsize=(13, 7.2))
+    axs = axs.ravel()
     for name, rows in entries:
         s = [r["speed_m_s"] for r in rows]
-        for ax, (key, _) in zip(axs, keys):
-            y = [r["margins"].get(key, np.nan) if r["status"] != "INFEASIBLE" else np.nan for r in rows]
-            y = [np.nan if isinstance(v, str) else v for v in y]
-            ax.plot(s, y, "o-", color=colour(name), label=name, ms=3)
-    for ax, (_, label) in zip(axs, keys):
+        for ax, (part, key, _) in zip(axs, keys):
+            y = [(r.get(part) or {}).get(key, np.nan) if r["status"] != "INFEASIBLE" else np.nan for r in rows]
+            y = [np.nan if isinstance(v, str) or v is None else v for v in y]
+            if not np.all(np.isnan(np.asarray(y, float))):
+                ax.plot(s, y, "o-", color=colour(name), label=name, ms=3)
+    for ax, (_, _, label) in zip(axs, keys):
         ax.set_xlabel("speed (m/s)")
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.4)
     axs[0].legend(fontsize=7, loc="best")
-    fig.suptitle("margins at each speed's own trim, every design (its gains, or its schedule frozen there)", fontsize=10)
+    fig.suptitle(
+        "at each speed's own trim, every design (its gains, or its schedule frozen there): margins (top), "
+        "the design step on the nonlinear model (bottom; a gap: never settles)",
+        fontsize=10,
+    )
     fig.tight_layout()
     return fig
 
