@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -121,23 +122,14 @@ class SensorSuite:
         at least one step); its captures start at step 0, so a latency-free channel
         updated every sample is seen exactly at each sample instant.
         """
-        nx = len(STATE_NAMES)
-        capture = np.ones((n, nx))  # unmeasured states: passed through at every step
-        release = np.ones((n, nx))
-        noise = np.zeros((n, nx))
+        capture, release = _flags(self.channels, n, n_sub, dt)
+        noise = np.zeros((n, len(STATE_NAMES)))
         rng = np.random.default_rng([int(self.seed), 7919])
         for c in self.channels:
             cols = [STATE_INDEX[s] for s in c.states]
-            every = n_sub if c.period_s is None else max(1, int(round(c.period_s / dt)))
-            lag = min(every, int(round(c.latency_s / dt)))
-            cap = np.zeros(n)
-            cap[::every] = 1.0
-            rel = np.zeros(n)
-            rel[lag::every] = 1.0
-            k = np.flatnonzero(cap)
+            every = _every(c, n_sub, dt)
+            k = np.arange(0, n, every)
             draws = rng.standard_normal((len(k), len(cols)))  # drawn for every channel: its noise does not shift others'
-            capture[:, cols] = cap[:, None]
-            release[:, cols] = rel[:, None]
             noise[np.ix_(k, cols)] = self.noise_scale * draws * np.asarray(c.noise) + np.asarray(c.bias)
         return SensorPlan(capture, release, noise)
 
@@ -169,6 +161,32 @@ class SensorSuite:
                 }
             )
         return out
+
+
+def _every(c: Channel, n_sub: int, dt: float) -> int:
+    """A channel's capture period in plant steps (at least one)."""
+    return n_sub if c.period_s is None else max(1, int(round(c.period_s / dt)))
+
+
+@lru_cache(maxsize=32)
+def _flags(channels: tuple, n: int, n_sub: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Capture and release flags per plant step (the same for every run of a campaign: made once, read-only)."""
+    nx = len(STATE_NAMES)
+    capture = np.ones((n, nx))  # unmeasured states: passed through at every step
+    release = np.ones((n, nx))
+    for c in channels:
+        cols = [STATE_INDEX[s] for s in c.states]
+        every = _every(c, n_sub, dt)
+        lag = min(every, int(round(c.latency_s / dt)))
+        cap = np.zeros(n)
+        cap[::every] = 1.0
+        rel = np.zeros(n)
+        rel[lag::every] = 1.0
+        capture[:, cols] = cap[:, None]
+        release[:, cols] = rel[:, None]
+    capture.flags.writeable = False
+    release.flags.writeable = False
+    return capture, release
 
 
 #: Every state seen exactly, at every plant step (the simulator's state vector).
