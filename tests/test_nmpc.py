@@ -111,6 +111,13 @@ def test_design_manoeuvre_holds_the_hard_limits_and_its_requirements():
     assert not failed, failed
     m = design_margins(d, res.autopilot)
     assert m.stable and m.worst["phase_margin_deg"] >= 45 and m.worst["delay_margin_s"] >= 0.2
+    import re
+
+    said = re.search(r"\(GM ([\d.]+) dB, PM (\d+) deg, delay margin ([\d.]+) s\)", (ROOT / "README.md").read_text())
+    assert said, "the README's NMPC margins changed: update this test with it"
+    gm, pm, dm = (float(g) for g in said.groups())
+    assert round(m.worst["gain_margin_db"], 1) == gm and round(m.worst["phase_margin_deg"]) == pm
+    assert round(m.worst["delay_margin_s"], 2) == dm
 
 
 def test_nmpc_does_not_export_and_says_why(tmp_path, capsys):
