@@ -6,7 +6,6 @@ is left out. Figures for this machine, not a test.
 """
 
 import argparse
-import importlib
 import time
 from pathlib import Path
 
@@ -36,10 +35,10 @@ def main():
             print(
                 f"{name:12s} {solver:8s} N={args.horizon}: solve median {np.median(times):.3f} ms, "
                 f"p95 {np.percentile(times, 95):.3f} ms, p99 {np.percentile(times, 99):.3f} ms, "
-                f"max {times.max():.3f} ms over {len(times)} samples; closed loop {wall / n * 1e6:.1f} us per plant step"
+                f"max {times.max():.3f} ms over {len(times)} samples; closed loop {wall / n * 1e6:.1f} us per plant step, "
+                f"{wall / (len(times) + 1) * 1e3:.3f} ms per sample all-in (solve, Python, {n // (len(times) + 1)} plant steps)"
             )
     print("target: median <= 0.5 ms, p99 <= 2 ms at N = 30")
-    _ = importlib  # noqa
 
 
 if __name__ == "__main__":

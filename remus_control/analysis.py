@@ -347,22 +347,10 @@ def closed_loop_linear_full(vehicle, autopilot) -> control.StateSpace:
     with both loops closed: the open-loop plant is unstable in pitch and yaw.
     """
     h = autopilot.dt
-    full = linearize(vehicle, autopilot.trim).sys
-    P = control.c2d(full, h, method="zoh")
-    fins = [list(full.input_labels).index(f) for f in FIN_NAMES]
-    P = control.ss(
-        P.A,
-        P.B[:, fins],
-        P.C,
-        P.D[:, fins],
-        h,
-        inputs=list(FIN_NAMES),
-        outputs=list(full.output_labels),
-        states=[f"p_{s}" for s in full.state_labels],
-        name="plant",
-    )
+    P = _full_plant(vehicle, autopilot)
+    full_outputs = list(P.output_labels)
     K = autopilot.linear()
     K = control.ss(K.A, K.B, K.C, K.D, h, inputs=list(K.input_labels), outputs=list(FIN_NAMES), name="autopilot")
     return control.interconnect(
-        [P, K], inputs=["z_ref", "psi_ref"], outputs=list(full.output_labels) + list(FIN_NAMES), name="closed_loop_full"
+        [P, K], inputs=["z_ref", "psi_ref"], outputs=full_outputs + list(FIN_NAMES), name="closed_loop_full"
     )
