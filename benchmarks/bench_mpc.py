@@ -30,7 +30,7 @@ def main():
             t0 = time.perf_counter()
             r = run_manoeuvre(d, autopilot=autopilot)
             wall = time.perf_counter() - t0
-            times = np.array(autopilot.mpc.solve_times[1:]) * 1e3
+            times = np.array(getattr(autopilot, "inner", autopilot).mpc.solve_times[1:]) * 1e3  # behind its Kalman filter
             n = len(r.trajectory.t) - 1
             print(
                 f"{name:12s} {solver:8s} N={args.horizon}: solve median {np.median(times):.3f} ms, "
