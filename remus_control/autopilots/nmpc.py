@@ -76,6 +76,8 @@ class NMPCSettings:
     band_z: float
     band_psi: float
     fin_rate: float = math.inf
+    #: samples per prediction interval (the horizon spans ``horizon * steps_per_interval`` samples)
+    steps_per_interval: int = 1
     #: the state cost of the last node, times this (the tail beyond the horizon)
     terminal_weight: float = 1.0
     #: the QP solver of the real-time iteration: osqp or qrqp (docs/nmpc.md)
@@ -113,6 +115,7 @@ class NMPCAutopilot(Autopilot):
             raise DesignError("the thrust table needs at least two speeds that trim", where=where)
         self.u_trim = np.array([trim.u[INPUT_INDEX[f]] for f in FIN_NAMES])
         self.nx, self.nu, self.N = len(PREDICTED) + len(INTEGRALS), len(FIN_NAMES), settings.horizon
+        self.interval = dt * settings.steps_per_interval  # prediction interval (s): a whole number of samples
         self._build()
         self.xc0 = np.concatenate([np.zeros(len(INTEGRALS)), self.u_trim])  # integrals, last command
 
@@ -131,7 +134,7 @@ class NMPCAutopilot(Autopilot):
             e_psi = wrap(xr[PREDICTED.index("psi")] - refs[1])
             return ca.vertcat(*[d[STATE_INDEX[n]] for n in PREDICTED], e_z, e_psi)
 
-        h = self.dt
+        h = self.interval
         k1 = xdot(x)
         k2 = xdot(x + h / 2 * k1)
         k3 = xdot(x + h / 2 * k2)
@@ -156,8 +159,9 @@ class NMPCAutopilot(Autopilot):
             du = uk - (u_last if k == 0 else U[:, k - 1])
             if math.isfinite(s.fin_rate):
                 g.append(du)
-                lbg += [-s.fin_rate * self.dt] * nu
-                ubg += [s.fin_rate * self.dt] * nu
+                move = s.fin_rate * (self.dt if k == 0 else self.interval)  # the first move is one sample's
+                lbg += [-move] * nu
+                ubg += [move] * nu
             dtheta = xk[i["theta"]] - t[STATE_INDEX["theta"]]  # soft on both sides: nose up and nose down
             g.append(ca.vertcat(dtheta - slack[k], dtheta + slack[k]))
             lbg += [-math.inf, -s.theta_max]
@@ -192,7 +196,10 @@ class NMPCAutopilot(Autopilot):
         )
         H_sp, G_sp = H_reg.sparsity(), ca.jacobian(self._g, w).sparsity()
         qp_options = {
-            "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "polish": False}, "error_on_fail": False},
+            "osqp": {
+                "osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "polish": False},
+                "error_on_fail": False,
+            },
             "qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
         }[s.qp_solver]
         self.solver = ca.conic("nmpc_qp", s.qp_solver, {"h": H_sp, "a": G_sp}, qp_options)
@@ -291,7 +298,9 @@ class NMPCAutopilot(Autopilot):
         nx, nu, N, nd = self.nx, self.nu, self.N, self._n_dyn
         Xo, Uo = w[:nd].reshape(N + 1, nx), w[nd : nd + nu * N].reshape(N, nu)
         cmd = np.clip(Uo[0], -self.fin_limit, self.fin_limit)
-        self.guess = np.concatenate([np.vstack([Xo[1:], Xo[-1:]]).ravel(), np.vstack([Uo[1:], Uo[-1:]]).ravel(), np.zeros(N)])
+        a = self.dt / self.interval  # shift the guess one sample: a fraction of an interval, linearly
+        Xs, Us = np.vstack([Xo[1:], Xo[-1:]]), np.vstack([Uo[1:], Uo[-1:]])
+        self.guess = np.concatenate([((1 - a) * Xo + a * Xs).ravel(), ((1 - a) * Uo + a * Us).ravel(), np.zeros(N)])
         if abs(e_z) <= self.s.band_z:
             self.xc[0] += self.dt * e_z
         if abs(e_psi) <= self.s.band_psi:
@@ -381,6 +390,7 @@ NMPC_PARAMS = {
         Param("error_max_m", "float", 0.1, 1000.0, 2.0, attr="error_max_z", doc="depth error the prediction is given at most"),
         Param("integral_band_m", "float", 0.0, 100.0, 1.0, attr="band_z", doc="integrate only within this depth error"),
         Param("terminal_weight", "float", 1.0, 1e4, 1.0, doc="state cost of the last node, times this"),
+        Param("steps_per_interval", "int", 1, 10, 1, doc="samples per prediction interval (a longer horizon, same size)"),
         Param("qp_solver", "str:osqp|qrqp", None, None, "osqp", doc="QP solver of the real-time iteration"),
     ),
     "heading": (
@@ -421,6 +431,7 @@ class NMPCMethod(Method):
             fin_rate=setup.fin_rate,
             qp_solver=d["qp_solver"],
             terminal_weight=d["terminal_weight"],
+            steps_per_interval=d["steps_per_interval"],
         )
         table = thrust_table(setup.vehicle, trim, np.arange(0.75, 3.01, 0.25))
         return NMPCAutopilot(
