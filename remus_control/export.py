@@ -359,6 +359,8 @@ def export_design(design: Design, out, *, autopilot=None) -> Export:
     ExportError
         The method has no casadi step (linear MPC).
     """
+    folder = out if isinstance(out, OutputFolder) else OutputFolder(out)
+    folder.check(design.name)  # refuse a folder that is not ours before the work
     ap = autopilot if autopilot is not None else design.build_flown()
     c = c_identifier(design.name)
     try:
@@ -372,7 +374,6 @@ def export_design(design: Design, out, *, autopilot=None) -> Export:
         f"{c}.c": _source(design, ap, core, c, signals, sizes),
         "README.md": _readme(design, ap, c, signals, ap.n_state, sizes),
     }
-    folder = out if isinstance(out, OutputFolder) else OutputFolder(out)
     sub = folder.subfolder(design.name, "export")
     sub.check(*texts)
     files = {name: sub.write(name, text) for name, text in texts.items()}

@@ -263,6 +263,16 @@ CASES = [
         r"\(--out R\): is a folder",
         forbid=("remus_control.trim:trim",),
     ),
+    Case(
+        "export-over-a-user-file",
+        ["export", "d.toml", "--out", "R"],
+        {"d.toml": HEADING_PID},
+        r"not (made|written) by remus-control",
+        setup=_file_at("R/heading_pid/README.md", "the user's notes\n"),
+    ),
+    Case("export-out-is-a-file", ["export", "d.toml", "--out", "f.txt"], {"d.toml": HEADING_PID, "f.txt": "x"}, r"not a folder"),
+    Case("export-mpc", ["export", "d.toml", "--out", "R"], {"d.toml": DEPTH_MPC}, r"has no casadi step to generate C from"),
+    Case("export-name-dotdot", ["export", "d.toml", "--out", "R"], {"d.toml": with_name('"../x"')}, r"not a valid"),
     Case("tune-out-is-a-folder", ["tune", "d.toml", "--out", "R"], {"d.toml": DEPTH_LQR}, r"exists; choose another --out"),
     Case(
         "tune-out-exists",
