@@ -307,3 +307,21 @@ def test_histogram_range_keeps_the_bulk_readable():
     lo, hi, outside = robust_range(vals, 30.0)
     assert outside == 2
     assert lo < 17 and 30.0 < hi < 35  # the bound is on the axis; the outliers are not
+
+
+def test_a_batch_built_by_two_workers_is_the_batch_built_by_one(tmp_path):
+    """report --jobs 2 computes each report whole in one worker: every metrics.json and PNG is the same bytes
+    as a one-worker build, and the comparison page lists the same designs."""
+    designs = tmp_path / "designs"
+    designs.mkdir()
+    for name in ("heading_pid", "depth_pid"):
+        shutil.copy(ROOT / f"designs/{name}.toml", designs / f"{name}.toml")
+    one, two = tmp_path / "one", tmp_path / "two"
+    assert main(["report", str(designs), "--out", str(one), "--jobs", "1"]) == 0
+    assert main(["report", str(designs), "--out", str(two), "--jobs", "2"]) == 0
+    files = sorted(p.relative_to(one) for p in one.rglob("*") if p.suffix in (".png", ".json") and p.parent != one)
+    assert len(files) > 10
+    for f in files:
+        assert (two / f).read_bytes() == (one / f).read_bytes(), f
+    rows = lambda p: re.findall(r'href="(\w+)/index\.html"', (p / "index.html").read_text())  # noqa: E731
+    assert sorted(rows(one)) == sorted(rows(two)) == ["depth_pid", "heading_pid"]
