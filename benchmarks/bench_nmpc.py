@@ -22,41 +22,26 @@ import time
 import casadi as ca
 import numpy as np
 
-from remus_control.model import INPUT_INDEX, NPARAM, STATE_INDEX, model_parameters, symbolic
-from remus_control.simulate import rk4_step_function
+from remus_control.autopilots.nmpc import PREDICTED, reduced_dynamics
+from remus_control.model import INPUT_INDEX, NPARAM, STATE_INDEX, model_parameters
+from remus_control.simulate import rk4_step, rk4_step_function
 from remus_control.trim import trim
 from remus_control.vehicle import load_vehicle
 
-KEEP = ("u", "v", "w", "p", "q", "r", "z", "phi", "theta", "psi")  # x, y do not enter the dynamics
+KEEP = PREDICTED  # x, y do not enter the dynamics
 DEG = math.pi / 180
 #: Fin rate limit of the shipped designs' servo (deg/s in their files), rad/s.
 RATE_LIMIT = 40 * DEG
 
 
 def build(vehicle, tp, N: int, dt: float, scheme: str):
-    sym = symbolic()
-    f = sym["f"]
-    p = model_parameters(vehicle)
     nx, nu = len(KEEP), 2
-    X_prop, K_prop = tp.u[INPUT_INDEX["X_prop"]], vehicle.K_prop
+    X_prop = tp.u[INPUT_INDEX["X_prop"]]
 
     xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
 
-    def full(xr):
-        x12 = [0] * 12
-        for k, name in enumerate(KEEP):
-            x12[STATE_INDEX[name]] = xr[k]
-        return ca.vertcat(*x12)
-
-    def fr(xr, u):
-        xd = f(full(xr), ca.vertcat(u[0], u[1], X_prop, K_prop), p, ca.DM.zeros(3))
-        return ca.vertcat(*[xd[STATE_INDEX[n]] for n in KEEP])
-
-    k1 = fr(xs, us)
-    k2 = fr(xs + dt / 2 * k1, us)
-    k3 = fr(xs + dt / 2 * k2, us)
-    k4 = fr(xs + dt * k3, us)
-    F = ca.Function("F", [xs, us], [xs + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    plant = reduced_dynamics(vehicle)  # the method's reduction of the one model
+    F = ca.Function("F", [xs, us], [rk4_step(lambda xr, u: plant(xr, u, X_prop), xs, us, us, dt)])
 
     opti_x = ca.SX.sym("X", nx, N + 1)
     opti_u = ca.SX.sym("U", nu, N)

@@ -27,8 +27,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_nmpc  # noqa: E402  (the shared problem and our RTI)
 
-from remus_control.model import INPUT_INDEX, STATE_INDEX, model_parameters, symbolic  # noqa: E402
-from remus_control.simulate import rk4_step_function  # noqa: E402
+from remus_control.autopilots.nmpc import reduced_dynamics  # noqa: E402
+from remus_control.model import INPUT_INDEX, STATE_INDEX, model_parameters  # noqa: E402
+from remus_control.simulate import rk4_step, rk4_step_function  # noqa: E402
 from remus_control.trim import trim  # noqa: E402
 from remus_control.vehicle import load_vehicle  # noqa: E402
 
@@ -40,7 +41,7 @@ def dompc_closed_loop(N: int = 20, dt: float = 0.1, T: float = 60.0) -> dict:
 
     v = load_vehicle()
     tp = trim(v, 1.5)
-    f, p = symbolic()["f"], model_parameters(v)
+    p = model_parameters(v)
     model = do_mpc.model.Model("discrete", "SX")
     xs = model.set_variable("_x", "x", (len(KEEP), 1))
     u_last = model.set_variable("_x", "u_last", (2, 1))
@@ -48,18 +49,8 @@ def dompc_closed_loop(N: int = 20, dt: float = 0.1, T: float = 60.0) -> dict:
     refs = model.set_variable("_tvp", "refs", (2, 1))
     X_prop, K_prop = tp.u[INPUT_INDEX["X_prop"]], v.K_prop
 
-    def fr(xr, uu):
-        full = [0] * 12
-        for k, name in enumerate(KEEP):
-            full[STATE_INDEX[name]] = xr[k]
-        d = f(ca.vertcat(*full), ca.vertcat(uu[0], uu[1], X_prop, K_prop), p, ca.DM.zeros(3))
-        return ca.vertcat(*[d[STATE_INDEX[n]] for n in KEEP])
-
-    k1 = fr(xs, u)
-    k2 = fr(xs + dt / 2 * k1, u)
-    k3 = fr(xs + dt / 2 * k2, u)
-    k4 = fr(xs + dt * k3, u)
-    model.set_rhs("x", xs + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
+    plant = reduced_dynamics(v)  # the same reduction of the one model as ours
+    model.set_rhs("x", rk4_step(lambda xr, uu: plant(xr, uu, X_prop), xs, u, u, dt))
     model.set_rhs("u_last", u)
     iz, ipsi, itheta, iw, iq, ir = (KEEP.index(n) for n in ("z", "psi", "theta", "w", "q", "r"))
     e_psi = ca.atan2(ca.sin(xs[ipsi] - refs[1]), ca.cos(xs[ipsi] - refs[1]))

@@ -30,6 +30,7 @@ multipliers are zero). That is the loop the margins are computed on.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import casadi as ca
@@ -39,10 +40,11 @@ import numpy as np
 from ..errors import DesignError, SolverError, TrimError
 from ..loops import FIN_NAMES, REFERENCE_NAMES
 from ..model import INPUT_INDEX, STATE_INDEX, STATE_NAMES, model_parameters, symbolic
+from ..simulate import rk4_step
 from .base import Autopilot, quiet_c_stdout, wrap
 from .method import DEG, Method, Param
 
-__all__ = ["NMPCSettings", "NMPCAutopilot", "NMPCMethod", "PREDICTED"]
+__all__ = ["NMPCSettings", "NMPCAutopilot", "NMPCMethod", "PREDICTED", "reduced_dynamics"]
 
 #: The prediction model's plant states (x and y do not enter the dynamics), then the two integrals.
 PREDICTED = ("u", "v", "w", "p", "q", "r", "z", "phi", "theta", "psi")
@@ -84,6 +86,18 @@ class NMPCSettings:
     qp_solver: str = "osqp"
 
 
+def reduced_dynamics(vehicle) -> ca.Function:
+    """``(x, fins, X_prop) -> xdot`` of the one model on the :data:`PREDICTED` states (x and y enter nothing:
+    they are zero here), the propeller torque the vehicle's, no current."""
+    f, p = symbolic()["f"], model_parameters(vehicle)
+    x, u, thrust = ca.SX.sym("x", len(PREDICTED)), ca.SX.sym("fins", len(FIN_NAMES)), ca.SX.sym("X_prop")
+    full = [0] * len(STATE_NAMES)
+    for k, name in enumerate(PREDICTED):
+        full[STATE_INDEX[name]] = x[k]
+    d = f(ca.vertcat(*full), ca.vertcat(u[0], u[1], thrust, vehicle.K_prop), p, ca.DM.zeros(3))
+    return ca.Function("reduced", [x, u, thrust], [ca.vertcat(*[d[STATE_INDEX[n]] for n in PREDICTED])])
+
+
 def thrust_table(vehicle, trim_fn, speeds) -> tuple[np.ndarray, np.ndarray]:
     """Trim thrust (N) at each speed that trims (m/s): what the thrust loop holds at that speed."""
     us, xs = [], []
@@ -121,25 +135,16 @@ class NMPCAutopilot(Autopilot):
 
     # -- the problem ------------------------------------------------------------
     def _model(self):
-        f, p = symbolic()["f"], model_parameters(self.vehicle)
         x, u, thrust = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.nu), ca.SX.sym("X_prop")
         refs = ca.SX.sym("ref", 2)
+        plant = reduced_dynamics(self.vehicle)
 
-        def xdot(xr):
-            full = [0] * len(STATE_NAMES)
-            for k, name in enumerate(PREDICTED):
-                full[STATE_INDEX[name]] = xr[k]
-            d = f(ca.vertcat(*full), ca.vertcat(u[0], u[1], thrust, self.vehicle.K_prop), p, ca.DM.zeros(3))
+        def xdot(xr, uu):
             e_z = xr[PREDICTED.index("z")] - refs[0]
             e_psi = wrap(xr[PREDICTED.index("psi")] - refs[1])
-            return ca.vertcat(*[d[STATE_INDEX[n]] for n in PREDICTED], e_z, e_psi)
+            return ca.vertcat(plant(xr[: len(PREDICTED)], uu, thrust), e_z, e_psi)
 
-        h = self.interval
-        k1 = xdot(x)
-        k2 = xdot(x + h / 2 * k1)
-        k3 = xdot(x + h / 2 * k2)
-        k4 = xdot(x + h * k3)
-        return ca.Function("F", [x, u, thrust, refs], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+        return ca.Function("F", [x, u, thrust, refs], [rk4_step(xdot, x, u, u, self.interval)])
 
     def _build(self) -> None:
         s, N, nx, nu = self.s, self.N, self.nx, self.nu
@@ -151,8 +156,10 @@ class NMPCAutopilot(Autopilot):
         i = {n: k for k, n in enumerate(PREDICTED + INTEGRALS)}
         Qd, Qh, R = s.Q_depth, s.Q_heading, s.R
         J, g, lbg, ubg = 0, [X[:, 0] - x0], [0.0] * nx, [0.0] * nx
+        self._eq_rows = list(range(nx))  # the equality rows (initial state, shooting gaps): linear() keeps these
         for k in range(N):
             xk, uk = X[:, k + 1], U[:, k]
+            self._eq_rows += list(range(len(lbg), len(lbg) + nx))
             g.append(X[:, k + 1] - F(X[:, k], uk, thrust, refs))
             lbg += [0.0] * nx
             ubg += [0.0] * nx
@@ -272,8 +279,6 @@ class NMPCAutopilot(Autopilot):
         return par, e_z, e_psi
 
     def step(self, y, ref) -> np.ndarray:
-        import time
-
         if self.xc is None:
             self.reset()
         y = np.asarray(y, float)
@@ -317,8 +322,7 @@ class NMPCAutopilot(Autopilot):
         slack0 = ca.DM.zeros(N)
         J = ca.substitute(self._J, w_full[nd + nu * N :], slack0)
         g_dyn = ca.substitute(self._g, w_full[nd + nu * N :], slack0)
-        rows = _dynamics_rows(nx, nu, N, math.isfinite(self.s.fin_rate))
-        g_eq = g_dyn[rows]
+        g_eq = g_dyn[self._eq_rows]
         grad = ca.gradient(J, keep)
         fun = ca.Function(
             "kkt",
@@ -368,15 +372,6 @@ class NMPCAutopilot(Autopilot):
             "soft_weight": s.soft_weight,
             "scheme": "real-time iteration, sqpmethod + OSQP",
         }
-
-
-def _dynamics_rows(nx: int, nu: int, N: int, rate: bool) -> list[int]:
-    """Rows of the constraint vector that are equalities (initial state and shooting gaps)."""
-    rows, pos = list(range(nx)), nx
-    for _ in range(N):
-        rows += list(range(pos, pos + nx))
-        pos += nx + (nu if rate else 0) + 2
-    return rows
 
 
 NMPC_PARAMS = {
