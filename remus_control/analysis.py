@@ -323,14 +323,19 @@ def closed_loop_linear(vehicle, autopilot, loop: str | LoopSpec, plant_trim=None
     spec = loop_spec(loop)
     h = autopilot.dt
     if getattr(autopilot, "joint", False):  # one law of both loops: both closed, on the full model
-        P = _full_plant(vehicle, autopilot, plant_trim)
-        K = autopilot.linear()
-        K = control.ss(K.A, K.B, K.C, K.D, h, inputs=list(K.input_labels), outputs=list(FIN_NAMES), name="autopilot")
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # the other loop's reference is left at zero
-            return control.interconnect(
-                [P, K], inputs=[spec.reference], outputs=list(spec.states) + [spec.fin], name="closed_loop"
-            )
+        full = closed_loop_linear_full(vehicle, autopilot, plant_trim)
+        j = list(full.input_labels).index(spec.reference)  # the other loop's reference is left at zero
+        rows = [list(full.output_labels).index(o) for o in (*spec.states, spec.fin)]
+        return control.ss(
+            full.A,
+            full.B[:, [j]],
+            full.C[rows],
+            full.D[rows][:, [j]],
+            h,
+            inputs=[spec.reference],
+            outputs=[*spec.states, spec.fin],
+            name="closed_loop",
+        )
     P = control.c2d(_plant(vehicle, autopilot, spec, plant_trim).sys, h, method="zoh")
     P = control.ss(
         P.A, P.B, P.C, P.D, h, inputs=[spec.fin], outputs=list(spec.states), states=[f"p_{s}" for s in spec.states], name="plant"
@@ -340,14 +345,15 @@ def closed_loop_linear(vehicle, autopilot, loop: str | LoopSpec, plant_trim=None
     return control.interconnect([P, Kc], inputs=[spec.reference], outputs=list(spec.states) + [spec.fin], name="closed_loop")
 
 
-def closed_loop_linear_full(vehicle, autopilot) -> control.StateSpace:
+def closed_loop_linear_full(vehicle, autopilot, plant_trim=None) -> control.StateSpace:
     """Discrete closed loop of a depth + heading autopilot on the full 12-state linear model.
 
     Inputs ``z_ref psi_ref``; outputs the 12 states and both fins. Only meaningful
-    with both loops closed: the open-loop plant is unstable in pitch and yaw.
+    with both loops closed: the open-loop plant is unstable in pitch and yaw. The plant
+    is linearised at the autopilot's trim, or at ``plant_trim``.
     """
     h = autopilot.dt
-    P = _full_plant(vehicle, autopilot)
+    P = _full_plant(vehicle, autopilot, plant_trim)
     full_outputs = list(P.output_labels)
     K = autopilot.linear()
     K = control.ss(K.A, K.B, K.C, K.D, h, inputs=list(K.input_labels), outputs=list(FIN_NAMES), name="autopilot")
