@@ -131,3 +131,12 @@ def test_cli_export_check(tmp_path, capsys):
     out = capsys.readouterr().out
     assert rc == 0, out
     assert "PASS  heading_pid" in out and "largest command difference C vs Python" in out
+
+
+def test_a_design_file_name_cannot_break_the_readme_markup(tmp_path):
+    """The file name is user data: a backquote in it does not end the README's code span."""
+    evil = tmp_path / "a`<b>`.toml"
+    evil.write_text((DESIGNS / "heading_pid.toml").read_text())
+    e = export_design(load_design(evil), tmp_path / "out")
+    readme = (e.folder / "README.md").read_text()
+    assert "`a?<b>?.toml`" in readme and "a`<b>`" not in readme
