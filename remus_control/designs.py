@@ -26,6 +26,7 @@ from .requirements import REQUIREMENTS
 from .schema import (
     ACTUATOR,
     MANOEUVRE,
+    REFERENCE,
     TOP,
     check_table,
 )
@@ -98,6 +99,9 @@ class Design:
         trim and its gains interpolated on the measured surge speed (empty: one design).
     authority_aware : bool
         ``[schedule] authority_aware``: scale the depth command limit with the fin left at each trim.
+    reference : dict
+        ``[reference]``: ``depth_rate_m_s`` and ``depth_bandwidth_rad_s`` of the depth command's
+        reference model (:mod:`remus_control.autopilots.shaper`); empty: the step goes to the law as it is.
     digest : str
         SHA-256 of the file's bytes.
     """
@@ -128,6 +132,7 @@ class Design:
     estimator_fin_noise: float = DEG
     schedule: tuple = ()
     authority_aware: bool = False
+    reference: dict = field(default_factory=dict)
 
     def envelope_speeds(self) -> list[float]:
         """The speeds of the envelope grid (m/s), both ends included."""
@@ -218,7 +223,7 @@ class Design:
 
         With ``[schedule] authority_aware = true`` each member's depth command limit (the
         method's ``authority_keys``: the depth error or pitch command a dive is flown at)
-        is scaled by the stern-plane authority left at its trim, ``fin limit - |trim
+        (and the ``[reference]`` depth rate) is scaled by the stern-plane authority left at its trim, ``fin limit - |trim
         delta_s|``, over the design speed's, at most 1: where less fin is left, the vehicle
         dives more gently and can still level off.
         """
@@ -240,14 +245,19 @@ class Design:
 
     def _authority_scaled(self, tp, design_trim) -> Design:
         key = _methods()[self.method].authority_keys.get("depth")
-        if not self.authority_aware or key is None or "depth" not in self.loops:
+        if not self.authority_aware or "depth" not in self.loops:
             return self
         limit = self.actuator["fin_limit_deg"] * DEG
         ratio = min(1.0, max(0.05, (limit - abs(tp.u[0])) / (limit - abs(design_trim.u[0]))))
-        base = self.param(f"depth.{key}")
-        if base is None:
-            base = next(p.default for p in _methods()[self.method].parameters["depth"] if p.key == key)
-        return self.with_params({f"depth.{key}": base * ratio})
+        changes = {}
+        if key is not None:
+            base = self.param(f"depth.{key}")
+            if base is None:
+                base = next(p.default for p in _methods()[self.method].parameters["depth"] if p.key == key)
+            changes[f"depth.{key}"] = base * ratio
+        if self.reference:  # the depth command's rate limit too
+            changes["reference.depth_rate_m_s"] = self.reference["depth_rate_m_s"] * ratio
+        return self.with_params(changes) if changes else self
 
     def actuator_model(self, offset=(0.0, 0.0)):
         """The design's fin servos (limit, rate limit, lag) with a misalignment ``offset`` (rad)."""
@@ -298,6 +308,10 @@ class Design:
         else:
             built = [method.build(loop, setup, method.settings(loop, self.params[loop])) for loop in self.loops]
             ap = Combined(*built) if len(built) == 2 else built[0]
+        if self.reference:
+            from .autopilots.shaper import Shaped
+
+            ap = Shaped(ap, self.reference["depth_rate_m_s"], self.reference["depth_bandwidth_rad_s"])
         if estimated and self.estimator == "kalman":
             from .autopilots.estimator import Estimated
 
@@ -425,4 +439,8 @@ def _from_dict(data: dict[str, Any], where: str, digest: str) -> Design:
     d.schedule, d.authority_aware = check_schedule(where, data.get("schedule"), d.speed)
     d.uncertainty = check_uncertainty(where, data.get("uncertainty", {}), d.envelope, d.sample_time, vehicle.B - vehicle.W)
     d.tune = check_tune(where, data.get("tune", {}), d.params)
+    if "reference" in data:
+        if "depth" not in d.loops:
+            raise DesignError("table [reference] shapes the depth command; this design has no depth loop", where=where)
+        d.reference = check_table(where, data["reference"], REFERENCE, "reference")
     return d

@@ -20,6 +20,7 @@ __all__ = [
     "TOP",
     "ACTUATOR",
     "MANOEUVRE",
+    "REFERENCE",
     "ENVELOPE",
     "UNCERTAINTY",
     "OFF_AXIS_DEFAULTS",
@@ -55,6 +56,12 @@ TOP = {
     "estimator": ("str:auto|kalman|none", None, None, "auto"),
     "schedule": ("table", None, None, None),
     "estimator_fin_noise_deg": ("float>", 0.0, 10.0, 1.0),
+    "reference": ("table", None, None, None),
+}
+#: ``[reference]``: the depth command's reference model (autopilots/shaper.py); present = on.
+REFERENCE = {
+    "depth_rate_m_s": ("float>", 0.0, 3.0, None),
+    "depth_bandwidth_rad_s": ("float>", 0.0, 10.0, 0.3),
 }
 ACTUATOR = {
     "fin_limit_deg": ("float", 0.5, None, None),  # high bound: the vehicle's limit

@@ -160,7 +160,8 @@ def test_linear_closed_loop_agrees_with_nonlinear(name):
     model. On the decoupled design model the floor is higher and does not shrink with
     the step: the coupling at the -5.3 deg rolled trim (cross blocks 4-7 % of the kept
     ones, see the coupling report), so it gets 8 %. A single-loop design flies with the
-    other axis held by the combined LQR: left free, that open-loop-unstable axis drifts."""
+    other axis held by the combined LQR: left free, that open-loop-unstable axis drifts. A depth loop
+    behind a reference model (``[reference]``) is smoothed so far that both steps sit at the floor."""
     warnings.simplefilter("ignore")
     d, ap = _with_other_axis_held(name)
     for loop in d.loops:
@@ -169,7 +170,10 @@ def test_linear_closed_loop_agrees_with_nonlinear(name):
         e_full_big = _step_pair(d, ap, loop, 4 * small, full=True)
         e_dec = _step_pair(d, ap, loop, small, full=False)
         assert e_full < 0.02, (loop, e_full)
-        assert e_full_big > e_full, (loop, e_full, e_full_big)
+        if loop == "depth" and d.reference:  # the reference model keeps both steps linear: the floor, within 1 %
+            assert max(e_full, e_full_big) < 0.01, (loop, e_full, e_full_big)
+        else:
+            assert e_full_big > e_full, (loop, e_full, e_full_big)
         assert e_dec < 0.08, (loop, e_dec)
 
 

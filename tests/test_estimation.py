@@ -106,7 +106,7 @@ def test_estimated_linear_model_is_the_jacobian_of_its_compiled_step():
     )
     y0 = ap.trim.x
     r0 = np.array([y0[STATE_INDEX["z"]], y0[STATE_INDEX["psi"]]])
-    D, C, A, B = (np.array(m) for m in J(ap.xc0, y0, r0))
+    D, C, A, B = (np.array(m) for m in J(ap.linearisation_state, y0, r0))  # the depth reference model started
     hand = control.ss(A, B, C, D, ap.dt)
     w = np.logspace(-3, np.log10(np.pi / ap.dt) - 1e-3, 60)
     for i in range(2):

@@ -243,9 +243,15 @@ def test_small_step_stays_linear_and_the_design_step_saturates(report):
         small, design = e["small_step"], e["design_step"]
         assert 0 < abs(small["step"]) <= abs(design["step"])
         assert small["max_difference_pct_of_step"] < 10, loop
-        assert design["linear_peak_fin_deg"] > small["fin_limit_deg"]
+        # the largest step asks the linear loop for more fin than exists (the design step may not: a
+        # depth reference model smooths it), and the page says which
+        assert e["large_step"]["linear_peak_fin_deg"] > small["fin_limit_deg"]
         assert small["linear_peak_fin_deg"] < small["fin_limit_deg"]
         assert design["max_difference_pct_of_step"] > 5 * small["max_difference_pct_of_step"]
+    page = (report.path / "report.md").read_text()
+    beyond = sum(e["design_step"]["linear_peak_fin_deg"] > e["small_step"]["fin_limit_deg"] for e in m["time"].values())
+    assert page.count("On the design step the linear fin demand passes") == beyond
+    assert page.count("On the design step the linear fin demand stays within") == len(m["time"]) - beyond
 
 
 def test_envelope_and_steps_sections_agree_with_verify(report):

@@ -178,7 +178,8 @@ class Estimated(Autopilot):
 
     @property
     def linearisation_state(self) -> np.ndarray:
-        return self.inner.linearisation_state
+        """The filter at trim, then the law's own linearisation state (the layout of ``xc``)."""
+        return np.concatenate([self.filter_x0, self.inner.linearisation_state])
 
     def trim_command(self) -> np.ndarray:
         return self.inner.trim_command()

@@ -1,0 +1,171 @@
+"""Depth command shaping: the depth reference an autopilot tracks, rate-limited and smoothed.
+
+A REMUS at 1.5 m/s has about 4.5 deg of nose-up stern plane left beyond its trim (1.3 deg
+at 1.25 m/s). A depth loop that sees a 0.5 m step at once pitches the nose down hard
+with the strong side of the fin and then cannot pull out again with the weak side: the
+step overshoots by 30 % while a 5 m step, flown at the loop's command limit, does not.
+:class:`Shaped` puts a reference model in front of any depth autopilot (every method):
+a critically damped second-order filter of bandwidth ``omega`` whose rate is limited to
+``rate`` (m/s), started at the measured depth,
+
+    a   = omega^2 (z_cmd - z_r) - 2 omega w_r
+    w_r <- sat(w_r + h a, rate)          (h: the sample time)
+    z_r <- z_r + h w_r
+
+and the autopilot tracks ``z_r``. It is outside the feedback loop, so loop margins do
+not change; ``linear()`` is the filter (rate limit inactive) in series with the law.
+With ``[schedule] authority_aware = true`` the rate of each scheduled member is scaled
+with the stern-plane authority left at its trim, like the method's own command limit.
+The heading reference passes unchanged.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import casadi as ca
+import control
+import numpy as np
+
+from ..actuators import NO_LIMIT
+from ..layout import Layout
+from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES
+from ..model import STATE_INDEX, STATE_NAMES
+from .base import Autopilot, sat, step_function
+
+__all__ = ["Shaped", "SHAPER_LAYOUT", "shaper_function"]
+
+#: The shaper's numbers: sample time (s), bandwidth (rad/s), rate limit (m/s).
+SHAPER_LAYOUT = Layout("h", "omega", "rate")
+#: The shaper's state: started (0 before the first sample, then 1), z_r (m), w_r (m/s).
+SHAPER_STATE = Layout("started", "z_r", "w_r")
+
+
+@cache
+def shaper_function() -> ca.Function:
+    """``(xs, y, ref, gains) -> (xs_next, ref_shaped)``: one sample of the depth reference model."""
+    xs, y = ca.SX.sym("xs", SHAPER_STATE.size), ca.SX.sym("y", len(STATE_NAMES))
+    ref, g = ca.SX.sym("ref", len(REFERENCE_NAMES)), ca.SX.sym("gains", SHAPER_LAYOUT.size)
+    s, k = SHAPER_STATE.split(xs), SHAPER_LAYOUT.split(g)
+    k_ref = REFERENCE_NAMES.index(LOOPS["depth"].reference)
+    started = s["started"] > 0.5
+    z_r = ca.if_else(started, s["z_r"], y[STATE_INDEX["z"]])  # the first sample starts at the measured depth
+    w_r = ca.if_else(started, s["w_r"], 0)
+    a = k["omega"] ** 2 * (ref[k_ref] - z_r) - 2 * k["omega"] * w_r
+    w_next = sat(w_r + k["h"] * a, k["rate"])
+    z_next = z_r + k["h"] * w_next
+    shaped = ca.vertcat(*[z_next if i == k_ref else ref[i] for i in range(len(REFERENCE_NAMES))])
+    return ca.Function(
+        "depth_shaper",
+        [xs, y, ref, g],
+        [ca.vertcat(1, z_next, w_next), shaped],
+        ["xs", "y", "ref", "gains"],
+        ["xs_next", "ref_shaped"],
+    )
+
+
+class Shaped(Autopilot):
+    """An autopilot whose depth reference passes a rate-limited second-order reference model first.
+
+    Parameters
+    ----------
+    inner : Autopilot
+        Any autopilot closing the depth loop (compiled or stepped from Python).
+    rate : float
+        Largest rate of the shaped depth reference (m/s).
+    omega : float
+        Bandwidth of the reference model (rad/s; critically damped).
+    """
+
+    def __init__(self, inner: Autopilot, rate: float, omega: float):
+        super().__init__(inner.trim, inner.dt, inner.fin_limit)
+        self.inner, self.rate, self.omega = inner, float(rate), float(omega)
+        self.loops, self.method, self.settings, self.declared = inner.loops, inner.method, inner.settings, inner.declared
+        self.limits = inner.limits
+        self.joint = getattr(inner, "joint", False)
+        self.shaper_gains = SHAPER_LAYOUT.pack(h=inner.dt, omega=omega, rate=rate)
+        self.shaper_x0 = np.zeros(SHAPER_STATE.size)
+        f = shaper_function()
+        if inner.casadi_step is not None:
+            ns = SHAPER_STATE.size
+            self.gain_layout = Layout(("inner", len(inner.gains)), ("shaper", SHAPER_LAYOUT.size))
+            xc = ca.SX.sym("xc", ns + inner.n_state)
+            y, ref = ca.SX.sym("y", len(STATE_NAMES)), ca.SX.sym("ref", len(REFERENCE_NAMES))
+            g = ca.SX.sym("gains", self.gain_layout.size)
+            gs = self.gain_layout.split(g)
+            xs, shaped = f(xc[:ns], y, ref, gs["shaper"])
+            xi, cmd = inner.casadi_step(xc[ns:], y, shaped, gs["inner"])
+            self.casadi_step = step_function(f"ref_{inner.casadi_step.name()}", xc, y, ref, g, ca.vertcat(xs, xi), cmd)
+            self.gains = self.gain_layout.pack(inner=inner.gains, shaper=self.shaper_gains)
+            self.xc0 = np.concatenate([self.shaper_x0, inner.xc0])
+        else:
+            self.casadi_step = None
+            self.xc0 = np.zeros(0)
+            self.gains = np.zeros(0)
+
+    def reset(self) -> None:
+        super().reset()
+        self.inner.reset()
+        self.xs = np.array(self.shaper_x0, float)
+
+    def step(self, y, ref) -> np.ndarray:
+        if self.casadi_step is not None:
+            return super().step(y, ref)
+        if self.xc is None:
+            self.reset()
+        xs, shaped = shaper_function()(self.xs, np.asarray(y, float), np.asarray(ref, float), self.shaper_gains)
+        self.xs = np.array(xs).ravel()
+        return self.inner.step(y, np.array(shaped).ravel())
+
+    def parameters(self) -> dict:
+        out = dict(self.inner.parameters())
+        out["reference"] = {"depth_rate_m_s": self.rate, "depth_bandwidth_rad_s": self.omega}
+        return out
+
+    def extra_parameters(self) -> dict:
+        return self.inner.extra_parameters()
+
+    @property
+    def linearisation_state(self) -> np.ndarray:
+        started = SHAPER_STATE.pack(started=1.0, z_r=self.trim.x[STATE_INDEX["z"]], w_r=0.0)
+        return np.concatenate([started, self.inner.linearisation_state]) if self.casadi_step is not None else started
+
+    def trim_command(self) -> np.ndarray:
+        return self.inner.trim_command()
+
+    def __getattr__(self, name):
+        # the loops of a combined ``inner``: the depth loop keeps the shaper, the heading loop has none
+        inner = self.__dict__.get("inner")
+        if name in LOOPS and inner is not None and hasattr(inner, name):
+            part = getattr(inner, name)
+            return Shaped(part, self.rate, self.omega) if name == "depth" else part
+        raise AttributeError(name)
+
+    def shaper_linear(self) -> control.StateSpace:
+        """The reference model with its rate limit inactive: inputs the references, outputs the shaped references."""
+        gains = np.array(self.shaper_gains, float)
+        gains[SHAPER_LAYOUT.index("rate")] = NO_LIMIT
+        xs, r = ca.SX.sym("xs", SHAPER_STATE.size), ca.SX.sym("ref", len(REFERENCE_NAMES))
+        y0 = self.trim.x
+        xn, out = shaper_function()(xs, y0, r, gains)
+        keep = [SHAPER_STATE.index("z_r"), SHAPER_STATE.index("w_r")]  # ``started`` stays 1
+        xn = xn[keep]
+        jac = lambda e, v: ca.jacobian(e, v)  # noqa: E731
+        J = ca.Function("J", [xs, r], [jac(xn, xs)[:, keep], jac(xn, r), jac(out, xs)[:, keep], jac(out, r)])
+        r0 = np.array([y0[LOOPS[name].tracked_index] for name in LOOPS])
+        A, B, C, D = (np.array(m) for m in J(self.linearisation_state[: SHAPER_STATE.size], r0))
+        return control.ss(A, B, C, D, self.dt, inputs=list(REFERENCE_NAMES), outputs=list(REFERENCE_NAMES), name="shaper")
+
+    def linear(self) -> control.StateSpace:
+        """The reference model in series with the law: inputs the references and the 12 measurements, outputs the fins."""
+        K, S = self.inner.linear(), self.shaper_linear()
+        nr, nk = len(REFERENCE_NAMES), K.nstates
+        Br, By = K.B[:, :nr], K.B[:, nr:]
+        Dr, Dy = K.D[:, :nr], K.D[:, nr:]
+        A = np.block([[S.A, np.zeros((S.nstates, nk))], [Br @ S.C, K.A]])
+        B = np.block([[S.B, np.zeros((S.nstates, By.shape[1]))], [Br @ S.D, By]])
+        C = np.hstack([Dr @ S.C, K.C])
+        D = np.hstack([Dr @ S.D, Dy])
+        return control.ss(
+            A, B, C, D, self.dt, inputs=list(REFERENCE_NAMES + STATE_NAMES), outputs=list(FIN_NAMES), name=f"{K.name}+shaper"
+        )
