@@ -17,6 +17,10 @@ from .schema import ENVELOPE, LIMIT_CYCLE_DEFAULT, OFF_AXIS_DEFAULTS, ROLL_DEFAU
 __all__ = ["design_requirements", "check_envelope", "check_uncertainty", "check_tune", "check_schedule"]
 
 
+#: Default ``[schedule] fin_weight_exponent``: LQR/MPC fin weights scale with (u / speed)^4, the fin force squared.
+FIN_WEIGHT_EXPONENT = 4.0
+
+
 def design_requirements(where: str, loops: tuple, sample_time: float, delay: float, given: dict) -> tuple[dict, tuple]:
     """The file's requirements plus the defaults a reviewer expects: off-axis motion, roll, fin limit cycle, delay margin."""
     defaults = {}
@@ -102,16 +106,22 @@ def check_tune(where: str, table: dict, params: dict) -> dict:
     return {"free": out, "objective": objective, "max_evaluations": n}
 
 
-def check_schedule(where: str, table, speed: float) -> tuple[tuple, bool]:
+def check_schedule(where: str, table, speed: float) -> tuple[tuple, bool, float]:
     """The ``[schedule]`` table: ``speeds_m_s`` (increasing, within [0.3, 3.0] m/s, holding the design
-    speed) and ``authority_aware`` (default false); returns both."""
+    speed), ``authority_aware`` (default false) and ``fin_weight_exponent`` (default 4, within [0, 10]);
+    returns the three."""
     if table is None:
-        return (), False
+        return (), False, FIN_WEIGHT_EXPONENT
     if not isinstance(table, dict):
         raise DesignError("[schedule] must be a table", where=where)
     for key in table:
-        if key not in ("speeds_m_s", "authority_aware"):
-            raise DesignError(f"unknown key 'schedule.{key}' (allowed: authority_aware, speeds_m_s)", where=where)
+        if key not in ("speeds_m_s", "authority_aware", "fin_weight_exponent"):
+            raise DesignError(
+                f"unknown key 'schedule.{key}' (allowed: authority_aware, fin_weight_exponent, speeds_m_s)", where=where
+            )
+    exponent = table.get("fin_weight_exponent", FIN_WEIGHT_EXPONENT)
+    if not (is_number(exponent) and math.isfinite(exponent) and 0.0 <= exponent <= 10.0):
+        raise DesignError(f"key 'schedule.fin_weight_exponent' must be a number in [0, 10], got {exponent!r}", where=where)
     aware = table.get("authority_aware", False)
     if not isinstance(aware, bool):
         raise DesignError(f"key 'schedule.authority_aware' must be true or false, got {aware!r}", where=where)
@@ -124,4 +134,4 @@ def check_schedule(where: str, table, speed: float) -> tuple[tuple, bool]:
         raise DesignError(f"key 'schedule.speeds_m_s' = {speeds} must increase within [0.3, 3.0] m/s", where=where)
     if not any(abs(s - speed) < 1e-9 for s in speeds):
         raise DesignError(f"key 'schedule.speeds_m_s' = {speeds} must hold the design speed {speed} m/s", where=where)
-    return tuple(speeds), aware
+    return tuple(speeds), aware, float(exponent)

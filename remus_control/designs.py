@@ -99,6 +99,9 @@ class Design:
         trim and its gains interpolated on the measured surge speed (empty: one design).
     authority_aware : bool
         ``[schedule] authority_aware``: scale the depth command limit with the fin left at each trim.
+    fin_weight_exponent : float
+        ``[schedule] fin_weight_exponent``: a member's LQR/MPC fin weights are the file's times
+        ``(u / speed)^fin_weight_exponent`` (4: the fin's force is weighed).
     reference : dict
         ``[reference]``: ``depth_rate_m_s`` and ``depth_bandwidth_rad_s`` of the depth command's
         reference model (:mod:`remus_control.autopilots.shaper`); empty: the step goes to the law as it is.
@@ -132,6 +135,7 @@ class Design:
     estimator_fin_noise: float = DEG
     schedule: tuple = ()
     authority_aware: bool = False
+    fin_weight_exponent: float = 4.0
     reference: dict = field(default_factory=dict)
 
     def envelope_speeds(self) -> list[float]:
@@ -301,6 +305,7 @@ class Design:
             where=self.path,
             design_speed=self.speed,
             vehicle=v,
+            fin_weight_exponent=self.fin_weight_exponent,
         )
         method = _methods()[self.method]
         if method.joint:
@@ -436,7 +441,7 @@ def _from_dict(data: dict[str, Any], where: str, digest: str) -> Design:
     d.sensors = suite_from_table(where, data.get("sensors"), d.sample_time)
     d.estimator = method.estimator if top["estimator"] == "auto" else top["estimator"]
     d.estimator_fin_noise = top["estimator_fin_noise_deg"] * DEG
-    d.schedule, d.authority_aware = check_schedule(where, data.get("schedule"), d.speed)
+    d.schedule, d.authority_aware, d.fin_weight_exponent = check_schedule(where, data.get("schedule"), d.speed)
     d.uncertainty = check_uncertainty(where, data.get("uncertainty", {}), d.envelope, d.sample_time, vehicle.B - vehicle.W)
     d.tune = check_tune(where, data.get("tune", {}), d.params)
     if "reference" in data:

@@ -123,3 +123,36 @@ def test_pressure_scaling_keeps_the_loop_bandwidth(tmp_path):
     wc_fast = design_margins(sched, ap, plant_trim=ap.trim_at(2.5)).loops["depth"].gain_crossover_rad_s
     wc_fixed_fast = design_margins(fixed, fixed.build(), plant_trim=ap.trim_at(2.5)).loops["depth"].gain_crossover_rad_s
     assert wc_fast < 1.6 * wc_design < wc_fixed_fast
+
+
+def test_the_scheduled_lqr_holds_every_margin_at_every_speed_and_midpoint_and_the_force_rule_does_not(tmp_path):
+    """depth_heading_lqr's members weigh the fin by (u/speed)^7: GM >= 6 dB, PM >= 45 deg and a delay margin of
+    two samples hold at each scheduled speed and at the frozen-gain midpoints between them. The same weights at
+    the default exponent (4, the fin's force) lose the delay margin at 2.5 m/s: the vehicle quickens with speed."""
+    from remus_control.trim import trim
+
+    d = load_design(DESIGNS / "depth_heading_lqr.toml")
+    assert d.fin_weight_exponent == 7.0
+    ap = d.build()
+    grid = list(d.schedule)
+    speeds = grid + [(a + b) / 2 for a, b in zip(grid, grid[1:])]
+    z = ap.trim.x[STATE_INDEX["z"]]
+    for s in speeds:
+        m = design_margins(d, ap, plant_trim=trim(d.vehicle(), s, depth=z))
+        assert m.worst["gain_margin_db"] >= 6.0 and m.worst["phase_margin_deg"] >= 45.0, s
+        assert m.worst["delay_margin_s"] >= 2 * d.sample_time, s
+    text = (DESIGNS / "depth_heading_lqr.toml").read_text()
+    path = tmp_path / "force_rule.toml"
+    path.write_text(text.replace("fin_weight_exponent = 7.0", "fin_weight_exponent = 4.0"))
+    force = load_design(path)
+    m = design_margins(force, force.build(), plant_trim=trim(force.vehicle(), 2.5, depth=z))
+    assert m.worst["delay_margin_s"] < 2 * d.sample_time
+
+
+@pytest.mark.parametrize("value", ["-1.0", "11.0", '"7"'])
+def test_a_bad_fin_weight_exponent_names_its_key(tmp_path, value):
+    text = (DESIGNS / "depth_heading_lqr.toml").read_text().replace("fin_weight_exponent = 7.0", f"fin_weight_exponent = {value}")
+    path = tmp_path / "d.toml"
+    path.write_text(text)
+    with pytest.raises(DesignError, match=r"schedule\.fin_weight_exponent' must be a number in \[0, 10\]"):
+        load_design(path)

@@ -114,6 +114,8 @@ class DesignSetup:
     design_speed: float | None = None
     #: The design vehicle (a method whose prediction model is the nonlinear one needs it).
     vehicle: Any = None
+    #: ``[schedule] fin_weight_exponent``: see :attr:`fin_weight_ratio`.
+    fin_weight_exponent: float = 4.0
 
     @property
     def pressure_ratio(self) -> float:
@@ -127,6 +129,18 @@ class DesignSetup:
         if self.design_speed is None:
             return 1.0
         return (float(self.trim.x[0]) / self.design_speed) ** 2
+
+    @property
+    def fin_weight_ratio(self) -> float:
+        """``(u / u_design)^fin_weight_exponent``: what LQR and MPC multiply their fin weights by at this trim.
+
+        The default exponent 4 weighs the fin's *force* (the pressure ratio squared). The pitch
+        and yaw dynamics also quicken with speed, so at that weight a member's bandwidth still
+        grows and its delay margin shrinks; a larger exponent trades that back.
+        """
+        if self.design_speed is None:
+            return 1.0
+        return (float(self.trim.x[0]) / self.design_speed) ** self.fin_weight_exponent
 
 
 class Method:
