@@ -134,7 +134,8 @@ class DesignSetup:
     def fin_weight_ratio(self) -> float:
         """``(u / u_design)^fin_weight_exponent``: what LQR and MPC multiply their fin weights by at this trim.
 
-        The default exponent 4 weighs the fin's *force* (the pressure ratio squared). The pitch
+        The PID divides its fin gains, and the H-infinity design multiplies its fin weight, by its
+        square root. The default exponent 4 weighs the fin's *force* (the pressure ratio squared). The pitch
         and yaw dynamics also quicken with speed, so at that weight a member's bandwidth still
         grows and its delay margin shrinks; a larger exponent trades that back.
         """

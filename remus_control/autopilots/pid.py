@@ -265,9 +265,9 @@ class PIDMethod(Method):
         q = setup.pressure_ratio  # 1 at the design speed; a schedule's members keep the loop's bandwidth
         s = dict(settings)
         fin_gains = ("kp_theta", "ki_theta", "kq") if loop == "depth" else ("kp", "ki", "kr")
-        for k in fin_gains:
-            s[k] = s[k] / q
-        if loop == "depth":
+        for k in fin_gains:  # by the fin's force at the default exponent (sqrt of the fin-weight ratio)
+            s[k] = s[k] / math.sqrt(setup.fin_weight_ratio)
+        if loop == "depth":  # depth rate per pitch grows with speed
             for k in ("kp_z", "ki_z", "kd_z"):
                 s[k] = s[k] / math.sqrt(q)
         return klass(setup.trim, setup.dt, setup.fin_limit, **s)
