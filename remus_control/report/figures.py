@@ -38,6 +38,10 @@ PALETTE = plt.get_cmap("tab10").colors
 _ORDER: list[str] = []
 
 
+#: Every figure lays itself out once, while it is drawn for its PNG (constrained layout): a
+#: ``tight_layout()`` call drew each figure a second time before ``savefig``.
+LAYOUT = "constrained"
+
 def set_designs(names) -> None:
     """Fix the colours of a set of designs (sorted names take the palette in order)."""
     _ORDER[:] = sorted(names)
@@ -96,7 +100,7 @@ def bode(name, loop, a, outer, fin="fin", out="output"):
     The phase axis spans the data (unwrapped), with the -180 + k 360 deg lines that fall in it.
     """
     w = a.w
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), layout=LAYOUT, sharex=True)
     c = colour(name)
     phases = []
     for resp, label, style in (
@@ -131,7 +135,6 @@ def bode(name, loop, a, outer, fin="fin", out="output"):
     for ax in (ax1, ax2):
         ax.grid(True, which="both", alpha=0.4)
         ax.legend(fontsize=8, loc="upper right")
-    fig.tight_layout()
     return fig
 
 
@@ -140,7 +143,7 @@ def nichols(name, loop, a, fin="fin"):
     L = a.Lw
     ph = np.degrees(np.unwrap(np.angle(L)))
     mag = _db(L)
-    fig, ax = plt.subplots(figsize=(6.5, 5))
+    fig, ax = plt.subplots(figsize=(6.5, 5), layout=LAYOUT)
     ax.plot(ph, mag, color=colour(name), label=f"L at the plant input ({fin})")
     for k in range(int(np.floor((ph.min() + 180) / 360)), int(np.ceil((ph.max() + 180) / 360)) + 1):
         x = -180 + 360 * k
@@ -153,7 +156,6 @@ def nichols(name, loop, a, fin="fin"):
     ax.set_title(f"{name}: Nichols chart, {loop} loop", fontsize=10)
     ax.grid(True, alpha=0.4)
     ax.legend(fontsize=8, loc="best")
-    fig.tight_layout()
     return fig
 
 
@@ -161,7 +163,7 @@ def sensitivity(name, loop, a):
     w = a.w
     S = 1 / (1 + a.Lw)
     T = a.Lw / (1 + a.Lw)
-    fig, ax = plt.subplots(figsize=(8, 3.8))
+    fig, ax = plt.subplots(figsize=(8, 3.8), layout=LAYOUT)
     ax.semilogx(w, _db(S), color=colour(name), label=f"S (Ms = {a.Ms:.2f}, {float(_db(a.Ms)):.1f} dB)")
     ax.semilogx(w, _db(T), "--", color=colour(name), label=f"T (Mt = {a.Mt:.2f}, {float(_db(a.Mt)):.1f} dB)")
     ax.axhline(0, color="k", lw=0.8)
@@ -170,7 +172,6 @@ def sensitivity(name, loop, a):
     ax.set_title(f"{name}: S and T at the plant input, {loop} loop")
     ax.grid(True, which="both", alpha=0.4)
     ax.legend(fontsize=8)
-    fig.tight_layout()
     return fig
 
 
@@ -178,7 +179,7 @@ def nyquist(name, loop, a):
     L = a.Lw
     r = np.abs(L)
     Lc = np.where(r > 5, L / r * (5 + np.log(r / 5)), L)  # compress large values to keep -1 readable
-    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    fig, ax = plt.subplots(figsize=(5.5, 5.5), layout=LAYOUT)
     ax.plot(Lc.real, Lc.imag, color=colour(name), label="L(e^{jwh}), w > 0")
     ax.plot(Lc.real, -Lc.imag, ":", color=colour(name), label="w < 0")
     th = np.linspace(0, 2 * np.pi, 200)
@@ -190,7 +191,6 @@ def nyquist(name, loop, a):
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, alpha=0.4)
     ax.legend(fontsize=8, loc="best")
-    fig.tight_layout()
     return fig
 
 
@@ -202,7 +202,7 @@ def steps(name, loop, curves, unit):
     it is plain that the fin saturated, not that the model is wrong.
     """
     keys = [k for k in ("small_step", "design_step", "large_step") if k in curves]
-    fig, axs = plt.subplots(2, len(keys), figsize=(4.2 * len(keys), 6.2), sharex="col", squeeze=False)
+    fig, axs = plt.subplots(2, len(keys), figsize=(4.2 * len(keys), 6.2), layout=LAYOUT, sharex="col", squeeze=False)
     titles = {"small_step": "small step (linear region)", "design_step": "design step", "large_step": "large step"}
     for col, key in enumerate(keys):
         c = curves[key]
@@ -229,13 +229,12 @@ def steps(name, loop, curves, unit):
             a.grid(True, alpha=0.4)
             a.legend(fontsize=7, loc="best")
     fig.suptitle(f"{name}: nonlinear 6-DOF vs linear closed loop", fontsize=10)
-    fig.tight_layout()
     return fig
 
 
 def fins(name, traj, limit_deg, rate_deg_s):
     t = traj.t
-    fig, axs = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    fig, axs = plt.subplots(2, 1, figsize=(9, 5.5), layout=LAYOUT, sharex=True)
     for key, style in (("delta_s", "-"), ("delta_r", "--")):
         servo = traj.deg(f"{key}_servo")
         axs[0].plot(t, servo, style, label=f"{key} (servo)")
@@ -251,13 +250,12 @@ def fins(name, traj, limit_deg, rate_deg_s):
     for ax in axs:
         ax.grid(True, alpha=0.4)
         ax.legend(fontsize=8, loc="best")
-    fig.tight_layout()
     return fig
 
 
 def off_axis(name, traj, loops):
     t = traj.t
-    fig, axs = plt.subplots(1, 3, figsize=(12, 3.5))
+    fig, axs = plt.subplots(1, 3, figsize=(12, 3.5), layout=LAYOUT)
     axs[0].plot(t, np.degrees(np.unwrap(traj.psi)), color=colour(name))
     axs[0].set_ylabel("heading psi (deg)")
     axs[1].plot(t, traj.z, color=colour(name))
@@ -272,13 +270,12 @@ def off_axis(name, traj, loops):
         ax.grid(True, alpha=0.4)
     controlled = " and ".join(loops)
     fig.suptitle(f"{name}: all axes during the manoeuvre ({controlled} controlled)")
-    fig.tight_layout()
     return fig
 
 
 def pole_zero(name, loop, poles, zeros):
     """Closed-loop poles and zeros in the z-plane, and a zoom on z = 1 where the slow modes crowd."""
-    fig, axs = plt.subplots(1, 2, figsize=(10, 5))
+    fig, axs = plt.subplots(1, 2, figsize=(10, 5), layout=LAYOUT)
     th = np.linspace(0, 2 * np.pi, 600)
     p = np.array([complex(*x) for x in poles])
     z = np.array([complex(*x) for x in zeros])
@@ -302,7 +299,6 @@ def pole_zero(name, loop, poles, zeros):
             ax.set_aspect("equal", adjustable="datalim")
             ax.set_title(f"{name}: closed-loop pole-zero map ({loop}, z-plane)", fontsize=9)
             ax.legend(fontsize=8, loc="lower left")
-    fig.tight_layout()
     return fig
 
 
@@ -340,7 +336,7 @@ def envelope(name, rows, requirements):
                     lambda r, k=f"{loop}_overshoot_{unit}": r["metrics"].get(k, np.nan),
                 )
             )
-    fig, axs = plt.subplots(1, len(panels), figsize=(3.1 * len(panels), 3.3), squeeze=False)
+    fig, axs = plt.subplots(1, len(panels), figsize=(3.1 * len(panels), 3.3), layout=LAYOUT, squeeze=False)
     for ax, (key, label, get) in zip(axs[0], panels):
         y = series(get)
         ax.plot(speeds, y, "o-", color=colour(name))
@@ -369,7 +365,6 @@ def envelope(name, rows, requirements):
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.4)
     fig.suptitle(f"{name}: margins at each speed's own trim, and the manoeuvre flown there", fontsize=10)
-    fig.tight_layout()
     return fig
 
 
@@ -388,7 +383,7 @@ def envelope_comparison(entries):
         ("metrics", "depth_overshoot_m", "depth overshoot (m)"),
         ("metrics", "heading_settling_time_s", "heading settling time (s)"),
     )
-    fig, axs = plt.subplots(2, 3, figsize=(13, 7.2))
+    fig, axs = plt.subplots(2, 3, figsize=(13, 7.2), layout=LAYOUT)
     axs = axs.ravel()
     for name, rows in entries:
         s = [r["speed_m_s"] for r in rows]
@@ -407,13 +402,12 @@ def envelope_comparison(entries):
         "the design step on the nonlinear model (bottom; a gap: never settles)",
         fontsize=10,
     )
-    fig.tight_layout()
     return fig
 
 
 def comparison(loop, entries):
     """Overlaid nonlinear design-step responses, normalised by the step, one colour per design."""
-    fig, ax = plt.subplots(figsize=(9, 4.5))
+    fig, ax = plt.subplots(figsize=(9, 4.5), layout=LAYOUT)
     for name, c in entries:
         y0 = c["nl"][0]
         ax.plot(c["t"], (c["nl"] - y0) / (c["ref"] - y0), color=colour(name), label=name)
@@ -423,5 +417,4 @@ def comparison(loop, entries):
     ax.set_title(f"{loop} step on the nonlinear 6-DOF model, all designs")
     ax.grid(True, alpha=0.4)
     ax.legend(fontsize=8)
-    fig.tight_layout()
     return fig
