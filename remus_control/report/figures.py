@@ -18,6 +18,7 @@ import numpy as np  # noqa: E402
 __all__ = [
     "colour",
     "png_bytes",
+    "fixed_layout",
     "bode",
     "gain_margin_words",
     "nichols",
@@ -38,9 +39,16 @@ PALETTE = plt.get_cmap("tab10").colors
 _ORDER: list[str] = []
 
 
-#: Every figure lays itself out once, while it is drawn for its PNG (constrained layout): a
-#: ``tight_layout()`` call drew each figure a second time before ``savefig``.
-LAYOUT = "constrained"
+def fixed_layout(fig, left=0.85, right=0.25, bottom=0.6, top=0.4, wspace=0.2, hspace=0.2) -> None:
+    """Fixed margins in inches (spacing between axes as a fraction of their size): no layout pass.
+
+    ``savefig`` draws a figure with a layout engine twice (once to lay it out, once to
+    render) and ``tight_layout()`` drew it once more before; a figure with fixed margins is
+    drawn once, and its PNG does not depend on text extents measured at draw time.
+    """
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h, wspace=wspace, hspace=hspace)
+
 
 def set_designs(names) -> None:
     """Fix the colours of a set of designs (sorted names take the palette in order)."""
@@ -100,7 +108,8 @@ def bode(name, loop, a, outer, fin="fin", out="output"):
     The phase axis spans the data (unwrapped), with the -180 + k 360 deg lines that fall in it.
     """
     w = a.w
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), layout=LAYOUT, sharex=True)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    fixed_layout(fig, top=0.35, hspace=0.08)
     c = colour(name)
     phases = []
     for resp, label, style in (
@@ -143,7 +152,8 @@ def nichols(name, loop, a, fin="fin"):
     L = a.Lw
     ph = np.degrees(np.unwrap(np.angle(L)))
     mag = _db(L)
-    fig, ax = plt.subplots(figsize=(6.5, 5), layout=LAYOUT)
+    fig, ax = plt.subplots(figsize=(6.5, 5))
+    fixed_layout(fig)
     ax.plot(ph, mag, color=colour(name), label=f"L at the plant input ({fin})")
     for k in range(int(np.floor((ph.min() + 180) / 360)), int(np.ceil((ph.max() + 180) / 360)) + 1):
         x = -180 + 360 * k
@@ -163,7 +173,8 @@ def sensitivity(name, loop, a):
     w = a.w
     S = 1 / (1 + a.Lw)
     T = a.Lw / (1 + a.Lw)
-    fig, ax = plt.subplots(figsize=(8, 3.8), layout=LAYOUT)
+    fig, ax = plt.subplots(figsize=(8, 3.8))
+    fixed_layout(fig)
     ax.semilogx(w, _db(S), color=colour(name), label=f"S (Ms = {a.Ms:.2f}, {float(_db(a.Ms)):.1f} dB)")
     ax.semilogx(w, _db(T), "--", color=colour(name), label=f"T (Mt = {a.Mt:.2f}, {float(_db(a.Mt)):.1f} dB)")
     ax.axhline(0, color="k", lw=0.8)
@@ -179,7 +190,8 @@ def nyquist(name, loop, a):
     L = a.Lw
     r = np.abs(L)
     Lc = np.where(r > 5, L / r * (5 + np.log(r / 5)), L)  # compress large values to keep -1 readable
-    fig, ax = plt.subplots(figsize=(5.5, 5.5), layout=LAYOUT)
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    fixed_layout(fig)
     ax.plot(Lc.real, Lc.imag, color=colour(name), label="L(e^{jwh}), w > 0")
     ax.plot(Lc.real, -Lc.imag, ":", color=colour(name), label="w < 0")
     th = np.linspace(0, 2 * np.pi, 200)
@@ -202,7 +214,8 @@ def steps(name, loop, curves, unit):
     it is plain that the fin saturated, not that the model is wrong.
     """
     keys = [k for k in ("small_step", "design_step", "large_step") if k in curves]
-    fig, axs = plt.subplots(2, len(keys), figsize=(4.2 * len(keys), 6.2), layout=LAYOUT, sharex="col", squeeze=False)
+    fig, axs = plt.subplots(2, len(keys), figsize=(4.2 * len(keys), 6.2), sharex="col", squeeze=False)
+    fixed_layout(fig, top=0.7, hspace=0.45, wspace=0.3)
     titles = {"small_step": "small step (linear region)", "design_step": "design step", "large_step": "large step"}
     for col, key in enumerate(keys):
         c = curves[key]
@@ -234,7 +247,8 @@ def steps(name, loop, curves, unit):
 
 def fins(name, traj, limit_deg, rate_deg_s):
     t = traj.t
-    fig, axs = plt.subplots(2, 1, figsize=(9, 5.5), layout=LAYOUT, sharex=True)
+    fig, axs = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    fixed_layout(fig, hspace=0.1)
     for key, style in (("delta_s", "-"), ("delta_r", "--")):
         servo = traj.deg(f"{key}_servo")
         axs[0].plot(t, servo, style, label=f"{key} (servo)")
@@ -255,7 +269,8 @@ def fins(name, traj, limit_deg, rate_deg_s):
 
 def off_axis(name, traj, loops):
     t = traj.t
-    fig, axs = plt.subplots(1, 3, figsize=(12, 3.5), layout=LAYOUT)
+    fig, axs = plt.subplots(1, 3, figsize=(12, 3.5))
+    fixed_layout(fig, top=0.5, wspace=0.35)
     axs[0].plot(t, np.degrees(np.unwrap(traj.psi)), color=colour(name))
     axs[0].set_ylabel("heading psi (deg)")
     axs[1].plot(t, traj.z, color=colour(name))
@@ -275,7 +290,8 @@ def off_axis(name, traj, loops):
 
 def pole_zero(name, loop, poles, zeros):
     """Closed-loop poles and zeros in the z-plane, and a zoom on z = 1 where the slow modes crowd."""
-    fig, axs = plt.subplots(1, 2, figsize=(10, 5), layout=LAYOUT)
+    fig, axs = plt.subplots(1, 2, figsize=(10, 5))
+    fixed_layout(fig, wspace=0.3)
     th = np.linspace(0, 2 * np.pi, 600)
     p = np.array([complex(*x) for x in poles])
     z = np.array([complex(*x) for x in zeros])
@@ -336,7 +352,8 @@ def envelope(name, rows, requirements):
                     lambda r, k=f"{loop}_overshoot_{unit}": r["metrics"].get(k, np.nan),
                 )
             )
-    fig, axs = plt.subplots(1, len(panels), figsize=(3.1 * len(panels), 3.3), layout=LAYOUT, squeeze=False)
+    fig, axs = plt.subplots(1, len(panels), figsize=(3.1 * len(panels), 3.3), squeeze=False)
+    fixed_layout(fig, top=0.55, wspace=0.55)
     for ax, (key, label, get) in zip(axs[0], panels):
         y = series(get)
         ax.plot(speeds, y, "o-", color=colour(name))
@@ -383,7 +400,8 @@ def envelope_comparison(entries):
         ("metrics", "depth_overshoot_m", "depth overshoot (m)"),
         ("metrics", "heading_settling_time_s", "heading settling time (s)"),
     )
-    fig, axs = plt.subplots(2, 3, figsize=(13, 7.2), layout=LAYOUT)
+    fig, axs = plt.subplots(2, 3, figsize=(13, 7.2))
+    fixed_layout(fig, top=0.65, hspace=0.35, wspace=0.3)
     axs = axs.ravel()
     for name, rows in entries:
         s = [r["speed_m_s"] for r in rows]
@@ -407,7 +425,8 @@ def envelope_comparison(entries):
 
 def comparison(loop, entries):
     """Overlaid nonlinear design-step responses, normalised by the step, one colour per design."""
-    fig, ax = plt.subplots(figsize=(9, 4.5), layout=LAYOUT)
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    fixed_layout(fig)
     for name, c in entries:
         y0 = c["nl"][0]
         ax.plot(c["t"], (c["nl"] - y0) / (c["ref"] - y0), color=colour(name), label=name)
