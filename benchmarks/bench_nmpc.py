@@ -162,7 +162,9 @@ def shipped(path: str) -> None:
     d = load_design(path)
     ap = d.build_flown()
     res = run_manoeuvre(d, autopilot=ap, depth_step=5.0, heading_step=90 * DEG)
-    inner = getattr(ap, "inner", ap)
+    inner = ap
+    while not hasattr(inner, "solve_times"):  # behind its Kalman filter and depth reference model
+        inner = inner.inner
     t = np.array(inner.solve_times) * 1e3
     n = int(round(d.sample_time / d.plant_dt))
     cmd = np.column_stack([res.trajectory.extra["delta_s_cmd"][::n], res.trajectory.extra["delta_r_cmd"][::n]])

@@ -98,6 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("target", help="a design file, or a folder of designs (adds the comparison page)")
     s.add_argument("--out", default="reports", help="output folder (default: reports/)")
     s.add_argument("--jobs", type=_int_in(1, 256), default=None, help="worker processes for a folder (default: one per core)")
+    s.add_argument("--verdicts", default=None, help="verdicts file of scripts/verdicts.py --json: the comparison page shows them")
     s.set_defaults(func=cmd_report)
 
     s = sub.add_parser("verify", help="closed-loop verification campaign on the nonlinear model (exit 0: all pass)")

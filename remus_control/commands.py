@@ -250,13 +250,15 @@ def cmd_report(args) -> int:
 
     target = Path(args.target)
     if target.is_dir():  # a folder of designs: one report each and the comparison page
-        results = build_all(target, args.out, jobs=args.jobs)
+        results = build_all(target, args.out, jobs=args.jobs, verdicts=args.verdicts)
         failed = [r for r in results if r.error]
         for r in results:
             status = "FAILED: " + r.error if r.error else ("PASS" if r.metrics["passed"] else "FAIL (requirements)")
             print(f"  {r.name:<22} {status}")
         print(f"wrote {len(results) - len(failed)} report(s) and {Path(args.out) / 'index.html'}")
         return 1 if failed else 0
+    if args.verdicts is not None:
+        raise UsageError("is for a folder of designs (the comparison page carries the verdicts)", where="--verdicts")
     r = build_report(target, args.out)
     print(f"wrote {r.path} ({'PASS' if r.metrics['passed'] else 'FAIL'} on its requirements)")
     return 0

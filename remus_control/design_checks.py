@@ -12,9 +12,9 @@ import math
 from .errors import DesignError
 from .loops import LOOPS
 from .parameters import is_number
-from .schema import ENVELOPE, LIMIT_CYCLE_DEFAULT, OFF_AXIS_DEFAULTS, ROLL_DEFAULT, UNCERTAINTY, check_table
+from .schema import ENVELOPE, LIMIT_CYCLE_DEFAULT, OFF_AXIS_DEFAULTS, REFERENCE, ROLL_DEFAULT, UNCERTAINTY, check_table
 
-__all__ = ["design_requirements", "check_envelope", "check_uncertainty", "check_tune", "check_schedule"]
+__all__ = ["design_requirements", "check_envelope", "check_uncertainty", "check_tune", "check_schedule", "check_reference"]
 
 
 #: Default ``[schedule] fin_weight_exponent``: LQR/MPC fin weights scale with (u / speed)^4, the fin force squared.
@@ -135,3 +135,12 @@ def check_schedule(where: str, table, speed: float) -> tuple[tuple, bool, float]
     if not any(abs(s - speed) < 1e-9 for s in speeds):
         raise DesignError(f"key 'schedule.speeds_m_s' = {speeds} must hold the design speed {speed} m/s", where=where)
     return tuple(speeds), aware, float(exponent)
+
+
+def check_reference(where: str, table, loops: tuple) -> dict:
+    """The ``[reference]`` table (the depth command's reference model), checked; empty when absent."""
+    if table is None:
+        return {}
+    if "depth" not in loops:
+        raise DesignError("table [reference] shapes the depth command; this design has no depth loop", where=where)
+    return check_table(where, table, REFERENCE, "reference")

@@ -17,19 +17,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .design_checks import check_envelope, check_schedule, check_tune, check_uncertainty, design_requirements
+from .design_checks import check_envelope, check_reference, check_schedule, check_tune, check_uncertainty, design_requirements
 from .errors import DesignError, ParameterError, TrimError
 from .fileio import check_name, read_toml
 from .loops import LOOPS
 from .parameters import is_number
 from .requirements import REQUIREMENTS
-from .schema import (
-    ACTUATOR,
-    MANOEUVRE,
-    REFERENCE,
-    TOP,
-    check_table,
-)
+from .schema import ACTUATOR, MANOEUVRE, TOP, check_table
 from .sensors import REMUS_SUITE, SensorSuite, suite_from_table
 from .vehicle import Vehicle, load_vehicle
 
@@ -444,8 +438,5 @@ def _from_dict(data: dict[str, Any], where: str, digest: str) -> Design:
     d.schedule, d.authority_aware, d.fin_weight_exponent = check_schedule(where, data.get("schedule"), d.speed)
     d.uncertainty = check_uncertainty(where, data.get("uncertainty", {}), d.envelope, d.sample_time, vehicle.B - vehicle.W)
     d.tune = check_tune(where, data.get("tune", {}), d.params)
-    if "reference" in data:
-        if "depth" not in d.loops:
-            raise DesignError("table [reference] shapes the depth command; this design has no depth loop", where=where)
-        d.reference = check_table(where, data["reference"], REFERENCE, "reference")
+    d.reference = check_reference(where, data.get("reference"), d.loops)
     return d

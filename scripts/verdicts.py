@@ -1,6 +1,10 @@
 """The verdict of every shipped design on every check (the table in the README comes from here).
 
-Run: python scripts/verdicts.py [--jobs N] [--budget N] [design ...]
+Run: python scripts/verdicts.py [--jobs N] [--budget N] [--json FILE] [design ...]
+
+``--json FILE`` also writes the records (each with its design file's SHA-256) for
+``remus-control report designs/ --verdicts FILE``; an existing verdicts file keeps the
+records of the designs not re-run (a partial re-run updates it).
 
 For each design in designs/: the ``steps`` set, the ``envelope`` set, the ``default`` set (steps, envelope,
 one sample of computation delay, misalignment, initial conditions, coefficients,
@@ -10,6 +14,7 @@ of the same budget and seed. Each cell is what ``remus-control verify`` prints.
 """
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -17,6 +22,8 @@ from remus_control.campaign import MARGIN_SETS, CampaignResult, margin_rows
 from remus_control.designs import load_design
 from remus_control.executors import run_campaign
 from remus_control.scenarios import scenario_set
+from remus_control.verdicts import FORMAT, read_verdicts
+from remus_control.version import __version__
 from remus_control.worst_case import worst_case
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,8 +64,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--budget", type=int, default=200)
+    ap.add_argument("--json", default=None, help="also write the records here (merged into an existing verdicts file)")
     ap.add_argument("designs", nargs="*", help="design names (default: every file in designs/)")
     args = ap.parse_args(argv)
+    records = read_verdicts(args.json) if args.json and Path(args.json).exists() else {}
     head = (
         "| design | steps | default | envelope | failed most (default) "
         f"| worst case (budget {args.budget}) | Monte Carlo, same budget |"
@@ -76,6 +85,27 @@ def main(argv=None) -> int:
         mcc = f"{mc['failed']}/{mc['runs']} failed, worst {mc['margin']:+.2g}"
         print(f"| {path.stem} | {cell(steps)} | {cell(default)} | {cell(envelope)} | {binding(default)} | {wc} | {mcc} |")
         sys.stdout.flush()
+        d = load_design(path)
+        records[d.name] = {
+            "design": d.name,
+            "file_sha256": d.digest,
+            "budget": args.budget,
+            "steps": cell(steps),
+            "default": cell(default),
+            "envelope": cell(envelope),
+            "failed_most": binding(default),
+            "worst_case": wc,
+            "monte_carlo": mcc,
+        }
+        if args.json:  # after every design: a long run stopped early keeps what it finished
+            out = {
+                "format": FORMAT,
+                "written_by": f"remus-control {__version__}",
+                "designs": sorted(records.values(), key=lambda r: r["design"]),
+            }
+            tmp = Path(args.json).with_suffix(".tmp")
+            tmp.write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")
+            tmp.replace(args.json)
     return 0
 
 

@@ -109,11 +109,17 @@ def test_estimated_linear_model_is_the_jacobian_of_its_compiled_step():
     D, C, A, B = (np.array(m) for m in J(ap.linearisation_state, y0, r0))  # the depth reference model started
     hand = control.ss(A, B, C, D, ap.dt)
     w = np.logspace(-3, np.log10(np.pi / ap.dt) - 1e-3, 60)
+    pairs = {}
     for i in range(2):
         for j in range(14):
             h1 = control.ss(hand.A, hand.B[:, j : j + 1], hand.C[i : i + 1], hand.D[i : i + 1, j : j + 1], ap.dt)
             h2 = control.ss(lin.A, lin.B[:, j : j + 1], lin.C[i : i + 1], lin.D[i : i + 1, j : j + 1], ap.dt)
-            np.testing.assert_allclose(h1.frequency_response(w).complex, h2.frequency_response(w).complex, rtol=1e-7, atol=1e-9)
+            pairs[i, j] = (h1.frequency_response(w).complex, h2.frequency_response(w).complex)
+    # a channel that is zero (the heading reference to the stern plane) is rounding on both sides: the
+    # absolute tolerance is relative to the largest response of the controller
+    scale = max(np.max(np.abs(b)) for _, b in pairs.values())
+    for a, b in pairs.values():
+        np.testing.assert_allclose(a, b, rtol=1e-7, atol=1e-10 * scale)
 
 
 def test_the_filter_quiets_the_fins_and_costs_little_margin(tmp_path):

@@ -9,6 +9,7 @@ import pytest
 
 from remus_control.analysis import closed_loop_linear, frequency_response, internally_stable, loop_transfer
 from remus_control.autopilots import METHODS
+from remus_control.autopilots.shaper import Shaped
 from remus_control.cli import main
 from remus_control.designs import load_design
 from remus_control.errors import DesignError
@@ -39,7 +40,9 @@ def test_linear_equivalent_is_the_first_iteration_law(tmp_path):
     """Central differences of the real-time iteration at the trim (an exact active-set QP, qrqp) equal
     linear(): the KKT sensitivity of the first move."""
     d = load_design(_variant(tmp_path, 'qp_solver = "osqp"', 'qp_solver = "qrqp"'))
-    ap = d.build(estimated=False)
+    shaped = d.build(estimated=False)
+    assert isinstance(shaped, Shaped)  # the depth reference model in front (its own linear part: test_shaper.py)
+    ap = shaped.inner  # the law: its first move after a reset is the one linear() stands for
     L = ap.linear()
     y0 = ap.trim.x.copy()
     r0 = np.array([y0[STATE_NAMES.index("z")], y0[STATE_NAMES.index("psi")]])

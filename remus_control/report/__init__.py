@@ -21,6 +21,7 @@ from ..errors import ArgumentError, DesignError, RemusControlError
 from ..executors import process_pool
 from ..fileio import OutputFolder
 from ..formatting import format_value
+from ..verdicts import CELLS, read_verdicts, verdict_rows
 from ..version import __version__
 from . import figures
 from .compute import compute_report
@@ -187,7 +188,11 @@ def _hex(name: str) -> str:
 
 
 def build_all(
-    folder: str | Path, out: str | Path | OutputFolder = "reports", progress: bool | None = None, jobs: int | None = None
+    folder: str | Path,
+    out: str | Path | OutputFolder = "reports",
+    progress: bool | None = None,
+    jobs: int | None = None,
+    verdicts: str | Path | None = None,
 ) -> list[ReportResult]:
     """A report for every ``*.toml`` design in ``folder`` and the comparison page ``out/index.html``.
 
@@ -198,6 +203,9 @@ def build_all(
     Progress is shown on a terminal only. ``jobs`` worker processes build the reports
     side by side (default: one per core, at most one per design); the pages are the
     same bytes whatever the number (each report is computed and drawn whole in one process).
+    ``verdicts``: a file of ``scripts/verdicts.py --json``; the comparison page then carries
+    each design's verification verdicts (steps, default, envelope, worst case, Monte Carlo),
+    marked stale where the design file changed since they were computed.
     """
     from tqdm import tqdm
 
@@ -208,17 +216,21 @@ def build_all(
     if not files:
         raise DesignError("holds no *.toml design files", where=str(source))
     names: dict[str, Path] = {}
+    digests: dict[str, str] = {}
     for f in files:
         try:
-            name = load_design(f).name
+            d = load_design(f)
         except RemusControlError:
             continue  # listed below as FAILED with its error
+        name = d.name
+        digests[name] = d.digest
         if name in names:
             raise DesignError(
                 f"two designs are named {name!r}: {names[name]} and {f}; each report is a folder of that name",
                 where=str(source),
             )
         names[name] = f
+    checks = verdict_rows(read_verdicts(verdicts), digests) if verdicts is not None else None  # read before the work
     target = out if isinstance(out, OutputFolder) else OutputFolder(out)
     target.check("index.html", *names)  # refuse before the first report, not after the last
     figures.set_designs(f.stem for f in files)  # before the workers fork: every page colours a design alike
@@ -240,13 +252,13 @@ def build_all(
             pool.terminate()  # Ctrl-C or a bug: stop every worker now
         why = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
         rest = [ReportResult(f.stem, None, error=f"not rebuilt: the batch stopped ({why})") for f in files[len(results) :]]
-        _write_index(target, results + rest)
+        _write_index(target, results + rest, checks)
         raise
     finally:
         if pool is not None:
             pool.close()
             pool.join()
-    _write_index(target, results)
+    _write_index(target, results, checks)
     return results
 
 
@@ -259,7 +271,7 @@ def _build_one(task) -> ReportResult:
         return ReportResult(Path(path).stem, None, error=f"{type(exc).__name__}: {exc}")
 
 
-def _write_index(target: OutputFolder, results: list[ReportResult]) -> Path:
+def _write_index(target: OutputFolder, results: list[ReportResult], checks: list[dict] | None = None) -> Path:
     rows = [_row(r) for r in results]
     comp = []
     for loop in ("depth", "heading"):
@@ -280,5 +292,9 @@ def _write_index(target: OutputFolder, results: list[ReportResult]) -> Path:
             }
         )
     generated = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    html = environment().get_template("index.html.j2").render(rows=rows, figs=comp, generated=generated, version=__version__)
+    html = (
+        environment()
+        .get_template("index.html.j2")
+        .render(rows=rows, figs=comp, generated=generated, version=__version__, checks=checks, cells=CELLS)
+    )
     return target.write("index.html", html)
