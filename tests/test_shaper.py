@@ -87,7 +87,7 @@ def test_compiled_and_python_steps_of_a_shaped_autopilot_agree():
 
 def test_without_it_the_lqr_overshoots_a_half_metre_step_and_with_it_it_does_not(tmp_path):
     """The part can fail: the same gains, schedule and filter without the reference model overshoot a 0.5 m dive
-    by about 30 % (the fin's nose-up side saturates pulling out); with it the step stays within max(10 %, 5 cm)."""
+    by about 25 % (the fin's nose-up side saturates pulling out); with it the step stays within max(10 %, 5 cm)."""
     sc = Scenario("depth step +0.5 m", "steps", depth_step=0.5, heading_step=0.0)
     shipped = load_design(DESIGNS / "depth_heading_lqr.toml")
     plain = load_design(_without_reference(tmp_path, "depth_heading_lqr"))

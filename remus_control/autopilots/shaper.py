@@ -3,7 +3,7 @@
 A REMUS at 1.5 m/s has about 4.5 deg of nose-up stern plane left beyond its trim (1.3 deg
 at 1.25 m/s). A depth loop that sees a 0.5 m step at once pitches the nose down hard
 with the strong side of the fin and then cannot pull out again with the weak side: the
-step overshoots by 30 % while a 5 m step, flown at the loop's command limit, does not.
+step overshoots by 25 % (`depth_heading_lqr`) while a 5 m step, flown at the loop's command limit, does not.
 :class:`Shaped` puts a reference model in front of any depth autopilot (every method):
 a critically damped second-order filter of bandwidth ``omega`` whose rate is limited to
 ``rate`` (m/s), started at the measured depth,
