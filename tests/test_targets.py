@@ -1,0 +1,50 @@
+"""The envelope issue's targets for the shipped combined designs, in a form CI can afford.
+
+Where a design meets a target the test asserts it; where none does yet the test is a strict
+xfail that states what binds (README, "What the table says"): it fails the day the target is
+met, so the README and this file are updated with it, and it can never pass by accident.
+"""
+
+from pathlib import Path
+
+import pytest
+
+from remus_control.campaign import CampaignResult, margin_rows
+from remus_control.designs import load_design
+from remus_control.executors import run_campaign
+from remus_control.scenarios import MonteCarlo, scenario_set
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _campaign(name: str, scenarios) -> CampaignResult:
+    path = ROOT / "designs" / f"{name}.toml"
+    d = load_design(path)
+    runs = run_campaign(path, scenarios(d), jobs=2)
+    return CampaignResult(design=d, label="targets", runs=runs, margins=margin_rows(d, d.build()), scenario_set="targets")
+
+
+def test_the_scheduled_pid_passes_every_step_size_with_every_margin():
+    """depth_heading_pid: depth steps 0.1-10 m and heading steps 2-180 deg both ways, behind the REMUS sensors,
+    overshoot within max(10 %, 5 cm) / max(10 %, 1 deg), GM >= 6 dB, PM >= 45 deg, DM >= 0.2 s at 1.5 m/s."""
+    r = _campaign("depth_heading_pid", lambda d: scenario_set(d, "steps"))
+    s = r.summary()
+    assert s["runs"] == 29 and s["passed"] == 29 and s["margins_passed"], [x["scenario"] for x in r.runs if not x["passed"]]
+
+
+@pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid"])
+@pytest.mark.xfail(
+    strict=True,
+    reason="not met: the final heading (0.5 deg) and depth (5 cm) errors under the drawn compass noise and currents bind",
+)
+def test_monte_carlo_pass_rate_reaches_99_percent(name):
+    """100 Monte Carlo runs (seed 0, the default uncertainty; the issue's 1000 are `verify --monte-carlo 1000`):
+    a pass rate of the feasible runs >= 99 %."""
+    s = _campaign(name, lambda d: MonteCarlo(100, 0).draw(d, 0, 100)).summary()
+    assert s["pass_rate"] >= 0.99, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
+
+
+@pytest.mark.xfail(strict=True, reason="not met: the 5 m dive at 1.25 m/s does not settle in 40 s (1.3 deg of stern plane)")
+def test_the_scheduled_lqr_passes_the_whole_envelope():
+    r = _campaign("depth_heading_lqr", lambda d: scenario_set(d, "envelope"))
+    assert r.summary()["passed"] == len(r.runs), [x["scenario"] for x in r.runs if not x["passed"]]
