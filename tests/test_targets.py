@@ -24,10 +24,11 @@ def _campaign(name: str, scenarios) -> CampaignResult:
     return CampaignResult(design=d, label="targets", runs=runs, margins=margin_rows(d, d.build()), scenario_set="targets")
 
 
-def test_the_scheduled_pid_passes_every_step_size_with_every_margin():
-    """depth_heading_pid: depth steps 0.1-10 m and heading steps 2-180 deg both ways, behind the REMUS sensors,
-    overshoot within max(10 %, 5 cm) / max(10 %, 1 deg), GM >= 6 dB, PM >= 45 deg, DM >= 0.2 s at 1.5 m/s."""
-    r = _campaign("depth_heading_pid", lambda d: scenario_set(d, "steps"))
+@pytest.mark.parametrize("name", ["depth_heading_pid", "depth_heading_lqr"])
+def test_the_scheduled_pid_and_lqr_pass_every_step_size_with_every_margin(name):
+    """Depth steps 0.1-10 m and heading steps 2-180 deg both ways, behind the REMUS sensors (and the LQR's Kalman
+    filters): overshoot within max(10 %, 5 cm) / max(10 %, 1 deg), GM >= 6 dB, PM >= 45 deg, DM >= 0.2 s at 1.5 m/s."""
+    r = _campaign(name, lambda d: scenario_set(d, "steps"))
     s = r.summary()
     assert s["runs"] == 29 and s["passed"] == 29 and s["margins_passed"], [x["scenario"] for x in r.runs if not x["passed"]]
 
