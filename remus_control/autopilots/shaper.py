@@ -150,8 +150,8 @@ class Shaped(Autopilot):
         xn, out = shaper_function()(xs, y0, r, gains)
         keep = [SHAPER_STATE.index("z_r"), SHAPER_STATE.index("w_r")]  # ``started`` stays 1
         xn = xn[keep]
-        jac = lambda e, v: ca.jacobian(e, v)  # noqa: E731
-        J = ca.Function("J", [xs, r], [jac(xn, xs)[:, keep], jac(xn, r), jac(out, xs)[:, keep], jac(out, r)])
+        dx, dout = ca.jacobian(xn, xs)[:, keep], ca.jacobian(out, xs)[:, keep]
+        J = ca.Function("J", [xs, r], [dx, ca.jacobian(xn, r), dout, ca.jacobian(out, r)])
         r0 = np.array([y0[LOOPS[name].tracked_index] for name in LOOPS])
         A, B, C, D = (np.array(m) for m in J(self.linearisation_state[: SHAPER_STATE.size], r0))
         return control.ss(A, B, C, D, self.dt, inputs=list(REFERENCE_NAMES), outputs=list(REFERENCE_NAMES), name="shaper")
