@@ -21,6 +21,7 @@ from pathlib import Path
 from remus_control.campaign import MARGIN_SETS, CampaignResult, margin_rows
 from remus_control.designs import load_design
 from remus_control.executors import run_campaign
+from remus_control.fileio import atomic_write
 from remus_control.scenarios import scenario_set
 from remus_control.verdicts import FORMAT, read_verdicts
 from remus_control.version import __version__
@@ -103,9 +104,7 @@ def main(argv=None) -> int:
                 "written_by": f"remus-control {__version__}",
                 "designs": sorted(records.values(), key=lambda r: r["design"]),
             }
-            tmp = Path(args.json).with_suffix(".tmp")
-            tmp.write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")
-            tmp.replace(args.json)
+            atomic_write(Path(args.json), lambda fh, out=out: fh.write(json.dumps(out, indent=1) + "\n"))
     return 0
 
 

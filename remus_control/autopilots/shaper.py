@@ -122,9 +122,6 @@ class Shaped(Autopilot):
         out["reference"] = {"depth_rate_m_s": self.rate, "depth_bandwidth_rad_s": self.omega}
         return out
 
-    def extra_parameters(self) -> dict:
-        return self.inner.extra_parameters()
-
     @property
     def linearisation_state(self) -> np.ndarray:
         started = SHAPER_STATE.pack(started=1.0, z_r=self.trim.x[STATE_INDEX["z"]], w_r=0.0)
