@@ -111,6 +111,12 @@ class Autopilot:
         self.xc = None
         self.settings: dict = {}
 
+    def stepped_from_python(self) -> None:
+        """No compiled step (a part is an MPC): ``step`` runs from Python, the closed loop calls it each sample."""
+        self.casadi_step = None
+        self.xc0 = np.zeros(0)
+        self.gains = np.zeros(0)
+
     @property
     def n_state(self) -> int:
         return len(self.xc0)
@@ -200,9 +206,7 @@ class Combined(Autopilot):
             self.gains = self.gain_layout.pack(depth=depth.gains, heading=heading.gains)
             self.xc0 = np.concatenate([depth.xc0, heading.xc0])
         else:
-            self.casadi_step = None
-            self.xc0 = np.zeros(0)
-            self.gains = np.zeros(0)
+            self.stepped_from_python()
 
     def reset(self) -> None:
         super().reset()

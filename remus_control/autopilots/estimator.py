@@ -135,9 +135,7 @@ class Estimated(Autopilot):
         if inner.casadi_step is not None:
             self._compose()
         else:
-            self.casadi_step = None
-            self.xc0 = np.zeros(0)
-            self.gains = np.zeros(0)
+            self.stepped_from_python()
 
     def _compose(self) -> None:
         inner, nf = self.inner, len(self.filter_x0)

@@ -96,9 +96,7 @@ class Scheduled(Autopilot):
             self.xc0 = np.array(base.xc0, float)
             self.table = table
         else:
-            self.casadi_step = None
-            self.xc0 = np.zeros(0)
-            self.gains = np.zeros(0)
+            self.stepped_from_python()
 
     def _compose_blend(self) -> None:
         """Members of different structure (H-infinity controllers of different order): every member runs,
@@ -200,7 +198,7 @@ class _Blend(Autopilot):
         super().__init__(trim, base.dt, base.fin_limit)
         self.members, self.weights = members, weights
         self.loops, self.method, self.settings, self.declared = base.loops, base.method, base.settings, base.declared
-        self.casadi_step, self.xc0, self.gains = None, np.zeros(0), np.zeros(0)
+        self.stepped_from_python()
 
     def reset(self) -> None:
         for m in self.members:

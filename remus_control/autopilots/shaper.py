@@ -99,9 +99,7 @@ class Shaped(Autopilot):
             self.gains = self.gain_layout.pack(inner=inner.gains, shaper=self.shaper_gains)
             self.xc0 = np.concatenate([self.shaper_x0, inner.xc0])
         else:
-            self.casadi_step = None
-            self.xc0 = np.zeros(0)
-            self.gains = np.zeros(0)
+            self.stepped_from_python()
 
     def reset(self) -> None:
         super().reset()
