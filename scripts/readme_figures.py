@@ -1,0 +1,138 @@
+"""The figures the README's "What the table says" and designs/README.md quote beside the verdict table.
+
+Run: python scripts/readme_figures.py    (about two minutes on two cores)
+
+Each line is what the code gives now: the 0.5 m step with and without the depth reference
+model, the heading held through 10 m depth changes with the sensors' noise on and off, the
+margins of the scheduled designs at every scheduled speed and midpoint (and at the default
+fin-weight exponent), and what the LQR's Monte Carlo runs fail on.
+"""
+
+import collections
+import math
+import re
+import sys
+import tempfile
+from pathlib import Path
+
+from remus_control.campaign import fly, fly_run
+from remus_control.designs import load_design
+from remus_control.executors import run_campaign
+from remus_control.manoeuvre import design_margins
+from remus_control.model import STATE_INDEX
+from remus_control.scenarios import MonteCarlo, Scenario
+from remus_control.trim import trim
+
+ROOT = Path(__file__).resolve().parents[1]
+TMP = Path(tempfile.mkdtemp())
+
+
+def variant(name: str, edit) -> Path:
+    """The shipped design file with ``edit(text)`` applied, under another name."""
+    text = (ROOT / "designs" / f"{name}.toml").read_text()
+    path = TMP / f"{name}_variant.toml"
+    path.write_text(edit(text).replace(f'name = "{name}"', f'name = "{name}_variant"'))
+    return path
+
+
+def without_reference(text: str) -> str:
+    return re.sub(r"\[reference\]\n(?:[^\[\n][^\n]*\n)*", "", text)
+
+
+def half_metre_step() -> None:
+    sc = Scenario("depth step +0.5 m", "steps", depth_step=0.5, heading_step=0.0)
+    for label, path in (
+        ("with its reference model", ROOT / "designs/depth_heading_lqr.toml"),
+        ("without", variant("depth_heading_lqr", without_reference)),
+    ):
+        d = load_design(path)
+        m = fly(d, d.build_flown(), sc)["metrics"]
+        print(
+            f"depth_heading_lqr 0.5 m step, {label}: overshoot {m['depth_overshoot_pct']:.1f} % ({m['depth_overshoot_m']:.3f} m)"
+        )
+
+
+def held_heading() -> None:
+    cases = [
+        ("depth_heading_lqr", None, (-10.0,)),
+        ("depth_heading_lqr", 0.3, (-10.0,)),
+        ("depth_heading_mpc", None, (-10.0,)),
+        ("depth_heading_nmpc", None, (10.0, -10.0)),
+    ]
+    for name, omega, steps in cases:
+        path = ROOT / "designs" / f"{name}.toml"
+        if omega is not None:
+            path = variant(
+                name, lambda t, w=omega: re.sub(r"^depth_bandwidth_rad_s = .*$", f"depth_bandwidth_rad_s = {w}", t, flags=re.M)
+            )
+        d = load_design(path)
+        ap = d.build_flown()
+        for dz in steps:
+            t = [
+                fly_run(d, ap, Scenario("x", "steps", depth_step=dz, heading_step=0.0, sensor_scale=k)).metrics
+                for k in (1.0, 0.0)
+            ]
+            tag = f" (reference model at {omega} rad/s)" if omega is not None else ""
+            print(
+                f"{name}{tag} depth step {dz:+g} m: held heading settles at {t[0]['heading_settling_time_s']:.1f} s, "
+                f"{t[1]['heading_settling_time_s']:.1f} s with the sensors' noise off"
+            )
+
+
+def margins(path: Path, label: str, midpoints: bool = True) -> None:
+    d = load_design(path)
+    ap = d.build()
+    grid = list(d.schedule)
+    speeds = sorted(grid + ([(a + b) / 2 for a, b in zip(grid, grid[1:])] if midpoints else []))
+    z = ap.trim.x[STATE_INDEX["z"]]
+    low = {"gain_margin_db": math.inf, "phase_margin_deg": math.inf, "delay_margin_s": math.inf}
+    for s in speeds:
+        m = design_margins(d, ap, plant_trim=trim(d.vehicle(), s, depth=z))
+        cells = "  ".join(
+            f"{lp}: GM {a.gain_margin_db:.1f} dB PM {a.phase_margin_deg:.1f} deg DM {a.delay_margin_s:.3f} s"
+            for lp, a in m.loops.items()
+        )
+        print(f"  {label} {s:.3g} m/s  {cells}")
+        for k in low:
+            low[k] = min(low[k], m.worst[k])
+    print(
+        f"  {label} lowest: GM {low['gain_margin_db']:.1f} dB, PM {low['phase_margin_deg']:.1f} deg, "
+        f"DM {low['delay_margin_s']:.3f} s"
+    )
+
+
+def exponent(name: str, n: float) -> Path:
+    return variant(name, lambda t: re.sub(r"^fin_weight_exponent = .*$", f"fin_weight_exponent = {n}", t, flags=re.M))
+
+
+def monte_carlo() -> None:
+    path = ROOT / "designs/depth_heading_lqr.toml"
+    d = load_design(path)
+    runs = run_campaign(path, MonteCarlo(200, 0).draw(d, 0, 200), jobs=2)
+    failed = [r for r in runs if r["status"] == "FAIL"]
+    count = collections.Counter(req for r in failed for req in {x["requirement"] for x in r["rows"] if not x["passed"]})
+    top = ", ".join(f"{k} {v}" for k, v in count.most_common(3))
+    print(f"depth_heading_lqr Monte Carlo 200 (seed 0): {len(failed)} failed; failing each requirement: {top}")
+
+
+def main() -> int:
+    half_metre_step()
+    held_heading()
+    print("margins at the scheduled speeds and midpoints:")
+    margins(ROOT / "designs/depth_heading_lqr.toml", "depth_heading_lqr")
+    margins(exponent("depth_heading_lqr", 4.0), "depth_heading_lqr at exponent 4", midpoints=False)
+    margins(ROOT / "designs/depth_heading_pid.toml", "depth_heading_pid", midpoints=False)
+    margins(exponent("depth_heading_pid", 4.0), "depth_heading_pid at exponent 4", midpoints=False)
+    margins(ROOT / "designs/depth_heading_mpc.toml", "depth_heading_mpc", midpoints=False)
+    nmpc = load_design(ROOT / "designs/depth_heading_nmpc.toml")
+    ap = nmpc.build()
+    for s in (1.25, 1.5, 1.75, 2.0, 2.25, 2.5):
+        m = design_margins(nmpc, ap, plant_trim=trim(nmpc.vehicle(), s, depth=ap.trim.x[STATE_INDEX["z"]]))
+        cells = "  ".join(f"{lp}: PM {a.phase_margin_deg:.1f} deg DM {a.delay_margin_s:.3f} s" for lp, a in m.loops.items())
+        print(f"  depth_heading_nmpc {s:.3g} m/s  {cells}")
+    monte_carlo()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
