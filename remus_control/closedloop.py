@@ -24,7 +24,7 @@ import numpy as np
 
 from .actuators import ACTUATOR, Actuator, Environment, fin_servo
 from .arguments import number, vector
-from .codegen import Loop
+from .codegen import Loop, generates_c
 from .errors import ArgumentError, SimulationError
 from .layout import Layout
 from .loops import FIN_NAMES, REFERENCE_NAMES
@@ -33,7 +33,7 @@ from .sensors import IDEAL, SensorSuite
 from .simulate import THETA_LIMIT, Trajectory, check_trajectory, rk4_step_function
 from .vehicle import Vehicle
 
-__all__ = ["simulate_closed_loop", "Reference"]
+__all__ = ["simulate_closed_loop", "Reference", "SteppedFromPython", "loop_step", "prepare"]
 
 
 class Reference:
@@ -107,12 +107,19 @@ def plant_inputs(fins, offset, f: dict):
 def _body(ctrl: ca.Function | None, nc: int, ng: int) -> ca.Function:
     """Loop body of one plant step; ``ctrl=None``: the command comes in from outside."""
     S, F = state_layout(nc), fixed_layout(ng)
-    s, seq, fixed = ca.SX.sym("s", S.size), ca.SX.sym("seq", SEQ.size), ca.SX.sym("fixed", F.size)
+    # a controller that calls a solver (linear MPC) is an MX function: the body is then MX too,
+    # and the controller runs only at a sample instant (a short-circuiting if_else), not every plant step
+    solver_inside = ctrl is not None and not ctrl.is_a("SXFunction")
+    kind = ca.MX if solver_inside else ca.SX
+    s, seq, fixed = kind.sym("s", S.size), kind.sym("seq", SEQ.size), kind.sym("fixed", F.size)
     st, q, f = S.split(s), SEQ.split(seq), F.split(fixed)
     x, fins, xc, cmd, pending = st["x"], st["fins"], st["xc"], st["cmd"], st["pending"]
     captured, visible = measure_function()(st["captured"], st["visible"], x, q["capture"], q["release"], q["noise"])
     sample = q["sample"] > SAMPLE_THRESHOLD
-    if ctrl is not None:
+    if solver_inside:
+        stepped = ca.if_else(sample, ca.vertcat(*ctrl(xc, visible, q["ref"], f["gains"])), ca.vertcat(xc, cmd), True)
+        xc_next, cmd_new = stepped[:nc], stepped[nc:]
+    elif ctrl is not None:
         xc_new, cmd_new = ctrl(xc, visible, q["ref"], f["gains"])
         xc_next = ca.if_else(sample, xc_new, xc)
     else:
@@ -131,7 +138,7 @@ def _body(ctrl: ca.Function | None, nc: int, ng: int) -> ca.Function:
     x_next = rk4_step_function()(x, u0, u1, f["p"], f["current"], f["dt"])
     s_next = ca.vertcat(x_next, fins_next, captured, visible, xc_next, cmd_next, pending_next)
     name = f"remus_cl_{ctrl.name() if ctrl is not None else 'external'}"
-    return ca.Function(name, [s, seq, fixed], [s_next, ca.SX(0, 1)], ["s", "seq", "fixed"], ["s_next", "y"])
+    return ca.Function(name, [s, seq, fixed], [s_next, kind(0, 1)], ["s", "seq", "fixed"], ["s_next", "y"])
 
 
 @cache
@@ -139,9 +146,48 @@ def _loop(ctrl: ca.Function | None, nc: int, ng: int) -> Loop:
     return Loop(_body(ctrl, nc, ng))
 
 
+class SteppedFromPython:
+    """An autopilot the closed loop steps from Python each sample (its compiled step hidden), recording what it saw and said.
+
+    ``y``, ``ref`` and ``cmd`` hold, sample by sample, the measurement and references the
+    autopilot was given and the command it returned; every other attribute is the
+    autopilot's. For replaying a run (the C export's check) and timing the Python path.
+    """
+
+    casadi_step = None
+    gains = np.zeros(0)
+    xc0 = np.zeros(0)
+    n_state = 0
+
+    def __init__(self, autopilot):
+        self._ap, self.y, self.ref, self.cmd = autopilot, [], [], []
+
+    def __getattr__(self, name):
+        return getattr(self._ap, name)
+
+    def reset(self) -> None:
+        self._ap.reset()
+
+    def step(self, y, ref) -> np.ndarray:
+        cmd = self._ap.step(y, ref)
+        self.y.append(np.array(y, float))
+        self.ref.append(np.array(ref, float))
+        self.cmd.append(np.array(cmd, float))
+        return cmd
+
+
+def loop_step(autopilot) -> ca.Function | None:
+    """The autopilot's step if it goes inside the compiled loop; None: the loop calls ``autopilot.step`` each sample.
+
+    A step that calls a solver casadi cannot generate C for (qpOASES) runs from Python.
+    """
+    ctrl = autopilot.casadi_step
+    return ctrl if ctrl is not None and generates_c(ctrl) else None
+
+
 def prepare(autopilot) -> Loop:
     """Build (or load) the compiled closed loop of an autopilot now; forked workers then inherit it."""
-    ctrl = autopilot.casadi_step
+    ctrl = loop_step(autopilot)
     return _loop(ctrl, autopilot.n_state if ctrl is not None else 0, len(autopilot.gains) if ctrl is not None else 0)
 
 
@@ -226,7 +272,7 @@ def simulate_closed_loop(
     fins = np.array([trim.u[INPUT_INDEX[f]] for f in FIN_NAMES]) if fins0 is None else vector(fins0, "fins0", (NFIN,))
     refs = reference(t)
     plan = sensors.plan(n, n_sub, dt)
-    ctrl = autopilot.casadi_step
+    ctrl = loop_step(autopilot)
     loop = prepare(autopilot)
     gains = autopilot.gains if ctrl is not None else np.zeros(0)
     fixed = fixed_layout(len(gains)).pack(

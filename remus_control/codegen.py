@@ -42,7 +42,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .errors import SlowFallbackWarning
+from .errors import SlowFallbackWarning, SolverError
 from .fileio import sha256_file
 
 try:
@@ -50,26 +50,27 @@ try:
 except ImportError:  # pragma: no cover - Windows: no advisory locks
     fcntl = None
 
-__all__ = ["Loop", "cache_dir", "compiler_available"]
+__all__ = ["Loop", "cache_dir", "compiler_available", "generates_c"]
 
 _DRIVER = r"""
 #include <math.h>
 #include <string.h>
 
 /* run n iterations of the loop body; returns the number of iterations completed
-   (n, or k < n when s became non-finite at iteration k) */
+   (n, or k < n when s became non-finite at iteration k), or -1 - k when the body
+   itself failed at iteration k (a solver inside it) */
 int remus_loop(int n, const double* s0, const double* seq, const double* fixed,
                double* s_out, double* y_out, double* w, casadi_int* iw) {
   casadi_int ns = remus_loop_body_sparsity_out(0)[0];
   casadi_int nq = remus_loop_body_sparsity_in(1)[0];
   casadi_int ny = remus_loop_body_sparsity_out(1)[0];
-  const double* arg[3];
-  double* res[2];
+  const double* arg[REMUS_LOOP_SZ_ARG];
+  double* res[REMUS_LOOP_SZ_RES];
   const double* s = s0;
   for (int k = 0; k < n; ++k) {
     arg[0] = s; arg[1] = seq + k * nq; arg[2] = fixed;
     res[0] = s_out + k * ns; res[1] = y_out + k * ny;
-    remus_loop_body(arg, res, iw, w, 0);
+    if (remus_loop_body(arg, res, iw, w, 0)) return -1 - k;
     for (casadi_int i = 0; i < ns; ++i)
       if (!isfinite(s_out[k * ns + i])) return k;
     s = s_out + k * ns;
@@ -181,7 +182,11 @@ def _compile(source: str, cc: str, target: Path) -> None:
         src = Path(tmp) / "loop.c"
         src.write_text(source)
         out = Path(tmp) / "loop.so"
-        subprocess.run([cc, "-O2", "-fPIC", "-shared", str(src), "-o", str(out), "-lm"], check=True, capture_output=True)
+        subprocess.run(
+            [cc, "-O2", "-fPIC", "-shared", str(src), "-o", str(out), *_solver_flags(source), "-lm"],
+            check=True,
+            capture_output=True,
+        )
         partial = target.with_name(f".{target.name}.{os.getpid()}.tmp")
         shutil.copyfile(out, partial)
         os.chmod(partial, 0o700)
@@ -190,6 +195,39 @@ def _compile(source: str, cc: str, target: Path) -> None:
         check_tmp.write_text(f"sha256 {digest}\n", encoding="ascii")
         os.replace(partial, target)  # atomic: a reader never maps half a file
         os.replace(check_tmp, _check_path(target))
+
+
+def _solver_flags(source: str) -> list[str]:
+    """Compiler flags for the solvers a generated body calls: DAQP (the linear MPC's QP) from casadi's own copy.
+
+    casadi ships DAQP's headers and a static library beside its plugin, so a compiled loop
+    runs the very solver the Python autopilot calls.
+    """
+    if "#include <daqp/api.h>" not in source:
+        return []
+    root = Path(ca.__file__).parent
+    lib = root / "libdaqpstat.a"
+    if not lib.is_file() or not (root / "include" / "daqp" / "api.h").is_file():
+        raise OSError(f"casadi at {root} lacks DAQP's header or static library (include/daqp, libdaqpstat.a)")
+    return [f"-I{root / 'include'}", str(lib)]
+
+
+#: casadi function classes whose generated C compiles here: expressions, and DAQP (linked from casadi's copy)
+_GENERATES_C = {"SXFunction", "MXFunction", "DaqpInterface"}
+
+
+@lru_cache(maxsize=256)
+def generates_c(f: ca.Function) -> bool:
+    """Whether the loop can compile ``f``: every function it calls is an expression or DAQP (qpOASES, OSQP: not)."""
+    if f.class_name() not in _GENERATES_C:
+        return False
+    if not f.is_a("MXFunction"):
+        return True
+    for k in range(f.n_instructions()):
+        node = f.instruction_MX(k)
+        if node.is_call() and not generates_c(node.which_function()):
+            return False
+    return True
 
 
 def _generate(body: ca.Function) -> str:
@@ -203,7 +241,9 @@ def _generate(body: ca.Function) -> str:
             cg.generate()
         finally:
             os.chdir(cwd)
-        return (Path(tmp) / "remus_loop.c").read_text() + _DRIVER
+        # a body that calls functions (MX) needs argument and result arrays beyond its own ports
+        sizes = f"#define REMUS_LOOP_SZ_ARG {max(body.sz_arg(), 3)}\n#define REMUS_LOOP_SZ_RES {max(body.sz_res(), 2)}\n"
+        return (Path(tmp) / "remus_loop.c").read_text() + sizes + _DRIVER
 
 
 def _check_path(lib: Path) -> Path:
@@ -259,7 +299,8 @@ class Loop:
         self._lib = None
         cc = compiler_available()
         if cc is not None:
-            renamed = ca.Function("remus_loop_body", body.sx_in(), body.call(body.sx_in())) if body.is_a("SXFunction") else body
+            sym = body.sx_in() if body.is_a("SXFunction") else body.mx_in()
+            renamed = ca.Function("remus_loop_body", sym, body.call(sym))
             try:
                 lib = _load(_generate(renamed), cc)
                 lib.remus_loop.restype = ctypes.c_int
@@ -318,6 +359,8 @@ class Loop:
             self._w.ctypes.data_as(ptr),
             self._iw.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)),
         )
+        if done < 0:
+            raise SolverError(f"the loop body failed at iteration {-1 - done} (a QP inside the autopilot)", where="compiled loop")
         return S, Y, int(done)
 
 

@@ -20,8 +20,11 @@ Kalman filter, gain schedule and saturations included), three files into a folde
 
 :func:`remus_control.export_check.check_export` proves the export is the verified autopilot.
 
-A method whose step is not a casadi Function (linear MPC: a QP per sample in Python)
-cannot be exported; the error says so.
+A linear MPC's step calls DAQP (its QP): the export then carries DAQP's C sources,
+inlined into ``<name>.c`` on a fixed static arena (:mod:`remus_control.export_qp`), and
+``DAQP-LICENSE.txt`` (MIT). A method whose step is not a casadi Function (the nonlinear
+MPC: an SQP iteration per sample from Python), or calls a solver casadi cannot generate
+C for (qpOASES), cannot be exported; the error says so.
 """
 
 from __future__ import annotations
@@ -33,32 +36,17 @@ from pathlib import Path
 
 import casadi as ca
 
+from .codegen import generates_c
 from .designs import Design
 from .errors import ExportError
+from .export_qp import arena_cells, daqp_c, daqp_licence, qp_sizes
+from .export_text import COMMANDS, REFERENCES, SIGNALS, readme, sensor_of
 from .fileio import OutputFolder
 from .loops import REFERENCE_NAMES
 from .model import STATE_INDEX, STATE_NAMES
 from .version import __version__
 
 __all__ = ["Export", "export_design", "c_identifier", "gain_labels", "SIGNALS", "REFERENCES", "COMMANDS"]
-
-#: Meaning and SI unit of each state a measured struct may carry.
-SIGNALS = {
-    "u": ("m/s", "surge velocity, body x"),
-    "v": ("m/s", "sway velocity, body y"),
-    "w": ("m/s", "heave velocity, body z (down)"),
-    "p": ("rad/s", "roll rate"),
-    "q": ("rad/s", "pitch rate"),
-    "r": ("rad/s", "yaw rate"),
-    "x": ("m", "north position"),
-    "y": ("m", "east position"),
-    "z": ("m", "depth, positive down"),
-    "phi": ("rad", "roll angle"),
-    "theta": ("rad", "pitch angle, nose up positive"),
-    "psi": ("rad", "heading"),
-}
-REFERENCES = {"z_ref": ("m", "commanded depth, positive down"), "psi_ref": ("rad", "commanded heading")}
-COMMANDS = {"delta_s": ("rad", "stern-plane (elevator) angle, absolute"), "delta_r": ("rad", "rudder angle, absolute")}
 
 
 def c_identifier(name: str) -> str:
@@ -105,32 +93,42 @@ class Export:
     n_state: int
     sizes: dict
     autopilot: object = field(repr=False, default=None)
+    #: (variables, constraints) of each DAQP QP the step solves (linear MPC; empty otherwise)
+    qps: tuple = ()
 
 
 def _core(ap, c_name: str) -> ca.Function:
     step = ap.casadi_step
     if step is None:
-        why = (
-            "nonlinear MPC runs casadi's sqpmethod with OSQP each sample, and OSQP's generated code needs OSQP's library"
-            if "nmpc" in ap.method
-            else "linear MPC solves its QP with DAQP each sample, whose casadi code generation needs DAQP's own C library"
-        )
         raise ExportError(
-            f"method {ap.method!r} has no casadi step to generate C from: {why}; PID, LQR, H-infinity and their "
-            "scheduled, filtered and combined forms export",
+            f"method {ap.method!r} has no casadi step to generate C from: the nonlinear MPC runs casadi's sqpmethod "
+            "with OSQP each sample from Python, and OSQP's generated code needs OSQP's library; PID, LQR, linear MPC "
+            "(DAQP), H-infinity and their scheduled, filtered and combined forms export",
             where="method",
         )
-    xc, y = ca.SX.sym("xc", ap.n_state), ca.SX.sym("y", len(STATE_NAMES))
-    ref, g = ca.SX.sym("ref", len(REFERENCE_NAMES)), ca.SX.sym("gains", len(ap.gains))
+    if not generates_c(step):
+        raise ExportError(
+            'the autopilot calls a QP solver casadi cannot generate C for (qpOASES); set solver = "daqp" to export',
+            where="solver",
+        )
+    kind = _kind(step)
+    xc, y = kind.sym("xc", ap.n_state), kind.sym("y", len(STATE_NAMES))
+    ref, g = kind.sym("ref", len(REFERENCE_NAMES)), kind.sym("gains", len(ap.gains))
     xn, cmd = step(xc, y, ref, g)
     return ca.Function(f"{c_name}_core", [xc, y, ref, g], [xn, cmd], ["xc", "y", "ref", "gains"], ["xc_next", "cmd"])
 
 
+def _kind(f: ca.Function) -> type:
+    """The symbol type to call ``f`` with: SX for an expression, MX for a step that calls a solver."""
+    return ca.SX if f.is_a("SXFunction") else ca.MX
+
+
 def _used_signals(core: ca.Function) -> tuple:
-    xc, y = ca.SX.sym("xc", core.size1_in(0)), ca.SX.sym("y", core.size1_in(1))
-    ref, g = ca.SX.sym("ref", core.size1_in(2)), ca.SX.sym("g", core.size1_in(3))
-    out = ca.vertcat(*core(xc, y, ref, g))
-    return tuple(s for s in STATE_NAMES if ca.depends_on(out, y[STATE_INDEX[s]]))
+    """The measured states the step reads: the columns of ``y`` its outputs' Jacobian sparsity touches."""
+    cols = set()
+    for out in range(core.n_out()):
+        cols.update(core.jac_sparsity(out, 1).get_col())
+    return tuple(s for s in STATE_NAMES if STATE_INDEX[s] in cols)
 
 
 def _num(v: float) -> str:
@@ -139,17 +137,9 @@ def _num(v: float) -> str:
     return r if any(c in r for c in ".eEn") else r + ".0"
 
 
-def _sensor_of(design: Design, state: str) -> str:
-    for c in design.sensors.channels:
-        if state in c.states:
-            rate = "every sample" if c.period_s is None else f"{1 / c.period_s:g} Hz"
-            return f"{c.name}, {rate}, latency {c.latency_s:g} s"
-    return "ideal (no sensor model)"
-
-
-def _header(design: Design, c: str, signals, n_state: int, sizes: dict) -> str:
+def _header(design: Design, c: str, signals, n_state: int, sizes: dict, qps: list) -> str:
     C = c.upper()
-    field_lines = "\n".join(f"    double {s};  /* {SIGNALS[s][0]}: {SIGNALS[s][1]} ({_sensor_of(design, s)}) */" for s in signals)
+    field_lines = "\n".join(f"    double {s};  /* {SIGNALS[s][0]}: {SIGNALS[s][1]} ({sensor_of(design, s)}) */" for s in signals)
     ref_lines = "\n".join(f"    double {k};  /* {u}: {what} */" for k, (u, what) in REFERENCES.items())
     cmd_lines = "\n".join(f"    double {k};  /* {u}: {what} */" for k, (u, what) in COMMANDS.items())
     return f"""/* {c}.h: the {design.name!s} autopilot as C99, generated by remus-control {__version__}.
@@ -157,6 +147,8 @@ def _header(design: Design, c: str, signals, n_state: int, sizes: dict) -> str:
  * Call {c}_step once every {C}_SAMPLE_TIME_S seconds. No allocation; depends on libm only. */
 #ifndef {C}_H
 #define {C}_H
+
+#include <stddef.h>
 
 #ifdef __cplusplus
 extern "C" {{
@@ -192,9 +184,10 @@ void {c}_init({c}_state *s);
 /* Back to the initial controller state (integrators, filter estimate, last command = trim fins). */
 void {c}_reset({c}_state *s);
 /* One sample: measurements and references in, fin commands out. Returns 0; returns 1, holds the
- * last command and leaves the state untouched if any input is not finite. */
+ * last command and leaves the state untouched if any input is not finite; returns 2, likewise,
+ * if a solver inside the step fails (a linear MPC's QP). */
 int {c}_step({c}_state *s, const {c}_measured *m, const {c}_reference *ref, {c}_command *cmd);
-
+{_solver_declaration(c, qps)}
 #ifdef __cplusplus
 }}
 #endif
@@ -203,12 +196,29 @@ int {c}_step({c}_state *s, const {c}_measured *m, const {c}_reference *ref, {c}_
 """
 
 
-def _source(design: Design, ap, core: ca.Function, c: str, signals, sizes: dict) -> str:
+def _solver_declaration(c: str, qps: list) -> str:
+    if not qps:
+        return ""
+    return f"""
+/* The QP solver's scratch memory (DAQP, {len(qps)} QP(s) per sample): a static arena, not the heap.
+ * Bytes used at most so far, the arena's size, and in use now (0 between samples). Not reentrant:
+ * step one autopilot of this export at a time. */
+void {c}_solver_memory(size_t *peak_bytes, size_t *capacity_bytes, size_t *in_use_bytes);
+"""
+
+
+def _source(design: Design, ap, core: ca.Function, c: str, signals, sizes: dict, qps: list) -> str:
     gen = ca.CodeGenerator(
         f"{c}.c", {"with_header": False, "prefix": f"{c}_", "casadi_real": "double", "casadi_int": "long long int"}
     )
     gen.add(core)
     casadi_code = gen.dump()
+    if qps:  # the step calls DAQP: its sources, inlined where casadi includes its header
+        include = "#include <daqp/api.h>"
+        if include not in casadi_code:
+            raise ExportError("casadi's generated MPC step does not include DAQP's header as expected", where="method")
+        cells = max(arena_cells(n, na) for n, na in qps)
+        casadi_code = casadi_code.replace(include, daqp_c(c, cells), 1)
     labels = gain_labels(ap)
     gains = "\n".join(f"    {_num(v)},  /* {k}: {lab} */" for k, (v, lab) in enumerate(zip(ap.gains, labels)))
     xc0 = ", ".join(_num(v) for v in ap.xc0) or "0.0"
@@ -221,6 +231,7 @@ def _source(design: Design, ap, core: ca.Function, c: str, signals, sizes: dict)
     return f"""/* {c}.c: the {design.name} autopilot ({ap.method}, loops {loops}), generated by remus-control {__version__}.
  * Design file SHA-256 {design.digest}. Do not edit: export the design again.
  * The step below is casadi's code generation of the autopilot step that the verification flew. */
+#include <stddef.h>
 #include <math.h>
 #include "{c}.h"
 
@@ -271,7 +282,11 @@ int {c}_step({c}_state *s, const {c}_measured *m, const {c}_reference *ref, {c}_
     arg[3] = {c}_gains;
     res[0] = xn;
     res[1] = u;
-    {c}_core(arg, res, s->iw, s->w, 0);
+    if ({c}_core(arg, res, s->iw, s->w, 0) != 0) {{  /* a solver inside the step failed (MPC: the QP) */
+        cmd->delta_s = s->last[0];
+        cmd->delta_r = s->last[1];
+        return 2;
+    }}
     for (i = 0; i < {n}; ++i) s->xc[i] = xn[i];
     s->last[0] = u[0];
     s->last[1] = u[1];
@@ -280,72 +295,6 @@ int {c}_step({c}_state *s, const {c}_measured *m, const {c}_reference *ref, {c}_
     return 0;
 }}
 """
-
-
-def _readme(design: Design, ap, c: str, signals, n_state: int, sizes: dict) -> str:
-    deg = 180 / math.pi
-    rows = "\n".join(f"| `{s}` | {SIGNALS[s][0]} | {SIGNALS[s][1]} | {_sensor_of(design, s)} |" for s in signals)
-    sched = getattr(ap, "speeds", None)
-    # the design's file name is the user's: inside a Markdown code span only a backquote or a line break could end it
-    file = "".join(ch if ch.isprintable() and ch != "`" else "?" for ch in Path(design.path).name)
-    lines = [
-        f"# `{c}`: the {design.name} autopilot as C99",
-        "",
-        f"Generated by remus-control {__version__} from `{file}`, "
-        f"design file SHA-256 `{design.digest}` (the hash its report shows). Export the design again rather than editing.",
-        "",
-        f"Method {ap.method}, loops {' and '.join(ap.loops)}"
-        + (
-            f" (the {'/'.join(lp for lp in ap.loops if lp not in design.loops)} loop by the design's companion)"
-            if set(ap.loops) != set(design.loops)
-            else ""
-        )
-        + (", behind a steady-state Kalman filter" if design.estimator == "kalman" else "")
-        + (f", gain-scheduled on the measured surge speed u over {', '.join(f'{s:g}' for s in sched)} m/s" if sched else "")
-        + ".",
-        "",
-        "## Calling it",
-        "",
-        "```c",
-        f'#include "{c}.h"',
-        f"static {c}_state ap;              /* {c}_init(&ap) once, {c}_reset(&ap) to restart */",
-        f"/* every {design.sample_time:g} s ({c.upper()}_SAMPLE_TIME_S): */",
-        f"{c}_measured m = {{ ... }};      /* the latest value of each sensor, held between updates */",
-        f"{c}_reference ref = {{ z_ref, psi_ref }};",
-        f"{c}_command cmd;",
-        f"if ({c}_step(&ap, &m, &ref, &cmd) != 0) {{ /* a non-finite input: cmd is the last command */ }}",
-        "/* send cmd.delta_s, cmd.delta_r to the fin servos */",
-        "```",
-        "",
-        f"Compile `{c}.c` with any C99 compiler and link `-lm`; nothing else is needed. "
-        f"The state struct holds {n_state} controller states and casadi's work arrays "
-        f"({sizes['w']} doubles, {sizes['iw']} integers); no memory is allocated.",
-        "",
-        "## Signals (SI units: m, m/s, rad, rad/s)",
-        "",
-        "| measured | unit | what | sensor the design was verified with |",
-        "|---|---|---|---|",
-        rows,
-        "",
-        "References: `z_ref` (m, positive down), `psi_ref` (rad; the heading error is wrapped: 350 -> 10 deg turns +20 deg). "
-        "Commands: `delta_s`, `delta_r` (rad), absolute fin angles including the trim.",
-        "",
-        "## Verified under",
-        "",
-        f"- sample time {design.sample_time:g} s, computation delay {design.computation_delay:g} s",
-        f"- fin limit +-{design.actuator['fin_limit_deg']:g} deg ({design.actuator['fin_limit_deg'] / deg:.6g} rad; "
-        "the autopilot's commands are saturated there), "
-        f"fin rate limit {design.actuator['fin_rate_limit_deg_s']:g} deg/s (of the servo the plant was flown with)",
-        f"- design speed {design.speed:g} m/s"
-        + (f", envelope {design.envelope_speeds()[0]:g}-{design.envelope_speeds()[-1]:g} m/s" if design.envelope else ""),
-        f"- sensors: suite `{design.sensors.name}` (rates, latency and noise above; docs/sensors.md of remus-control)",
-        "",
-        f"Whether it met its requirements there is in the design's report (`remus-control report {file}`) "
-        f"and `remus-control verify {file}`; `remus-control export --check` proves this C equals "
-        "the autopilot that was verified.",
-        "",
-    ]
-    return "\n".join(lines)
 
 
 def export_design(design: Design, out, *, autopilot=None) -> Export:
@@ -375,12 +324,15 @@ def export_design(design: Design, out, *, autopilot=None) -> Export:
         raise ExportError(exc.why, where=f"{design.path}: key '{exc.where}'") from None
     sizes = {"arg": core.sz_arg(), "res": core.sz_res(), "iw": core.sz_iw(), "w": core.sz_w()}
     signals = _used_signals(core)
+    qps = qp_sizes(core)
     texts = {
-        f"{c}.h": _header(design, c, signals, ap.n_state, sizes),
-        f"{c}.c": _source(design, ap, core, c, signals, sizes),
-        "README.md": _readme(design, ap, c, signals, ap.n_state, sizes),
+        f"{c}.h": _header(design, c, signals, ap.n_state, sizes, qps),
+        f"{c}.c": _source(design, ap, core, c, signals, sizes, qps),
+        "README.md": readme(design, ap, core, c, signals, ap.n_state, sizes),
     }
+    if qps:
+        texts["DAQP-LICENSE.txt"] = daqp_licence()
     sub = folder.subfolder(design.name, "export")
     sub.check(*texts)
     files = {name: sub.write(name, text) for name, text in texts.items()}
-    return Export(design, sub.path, c, files, signals, ap.n_state, sizes, ap)
+    return Export(design, sub.path, c, files, signals, ap.n_state, sizes, ap, tuple(qps))

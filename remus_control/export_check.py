@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .closedloop import SteppedFromPython
 from .codegen import compiler_available
 from .errors import ExportError
 from .export import COMMANDS, REFERENCES, Export
@@ -76,6 +77,7 @@ class CompiledAutopilot:
         getattr(self._lib, f"{c}_init")(ctypes.byref(self._state))
         self._reset = getattr(self._lib, f"{c}_reset")
         self._m, self._r, self._c = self._M(), self._R(), self._C()
+        self.solver_peak = 0
 
     def __getattr__(self, name):
         return getattr(self._export.autopilot, name)
@@ -89,33 +91,23 @@ class CompiledAutopilot:
         self._r.z_ref, self._r.psi_ref = float(ref[0]), float(ref[1])
         rc = self._step(ctypes.byref(self._state), ctypes.byref(self._m), ctypes.byref(self._r), ctypes.byref(self._c))
         if rc != 0:
-            raise ExportError(f"step returned {rc} (a non-finite input)", where=self._export.c_name)
+            why = "a non-finite input" if rc == 1 else "the QP solver failed"
+            raise ExportError(f"step returned {rc} ({why})", where=self._export.c_name)
+        if self._export.qps:
+            peak, capacity, in_use = self.solver_memory()
+            self.solver_peak = max(self.solver_peak, peak)
+            if in_use != 0 or peak > capacity:
+                raise ExportError(
+                    f"the QP solver's arena holds {in_use} bytes after a step (peak {peak} of {capacity})",
+                    where=self._export.c_name,
+                )
         return np.array([self._c.delta_s, self._c.delta_r])
 
-
-class _Recorder:
-    """The Python autopilot, stepped sample by sample (no compiled loop), recording what it saw and said."""
-
-    casadi_step = None
-    gains = np.zeros(0)
-    xc0 = np.zeros(0)
-    n_state = 0
-
-    def __init__(self, ap):
-        self._ap, self.y, self.ref, self.cmd = ap, [], [], []
-
-    def __getattr__(self, name):
-        return getattr(self._ap, name)
-
-    def reset(self) -> None:
-        self._ap.reset()
-
-    def step(self, y, ref) -> np.ndarray:
-        cmd = self._ap.step(y, ref)
-        self.y.append(np.array(y, float))
-        self.ref.append(np.array(ref, float))
-        self.cmd.append(np.array(cmd, float))
-        return cmd
+    def solver_memory(self) -> tuple[int, int, int]:
+        """The QP solver's arena: peak bytes, capacity bytes, bytes in use (an MPC export only)."""
+        vals = [ctypes.c_size_t(0) for _ in range(3)]
+        getattr(self._lib, f"{self._export.c_name}_solver_memory")(*(ctypes.byref(v) for v in vals))
+        return tuple(int(v.value) for v in vals)
 
 
 @dataclass
@@ -130,6 +122,8 @@ class CheckResult:
     compiler: str
     warnings: str
     undefined_symbols: list
+    #: the QP solver's arena (MPC exports): (peak bytes used, bytes available); None without a QP
+    solver_memory: tuple | None = None
 
     @property
     def passed(self) -> bool:
@@ -143,6 +137,7 @@ class CheckResult:
             "largest state difference "
             f"{self.trajectory_error:.3g} (<= {TRAJECTORY_TOL:g}); compiled with {Path(self.compiler).name}, "
             f"external symbols: {', '.join(self.undefined_symbols) or 'none'}"
+            + (f"; QP solver arena peak {self.solver_memory[0]} of {self.solver_memory[1]} bytes" if self.solver_memory else "")
         )
 
 
@@ -210,7 +205,7 @@ def check_export(export: Export, *, compiler: str | None = None) -> CheckResult:
         lib, warn, undefined = build_library(export, cc, Path(tmp))
         compiled = CompiledAutopilot(export, lib)
         for _, kw in runs:
-            rec = _Recorder(ap)
+            rec = SteppedFromPython(ap)
             python = run_manoeuvre(design, autopilot=rec, **kw)
             compiled.reset()
             for y, ref, cmd in zip(rec.y, rec.ref, rec.cmd):
@@ -221,4 +216,5 @@ def check_export(export: Export, *, compiler: str | None = None) -> CheckResult:
             for other in (python.trajectory.x, verified):
                 same = other.shape == flown.shape and np.array_equal(np.isnan(other), np.isnan(flown))
                 traj_err = max(traj_err, float(np.nanmax(np.abs(other - flown))) if same else math.inf)
-    return CheckResult(design.name, [name for name, _ in runs], samples, cmd_err, traj_err, cc, warn, undefined)
+        memory = (compiled.solver_peak, compiled.solver_memory()[1]) if export.qps else None
+    return CheckResult(design.name, [name for name, _ in runs], samples, cmd_err, traj_err, cc, warn, undefined, memory)

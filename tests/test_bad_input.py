@@ -299,7 +299,12 @@ CASES = [
         setup=_file_at("R/heading_pid/README.md", "the user's notes\n"),
     ),
     Case("export-out-is-a-file", ["export", "d.toml", "--out", "f.txt"], {"d.toml": HEADING_PID, "f.txt": "x"}, r"not a folder"),
-    Case("export-mpc", ["export", "d.toml", "--out", "R"], {"d.toml": DEPTH_MPC}, r"has no casadi step to generate C from"),
+    Case(
+        "export-mpc-qpoases",
+        ["export", "d.toml", "--out", "R"],
+        {"d.toml": DEPTH_MPC.replace('solver = "daqp"', 'solver = "qpoases"')},
+        r"cannot generate C for \(qpOASES\)",
+    ),
     Case("export-name-dotdot", ["export", "d.toml", "--out", "R"], {"d.toml": with_name('"../x"')}, r"not a valid"),
     Case("tune-out-is-a-folder", ["tune", "d.toml", "--out", "R"], {"d.toml": DEPTH_LQR}, r"exists; choose another --out"),
     Case(

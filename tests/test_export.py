@@ -93,11 +93,50 @@ def test_compiled_step_holds_on_a_non_finite_input_and_resets(tmp_path):
         assert not np.array_equal(second, first)  # the integrators moved in between
 
 
-def test_linear_mpc_does_not_export_and_says_why(tmp_path, capsys):
-    rc = main(["export", str(DESIGNS / "depth_mpc.toml"), "--out", str(tmp_path)])
+@needs_cc
+def test_linear_mpc_exports_with_daqp_inlined_and_no_heap(tmp_path):
+    """The MPC's QP is solved in the export by DAQP's own C (inlined), bit for bit the verified solve."""
+    e = export_design(load_design(DESIGNS / "heading_mpc.toml"), tmp_path)
+    assert sorted(p.name for p in e.folder.iterdir() if not p.name.startswith(".")) == sorted(
+        [f"{e.c_name}.c", f"{e.c_name}.h", "README.md", "DAQP-LICENSE.txt"]
+    )
+    assert e.qps == ((31, 90),)  # N = 30 moves and the slack; 30 rate rows and 2 x 30 soft yaw-rate rows
+    assert "MIT License" in (e.folder / "DAQP-LICENSE.txt").read_text()
+    r = check_export(e)
+    assert r.passed, r.text()
+    assert set(r.undefined_symbols) <= LIBM | {"memset"}, r.undefined_symbols  # no malloc/free: the arena
+    n, na = e.qps[0]
+    m = n + na
+    # DAQP 0.5.1's allocations for one QP, in 8-byte cells (its api.c): the arena's peak is exactly this
+    exact = 5 * (n + 1) + math.ceil((n + 1) / 2) + (n + 1) * (n + 2) // 2 + 2 * n
+    exact += 3 * m + math.ceil(m / 2) + n * na + n * (n + 1) // 2 + n
+    assert r.solver_memory[0] == 8 * exact <= r.solver_memory[1], r.solver_memory
+    assert "DAQP 0.5.1" in (e.folder / "README.md").read_text()
+
+
+@needs_cc
+def test_a_changed_qp_number_fails_the_mpc_check(tmp_path):
+    """The check can fail for an MPC too: one entry of the QP's Hessian, embedded in the C, is enough."""
+    e = export_design(load_design(DESIGNS / "depth_mpc.toml"), tmp_path)
+    src = e.folder / f"{e.c_name}.c"
+    text = src.read_text()
+    h = float(e.autopilot.inner.depth.mpc.qp.H[0, 0])  # Kalman filter -> (MPC depth, LQR heading companion)
+    literal = f"{h:.16e}"  # how casadi writes its constants
+    assert literal in text, "the Hessian's first entry is not in the generated C"
+    src.write_text(text.replace(literal, repr(h * 1.01), 1))
+    r = check_export(e)
+    assert not r.passed and r.command_error > COMMAND_TOL
+
+
+def test_export_refuses_what_it_cannot_generate_and_says_why(tmp_path, capsys):
+    """qpOASES has no C generation in casadi; the nonlinear MPC steps from Python: one line each, nothing written."""
+    d = load_design(DESIGNS / "depth_mpc.toml").with_params({"depth.solver": "qpoases"})
+    with pytest.raises(ExportError, match="qpOASES"):
+        export_design(d, tmp_path)
+    rc = main(["export", str(DESIGNS / "depth_heading_nmpc.toml"), "--out", str(tmp_path)])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1
-    assert "DAQP" in err and "depth_mpc.toml" in err
+    assert "sqpmethod" in err and "depth_heading_nmpc.toml" in err
     assert not any(tmp_path.iterdir())
 
 

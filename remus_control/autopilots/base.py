@@ -21,6 +21,7 @@ import control
 import numpy as np
 
 from ..actuators import NO_LIMIT
+from ..errors import SolverError
 from ..layout import Layout
 from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES
 from ..model import STATE_NAMES
@@ -67,12 +68,21 @@ def step_function(name: str, xc, y, ref, gains, xc_next, cmd) -> ca.Function:
     return ca.Function(name, [xc, y, ref, gains], [xc_next, cmd], ["xc", "y", "ref", "gains"], ["xc_next", "cmd"])
 
 
-def step_symbols(n_state: int, gains: Layout):
+def symbol_kind(*steps) -> type:
+    """``ca.SX`` when every given step is a scalar-expression function, else ``ca.MX``.
+
+    A step that calls a solver (the linear MPC's QP) is an MX function, and a wrapper
+    around it must build its own step from MX symbols to call it.
+    """
+    return ca.MX if any(f is not None and not f.is_a("SXFunction") for f in steps) else ca.SX
+
+
+def step_symbols(n_state: int, gains: Layout, kind: type = ca.SX):
     """Symbols of a step: controller state, measurement (by state name), references (by name), gains (by name)."""
-    xc = ca.SX.sym("xc", n_state)
-    y = ca.SX.sym("y", len(STATE_NAMES))
-    ref = ca.SX.sym("ref", len(REFERENCE_NAMES))
-    g = ca.SX.sym("gains", gains.size)
+    xc = kind.sym("xc", n_state)
+    y = kind.sym("y", len(STATE_NAMES))
+    ref = kind.sym("ref", len(REFERENCE_NAMES))
+    g = kind.sym("gains", gains.size)
     return xc, y, ref, g
 
 
@@ -129,7 +139,11 @@ class Autopilot:
         """One sample: measured state ``y`` (12,), references ``[z_ref, psi_ref]`` -> fin commands (rad)."""
         if self.xc is None:
             self.reset()
-        xc, cmd = self.casadi_step(self.xc, np.asarray(y, float), np.asarray(ref, float), self.gains)
+        try:
+            xc, cmd = self.casadi_step(self.xc, np.asarray(y, float), np.asarray(ref, float), self.gains)
+        except RuntimeError as exc:  # a solver inside the step (linear MPC's QP) failed
+            lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+            raise SolverError(f"{self.method} step failed: {lines[-1] if lines else exc}") from None
         self.xc = np.array(xc).ravel()
         return np.array(cmd).ravel()
 
@@ -196,7 +210,7 @@ class Combined(Autopilot):
         if depth.casadi_step is not None and heading.casadi_step is not None:
             nd, nh = depth.n_state, heading.n_state
             self.gain_layout = Layout(("depth", len(depth.gains)), ("heading", len(heading.gains)))
-            xc, y, ref, g = step_symbols(nd + nh, self.gain_layout)
+            xc, y, ref, g = step_symbols(nd + nh, self.gain_layout, symbol_kind(depth.casadi_step, heading.casadi_step))
             gs = self.gain_layout.split(g)
             xd, ud = depth.casadi_step(xc[:nd], y, ref, gs["depth"])
             xh, uh = heading.casadi_step(xc[nd:], y, ref, gs["heading"])

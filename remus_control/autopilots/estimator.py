@@ -38,7 +38,7 @@ from ..layout import Layout
 from ..linearize import decouple_loop, linearize
 from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES
 from ..model import STATE_INDEX, STATE_NAMES
-from .base import Autopilot, sat, step_function, wrap
+from .base import Autopilot, sat, step_function, step_symbols, symbol_kind, wrap
 
 __all__ = ["Estimated", "kalman_gains", "ESTIMATORS", "FIN_NOISE_DEG"]
 
@@ -140,9 +140,7 @@ class Estimated(Autopilot):
     def _compose(self) -> None:
         inner, nf = self.inner, len(self.filter_x0)
         self.gain_layout = Layout(("inner", len(inner.gains)), ("filter", self.filter_layout.size))
-        xc = ca.SX.sym("xc", nf + inner.n_state)
-        y, ref = ca.SX.sym("y", len(STATE_NAMES)), ca.SX.sym("ref", len(REFERENCE_NAMES))
-        g = ca.SX.sym("gains", self.gain_layout.size)
+        xc, y, ref, g = step_symbols(nf + inner.n_state, self.gain_layout, symbol_kind(inner.casadi_step))
         gs = self.gain_layout.split(g)
         x_hat, y_hat = self.filter(xc[:nf], y, gs["filter"])
         xi, cmd = inner.casadi_step(xc[nf:], y_hat, ref, gs["inner"])

@@ -16,6 +16,7 @@ sample and warm-starts the solver.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import time
 from dataclasses import dataclass
@@ -29,7 +30,7 @@ from ..errors import DesignError, SolverError
 from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES, LoopSpec
 from ..model import STATE_NAMES
 from ..trim import TrimPoint
-from .base import Autopilot, quiet_c_stdout, wrap
+from .base import Autopilot, quiet_c_stdout, step_function, wrap
 from .lqr import augmented_model
 from .method import DEG, Method, Param
 
@@ -151,14 +152,39 @@ class LinearMPC:
         self.settings = settings
         self.qp = condense(A, B, settings, u_min=u_min, u_max=u_max, du_max=du_max, soft_index=soft_index)
         self.N, self.solver_name = self.qp.horizon, settings.solver
-        opts = {"printLevel": "none", "error_on_fail": False} if settings.solver == "qpoases" else {"error_on_fail": False}
+        opts = {"printLevel": "none"} if settings.solver == "qpoases" else {}
         with quiet_c_stdout(settings.solver == "qpoases"):  # qpOASES prints its licence banner when it is created
             self.solver = ca.conic(
                 "mpc", settings.solver, {"h": ca.DM(self.qp.H).sparsity(), "a": ca.DM(self.qp.Acon).sparsity()}, opts
             )
-        self._H, self._A = ca.DM(self.qp.H), ca.DM(self.qp.Acon)
-        self.warm = np.zeros(self.N + 1)
+        self.first_move = self._first_move()
         self.solve_times: list[float] = []
+
+    def _first_move(self) -> ca.Function:
+        """The QP of one sample as a casadi Function ``(x0, u_prev) -> u0`` (MX: the conic is a call node).
+
+        The constant Hessian and constraint matrix are embedded; the linear term and the
+        bounds are affine in ``x0`` and ``u_prev``. A failed QP is an error of the call (a
+        Python exception, a non-zero return in generated C). DAQP starts every solve cold
+        (casadi's interface sets the problem up each call), so there is no warm start to carry.
+        """
+        N, qp, s = self.N, self.qp, self.settings
+        x0, u_prev = ca.MX.sym("x0", qp.Gx.shape[1]), ca.MX.sym("u_prev")
+        g = ca.vertcat(ca.mtimes(ca.DM(qp.Gx), x0) + ca.DM(qp.Gu) * u_prev, s.soft_weight)
+        lba, uba = [], []
+        if math.isfinite(qp.du_max):
+            first = ca.DM.zeros(N)
+            first[0] = 1.0
+            lba.append(-qp.du_max + first * u_prev)
+            uba.append(qp.du_max + first * u_prev)
+        if qp.soft_index is not None:
+            free = ca.mtimes(ca.DM(qp.soft_Phi), x0)
+            lba += [ca.DM.ones(N) * -ca.inf, -s.soft_max - free]
+            uba += [s.soft_max - free, ca.DM.ones(N) * ca.inf]
+        lba = ca.vertcat(*lba) if lba else ca.DM.zeros(0)
+        uba = ca.vertcat(*uba) if uba else ca.DM.zeros(0)
+        sol = self.solver(h=ca.DM(qp.H), g=g, a=ca.DM(qp.Acon), lba=lba, uba=uba, lbx=ca.DM(qp.lbx), ubx=ca.DM(qp.ubx))
+        return ca.Function("mpc_first_move", [x0, u_prev], [sol["x"][0]], ["x0", "u_prev"], ["u0"])
 
     def gain(self) -> tuple[np.ndarray, float]:
         """Unconstrained first move ``u0 = -Kx x0 - Ku u_prev``."""
@@ -169,38 +195,26 @@ class LinearMPC:
 
     def solve(self, x0: np.ndarray, u_prev: float) -> float:
         """First fin deviation of the optimal plan; raises SolverError when the QP fails."""
-        N, qp, s = self.N, self.qp, self.settings
-        g = np.concatenate([qp.Gx @ x0 + qp.Gu * u_prev, [s.soft_weight]])
-        lba, uba = [], []
-        if math.isfinite(qp.du_max):
-            lo = np.full(N, -qp.du_max)
-            hi = np.full(N, qp.du_max)
-            lo[0] += u_prev
-            hi[0] += u_prev
-            lba.append(lo)
-            uba.append(hi)
-        if qp.soft_index is not None:
-            free = qp.soft_Phi @ x0
-            lba += [np.full(N, -np.inf), -s.soft_max - free]
-            uba += [s.soft_max - free, np.full(N, np.inf)]
-        lba = np.concatenate(lba) if lba else np.zeros(0)
-        uba = np.concatenate(uba) if uba else np.zeros(0)
         t0 = time.perf_counter()
-        sol = self.solver(h=self._H, g=g, a=self._A, lba=lba, uba=uba, lbx=qp.lbx, ubx=qp.ubx, x0=self.warm)
-        self.solve_times.append(time.perf_counter() - t0)
-        stats = self.solver.stats()
-        if not stats.get("success", False):
-            raise SolverError(f"MPC QP ({self.solver_name}) failed: {stats.get('return_status', 'unknown status')}")
-        z = np.array(sol["x"]).ravel()
-        self.warm = np.concatenate([z[1:N], [z[N - 1]], [z[N]]])
-        return float(z[0])
+        try:
+            u0 = self.first_move(x0, u_prev)
+        except RuntimeError as exc:
+            raise SolverError(f"MPC QP ({self.solver_name}) failed: {_status(exc)}") from None
+        finally:
+            self.solve_times.append(time.perf_counter() - t0)
+        return float(u0)
+
+
+def _status(exc: RuntimeError) -> str:
+    """The solver's return status from casadi's error text (its last line), or the text's last line."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    return lines[-1] if lines else "unknown status"
 
 
 class MPCAutopilot(Autopilot):
     """A linear MPC on one loop (:class:`LoopSpec`): its plant states, tracked error and soft limit come from the spec."""
 
     method = "mpc"
-    casadi_step = None
 
     def __init__(
         self, trim: TrimPoint, dt: float, fin_limit: float, *, spec: LoopSpec, model, settings: MPCSettings, where="MPC"
@@ -223,17 +237,38 @@ class MPCAutopilot(Autopilot):
             soft_index=spec.states.index(spec.soft_state),
         )
         self.xc0 = np.zeros(2)  # integrator, last command deviation
+        self.gains = np.zeros(0)  # the QP's numbers are constants of the step (each member its own)
+        self.casadi_step = self._compose_step()
 
-    def _state(self, y, ref):
-        """Prediction-model state (deviations from trim, tracked error limited) and the raw tracked error."""
-        spec, s = self.spec, self.mpc_settings
+    def _compose_step(self) -> ca.Function:
+        """The sample as a casadi Function ``(xc, y, ref, gains) -> (xc_next, cmd)`` (MX: the QP is a call node).
+
+        The prediction state is the plant's deviations from trim with the tracked error
+        limited to ``error_max`` (a large step flies at the limit, as the LQR), and the
+        integral; the integrator runs while ``|error| <= integral_band``; the command is
+        saturated at the fin limit and becomes the next sample's last move. The name
+        carries a digest of the QP's numbers: members of a schedule are different
+        functions (their commands are blended, never their matrices interpolated).
+        """
+        spec, s, t = self.spec, self.mpc_settings, self.trim.x
+        xc, y, ref = ca.MX.sym("xc", 2), ca.MX.sym("y", len(STATE_NAMES)), ca.MX.sym("ref", len(REFERENCE_NAMES))
+        gains = ca.MX.sym("gains", 0)
         e = y[spec.tracked_index] - ref[spec.reference_index]
         if spec.wraps:
-            e = float(wrap(e))
-        ez = min(max(e, -s.error_max), s.error_max)  # as the LQR: a large step flies at the limit
-        t = self.trim.x
+            e = wrap(e)
+        ez = ca.fmin(ca.fmax(e, -s.error_max), s.error_max)
         dev = [ez if i == spec.tracked_index else y[i] - t[i] for i in spec.state_indices]
-        return np.array(dev + [self.xc[0]]), e
+        du = self.mpc.first_move(ca.vertcat(*dev, xc[0]), xc[1])
+        u = ca.fmin(ca.fmax(du + self.fin_trim, -self.fin_limit), self.fin_limit)
+        integral = ca.if_else(ca.fabs(e) <= s.integral_band, xc[0] + self.dt * e, xc[0])
+        trim_cmd = self.trim_command()
+        cmd = ca.vertcat(*[u if k == spec.fin_index else float(trim_cmd[k]) for k in range(len(FIN_NAMES))])
+        qp = self.mpc.qp
+        digest = hashlib.sha256(
+            b"".join(np.ascontiguousarray(a, float).tobytes() for a in (qp.H, qp.Gx, qp.Gu, qp.Acon, qp.lbx, qp.ubx, t))
+            + repr((s, self.fin_trim, self.fin_limit, self.dt, spec.name)).encode()
+        ).hexdigest()[:12]
+        return step_function(f"mpc_{spec.name}_{digest}", xc, y, ref, gains, ca.vertcat(integral, u - self.fin_trim), cmd)
 
     def _selector(self) -> np.ndarray:
         """Linear map from ``[references, 12 states]`` to the plant deviation states and the tracked error."""
@@ -246,25 +281,6 @@ class MPCAutopilot(Autopilot):
             if i == spec.tracked_index:
                 M[k, spec.reference_index] = -1.0
         return M
-
-    def reset(self) -> None:
-        super().reset()
-        self.mpc.warm[:] = 0.0
-
-    def step(self, y, ref) -> np.ndarray:
-        if self.xc is None:
-            self.reset()
-        y = np.asarray(y, float)
-        xa, e = self._state(y, ref)
-        du = self.mpc.solve(xa, self.xc[1])
-        lim = self.fin_limit
-        u = min(max(du + self.fin_trim, -lim), lim)
-        if abs(e) <= self.mpc_settings.integral_band:
-            self.xc[0] += self.dt * e
-        self.xc[1] = u - self.fin_trim
-        cmd = self.trim_command()
-        cmd[self.spec.fin_index] = u
-        return cmd
 
     def linear(self) -> control.StateSpace:
         """The unconstrained linear equivalent (integrator and last move as controller states)."""

@@ -30,7 +30,7 @@ import numpy as np
 
 from ..loops import REFERENCE_NAMES
 from ..model import STATE_INDEX, STATE_NAMES
-from .base import Autopilot, step_function
+from .base import Autopilot, step_function, symbol_kind
 
 __all__ = ["Scheduled", "interpolation_weights", "blend"]
 
@@ -82,8 +82,9 @@ class Scheduled(Autopilot):
         elif base.casadi_step is not None and same:
             table = np.array([m.gains for m in members], float)
             n, ng = table.shape
-            xc, y = ca.SX.sym("xc", base.n_state), ca.SX.sym("y", len(STATE_NAMES))
-            ref, g = ca.SX.sym("ref", len(REFERENCE_NAMES)), ca.SX.sym("gains", n + n * ng)
+            kind = symbol_kind(base.casadi_step)
+            xc, y = kind.sym("xc", base.n_state), kind.sym("y", len(STATE_NAMES))
+            ref, g = kind.sym("ref", len(REFERENCE_NAMES)), kind.sym("gains", n + n * ng)
             grid, rows = g[:n], ca.reshape(g[n:], ng, n)  # column i: member i's gains
             u = ca.fmin(ca.fmax(y[STATE_INDEX["u"]], grid[0]), grid[n - 1])
             gains = rows[:, 0]
@@ -104,8 +105,9 @@ class Scheduled(Autopilot):
         members, n = self.members, len(self.members)
         nx = [m.n_state for m in members]
         ng = [len(m.gains) for m in members]
-        xc, y = ca.SX.sym("xc", sum(nx)), ca.SX.sym("y", len(STATE_NAMES))
-        ref, g = ca.SX.sym("ref", len(REFERENCE_NAMES)), ca.SX.sym("gains", n + sum(ng))
+        kind = symbol_kind(*(m.casadi_step for m in members))
+        xc, y = kind.sym("xc", sum(nx)), kind.sym("y", len(STATE_NAMES))
+        ref, g = kind.sym("ref", len(REFERENCE_NAMES)), kind.sym("gains", n + sum(ng))
         grid = g[:n]
         u = ca.fmin(ca.fmax(y[STATE_INDEX["u"]], grid[0]), grid[n - 1])
         w = [1 - ca.fmin(ca.fmax((u - grid[0]) / (grid[1] - grid[0]), 0), 1)]

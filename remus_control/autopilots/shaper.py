@@ -31,7 +31,7 @@ from ..actuators import NO_LIMIT
 from ..layout import Layout
 from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES
 from ..model import STATE_INDEX, STATE_NAMES
-from .base import Autopilot, sat, step_function
+from .base import Autopilot, sat, step_function, step_symbols, symbol_kind
 
 __all__ = ["Shaped", "SHAPER_LAYOUT", "shaper_function"]
 
@@ -89,9 +89,7 @@ class Shaped(Autopilot):
         if inner.casadi_step is not None:
             ns = SHAPER_STATE.size
             self.gain_layout = Layout(("inner", len(inner.gains)), ("shaper", SHAPER_LAYOUT.size))
-            xc = ca.SX.sym("xc", ns + inner.n_state)
-            y, ref = ca.SX.sym("y", len(STATE_NAMES)), ca.SX.sym("ref", len(REFERENCE_NAMES))
-            g = ca.SX.sym("gains", self.gain_layout.size)
+            xc, y, ref, g = step_symbols(ns + inner.n_state, self.gain_layout, symbol_kind(inner.casadi_step))
             gs = self.gain_layout.split(g)
             xs, shaped = f(xc[:ns], y, ref, gs["shaper"])
             xi, cmd = inner.casadi_step(xc[ns:], y, shaped, gs["inner"])
