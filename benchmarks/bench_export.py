@@ -1,6 +1,6 @@
-"""What one step of an exported C autopilot costs, in a bare C loop (no Python): PID, LQR and linear MPC exports.
+"""What one step of an exported C autopilot costs, in a bare C loop (no Python): PID, LQR, linear and nonlinear MPC exports.
 
-Run: python benchmarks/bench_export.py [--passes 20]
+Run: python benchmarks/bench_export.py [--passes 20] [--designs a,b,...]
 
 Exports each design, compiles its C with a small driver (``-O2``), steps it on a recorded
 sensor sequence of the design's manoeuvre (the Python autopilot's own measurements: one
@@ -22,7 +22,7 @@ from remus_control.manoeuvre import run_manoeuvre
 from remus_control.model import STATE_INDEX
 
 ROOT = Path(__file__).resolve().parents[1]
-DESIGNS = ("depth_heading_pid", "depth_heading_lqr", "depth_mpc", "depth_heading_mpc")
+DESIGNS = "depth_heading_pid,depth_heading_lqr,depth_mpc,depth_heading_mpc,depth_heading_nmpc"
 
 DRIVER = r"""
 #define _POSIX_C_SOURCE 199309L
@@ -64,11 +64,12 @@ int main(void) {{
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--passes", type=int, default=20)
+    ap.add_argument("--designs", default=DESIGNS)
     args = ap.parse_args()
     cc = compiler_available()
     if cc is None:
         raise SystemExit("no C compiler")
-    for name in DESIGNS:
+    for name in args.designs.split(","):
         d = load_design(ROOT / f"designs/{name}.toml")
         with tempfile.TemporaryDirectory() as tmp:
             e = export_design(d, tmp)

@@ -1,6 +1,6 @@
 """Nonlinear MPC on the package's casadi model: per-sample solve time and constraints, a 5 m dive plus a 90 deg turn.
 
-Run: python benchmarks/bench_nmpc.py [--horizon 20] [--schemes rti-qrqp,rti-osqp,ipopt]
+Run: python benchmarks/bench_nmpc.py [--horizon 20] [--schemes rti-qrqp,rti-osqp,ipopt] [--qp-solvers osqp,daqp]
 Target (issue 13): median <= 5 ms, p99 <= 20 ms per sample for N = 20 at 0.1 s, constraints active.
 
 A prototype for the ``nmpc`` method, not a shipped autopilot. Prediction model: the one
@@ -154,29 +154,64 @@ def closed_loop(scheme: str, N: int, T: float = 60.0, dt: float = 0.1):
     }
 
 
-def shipped(path: str) -> None:
-    """The shipped method (Gauss-Newton RTI, OSQP) as it flies: Kalman filter, REMUS sensors, the same manoeuvre."""
+def timed(cls):
+    """``cls`` (SteppedFromPython) whose every step is timed (s, in ``times``)."""
+
+    class Timed(cls):
+        def __init__(self, autopilot):
+            super().__init__(autopilot)
+            self.times = []
+
+        def step(self, y, ref):
+            t0 = time.perf_counter()
+            cmd = super().step(y, ref)
+            self.times.append(time.perf_counter() - t0)
+            return cmd
+
+    return Timed
+
+
+def shipped(path: str, qp_solver: str) -> None:
+    """The shipped method as it flies (Kalman filter, REMUS sensors, the same manoeuvre) with the given QP solver.
+
+    osqp: the sparse Gauss-Newton iteration stepped from Python (per-sample times of the iteration).
+    daqp: the condensed iteration, one casadi function: its per-sample time called from Python, and the
+    whole closed loop compiled (per sample all-in: the step in C plus ten plant steps).
+    """
+    from remus_control.closedloop import SteppedFromPython, loop_step, prepare
     from remus_control.designs import load_design
     from remus_control.manoeuvre import run_manoeuvre
 
-    d = load_design(path)
+    Timed = timed(SteppedFromPython)
+    d = load_design(path).with_params({"depth.qp_solver": qp_solver})
     ap = d.build_flown()
-    res = run_manoeuvre(d, autopilot=ap, depth_step=5.0, heading_step=90 * DEG)
-    inner = ap
-    while not hasattr(inner, "solve_times"):  # behind its Kalman filter and depth reference model
-        inner = inner.inner
-    t = np.array(inner.solve_times) * 1e3
+    kw = {"depth_step": 5.0, "heading_step": 90 * DEG}
+    stepped = Timed(ap)
+    res = run_manoeuvre(d, autopilot=stepped, **kw)  # every sample's step (filter, reference model, NMPC) from Python
+    t = np.array(stepped.times) * 1e3
+    compiled = ""
+    if loop_step(ap) is not None:
+        prepare(ap)
+        t0 = time.perf_counter()
+        res_c = run_manoeuvre(d, autopilot=ap, **kw)
+        wall = time.perf_counter() - t0
+        diff = float(np.nanmax(np.abs(res_c.trajectory.x - res.trajectory.x)))
+        compiled = (
+            f"; compiled closed loop {wall / len(t) * 1e3:.3f} ms per sample all-in "
+            f"(state difference to the Python-stepped run {diff:.2g})"
+        )
     n = int(round(d.sample_time / d.plant_dt))
     cmd = np.column_stack([res.trajectory.extra["delta_s_cmd"][::n], res.trajectory.extra["delta_r_cmd"][::n]])
     lim = math.radians(d.actuator["fin_limit_deg"])
     theta = np.abs(res.trajectory.x[:, STATE_INDEX["theta"]] - ap.trim.x[STATE_INDEX["theta"]])
     print(
-        f"{'shipped':<10} median {np.median(t):7.2f} ms  p99 {np.percentile(t, 99):7.2f} ms  max {t.max():7.2f} ms | "
+        f"{'shipped ' + qp_solver:<13} median {np.median(t):7.2f} ms  p99 {np.percentile(t, 99):7.2f} ms  "
+        f"max {t.max():7.2f} ms | "
         f"fin peak {math.degrees(np.abs(cmd).max()):.2f}/{math.degrees(lim):.1f} deg "
         f"({int(np.sum(np.abs(cmd).max(axis=1) >= lim - 1e-9))} samples at the limit), "
         f"rate peak {math.degrees(np.abs(np.diff(cmd, axis=0)).max() / d.sample_time):.1f}/"
         f"{d.actuator['fin_rate_limit_deg_s']:.0f} deg/s, pitch dev {math.degrees(theta.max()):.1f} deg, "
-        f"final errors {res.metrics['depth_error_m']:.3f} m / {res.metrics['heading_error_deg']:.2f} deg  ({path})"
+        f"final errors {res.metrics['depth_error_m']:.3f} m / {res.metrics['heading_error_deg']:.2f} deg{compiled}"
     )
 
 
@@ -185,6 +220,7 @@ def main(argv=None):
     ap.add_argument("--horizon", type=int, default=20)
     ap.add_argument("--schemes", default="rti-qrqp,rti-osqp,ipopt")
     ap.add_argument("--design", default="designs/depth_heading_nmpc.toml", help="also time this shipped nmpc design")
+    ap.add_argument("--qp-solvers", default="osqp,daqp", help="the shipped design with each of these QP solvers")
     args = ap.parse_args(argv)
     print(f"NMPC, N = {args.horizon} at 0.1 s, 10-state casadi model, 5 m dive + 90 deg turn at 1.5 m/s, 60 s")
     for scheme in args.schemes.split(","):
@@ -197,7 +233,8 @@ def main(argv=None):
             f"final errors {r['final_depth_error_m']:.3f} m / {r['final_heading_error_deg']:.2f} deg"
         )
     if args.design:
-        shipped(args.design)
+        for qp_solver in args.qp_solvers.split(","):
+            shipped(args.design, qp_solver)
     print("target: median <= 5 ms, p99 <= 20 ms")
 
 

@@ -9,9 +9,12 @@ One loop body (compiled once per autopilot structure, see
     at a sample instant:  (xc, cmd) = autopilot(xc, visible, ref, gains)
     every plant step:     fins' = servo(fins, cmd);  x' = RK4(x, fins + offset -> fins' + offset)
 
-Linear autopilots (PID, LQR: casadi functions) run inside the compiled loop; an
-autopilot without one (MPC) is stepped from Python once per sample, the plant
-between samples still compiled.
+Autopilots whose step is a casadi function run inside the compiled loop: PID, LQR,
+H-infinity, and the linear MPC, whose step calls DAQP (an MX function, evaluated only
+at sample instants; the loop links casadi's own DAQP). An autopilot without one (the
+nonlinear MPC), or whose step calls a solver casadi cannot generate C for (qpOASES), is
+stepped from Python once per sample (:func:`loop_step`), the plant between samples
+still compiled.
 """
 
 from __future__ import annotations

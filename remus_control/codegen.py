@@ -212,22 +212,16 @@ def _solver_flags(source: str) -> list[str]:
     return [f"-I{root / 'include'}", str(lib)]
 
 
-#: casadi function classes whose generated C compiles here: expressions, and DAQP (linked from casadi's copy)
-_GENERATES_C = {"SXFunction", "MXFunction", "DaqpInterface"}
+#: casadi function classes whose generated C compiles here: expressions, maps of them, and DAQP (linked from casadi's copy)
+_GENERATES_C = {"SXFunction", "MXFunction", "Map", "DaqpInterface"}
 
 
 @lru_cache(maxsize=256)
 def generates_c(f: ca.Function) -> bool:
-    """Whether the loop can compile ``f``: every function it calls is an expression or DAQP (qpOASES, OSQP: not)."""
+    """Whether the loop can compile ``f``: every function it calls is an expression, a map or DAQP (not qpOASES, OSQP)."""
     if f.class_name() not in _GENERATES_C:
         return False
-    if not f.is_a("MXFunction"):
-        return True
-    for k in range(f.n_instructions()):
-        node = f.instruction_MX(k)
-        if node.is_call() and not generates_c(node.which_function()):
-            return False
-    return True
+    return all(generates_c(f.get_function(name)) for name in f.get_function())
 
 
 def _generate(body: ca.Function) -> str:

@@ -101,10 +101,10 @@ def _core(ap, c_name: str) -> ca.Function:
     step = ap.casadi_step
     if step is None:
         raise ExportError(
-            f"method {ap.method!r} has no casadi step to generate C from: the nonlinear MPC runs casadi's sqpmethod "
-            "with OSQP each sample from Python, and OSQP's generated code needs OSQP's library; PID, LQR, linear MPC "
-            "(DAQP), H-infinity and their scheduled, filtered and combined forms export",
-            where="method",
+            f"method {ap.method!r} has no casadi step to generate C from: with qp_solver osqp or qrqp the nonlinear "
+            "MPC's sparse iteration runs from Python (and OSQP's generated code needs OSQP's library); set "
+            'qp_solver = "daqp" (the condensed iteration) to export it',
+            where="depth.qp_solver",
         )
     if not generates_c(step):
         raise ExportError(
@@ -312,7 +312,8 @@ def export_design(design: Design, out, *, autopilot=None) -> Export:
     Raises
     ------
     ExportError
-        The method has no casadi step (linear MPC).
+        The method has no casadi step (the nonlinear MPC), or its step calls a solver
+        casadi cannot generate C for (qpOASES).
     """
     folder = out if isinstance(out, OutputFolder) else OutputFolder(out)
     folder.check(design.name)  # refuse a folder that is not ours before the work

@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DESIGNS = ROOT / "designs"
 needs_cc = pytest.mark.skipif(compiler_available() is None, reason="no C compiler")
 #: What the generated code may call: libm (gcc folds sin+cos into sincos).
-LIBM = {"atan2", "sin", "cos", "sincos", "fmin", "fmax", "fabs", "sqrt", "tanh", "exp", "log", "pow", "floor", "ceil"}
+LIBM = {"atan2", "sin", "cos", "tan", "sincos", "fmin", "fmax", "fabs", "sqrt", "tanh", "exp", "log", "pow", "floor", "ceil"}
 
 
 @needs_cc
@@ -129,15 +129,26 @@ def test_a_changed_qp_number_fails_the_mpc_check(tmp_path):
 
 
 def test_export_refuses_what_it_cannot_generate_and_says_why(tmp_path, capsys):
-    """qpOASES has no C generation in casadi; the nonlinear MPC steps from Python: one line each, nothing written."""
-    d = load_design(DESIGNS / "depth_mpc.toml").with_params({"depth.solver": "qpoases"})
-    with pytest.raises(ExportError, match="qpOASES"):
-        export_design(d, tmp_path)
-    rc = main(["export", str(DESIGNS / "depth_heading_nmpc.toml"), "--out", str(tmp_path)])
+    """qpOASES has no C generation in casadi: one line naming the file and key, nothing written."""
+    bad = tmp_path / "mpc.toml"
+    bad.write_text((DESIGNS / "depth_mpc.toml").read_text().replace('solver = "daqp"', 'solver = "qpoases"'))
+    rc = main(["export", str(bad), "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1
-    assert "sqpmethod" in err and "depth_heading_nmpc.toml" in err
-    assert not any(tmp_path.iterdir())
+    assert "qpOASES" in err and "mpc.toml" in err and "'solver'" in err
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+@needs_cc
+def test_nonlinear_mpc_exports_its_condensed_iteration(tmp_path):
+    """The NMPC's real-time iteration (linearisation of the 6-DOF model along the shifted guess, condensing,
+    DAQP) is one casadi function: its C equals the Python autopilot to the bit."""
+    e = export_design(load_design(DESIGNS / "depth_heading_nmpc.toml"), tmp_path)
+    assert e.qps == ((60, 80),)  # 2 fins x 20 nodes and 20 slacks; 40 fin-rate rows and 2 x 20 soft pitch rows
+    r = check_export(e)
+    assert r.passed, r.text()
+    assert set(r.undefined_symbols) <= LIBM | {"memset", "memmove"}, r.undefined_symbols  # libc, gcc emits them
+    assert r.solver_memory[0] <= r.solver_memory[1]
 
 
 def test_export_never_replaces_a_file_it_did_not_write(tmp_path):

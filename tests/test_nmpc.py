@@ -36,21 +36,28 @@ def test_nmpc_is_a_registered_joint_method_of_both_loops(tmp_path):
         load_design(bad)
 
 
-def test_linear_equivalent_is_the_first_iteration_law(tmp_path):
-    """Central differences of the real-time iteration at the trim (an exact active-set QP, qrqp) equal
-    linear(): the KKT sensitivity of the first move."""
-    d = load_design(_variant(tmp_path, 'qp_solver = "osqp"', 'qp_solver = "qrqp"'))
+def _first_move_law(d):
     shaped = d.build(estimated=False)
     assert isinstance(shaped, Shaped)  # the depth reference model in front (its own linear part: test_shaper.py)
     ap = shaped.inner  # the law: its first move after a reset is the one linear() stands for
-    L = ap.linear()
-    y0 = ap.trim.x.copy()
-    r0 = np.array([y0[STATE_NAMES.index("z")], y0[STATE_NAMES.index("psi")]])
 
     def first_move(y, r):
         ap.reset()
         return ap.step(y, r)
 
+    return ap, first_move
+
+
+@pytest.mark.parametrize("qp_solver", ["daqp", "qrqp"])
+def test_linear_equivalent_is_the_first_iteration_law(tmp_path, qp_solver):
+    """Central differences of the real-time iteration at the trim (an exact active-set QP: the condensed one on
+    DAQP the design flies, the sparse one on qrqp) equal linear(): the KKT sensitivity of the first move."""
+    d = load_design(_variant(tmp_path, 'qp_solver = "daqp"', f'qp_solver = "{qp_solver}"'))
+    ap, first_move = _first_move_law(d)
+    assert (ap.casadi_step is not None) == (qp_solver == "daqp")  # condensed: one casadi function
+    L = ap.linear()
+    y0 = ap.trim.x.copy()
+    r0 = np.array([y0[STATE_NAMES.index("z")], y0[STATE_NAMES.index("psi")]])
     h = 1e-5
     for name in ("z", "w", "q", "theta", "psi", "v", "r", "u", "phi", "p"):
         i = STATE_NAMES.index(name)
@@ -63,6 +70,30 @@ def test_linear_equivalent_is_the_first_iteration_law(tmp_path):
         e[k] = h
         fd = (first_move(y0, r0 + e) - first_move(y0, r0 - e)) / (2 * h)
         np.testing.assert_allclose(fd, L.D[:, k], rtol=1e-3, atol=1e-5, err_msg=name)
+
+
+def test_condensed_iteration_solves_the_sparse_qp(tmp_path):
+    """Away from the trim, with the fin-rate and pitch rows active: the condensed QP on DAQP and the sparse QP on
+    OSQP (the same linearisation) give the same commands along a run, to OSQP's tolerance, and the condensed
+    iteration called from Python is the compiled loop's, to the bit."""
+    from remus_control.closedloop import SteppedFromPython
+
+    sparse = load_design(_variant(tmp_path, 'qp_solver = "daqp"', 'qp_solver = "osqp"'))
+    condensed = load_design(NMPC)
+    kw = {"depth_step": 5.0, "heading_step": math.radians(90), "duration": 20.0}
+    a = SteppedFromPython(sparse.build_flown())
+    run_manoeuvre(sparse, autopilot=a, **kw)
+    ap = condensed.build_flown()
+    ap.reset()
+    worst = max(float(np.max(np.abs(ap.step(y, r) - c))) for y, r, c in zip(a.y, a.ref, a.cmd))
+    rate = math.radians(condensed.actuator["fin_rate_limit_deg_s"]) * condensed.sample_time
+    moves = np.abs(np.diff(np.array(a.cmd), axis=0))
+    assert moves.max() >= rate * (1 - 1e-3)  # the fin-rate limit is active on this manoeuvre
+    assert worst <= 1e-4, worst  # rad: OSQP stops at eps 1e-6 of a QP whose fin entries are ~0.1 rad
+    b = SteppedFromPython(condensed.build_flown())
+    python = run_manoeuvre(condensed, autopilot=b, **kw).trajectory.x
+    compiled = run_manoeuvre(condensed, autopilot=condensed.build_flown(), **kw).trajectory.x
+    assert np.array_equal(python, compiled)
 
 
 def test_joint_loop_at_a_time_break_equals_the_mimo_formula():
@@ -123,7 +154,9 @@ def test_design_manoeuvre_holds_the_hard_limits_and_its_requirements():
     assert round(m.worst["delay_margin_s"], 2) == dm
 
 
-def test_nmpc_does_not_export_and_says_why(tmp_path, capsys):
-    assert main(["export", str(NMPC), "--out", str(tmp_path)]) == 2
+def test_the_sparse_iteration_does_not_export_and_says_why(tmp_path, capsys):
+    """OSQP's generated C needs OSQP's library: the sparse iteration stays in Python and says so in one line."""
+    bad = _variant(tmp_path, 'qp_solver = "daqp"', 'qp_solver = "osqp"')
+    assert main(["export", str(bad), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "OSQP" in err and len(err.strip().splitlines()) == 1

@@ -92,7 +92,7 @@ class Autopilot:
     Subclasses set ``loops``, ``dt`` (s), ``trim`` (the design's
     :class:`~remus_control.trim.TrimPoint`), ``gain_layout`` and ``gains`` (the
     numbers of the casadi step, packed by that layout), ``xc0`` (initial internal
-    state) and ``casadi_step``, or override :meth:`step` (MPC).
+    state) and ``casadi_step``, or override :meth:`step` (the nonlinear MPC).
 
     Attributes
     ----------
@@ -122,7 +122,7 @@ class Autopilot:
         self.settings: dict = {}
 
     def stepped_from_python(self) -> None:
-        """No compiled step (a part is an MPC): ``step`` runs from Python, the closed loop calls it each sample."""
+        """No compiled step (a part is the nonlinear MPC): ``step`` runs from Python, the closed loop calls it each sample."""
         self.casadi_step = None
         self.xc0 = np.zeros(0)
         self.gains = np.zeros(0)

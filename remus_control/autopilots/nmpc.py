@@ -37,20 +37,17 @@ import casadi as ca
 import control
 import numpy as np
 
-from ..errors import DesignError, SolverError, TrimError
+from ..errors import DesignError, SolverError
 from ..loops import FIN_NAMES, REFERENCE_NAMES
-from ..model import INPUT_INDEX, STATE_INDEX, STATE_NAMES, model_parameters, symbolic
+from ..model import INPUT_INDEX, STATE_INDEX, STATE_NAMES
 from ..simulate import rk4_step
 from .base import Autopilot, quiet_c_stdout, wrap
 from .method import DEG, Method, Param
+from .nmpc_condensed import condensed_step
+from .nmpc_model import INTEGRALS, PREDICTED, REGULARISATION, reduced_dynamics, thrust_table
 
 __all__ = ["NMPCSettings", "NMPCAutopilot", "NMPCMethod", "PREDICTED", "reduced_dynamics"]
 
-#: The prediction model's plant states (x and y do not enter the dynamics), then the two integrals.
-PREDICTED = ("u", "v", "w", "p", "q", "r", "z", "phi", "theta", "psi")
-INTEGRALS = ("int_z", "int_psi")
-#: Levenberg-Marquardt weight added to the QP Hessian of the real-time iteration (per variable).
-REGULARISATION = 1e-6
 #: Largest violation of the linearised constraints (rad, m, ...) of an iterate OSQP did not finish, for it to be used.
 QP_TOLERANCE = 1e-4
 
@@ -82,33 +79,8 @@ class NMPCSettings:
     steps_per_interval: int = 1
     #: the state cost of the last node, times this (the tail beyond the horizon)
     terminal_weight: float = 1.0
-    #: the QP solver of the real-time iteration: osqp or qrqp (docs/nmpc.md)
+    #: the QP solver of the real-time iteration: osqp or qrqp (sparse, from Python) or daqp (condensed, compiled)
     qp_solver: str = "osqp"
-
-
-def reduced_dynamics(vehicle) -> ca.Function:
-    """``(x, fins, X_prop) -> xdot`` of the one model on the :data:`PREDICTED` states (x and y enter nothing:
-    they are zero here), the propeller torque the vehicle's, no current."""
-    f, p = symbolic()["f"], model_parameters(vehicle)
-    x, u, thrust = ca.SX.sym("x", len(PREDICTED)), ca.SX.sym("fins", len(FIN_NAMES)), ca.SX.sym("X_prop")
-    full = [0] * len(STATE_NAMES)
-    for k, name in enumerate(PREDICTED):
-        full[STATE_INDEX[name]] = x[k]
-    d = f(ca.vertcat(*full), ca.vertcat(u[0], u[1], thrust, vehicle.K_prop), p, ca.DM.zeros(3))
-    return ca.Function("reduced", [x, u, thrust], [ca.vertcat(*[d[STATE_INDEX[n]] for n in PREDICTED])])
-
-
-def thrust_table(vehicle, trim_fn, speeds) -> tuple[np.ndarray, np.ndarray]:
-    """Trim thrust (N) at each speed that trims (m/s): what the thrust loop holds at that speed."""
-    us, xs = [], []
-    for s in speeds:
-        try:
-            tp = trim_fn(vehicle, float(s))
-        except TrimError:
-            continue
-        us.append(float(s))
-        xs.append(float(tp.u[INPUT_INDEX["X_prop"]]))
-    return np.array(us), np.array(xs)
 
 
 class NMPCAutopilot(Autopilot):
@@ -132,6 +104,10 @@ class NMPCAutopilot(Autopilot):
         self.interval = dt * settings.steps_per_interval  # prediction interval (s): a whole number of samples
         self._build()
         self.xc0 = np.concatenate([np.zeros(len(INTEGRALS)), self.u_trim])  # integrals, last command
+        if settings.qp_solver == "daqp":  # the condensed iteration: one casadi function, compiled (nmpc_condensed)
+            self.casadi_step = condensed_step(self)
+            self.xc0 = np.concatenate([self.xc0, self.trim_guess()])
+            self.gains = np.zeros(0)
 
     # -- the problem ------------------------------------------------------------
     def _model(self):
@@ -148,7 +124,7 @@ class NMPCAutopilot(Autopilot):
 
     def _build(self) -> None:
         s, N, nx, nu = self.s, self.N, self.nx, self.nu
-        F = self._model()
+        F = self.interval_model = self._model()
         X, U, slack = ca.SX.sym("X", nx, N + 1), ca.SX.sym("U", nu, N), ca.SX.sym("s", N)
         par = ca.SX.sym("par", nx + nu + 3)  # x0, last command, z_ref, psi_ref, thrust
         x0, u_last, refs, thrust = par[:nx], par[nx : nx + nu], par[nx + nu : nx + nu + 2], par[nx + nu + 2]
@@ -156,10 +132,10 @@ class NMPCAutopilot(Autopilot):
         i = {n: k for k, n in enumerate(PREDICTED + INTEGRALS)}
         Qd, Qh, R = s.Q_depth, s.Q_heading, s.R
         J, g, lbg, ubg = 0, [X[:, 0] - x0], [0.0] * nx, [0.0] * nx
-        self._eq_rows = list(range(nx))  # the equality rows (initial state, shooting gaps): linear() keeps these
+        self.eq_rows = list(range(nx))  # the equality rows (initial state, shooting gaps): linear() keeps these
         for k in range(N):
             xk, uk = X[:, k + 1], U[:, k]
-            self._eq_rows += list(range(len(lbg), len(lbg) + nx))
+            self.eq_rows += list(range(len(lbg), len(lbg) + nx))
             g.append(X[:, k + 1] - F(X[:, k], uk, thrust, refs))
             lbg += [0.0] * nx
             ubg += [0.0] * nx
@@ -181,37 +157,38 @@ class NMPCAutopilot(Autopilot):
             J += Jk * (s.terminal_weight if k == N - 1 else 1.0)  # the last node stands for the tail beyond the horizon
             J += R[0] * (uk[0] - self.u_trim[0]) ** 2 + R[1] * (uk[1] - self.u_trim[1]) ** 2 + s.S * ca.sumsqr(du)
             J += s.soft_weight * (slack[k] ** 2 + slack[k])
-        self._w = ca.vertcat(ca.vec(X), ca.vec(U), slack)
-        self._par, self._J, self._g = par, J, ca.vertcat(*g)
-        self._n_dyn = nx * (N + 1)
+        self.w_sym = ca.vertcat(ca.vec(X), ca.vec(U), slack)
+        self.par_sym, self.cost, self.constraints = par, J, ca.vertcat(*g)
+        self.n_dyn = nx * (N + 1)
         lim = self.fin_limit
         self.lbw = np.concatenate([np.full(nx * (N + 1), -np.inf), np.full(nu * N, -lim), np.zeros(N)])
         self.ubw = np.concatenate([np.full(nx * (N + 1), np.inf), np.full(nu * N, lim), np.full(N, np.inf)])
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
         # Gauss-Newton real-time iteration, built by hand: one function gives the constraints, their
         # Jacobian, the cost gradient and the cost's Hessian at the guess; one QP in the step.
-        w = self._w
+        w = self.w_sym
         # a small Levenberg-Marquardt term keeps the QP strictly convex in the variables the cost does not
         # weigh (the initial node): OSQP's factorisation otherwise reports a matrix that is not quasidefinite
         H_reg = ca.hessian(J, w)[0] + REGULARISATION * ca.DM.eye(w.numel())
         self.linearised = ca.Function(
             "nmpc_qp_data",
             [w, par],
-            [self._g, ca.jacobian(self._g, w), ca.gradient(J, w), H_reg],
+            [self.constraints, ca.jacobian(self.constraints, w), ca.gradient(J, w), H_reg],
             ["w", "par"],
             ["g", "G", "grad", "H"],
         )
-        H_sp, G_sp = H_reg.sparsity(), ca.jacobian(self._g, w).sparsity()
+        H_sp, G_sp = H_reg.sparsity(), ca.jacobian(self.constraints, w).sparsity()
         qp_options = {
             "osqp": {
                 "osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "polish": False},
                 "error_on_fail": False,
             },
             "qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
-        }[s.qp_solver]
-        self.solver = ca.conic("nmpc_qp", s.qp_solver, {"h": H_sp, "a": G_sp}, qp_options)
+        }.get(s.qp_solver)
+        if qp_options is not None:  # the iteration stepped from Python (daqp: condensed, nmpc_condensed)
+            self.solver = ca.conic("nmpc_qp", s.qp_solver, {"h": H_sp, "a": G_sp}, qp_options)
 
-    def _trim_guess(self) -> np.ndarray:
+    def trim_guess(self) -> np.ndarray:
         xt = np.concatenate([[self.trim.x[STATE_INDEX[n]] for n in PREDICTED], np.zeros(len(INTEGRALS))])
         return np.concatenate([np.tile(xt, self.N + 1), np.tile(self.u_trim, self.N), np.zeros(self.N)])
 
@@ -261,7 +238,7 @@ class NMPCAutopilot(Autopilot):
     # -- running ----------------------------------------------------------------
     def reset(self) -> None:
         super().reset()
-        self.guess = self._trim_guess()
+        self.guess = self.trim_guess()
         self.solve_times: list[float] = []
         #: samples whose iteration had to restart from the measured state (see ``step``)
         self.restarts = 0
@@ -279,6 +256,11 @@ class NMPCAutopilot(Autopilot):
         return par, e_z, e_psi
 
     def step(self, y, ref) -> np.ndarray:
+        if self.casadi_step is not None:  # the condensed iteration on DAQP
+            t0 = time.perf_counter()
+            cmd = super().step(y, ref)
+            self.solve_times.append(time.perf_counter() - t0)
+            return cmd
         if self.xc is None:
             self.reset()
         y = np.asarray(y, float)
@@ -300,7 +282,7 @@ class NMPCAutopilot(Autopilot):
         w = self.guess + np.array(sol["x"]).ravel()
         if not np.all(np.isfinite(w)):
             raise SolverError("NMPC real-time iteration returned a non-finite solution", where=self.where)
-        nx, nu, N, nd = self.nx, self.nu, self.N, self._n_dyn
+        nx, nu, N, nd = self.nx, self.nu, self.N, self.n_dyn
         Xo, Uo = w[:nd].reshape(N + 1, nx), w[nd : nd + nu * N].reshape(N, nu)
         cmd = np.clip(Uo[0], -self.fin_limit, self.fin_limit)
         a = self.dt / self.interval  # shift the guess one sample: a fraction of an interval, linearly
@@ -316,20 +298,20 @@ class NMPCAutopilot(Autopilot):
     # -- the linear equivalent ----------------------------------------------------
     def linear(self) -> control.StateSpace:
         """The first-iteration law linearised at the trim, constraints inactive (module docstring)."""
-        nx, nu, N, nd = self.nx, self.nu, self.N, self._n_dyn
-        w_full = self._w
+        nx, nu, N, nd = self.nx, self.nu, self.N, self.n_dyn
+        w_full = self.w_sym
         keep = w_full[: nd + nu * N]  # the slacks sit at their active bound 0; the other bounds are inactive
         slack0 = ca.DM.zeros(N)
-        J = ca.substitute(self._J, w_full[nd + nu * N :], slack0)
-        g_dyn = ca.substitute(self._g, w_full[nd + nu * N :], slack0)
-        g_eq = g_dyn[self._eq_rows]
+        J = ca.substitute(self.cost, w_full[nd + nu * N :], slack0)
+        g_dyn = ca.substitute(self.constraints, w_full[nd + nu * N :], slack0)
+        g_eq = g_dyn[self.eq_rows]
         grad = ca.gradient(J, keep)
         fun = ca.Function(
             "kkt",
-            [keep, self._par],
-            [ca.hessian(J, keep)[0], ca.jacobian(g_eq, keep), ca.jacobian(grad, self._par), ca.jacobian(g_eq, self._par)],
+            [keep, self.par_sym],
+            [ca.hessian(J, keep)[0], ca.jacobian(g_eq, keep), ca.jacobian(grad, self.par_sym), ca.jacobian(g_eq, self.par_sym)],
         )
-        w0 = self._trim_guess()[: nd + nu * N]
+        w0 = self.trim_guess()[: nd + nu * N]
         par0 = np.concatenate(
             [
                 w0[:nx],
@@ -370,7 +352,8 @@ class NMPCAutopilot(Autopilot):
             "S": s.S,
             "theta_max_deg": math.degrees(s.theta_max),
             "soft_weight": s.soft_weight,
-            "scheme": "real-time iteration, sqpmethod + OSQP",
+            "scheme": "Gauss-Newton real-time iteration, "
+            + ("condensed QP on DAQP, compiled" if s.qp_solver == "daqp" else f"sparse QP on {s.qp_solver}, from Python"),
         }
 
 
@@ -386,7 +369,14 @@ NMPC_PARAMS = {
         Param("integral_band_m", "float", 0.0, 100.0, 1.0, attr="band_z", doc="integrate only within this depth error"),
         Param("terminal_weight", "float", 1.0, 1e4, 1.0, doc="state cost of the last node, times this"),
         Param("steps_per_interval", "int", 1, 10, 1, doc="samples per prediction interval (a longer horizon, same size)"),
-        Param("qp_solver", "str:osqp|qrqp", None, None, "osqp", doc="QP solver of the real-time iteration"),
+        Param(
+            "qp_solver",
+            "str:osqp|qrqp|daqp",
+            None,
+            None,
+            "osqp",
+            doc="QP of the real-time iteration: osqp/qrqp sparse, stepped from Python; daqp condensed, compiled",
+        ),
     ),
     "heading": (
         Param("Q", "list:4", 0.0, None, None, attr="Q_heading", doc="weights of psi, v, r, int_psi"),

@@ -11,8 +11,9 @@ crossing a grid point moves the fins by nothing more than the speed change itsel
 would (bumpless; ``tests/test_schedule.py`` shows it). Members whose structure differs (an
 H-infinity controller's order changes with the plant) cannot be interpolated (nor can
 two realisations of different controllers): every member runs, each with its own state,
-and their commands are blended with the same weights, compiled. An autopilot stepped
-from Python (MPC) does the same from Python.
+and their commands are blended with the same weights, compiled (the linear MPC's
+members too: each has its own QP). An autopilot stepped from Python (the nonlinear MPC)
+does the same from Python.
 
 For analysis the schedule is *frozen* (:meth:`Scheduled.frozen`): at a speed, the
 member-structured autopilot with the interpolated gains (or, for a blended member, the

@@ -1,0 +1,120 @@
+"""The nonlinear MPC's real-time iteration as one casadi function: condensed onto the fin moves, solved by DAQP.
+
+With ``qp_solver = "daqp"`` the Gauss-Newton QP of :mod:`remus_control.autopilots.nmpc`
+(the same constraints, gradient and Hessian, from the same ``linearised`` function) is
+condensed each sample: the equality rows (initial state, shooting gaps) give the state
+steps as an affine function of the fin and slack steps, ``dX = T dV + t`` (a sparse QR
+solve of the unit block-bidiagonal gap Jacobian), and the QP in ``dV`` (2 fins x N plus
+N slacks: 60 variables for N = 20) is dense and small, the kind DAQP solves exactly. The
+whole sample — parameters from the measurement, linearisation along the shifted guess,
+condensing, the QP, the shift, the integrators — is one MX function, so it runs inside
+the compiled closed loop and exports to C like the linear MPC (DAQP inlined).
+
+The controller state carries the integrals, the last command and the guess (every node's
+states, fins and slacks). Unlike the Python iteration on OSQP there is no restart from
+the measured state: the condensed QP is strictly convex (fin weights) and always feasible
+(holding the last command meets every hard row; the pitch rows are soft), so DAQP does
+not reject it; a non-finite linearisation ends the run as diverged.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..loops import REFERENCE_NAMES
+from ..model import STATE_INDEX, STATE_NAMES
+from .base import step_function, wrap
+from .nmpc_model import INTEGRALS, PREDICTED, REGULARISATION
+
+__all__ = ["condensed_step", "piecewise_linear"]
+
+
+def piecewise_linear(x, grid, values):
+    """``numpy.interp(x, grid, values)`` as a casadi expression (clamped to the ends)."""
+    grid, values = np.asarray(grid, float), np.asarray(values, float)
+    out = float(values[0])
+    for k in range(len(grid) - 1):
+        width = float(grid[k + 1] - grid[k])
+        slope = float(values[k + 1] - values[k]) / width
+        out = out + slope * ca.fmin(ca.fmax(x - float(grid[k]), 0.0), width)
+    return out
+
+
+def _parts(ap):
+    """The problem's pieces as small functions: one interval's linearisation (mapped over the horizon, so its
+    code is generated once), the cost's gradient and Hessian, the inequality rows and their Jacobian."""
+    x, u = ca.SX.sym("x", ap.nx), ca.SX.sym("u", ap.nu)
+    thrust, refs = ca.SX.sym("X_prop"), ca.SX.sym("refs", 2)
+    F = ap.interval_model(x, u, thrust, refs)
+    interval = ca.Function("nmpc_interval", [x, u, thrust, refs], [F, ca.jacobian(F, x), ca.jacobian(F, u)])
+    w, par = ap.w_sym, ap.par_sym
+    H = ca.hessian(ap.cost, w)[0] + REGULARISATION * ca.DM.eye(w.numel())
+    cost = ca.Function("nmpc_cost", [w, par], [ca.gradient(ap.cost, w), H])
+    eq = set(ap.eq_rows)
+    ineq = [k for k in range(ap.constraints.numel()) if k not in eq]
+    g_I = ap.constraints[ineq]
+    rows = ca.Function("nmpc_rows", [w, par], [g_I, ca.jacobian(g_I, w)])
+    return interval.map(ap.N), cost, rows, ineq
+
+
+def condensed_step(ap) -> ca.Function:
+    """The step ``(xc, y, ref, gains) -> (xc_next, cmd)`` of an :class:`~remus_control.autopilots.nmpc.NMPCAutopilot`.
+
+    ``xc`` is ``[int_z, int_psi, last delta_s, last delta_r, guess]`` (the guess: the
+    decision vector of the multiple-shooting problem, ``ap.trim_guess()`` at the start).
+    """
+    s, N, nx, nu, nd = ap.s, ap.N, ap.nx, ap.nu, ap.n_dyn
+    n_int = len(INTEGRALS)
+    nw = len(ap.trim_guess())
+    nv = nw - nd  # fins and slacks
+    xc = ca.MX.sym("xc", n_int + nu + nw)
+    y, ref, gains = ca.MX.sym("y", len(STATE_NAMES)), ca.MX.sym("ref", len(REFERENCE_NAMES)), ca.MX.sym("gains", 0)
+    guess, last = xc[n_int + nu :], xc[n_int : n_int + nu]
+    # the parameters, as NMPCAutopilot._parameters: errors limited, the thrust of the trim at the measured speed
+    z, psi = y[STATE_INDEX["z"]], y[STATE_INDEX["psi"]]
+    e_z, e_psi = z - ref[0], wrap(psi - ref[1])
+    z_ref = z - ca.fmin(ca.fmax(e_z, -s.error_max_z), s.error_max_z)
+    psi_ref = psi - ca.fmin(ca.fmax(e_psi, -s.error_max_psi), s.error_max_psi)
+    x0 = ca.vertcat(*[y[STATE_INDEX[n]] for n in PREDICTED], xc[:n_int])
+    thrust = piecewise_linear(y[STATE_INDEX["u"]], ap.table_u, ap.table_X)
+    par = ca.vertcat(x0, last, z_ref, psi_ref, thrust)
+    intervals, cost, rows, ineq = _parts(ap)
+    Xg = ca.reshape(guess[:nd], nx, N + 1)
+    Ug = ca.reshape(guess[nd : nd + nu * N], nu, N)
+    F, A, B = intervals(Xg[:, :N], Ug, thrust, ca.vertcat(z_ref, psi_ref))
+    # the shooting gaps eliminated: dX_0 = x0 - X_0, dX_k+1 = A_k dX_k + B_k dU_k + (F_k - X_k+1) = T_k+1 dV + t_k+1
+    T, t = [ca.MX(nx, nv)], [x0 - Xg[:, 0]]  # structurally zero: T stays block lower triangular (sparse products)
+    for k in range(N):
+        Ak, Bk = A[:, k * nx : (k + 1) * nx], B[:, k * nu : (k + 1) * nu]
+        Tk = ca.mtimes(Ak, T[k])
+        Tk = ca.horzcat(Tk[:, : k * nu], Tk[:, k * nu : (k + 1) * nu] + Bk, Tk[:, (k + 1) * nu :])
+        T.append(Tk)
+        t.append(ca.mtimes(Ak, t[k]) + F[:, k] - Xg[:, k + 1])
+    Z = ca.vertcat(*T, ca.MX.eye(nv))
+    z0 = ca.vertcat(*t, ca.MX.zeros(nv))
+    grad, H = cost(guess, par)
+    Hc = ca.mtimes([Z.T, H, Z])
+    Hc = 0.5 * (Hc + Hc.T)
+    gc = ca.mtimes(Z.T, ca.mtimes(H, z0) + grad)
+    g_I, G_I = rows(guess, par)
+    Ac = ca.mtimes(G_I, Z)
+    free = g_I + ca.mtimes(G_I, z0)
+    lba, uba = ca.DM(ap.lbg[ineq]) - free, ca.DM(ap.ubg[ineq]) - free
+    lbx, ubx = ca.DM(ap.lbw[nd:]) - guess[nd:], ca.DM(ap.ubw[nd:]) - guess[nd:]
+    qp = ca.conic("nmpc_condensed_qp", "daqp", {"h": ca.Sparsity.dense(nv, nv), "a": ca.Sparsity.dense(len(ineq), nv)})
+    sol = qp(h=ca.densify(Hc), g=gc, a=ca.densify(Ac), lba=lba, uba=uba, lbx=lbx, ubx=ubx)
+    w = guess + ca.mtimes(Z, sol["x"]) + z0
+    # the first move, saturated; the guess shifted one sample (a fraction of an interval, linearly), as the Python step
+    U0 = w[nd : nd + nu]
+    cmd = ca.fmin(ca.fmax(U0, -ap.fin_limit), ap.fin_limit)
+    a = ap.dt / ap.interval
+    nodes = [w[k * nx : (k + 1) * nx] for k in range(N + 1)]
+    fins = [w[nd + k * nu : nd + (k + 1) * nu] for k in range(N)]
+    X_next = [(1 - a) * nodes[k] + a * nodes[min(k + 1, N)] for k in range(N + 1)]
+    U_next = [(1 - a) * fins[k] + a * fins[min(k + 1, N - 1)] for k in range(N)]
+    new_guess = ca.vertcat(*X_next, *U_next, ca.MX.zeros(N))
+    int_z = ca.if_else(ca.fabs(e_z) <= s.band_z, xc[0] + ap.dt * e_z, xc[0])
+    int_psi = ca.if_else(ca.fabs(e_psi) <= s.band_psi, xc[1] + ap.dt * e_psi, xc[1])
+    xn = ca.vertcat(int_z, int_psi, cmd, new_guess)
+    return step_function("nmpc_rti_daqp", xc, y, ref, gains, xn, cmd)
