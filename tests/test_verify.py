@@ -2,7 +2,6 @@
 
 import json
 import math
-import os
 import re
 import shutil
 from pathlib import Path
@@ -218,25 +217,7 @@ def test_readme_verdict_table_lists_every_shipped_design():
     assert sorted(_readme_verdicts()) == sorted(p.stem for p in (ROOT / "designs").glob("*.toml"))
 
 
-#: Designs whose verdict row is too slow for CI: the nonlinear MPC solves a QP in Python every sample (~2 s
-#: per run, ~90 runs here). Its row comes from scripts/verdicts.py like the others; REMUS_SLOW=1 checks it too,
-#: and tests/test_nmpc.py holds its manoeuvre, hard limits, margins and linear law in CI.
-SLOW_VERDICTS = {"depth_heading_nmpc"}
-
-
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(
-            p.stem,
-            marks=pytest.mark.skipif(
-                p.stem in SLOW_VERDICTS and not os.environ.get("REMUS_SLOW"),
-                reason="nonlinear MPC verdicts take minutes; REMUS_SLOW=1 runs them",
-            ),
-        )
-        for p in sorted((ROOT / "designs").glob("*.toml"))
-    ],
-)
+@pytest.mark.parametrize("name", [p.stem for p in sorted((ROOT / "designs").glob("*.toml"))])
 def test_shipped_design_verdicts_are_the_readme_table(name, monkeypatch):
     """The README's steps, default and envelope verdicts of each shipped design are what the code gives now."""
     monkeypatch.syspath_prepend(str(ROOT / "scripts"))
