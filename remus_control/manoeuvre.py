@@ -177,8 +177,8 @@ def design_margins(design: Design, autopilot, vehicle: Vehicle | None = None, pl
     from .analysis import analyse_loop
 
     v = vehicle or design.vehicle()
-    if hasattr(autopilot, "frozen"):  # a gain schedule: its law frozen at the speed analysed
-        autopilot = autopilot.frozen(None if plant_trim is None else float(plant_trim.x[0]))
+    # the law as it stands at the speed analysed: a schedule's frozen there, the NMPC's linearised at that trim
+    autopilot = autopilot.frozen(None if plant_trim is None else float(plant_trim.x[0]))
     subs = {loop: loop_autopilot(autopilot, loop) for loop in design.loops}
     return Margins({loop: analyse_loop(v, sub, loop, plant_trim=plant_trim) for loop, sub in subs.items()})
 

@@ -160,3 +160,43 @@ def test_the_sparse_iteration_does_not_export_and_says_why(tmp_path, capsys):
     assert main(["export", str(bad), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "OSQP" in err and len(err.strip().splitlines()) == 1
+
+
+def test_law_at_another_speed_is_the_iteration_linearised_at_that_trim():
+    """Margins at 2.1 m/s are those of the law the NMPC runs there: central differences of the condensed
+    iteration about the 2.1 m/s trim (its guess that trim's trajectory) equal frozen(2.1).linear(), and differ
+    from the design trim's law (the prediction is the nonlinear model: the law adapts to the speed)."""
+    from remus_control.autopilots.nmpc_model import INTEGRALS, PREDICTED
+    from remus_control.model import INPUT_INDEX, STATE_INDEX
+
+    d = load_design(NMPC)
+    ap = d.build(estimated=False).inner  # the law behind the reference model
+    at = ap.frozen(2.1)  # between the thrust table's points (its kinks)
+    assert at is not ap and abs(at.trim.x[STATE_INDEX["u"]] - 2.1) < 1e-9
+    assert ap.frozen(None) is ap
+    L, L0 = at.linear(), ap.linear()
+    fins = np.array([at.trim.u[INPUT_INDEX[f]] for f in FIN_NAMES])
+    node = np.concatenate([[at.trim.x[STATE_INDEX[n]] for n in PREDICTED], np.zeros(len(INTEGRALS))])
+    xc = np.concatenate([np.zeros(len(INTEGRALS)), fins, np.tile(node, ap.N + 1), np.tile(fins, ap.N), np.zeros(ap.N)])
+    y0 = at.trim.x.copy()
+    r0 = np.array([y0[STATE_INDEX["z"]], y0[STATE_INDEX["psi"]]])
+
+    def move(y):
+        return np.array(ap.casadi_step(xc, y, r0, np.zeros(0))[1]).ravel()
+
+    h = 1e-5
+    for name in ("z", "w", "q", "theta", "psi", "r", "u"):
+        e = np.zeros(12)
+        e[STATE_INDEX[name]] = h
+        fd = (move(y0 + e) - move(y0 - e)) / (2 * h)
+        np.testing.assert_allclose(fd, L.D[:, len(REFERENCE_NAMES) + STATE_INDEX[name]], rtol=1e-3, atol=1e-5, err_msg=name)
+    assert not np.allclose(L.D, L0.D, rtol=1e-2)  # not the 1.5 m/s law
+
+
+def test_thrust_slope_is_the_piecewise_law_s():
+    from remus_control.autopilots.nmpc_condensed import piecewise_linear_slope
+
+    grid, vals = [1.0, 2.0, 3.0], [0.0, 1.0, 4.0]
+    assert piecewise_linear_slope(1.5, grid, vals) == 1.0 and piecewise_linear_slope(2.5, grid, vals) == 3.0
+    assert piecewise_linear_slope(2.0, grid, vals) == 2.0  # an inner point: the central difference's mean
+    assert piecewise_linear_slope(3.0, grid, vals) == 3.0 and piecewise_linear_slope(0.5, grid, vals) == 1.0

@@ -13,6 +13,7 @@ the controller that runs.
 from __future__ import annotations
 
 import contextlib
+import copy
 import os
 import sys
 
@@ -156,6 +157,24 @@ class Autopilot:
     def extra_parameters(self) -> dict:
         """What a method computes beyond its file parameters (e.g. the LQR gain), for reports."""
         return {}
+
+    def frozen(self, speed: float | None) -> Autopilot:
+        """The law as it stands at ``speed`` (m/s; None: the design speed), for analysis on that speed's plant.
+
+        Itself, unless a part adapts to the speed it flies at: a gain schedule
+        (:class:`~remus_control.autopilots.schedule.Scheduled`), or the nonlinear MPC, whose
+        prediction is the nonlinear model (its law linearised at that speed's trim). A wrapper
+        (Kalman filter, reference model) keeps its own numbers around the adapted part.
+        """
+        inner = self.__dict__.get("inner")
+        if speed is None or not isinstance(inner, Autopilot):
+            return self
+        adapted = inner.frozen(speed)
+        if adapted is inner:
+            return self
+        out = copy.copy(self)
+        out.inner = adapted
+        return out
 
     @property
     def linearisation_state(self) -> np.ndarray:

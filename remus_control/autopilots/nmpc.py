@@ -29,6 +29,7 @@ multipliers are zero). That is the loop the margins are computed on.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass
@@ -43,7 +44,7 @@ from ..model import INPUT_INDEX, STATE_INDEX, STATE_NAMES
 from ..simulate import rk4_step
 from .base import Autopilot, quiet_c_stdout, wrap
 from .method import DEG, Method, Param
-from .nmpc_condensed import condensed_step
+from .nmpc_condensed import condensed_step, piecewise_linear_slope
 from .nmpc_model import INTEGRALS, PREDICTED, REGULARISATION, reduced_dynamics, thrust_table
 
 __all__ = ["NMPCSettings", "NMPCAutopilot", "NMPCMethod", "PREDICTED", "reduced_dynamics"]
@@ -296,8 +297,28 @@ class NMPCAutopilot(Autopilot):
         return cmd
 
     # -- the linear equivalent ----------------------------------------------------
+    def frozen(self, speed: float | None) -> Autopilot:
+        """The law at ``speed``: the same iteration linearised at that speed's trim (same depth), for analysis.
+
+        The prediction is the nonlinear model and the thrust follows the measured speed, so at
+        another speed the iteration linearises about another trajectory; its cost (weights,
+        references about the design trim) is the same. Only :meth:`linear` reads the copy's trim.
+        """
+        if speed is None or abs(speed - float(self.trim.x[STATE_INDEX["u"]])) < 1e-12:
+            return self
+        from ..trim import trim
+
+        out = copy.copy(self)
+        out.trim = trim(self.vehicle, float(speed), depth=float(self.trim.x[STATE_INDEX["z"]]))
+        return out
+
     def linear(self) -> control.StateSpace:
-        """The first-iteration law linearised at the trim, constraints inactive (module docstring)."""
+        """The first-iteration law linearised at its trim, constraints inactive (module docstring).
+
+        At the design trim, or at another speed's (:meth:`frozen`): the guess is that trim's
+        state and fins at every node, the parameters that trim's state, fins, depth, heading
+        and thrust; the equality-constrained QP's sensitivity does not depend on the integrals.
+        """
         nx, nu, N, nd = self.nx, self.nu, self.N, self.n_dyn
         w_full = self.w_sym
         keep = w_full[: nd + nu * N]  # the slacks sit at their active bound 0; the other bounds are inactive
@@ -311,11 +332,13 @@ class NMPCAutopilot(Autopilot):
             [keep, self.par_sym],
             [ca.hessian(J, keep)[0], ca.jacobian(g_eq, keep), ca.jacobian(grad, self.par_sym), ca.jacobian(g_eq, self.par_sym)],
         )
-        w0 = self.trim_guess()[: nd + nu * N]
+        fins = np.array([self.trim.u[INPUT_INDEX[f]] for f in FIN_NAMES])
+        xt = np.concatenate([[self.trim.x[STATE_INDEX[n]] for n in PREDICTED], np.zeros(len(INTEGRALS))])
+        w0 = np.concatenate([np.tile(xt, N + 1), np.tile(fins, N)])
         par0 = np.concatenate(
             [
                 w0[:nx],
-                self.u_trim,
+                fins,
                 [self.trim.x[STATE_INDEX["z"]], self.trim.x[STATE_INDEX["psi"]]],
                 [self.thrust(self.trim.x[STATE_INDEX["u"]])],
             ]
@@ -325,8 +348,7 @@ class NMPCAutopilot(Autopilot):
         K = np.block([[H, G.T], [G, np.zeros((m, m))]])
         sens = -np.linalg.solve(K, np.vstack([Jwp, Gp]))[: len(w0)]  # dw / dpar
         Ku = sens[nd : nd + nu]  # the first move, (2, npar)
-        slope = np.gradient(self.table_X, self.table_u)
-        dX_du = float(np.interp(self.trim.x[STATE_INDEX["u"]], self.table_u, slope))
+        dX_du = piecewise_linear_slope(float(self.trim.x[STATE_INDEX["u"]]), self.table_u, self.table_X)
         nref, ny, ni = len(REFERENCE_NAMES), len(STATE_NAMES), len(INTEGRALS)
         D = np.zeros((nu, nref + ny))
         for k, name in enumerate(PREDICTED):

@@ -27,7 +27,7 @@ from ..model import STATE_INDEX, STATE_NAMES
 from .base import step_function, wrap
 from .nmpc_model import INTEGRALS, PREDICTED, REGULARISATION
 
-__all__ = ["condensed_step", "piecewise_linear"]
+__all__ = ["condensed_step", "piecewise_linear", "piecewise_linear_slope"]
 
 
 def piecewise_linear(x, grid, values):
@@ -39,6 +39,18 @@ def piecewise_linear(x, grid, values):
         slope = float(values[k + 1] - values[k]) / width
         out = out + slope * ca.fmin(ca.fmax(x - float(grid[k]), 0.0), width)
     return out
+
+
+def piecewise_linear_slope(x: float, grid, values) -> float:
+    """The slope of :func:`piecewise_linear` at ``x``: its segment's; at an inner grid point the mean of the two
+    segments (what a central difference sees); at or beyond an end, the end segment's (the side the table covers)."""
+    grid, values = np.asarray(grid, float), np.asarray(values, float)
+    slopes = np.diff(values) / np.diff(grid)
+    k = int(np.searchsorted(grid, x, side="right")) - 1
+    k = min(max(k, 0), len(slopes) - 1)
+    if 0 < k and abs(x - grid[k]) < 1e-12:
+        return float(0.5 * (slopes[k - 1] + slopes[k]))
+    return float(slopes[k])
 
 
 def _parts(ap):
