@@ -125,11 +125,15 @@ def main() -> int:
     margins(exponent("depth_heading_pid", 4.0), "depth_heading_pid at exponent 4", midpoints=False)
     margins(ROOT / "designs/depth_heading_mpc.toml", "depth_heading_mpc", midpoints=False)
     nmpc = load_design(ROOT / "designs/depth_heading_nmpc.toml")
-    ap = nmpc.build()
-    for s in (1.25, 1.5, 1.75, 2.0, 2.25, 2.5):
-        m = design_margins(nmpc, ap, plant_trim=trim(nmpc.vehicle(), s, depth=ap.trim.x[STATE_INDEX["z"]]))
-        cells = "  ".join(f"{lp}: PM {a.phase_margin_deg:.1f} deg DM {a.delay_margin_s:.3f} s" for lp, a in m.loops.items())
-        print(f"  depth_heading_nmpc {s:.3g} m/s  {cells}")
+    for estimated in (True, False):  # behind its Kalman filter (as flown), and on the true state
+        ap = nmpc.build(estimated=estimated)
+        for s in (1.25, 1.5, 1.75, 2.0, 2.25, 2.5):
+            m = design_margins(nmpc, ap, plant_trim=trim(nmpc.vehicle(), s, depth=ap.trim.x[STATE_INDEX["z"]]))
+            cells = "  ".join(
+                f"{lp}: PM {a.phase_margin_deg:.1f} deg DM {a.delay_margin_s:.3f} s crossover {a.gain_crossover_rad_s:.2f} rad/s"
+                for lp, a in m.loops.items()
+            )
+            print(f"  depth_heading_nmpc{'' if estimated else ' (true state)'} {s:.3g} m/s  {cells}")
     monte_carlo()
     return 0
 
