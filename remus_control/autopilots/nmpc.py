@@ -104,6 +104,7 @@ class NMPCAutopilot(Autopilot):
         self.nx, self.nu, self.N = len(PREDICTED) + len(INTEGRALS), len(FIN_NAMES), settings.horizon
         self.interval = dt * settings.steps_per_interval  # prediction interval (s): a whole number of samples
         self._build()
+        self.cache: dict = {}  # functions built on first use, shared with frozen copies
         self.xc0 = np.concatenate([np.zeros(len(INTEGRALS)), self.u_trim])  # integrals, last command
         if settings.qp_solver == "daqp":  # the condensed iteration: one casadi function, compiled (nmpc_condensed)
             self.casadi_step = condensed_step(self)
@@ -312,6 +313,22 @@ class NMPCAutopilot(Autopilot):
         out.trim = trim(self.vehicle, float(speed), depth=float(self.trim.x[STATE_INDEX["z"]]))
         return out
 
+    def _kkt(self) -> ca.Function:
+        """``(w, par) -> (H, G_eq, d grad/d par, d g_eq/d par)`` of the equality-constrained QP, built once
+        (shared by the copies :meth:`frozen` makes: it does not depend on the trim)."""
+        if "kkt" not in self.cache:
+            nu, N, nd = self.nu, self.N, self.n_dyn
+            w_full = self.w_sym
+            keep = w_full[: nd + nu * N]  # the slacks sit at their active bound 0; the other bounds are inactive
+            slack0 = ca.DM.zeros(N)
+            J = ca.substitute(self.cost, w_full[nd + nu * N :], slack0)
+            g_eq = ca.substitute(self.constraints, w_full[nd + nu * N :], slack0)[self.eq_rows]
+            grad = ca.gradient(J, keep)
+            jac = ca.jacobian
+            outs = [ca.hessian(J, keep)[0], jac(g_eq, keep), jac(grad, self.par_sym), jac(g_eq, self.par_sym)]
+            self.cache["kkt"] = ca.Function("kkt", [keep, self.par_sym], outs)
+        return self.cache["kkt"]
+
     def linear(self) -> control.StateSpace:
         """The first-iteration law linearised at its trim, constraints inactive (module docstring).
 
@@ -320,18 +337,7 @@ class NMPCAutopilot(Autopilot):
         and thrust; the equality-constrained QP's sensitivity does not depend on the integrals.
         """
         nx, nu, N, nd = self.nx, self.nu, self.N, self.n_dyn
-        w_full = self.w_sym
-        keep = w_full[: nd + nu * N]  # the slacks sit at their active bound 0; the other bounds are inactive
-        slack0 = ca.DM.zeros(N)
-        J = ca.substitute(self.cost, w_full[nd + nu * N :], slack0)
-        g_dyn = ca.substitute(self.constraints, w_full[nd + nu * N :], slack0)
-        g_eq = g_dyn[self.eq_rows]
-        grad = ca.gradient(J, keep)
-        fun = ca.Function(
-            "kkt",
-            [keep, self.par_sym],
-            [ca.hessian(J, keep)[0], ca.jacobian(g_eq, keep), ca.jacobian(grad, self.par_sym), ca.jacobian(g_eq, self.par_sym)],
-        )
+        fun = self._kkt()
         fins = np.array([self.trim.u[INPUT_INDEX[f]] for f in FIN_NAMES])
         xt = np.concatenate([[self.trim.x[STATE_INDEX[n]] for n in PREDICTED], np.zeros(len(INTEGRALS))])
         w0 = np.concatenate([np.tile(xt, N + 1), np.tile(fins, N)])

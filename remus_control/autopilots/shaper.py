@@ -42,6 +42,18 @@ SHAPER_STATE = Layout("started", "z_r", "w_r")
 
 
 @cache
+def _shaper_jacobians() -> ca.Function:
+    """``(xs, y, ref, gains) -> (A, B, C, D)`` of the reference model about ``xs`` (``started`` held at 1)."""
+    xs, y = ca.SX.sym("xs", SHAPER_STATE.size), ca.SX.sym("y", len(STATE_NAMES))
+    r, g = ca.SX.sym("ref", len(REFERENCE_NAMES)), ca.SX.sym("gains", SHAPER_LAYOUT.size)
+    xn, out = shaper_function()(xs, y, r, g)
+    keep = [SHAPER_STATE.index("z_r"), SHAPER_STATE.index("w_r")]  # ``started`` stays 1
+    xn = xn[keep]
+    dx, dout = ca.jacobian(xn, xs)[:, keep], ca.jacobian(out, xs)[:, keep]
+    return ca.Function("shaper_jacobians", [xs, y, r, g], [dx, ca.jacobian(xn, r), dout, ca.jacobian(out, r)])
+
+
+@cache
 def shaper_function() -> ca.Function:
     """``(xs, y, ref, gains) -> (xs_next, ref_shaped)``: one sample of the depth reference model."""
     xs, y = ca.SX.sym("xs", SHAPER_STATE.size), ca.SX.sym("y", len(STATE_NAMES))
@@ -138,15 +150,9 @@ class Shaped(Autopilot):
         """The reference model with its rate limit inactive: inputs the references, outputs the shaped references."""
         gains = np.array(self.shaper_gains, float)
         gains[SHAPER_LAYOUT.index("rate")] = NO_LIMIT
-        xs, r = ca.SX.sym("xs", SHAPER_STATE.size), ca.SX.sym("ref", len(REFERENCE_NAMES))
         y0 = self.trim.x
-        xn, out = shaper_function()(xs, y0, r, gains)
-        keep = [SHAPER_STATE.index("z_r"), SHAPER_STATE.index("w_r")]  # ``started`` stays 1
-        xn = xn[keep]
-        dx, dout = ca.jacobian(xn, xs)[:, keep], ca.jacobian(out, xs)[:, keep]
-        J = ca.Function("J", [xs, r], [dx, ca.jacobian(xn, r), dout, ca.jacobian(out, r)])
         r0 = np.array([y0[LOOPS[name].tracked_index] for name in LOOPS])
-        A, B, C, D = (np.array(m) for m in J(self.linearisation_state[: SHAPER_STATE.size], r0))
+        A, B, C, D = (np.array(m) for m in _shaper_jacobians()(self.linearisation_state[: SHAPER_STATE.size], y0, r0, gains))
         return control.ss(A, B, C, D, self.dt, inputs=list(REFERENCE_NAMES), outputs=list(REFERENCE_NAMES), name="shaper")
 
     def linear(self) -> control.StateSpace:
