@@ -171,7 +171,7 @@ def timed(cls):
     return Timed
 
 
-def shipped(path: str, qp_solver: str) -> None:
+def shipped(path: str, qp_solver: str) -> dict:
     """The shipped method as it flies (Kalman filter, REMUS sensors, the same manoeuvre) with the given QP solver.
 
     osqp: the sparse Gauss-Newton iteration stepped from Python (per-sample times of the iteration).
@@ -213,6 +213,7 @@ def shipped(path: str, qp_solver: str) -> None:
         f"{d.actuator['fin_rate_limit_deg_s']:.0f} deg/s, pitch dev {math.degrees(theta.max()):.1f} deg, "
         f"final errors {res.metrics['depth_error_m']:.3f} m / {res.metrics['heading_error_deg']:.2f} deg{compiled}"
     )
+    return {"median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)), "max_ms": float(t.max())}
 
 
 def main(argv=None):

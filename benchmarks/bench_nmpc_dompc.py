@@ -133,6 +133,13 @@ def main():
         f"do-mpc / ours: median {theirs['median_ms'] / ours['median_ms']:.1f}x, p99 {theirs['p99_ms'] / ours['p99_ms']:.1f}x "
         "(same model, discretisation, horizon, cost and constraints; one run, this machine)"
     )
+    design = str(Path(__file__).resolve().parents[1] / "designs/depth_heading_nmpc.toml")
+    ship = bench_nmpc.shipped(design, "daqp")  # the shipped scheme: condensed QP on DAQP, step called from Python
+    print(
+        f"do-mpc / the shipped condensed iteration: median {theirs['median_ms'] / ship['median_ms']:.1f}x, "
+        f"p99 {theirs['p99_ms'] / ship['p99_ms']:.1f}x (same model, discretisation, horizon and fin limits; the "
+        "shipped design's own cost, 20 deg soft pitch, Kalman filter and REMUS sensors; same run)"
+    )
 
 
 if __name__ == "__main__":
