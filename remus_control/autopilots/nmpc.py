@@ -39,12 +39,13 @@ import control
 import numpy as np
 
 from ..errors import DesignError, SolverError
-from ..loops import FIN_NAMES, REFERENCE_NAMES
-from ..model import INPUT_INDEX, STATE_INDEX, STATE_NAMES
+from ..loops import FIN_NAMES
+from ..model import INPUT_INDEX, STATE_INDEX
 from ..simulate import rk4_step
 from .base import Autopilot, quiet_c_stdout, wrap
 from .method import DEG, Method, Param
-from .nmpc_condensed import condensed_step, piecewise_linear_slope
+from .nmpc_condensed import condensed_step
+from .nmpc_linear import linear_law
 from .nmpc_model import INTEGRALS, PREDICTED, REGULARISATION, reduced_dynamics, thrust_table
 
 __all__ = ["NMPCSettings", "NMPCAutopilot", "NMPCMethod", "PREDICTED", "reduced_dynamics"]
@@ -313,62 +314,12 @@ class NMPCAutopilot(Autopilot):
         out.trim = trim(self.vehicle, float(speed), depth=float(self.trim.x[STATE_INDEX["z"]]))
         return out
 
-    def _kkt(self) -> ca.Function:
-        """``(w, par) -> (H, G_eq, d grad/d par, d g_eq/d par)`` of the equality-constrained QP, built once
-        (shared by the copies :meth:`frozen` makes: it does not depend on the trim)."""
-        if "kkt" not in self.cache:
-            nu, N, nd = self.nu, self.N, self.n_dyn
-            w_full = self.w_sym
-            keep = w_full[: nd + nu * N]  # the slacks sit at their active bound 0; the other bounds are inactive
-            slack0 = ca.DM.zeros(N)
-            J = ca.substitute(self.cost, w_full[nd + nu * N :], slack0)
-            g_eq = ca.substitute(self.constraints, w_full[nd + nu * N :], slack0)[self.eq_rows]
-            grad = ca.gradient(J, keep)
-            jac = ca.jacobian
-            outs = [ca.hessian(J, keep)[0], jac(g_eq, keep), jac(grad, self.par_sym), jac(g_eq, self.par_sym)]
-            self.cache["kkt"] = ca.Function("kkt", [keep, self.par_sym], outs)
-        return self.cache["kkt"]
-
     def linear(self) -> control.StateSpace:
-        """The first-iteration law linearised at its trim, constraints inactive (module docstring).
+        """The first-iteration law linearised at its trim, constraints inactive (:mod:`.nmpc_linear`).
 
-        At the design trim, or at another speed's (:meth:`frozen`): the guess is that trim's
-        state and fins at every node, the parameters that trim's state, fins, depth, heading
-        and thrust; the equality-constrained QP's sensitivity does not depend on the integrals.
+        At the design trim, or at another speed's (:meth:`frozen`).
         """
-        nx, nu, N, nd = self.nx, self.nu, self.N, self.n_dyn
-        fun = self._kkt()
-        fins = np.array([self.trim.u[INPUT_INDEX[f]] for f in FIN_NAMES])
-        xt = np.concatenate([[self.trim.x[STATE_INDEX[n]] for n in PREDICTED], np.zeros(len(INTEGRALS))])
-        w0 = np.concatenate([np.tile(xt, N + 1), np.tile(fins, N)])
-        par0 = np.concatenate(
-            [
-                w0[:nx],
-                fins,
-                [self.trim.x[STATE_INDEX["z"]], self.trim.x[STATE_INDEX["psi"]]],
-                [self.thrust(self.trim.x[STATE_INDEX["u"]])],
-            ]
-        )
-        H, G, Jwp, Gp = (np.array(m) for m in fun(w0, par0))
-        m = G.shape[0]
-        K = np.block([[H, G.T], [G, np.zeros((m, m))]])
-        sens = -np.linalg.solve(K, np.vstack([Jwp, Gp]))[: len(w0)]  # dw / dpar
-        Ku = sens[nd : nd + nu]  # the first move, (2, npar)
-        dX_du = piecewise_linear_slope(float(self.trim.x[STATE_INDEX["u"]]), self.table_u, self.table_X)
-        nref, ny, ni = len(REFERENCE_NAMES), len(STATE_NAMES), len(INTEGRALS)
-        D = np.zeros((nu, nref + ny))
-        for k, name in enumerate(PREDICTED):
-            D[:, nref + STATE_INDEX[name]] += Ku[:, k]
-        D[:, nref + STATE_INDEX["u"]] += Ku[:, nx + nu + 2] * dX_du
-        D[:, :nref] = Ku[:, nx + nu : nx + nu + 2]
-        C = np.hstack([Ku[:, len(PREDICTED) : nx], Ku[:, nx : nx + nu]])  # integrals, last command
-        A = np.zeros((ni + nu, ni + nu))
-        B = np.zeros((ni + nu, nref + ny))
-        A[:ni, :ni] = np.eye(ni)
-        B[0, nref + STATE_INDEX["z"]], B[0, 0] = self.dt, -self.dt
-        B[1, nref + STATE_INDEX["psi"]], B[1, 1] = self.dt, -self.dt
-        A[ni:], B[ni:] = C, D  # the last command is the command
-        return control.ss(A, B, C, D, self.dt, inputs=list(REFERENCE_NAMES + STATE_NAMES), outputs=list(FIN_NAMES), name="nmpc")
+        return linear_law(self)
 
     def parameters(self) -> dict:
         s = self.s
