@@ -13,7 +13,7 @@ from _timing import best_of
 
 import remus_control as rc
 
-sim = importlib.import_module("remus_control.simulate")
+sim = importlib.import_module("remus_control.simulate")  # the module itself: rk4_step_function, open_loop
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -25,7 +25,7 @@ def main():
     rc.simulate(v, sc.x0, t, u)  # warm up: compile / load the library
     compiled = best_of(lambda: rc.simulate(v, sc.x0, t, u)) / n * 1e6
 
-    step = sim._step_function()
+    step = sim.rk4_step_function()
     p = sim.model_parameters(v)
     vc = np.zeros(3)
 
@@ -36,7 +36,7 @@ def main():
 
     python_loop = best_of(loop, repeat=3) / n * 1e6
     print(f"scenario: {sc.name}, {n} RK4 steps of {sc.dt} s")
-    print(f"compiled trajectory (generated C loop): {compiled:8.2f} us/step  (native: {sim._open_loop().is_compiled})")
+    print(f"compiled trajectory (generated C loop): {compiled:8.2f} us/step  (native: {sim.open_loop().is_compiled})")
     print(f"Python loop over the same casadi step:  {python_loop:8.2f} us/step  (ratio {python_loop / compiled:.0f}x)")
     print("target: <= 1.5 us/step compiled")
 

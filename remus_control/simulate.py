@@ -32,7 +32,7 @@ from .layout import Layout
 from .model import INPUT_NAMES, NPARAM, STATE_INDEX, STATE_NAMES, model_parameters, symbolic
 from .vehicle import Vehicle
 
-__all__ = ["rk4_step", "simulate", "Trajectory", "check_trajectory", "THETA_LIMIT"]
+__all__ = ["rk4_step", "rk4_step_function", "open_loop", "simulate", "Trajectory", "check_trajectory", "THETA_LIMIT"]
 
 #: Pitch beyond which a run is stopped (rad): the zyx Euler angles are singular at 90 deg.
 THETA_LIMIT = math.radians(85.0)
@@ -66,8 +66,11 @@ OPEN_FIXED = Layout(("p", NPARAM), ("current", 3), "dt")
 
 
 @cache
-def _open_loop() -> Loop:
-    """Loop body of an open-loop run: state x, per-step inputs [u_n; u_{n+1}], fixed [p; vc; dt]."""
+def open_loop() -> Loop:
+    """The compiled open-loop run (a :class:`~remus_control.codegen.Loop`).
+
+    State x, per-step inputs ``[u_n; u_{n+1}]``, fixed ``[p; vc; dt]``.
+    """
     x, seq, fixed = ca.SX.sym("x", len(STATE_NAMES)), ca.SX.sym("seq", OPEN_SEQ.size), ca.SX.sym("fixed", OPEN_FIXED.size)
     q, f = OPEN_SEQ.split(seq), OPEN_FIXED.split(fixed)
     xn = rk4_step_function()(x, q["u0"], q["u1"], f["p"], f["current"], f["dt"])
@@ -156,7 +159,7 @@ def simulate(vehicle: Vehicle, x0, t, u, current=None, theta_limit: float = THET
     x0 = vector(x0, "x0", (12,))
     vc = np.zeros(3) if current is None else vector(current, "current", (3,))
     fixed = OPEN_FIXED.pack(p=model_parameters(vehicle), current=vc, dt=dt)
-    X, _, done = _open_loop().run(x0, np.hstack([u[:-1], u[1:]]), fixed)
+    X, _, done = open_loop().run(x0, np.hstack([u[:-1], u[1:]]), fixed)
     x = np.vstack([x0, X])
     if done < n - 1:
         x[done + 2 :] = np.nan  # the loop stopped at the first non-finite state

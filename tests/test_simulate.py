@@ -101,11 +101,11 @@ def test_compiled_and_virtual_machine_agree(neutral):
     t = np.arange(0, 5 + 1e-9, 0.01)
     u = np.array([0.05, 0.05, 3.86, -0.543])
     fast = rc.simulate(neutral, thesis_x0(), t, u).x
-    assert sim._open_loop().is_compiled  # the CI machine has gcc: the fast path must really be used
+    assert sim.open_loop().is_compiled  # the CI machine has gcc: the fast path must really be used
     n = len(t) - 1
     seq = np.tile(np.concatenate([u, u]), (n, 1))
     fixed = np.concatenate([sim.model_parameters(neutral), np.zeros(3), [0.01]])
-    S, _ = codegen._vm_loop(sim._open_loop().body, n)(thesis_x0(), seq.T, fixed)
+    S, _ = codegen._vm_loop(sim.open_loop().body, n)(thesis_x0(), seq.T, fixed)
     np.testing.assert_allclose(fast[1:], np.array(S).T, rtol=1e-10, atol=1e-12)
 
 
@@ -158,13 +158,13 @@ def test_fallback_without_compiler_gives_same_result(neutral, monkeypatch):
     sim = __import__("importlib").import_module("remus_control.simulate")
     codegen = __import__("importlib").import_module("remus_control.codegen")
     monkeypatch.setenv("REMUS_CONTROL_NO_COMPILE", "1")
-    vm = codegen.Loop(sim._open_loop().body)
+    vm = codegen.Loop(sim.open_loop().body)
     assert not vm.is_compiled
     n = 300
     u = np.array([0.05, 0.05, 3.86, -0.543])
     seq = np.tile(np.concatenate([u, u]), (n, 1))
     fixed = np.concatenate([sim.model_parameters(neutral), np.zeros(3), [0.01]])
     S_vm, _, done_vm = vm.run(thesis_x0(), seq, fixed)
-    S_c, _, done_c = sim._open_loop().run(thesis_x0(), seq, fixed)
+    S_c, _, done_c = sim.open_loop().run(thesis_x0(), seq, fixed)
     assert done_vm == done_c == n
     np.testing.assert_allclose(S_vm, S_c, rtol=1e-10, atol=1e-12)
