@@ -37,6 +37,15 @@ from .method import DEG, Method, Param
 __all__ = ["MPCSettings", "CondensedQP", "condense", "LinearMPC", "MPCAutopilot", "MPCMethod"]
 
 
+#: Options that keep each casadi QP plugin quiet (the design files name daqp or qpoases; benchmarks try others).
+QUIET = {
+    "qpoases": {"printLevel": "none"},
+    "qrqp": {"print_iter": False, "print_header": False, "print_info": False},
+    "ipqp": {"print_iter": False, "print_header": False, "print_info": False},
+    "osqp": {"osqp": {"verbose": False}},
+}
+
+
 @dataclass(frozen=True)
 class MPCSettings:
     """What a linear MPC is asked to do (SI units, rad)."""
@@ -149,10 +158,10 @@ class LinearMPC:
     """
 
     def __init__(self, A, B, settings: MPCSettings, *, u_min: float, u_max: float, du_max: float = math.inf, soft_index=None):
-        self.settings = settings
+        self.settings, self.A, self.B = settings, np.asarray(A, float), np.asarray(B, float)
         self.qp = condense(A, B, settings, u_min=u_min, u_max=u_max, du_max=du_max, soft_index=soft_index)
         self.N, self.solver_name = self.qp.horizon, settings.solver
-        opts = {"printLevel": "none"} if settings.solver == "qpoases" else {}
+        opts = QUIET.get(settings.solver, {})
         with quiet_c_stdout(settings.solver == "qpoases"):  # qpOASES prints its licence banner when it is created
             self.solver = ca.conic(
                 "mpc", settings.solver, {"h": ca.DM(self.qp.H).sparsity(), "a": ca.DM(self.qp.Acon).sparsity()}, opts
