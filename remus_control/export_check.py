@@ -191,8 +191,10 @@ def check_export(export: Export, *, compiler: str | None = None) -> CheckResult:
         raise ExportError("no C compiler found (set $CC or install gcc)", where="--check")
     design, ap = export.design, export.autopilot
     runs = [("the design's manoeuvre", {})]
-    if getattr(ap, "speeds", None):
-        s = ap.speeds
+    # a speed change across the schedule's grid, or across the envelope of a law that adapts to the
+    # measured speed itself (the nonlinear MPC: its thrust and linearisation follow u)
+    s = getattr(ap, "speeds", None) or (design.envelope_speeds() if design.envelope and design.method == "nmpc" else None)
+    if s:
         runs.append(
             (
                 f"speed {s[0]:g} -> {s[-1]:g} -> {s[len(s) // 2]:g} m/s",

@@ -147,6 +147,7 @@ def test_nonlinear_mpc_exports_its_condensed_iteration(tmp_path):
     assert e.qps == ((60, 80),)  # 2 fins x 20 nodes and 20 slacks; 40 fin-rate rows and 2 x 20 soft pitch rows
     r = check_export(e)
     assert r.passed, r.text()
+    assert len(r.runs) == 2  # and through a speed change across the envelope: its thrust and law follow u
     assert set(r.undefined_symbols) <= LIBM | {"memset", "memmove"}, r.undefined_symbols  # libc, gcc emits them
     assert r.solver_memory[0] <= r.solver_memory[1]
 
