@@ -1,6 +1,6 @@
 """Nonlinear MPC on the package's casadi model: per-sample solve time and constraints, a 5 m dive plus a 90 deg turn.
 
-Run: python benchmarks/bench_nmpc.py [--horizon 20] [--schemes rti-qrqp,rti-osqp,ipopt] [--qp-solvers osqp,daqp]
+Run: python benchmarks/bench_nmpc.py [--horizon 20] [--schemes rti-qrqp,rti-osqp,ipopt] [--qp-solvers osqp,daqp] [--long-horizon]
 Target (issue 13): median <= 5 ms, p99 <= 20 ms per sample for N = 20 at 0.1 s, constraints active.
 
 A prototype for the ``nmpc`` method, not a shipped autopilot. Prediction model: the one
@@ -216,12 +216,37 @@ def shipped(path: str, qp_solver: str) -> dict:
     return {"median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)), "max_ms": float(t.max())}
 
 
+def long_horizon(path: str) -> None:
+    """The shipped design with 4 s of prediction (``steps_per_interval = 2``) on DAQP: per-sample time on the
+    dive-and-turn (step called from Python) and the small depth steps' overshoot (docs/nmpc.md)."""
+    from remus_control.closedloop import SteppedFromPython
+    from remus_control.designs import load_design
+    from remus_control.manoeuvre import check_design, run_manoeuvre
+
+    d = load_design(path).with_params({"depth.qp_solver": "daqp", "depth.steps_per_interval": 2})
+    stepped = timed(SteppedFromPython)(d.build_flown())
+    run_manoeuvre(d, autopilot=stepped, depth_step=5.0, heading_step=90 * DEG)
+    t = np.array(stepped.times) * 1e3
+    cells = []
+    for step in (0.25, 0.5, -1.0):
+        r = run_manoeuvre(d, depth_step=step, heading_step=0.0)
+        failed = [x["metric"] for x in check_design(d, r.metrics) if not x["passed"]]
+        cells.append(
+            f"{step:g} m: overshoot {r.metrics['depth_overshoot_m']:.3f} m{' FAIL ' + ','.join(failed) if failed else ''}"
+        )
+    print(
+        f"{'4 s horizon':<13} median {np.median(t):7.2f} ms  p99 {np.percentile(t, 99):7.2f} ms  max {t.max():7.2f} ms | "
+        + "; ".join(cells)
+    )
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--horizon", type=int, default=20)
     ap.add_argument("--schemes", default="rti-qrqp,rti-osqp,ipopt")
     ap.add_argument("--design", default="designs/depth_heading_nmpc.toml", help="also time this shipped nmpc design")
     ap.add_argument("--qp-solvers", default="osqp,daqp", help="the shipped design with each of these QP solvers")
+    ap.add_argument("--long-horizon", action="store_true", help="also the shipped design with 4 s of prediction on DAQP")
     args = ap.parse_args(argv)
     print(f"NMPC, N = {args.horizon} at 0.1 s, 10-state casadi model, 5 m dive + 90 deg turn at 1.5 m/s, 60 s")
     for scheme in args.schemes.split(","):
@@ -236,6 +261,8 @@ def main(argv=None):
     if args.design:
         for qp_solver in args.qp_solvers.split(","):
             shipped(args.design, qp_solver)
+        if args.long_horizon:
+            long_horizon(args.design)
     print("target: median <= 5 ms, p99 <= 20 ms")
 
 
