@@ -1,11 +1,14 @@
 """The nonlinear MPC's real-time iteration as one casadi function: condensed onto the fin moves, solved by DAQP.
 
 With ``qp_solver = "daqp"`` the Gauss-Newton QP of :mod:`remus_control.autopilots.nmpc`
-(the same constraints, gradient and Hessian, from the same ``linearised`` function) is
-condensed each sample: the equality rows (initial state, shooting gaps) give the state
-steps as an affine function of the fin and slack steps, ``dX = T dV + t`` (a sparse QR
-solve of the unit block-bidiagonal gap Jacobian), and the QP in ``dV`` (2 fins x N plus
-N slacks: 60 variables for N = 20) is dense and small, the kind DAQP solves exactly. The
+(the same problem: its cost's gradient and Hessian and its inequality rows from the same
+symbolic cost and constraints) is condensed each sample: the shooting equations give the
+state steps as an affine function of the fin and slack steps, ``dX = T dV + t``, by the
+forward recursion ``dX_0 = x0 - X_0``, ``dX_k+1 = A_k dX_k + B_k dU_k + (F_k - X_k+1)``
+with ``A_k, B_k`` from one interval's RK4 linearisation mapped over the horizon (its C is
+generated once), ``T`` kept structurally block lower triangular so the products are
+sparse; the QP in ``dV`` (2 fins x N plus N slacks: 60 variables for N = 20) is dense
+and small, the kind DAQP solves exactly. The
 whole sample — parameters from the measurement, linearisation along the shifted guess,
 condensing, the QP, the shift, the integrators — is one MX function, so it runs inside
 the compiled closed loop and exports to C like the linear MPC (DAQP inlined).
