@@ -36,6 +36,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from .autopilots.base import symbol_kind
 from .codegen import generates_c
 from .designs import Design
 from .errors import ExportError
@@ -111,16 +112,11 @@ def _core(ap, c_name: str) -> ca.Function:
             'the autopilot calls a QP solver casadi cannot generate C for (qpOASES); set solver = "daqp" to export',
             where="solver",
         )
-    kind = _kind(step)
+    kind = symbol_kind(step)
     xc, y = kind.sym("xc", ap.n_state), kind.sym("y", len(STATE_NAMES))
     ref, g = kind.sym("ref", len(REFERENCE_NAMES)), kind.sym("gains", len(ap.gains))
     xn, cmd = step(xc, y, ref, g)
     return ca.Function(f"{c_name}_core", [xc, y, ref, g], [xn, cmd], ["xc", "y", "ref", "gains"], ["xc_next", "cmd"])
-
-
-def _kind(f: ca.Function) -> type:
-    """The symbol type to call ``f`` with: SX for an expression, MX for a step that calls a solver."""
-    return ca.SX if f.is_a("SXFunction") else ca.MX
 
 
 def _used_signals(core: ca.Function) -> tuple:

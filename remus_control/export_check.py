@@ -191,9 +191,11 @@ def check_export(export: Export, *, compiler: str | None = None) -> CheckResult:
         raise ExportError("no C compiler found (set $CC or install gcc)", where="--check")
     design, ap = export.design, export.autopilot
     runs = [("the design's manoeuvre", {})]
-    # a speed change across the schedule's grid, or across the envelope of a law that adapts to the
-    # measured speed itself (the nonlinear MPC: its thrust and linearisation follow u)
-    s = getattr(ap, "speeds", None) or (design.envelope_speeds() if design.envelope and design.method == "nmpc" else None)
+    # a speed change across the schedule's grid, or across the envelope of any law that adapts to the
+    # measured speed (``frozen`` gives another law there: the nonlinear MPC's thrust and linearisation follow u)
+    envelope = design.envelope_speeds() if design.envelope else []
+    adapts = len(envelope) > 1 and ap.frozen(envelope[-1]) is not ap
+    s = getattr(ap, "speeds", None) or (envelope if adapts else None)
     if s:
         runs.append(
             (

@@ -194,7 +194,7 @@ def test_law_at_another_speed_is_the_iteration_linearised_at_that_trim():
 
 
 def test_thrust_slope_is_the_piecewise_law_s():
-    from remus_control.autopilots.nmpc_condensed import piecewise_linear_slope
+    from remus_control.autopilots.nmpc_model import piecewise_linear_slope
 
     grid, vals = [1.0, 2.0, 3.0], [0.0, 1.0, 4.0]
     assert piecewise_linear_slope(1.5, grid, vals) == 1.0 and piecewise_linear_slope(2.5, grid, vals) == 3.0

@@ -11,7 +11,8 @@ DARE, and a quadratic plus linear penalty on the slack.
 The problem is declared as data (:class:`MPCSettings`, the bounds) and condensed once
 (:func:`condense` -> :class:`CondensedQP`: the Hessian and constraint matrix are
 constant); :class:`LinearMPC` then only fills in the linear term and the bounds each
-sample and warm-starts the solver.
+sample, as one casadi function that calls the QP (DAQP starts every solve cold), so the
+step runs in the compiled closed loop and exports to C.
 """
 
 from __future__ import annotations

@@ -39,14 +39,14 @@ import control
 import numpy as np
 
 from ..errors import DesignError, SolverError
-from ..loops import FIN_NAMES
-from ..model import INPUT_INDEX, STATE_INDEX
+from ..loops import FIN_NAMES, REFERENCE_NAMES
+from ..model import INPUT_INDEX, STATE_INDEX, STATE_NAMES
 from ..simulate import rk4_step
 from .base import Autopilot, quiet_c_stdout, wrap
 from .method import DEG, Method, Param
 from .nmpc_condensed import condensed_step
 from .nmpc_linear import linear_law
-from .nmpc_model import INTEGRALS, PREDICTED, REGULARISATION, reduced_dynamics, thrust_table
+from .nmpc_model import INTEGRALS, PREDICTED, REGULARISATION, piecewise_linear, reduced_dynamics, thrust_table
 
 __all__ = ["NMPCSettings", "NMPCAutopilot", "NMPCMethod", "PREDICTED", "reduced_dynamics"]
 
@@ -172,15 +172,17 @@ class NMPCAutopilot(Autopilot):
         w = self.w_sym
         # a small Levenberg-Marquardt term keeps the QP strictly convex in the variables the cost does not
         # weigh (the initial node): OSQP's factorisation otherwise reports a matrix that is not quasidefinite
-        H_reg = ca.hessian(J, w)[0] + REGULARISATION * ca.DM.eye(w.numel())
+        self.cost_hessian = H_reg = ca.hessian(J, w)[0] + REGULARISATION * ca.DM.eye(w.numel())
+        self.cost_gradient = ca.gradient(J, w)
         self.linearised = ca.Function(
             "nmpc_qp_data",
             [w, par],
-            [self.constraints, ca.jacobian(self.constraints, w), ca.gradient(J, w), H_reg],
+            [self.constraints, ca.jacobian(self.constraints, w), self.cost_gradient, H_reg],
             ["w", "par"],
             ["g", "G", "grad", "H"],
         )
         H_sp, G_sp = H_reg.sparsity(), ca.jacobian(self.constraints, w).sparsity()
+        self._sample_functions()
         qp_options = {
             "osqp": {
                 "osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "polish": False},
@@ -190,6 +192,36 @@ class NMPCAutopilot(Autopilot):
         }.get(s.qp_solver)
         if qp_options is not None:  # the iteration stepped from Python (daqp: condensed, nmpc_condensed)
             self.solver = ca.conic("nmpc_qp", s.qp_solver, {"h": H_sp, "a": G_sp}, qp_options)
+
+    def _sample_functions(self) -> None:
+        """What a sample does around its QP, once for both iterations (the sparse one from Python, the condensed
+        one in :mod:`.nmpc_condensed`): ``parameters_of(y, ref, held) -> (par, e_z, e_psi)`` (the errors limited,
+        the thrust of the trim at the measured speed) and ``advance(w, held, e_z, e_psi) -> (held_next, guess_next)``
+        (the first move saturated, the guess shifted one sample, the integrators); ``held`` is the integrals and
+        the last command."""
+        s, N, nx, nu, nd = self.s, self.N, self.nx, self.nu, self.n_dyn
+        y, ref = ca.SX.sym("y", len(STATE_NAMES)), ca.SX.sym("ref", len(REFERENCE_NAMES))
+        held = ca.SX.sym("held", len(INTEGRALS) + nu)
+        z, psi = y[STATE_INDEX["z"]], y[STATE_INDEX["psi"]]
+        e_z, e_psi = z - ref[0], wrap(psi - ref[1])
+        z_ref = z - ca.fmin(ca.fmax(e_z, -s.error_max_z), s.error_max_z)
+        psi_ref = psi - ca.fmin(ca.fmax(e_psi, -s.error_max_psi), s.error_max_psi)
+        x0 = ca.vertcat(*[y[STATE_INDEX[n]] for n in PREDICTED], held[: len(INTEGRALS)])
+        thrust = piecewise_linear(y[STATE_INDEX["u"]], self.table_u, self.table_X)
+        par = ca.vertcat(x0, held[len(INTEGRALS) :], z_ref, psi_ref, thrust)
+        self.parameters_of = ca.Function("nmpc_parameters", [y, ref, held], [par, e_z, e_psi])
+        w, ez, epsi = ca.SX.sym("w", len(self.lbw)), ca.SX.sym("e_z"), ca.SX.sym("e_psi")
+        cmd = ca.fmin(ca.fmax(w[nd : nd + nu], -self.fin_limit), self.fin_limit)
+        a = self.dt / self.interval  # a sample is this fraction of an interval: shift linearly
+        nodes = [w[k * nx : (k + 1) * nx] for k in range(N + 1)]
+        fins = [w[nd + k * nu : nd + (k + 1) * nu] for k in range(N)]
+        X_next = [(1 - a) * nodes[k] + a * nodes[min(k + 1, N)] for k in range(N + 1)]
+        U_next = [(1 - a) * fins[k] + a * fins[min(k + 1, N - 1)] for k in range(N)]
+        int_z = ca.if_else(ca.fabs(ez) <= s.band_z, held[0] + self.dt * ez, held[0])
+        int_psi = ca.if_else(ca.fabs(epsi) <= s.band_psi, held[1] + self.dt * epsi, held[1])
+        held_next = ca.vertcat(int_z, int_psi, cmd)
+        guess_next = ca.vertcat(*X_next, *U_next, ca.SX.zeros(N))
+        self.advance = ca.Function("nmpc_advance", [w, held, ez, epsi], [held_next, guess_next])
 
     def trim_guess(self) -> np.ndarray:
         xt = np.concatenate([[self.trim.x[STATE_INDEX[n]] for n in PREDICTED], np.zeros(len(INTEGRALS))])
@@ -236,7 +268,7 @@ class NMPCAutopilot(Autopilot):
 
     def thrust(self, u: float) -> float:
         """Trim thrust at surge speed ``u`` (N), from the design's trim table (clamped to its ends)."""
-        return float(np.interp(u, self.table_u, self.table_X))
+        return float(piecewise_linear(float(u), self.table_u, self.table_X))
 
     # -- running ----------------------------------------------------------------
     def reset(self) -> None:
@@ -248,16 +280,6 @@ class NMPCAutopilot(Autopilot):
         #: samples flown on an iterate OSQP stopped early (within ``QP_TOLERANCE`` of the constraints)
         self.inexact = 0
 
-    def _parameters(self, y, ref) -> tuple[np.ndarray, float, float]:
-        s = self.s
-        z, psi = y[STATE_INDEX["z"]], y[STATE_INDEX["psi"]]
-        e_z, e_psi = z - ref[0], float(wrap(psi - ref[1]))
-        z_ref = z - min(max(e_z, -s.error_max_z), s.error_max_z)
-        psi_ref = psi - min(max(e_psi, -s.error_max_psi), s.error_max_psi)
-        x0 = np.concatenate([[y[STATE_INDEX[n]] for n in PREDICTED], self.xc[: len(INTEGRALS)]])
-        par = np.concatenate([x0, self.xc[len(INTEGRALS) :], [z_ref, psi_ref, self.thrust(y[STATE_INDEX["u"]])]])
-        return par, e_z, e_psi
-
     def step(self, y, ref) -> np.ndarray:
         if self.casadi_step is not None:  # the condensed iteration on DAQP
             t0 = time.perf_counter()
@@ -267,7 +289,8 @@ class NMPCAutopilot(Autopilot):
         if self.xc is None:
             self.reset()
         y = np.asarray(y, float)
-        par, e_z, e_psi = self._parameters(y, ref)
+        par, e_z, e_psi = self.parameters_of(y, np.asarray(ref, float), self.xc)
+        par = np.array(par).ravel()
         t0 = time.perf_counter()
         try:
             sol = self._qp(par)
@@ -285,18 +308,9 @@ class NMPCAutopilot(Autopilot):
         w = self.guess + np.array(sol["x"]).ravel()
         if not np.all(np.isfinite(w)):
             raise SolverError("NMPC real-time iteration returned a non-finite solution", where=self.where)
-        nx, nu, N, nd = self.nx, self.nu, self.N, self.n_dyn
-        Xo, Uo = w[:nd].reshape(N + 1, nx), w[nd : nd + nu * N].reshape(N, nu)
-        cmd = np.clip(Uo[0], -self.fin_limit, self.fin_limit)
-        a = self.dt / self.interval  # shift the guess one sample: a fraction of an interval, linearly
-        Xs, Us = np.vstack([Xo[1:], Xo[-1:]]), np.vstack([Uo[1:], Uo[-1:]])
-        self.guess = np.concatenate([((1 - a) * Xo + a * Xs).ravel(), ((1 - a) * Uo + a * Us).ravel(), np.zeros(N)])
-        if abs(e_z) <= self.s.band_z:
-            self.xc[0] += self.dt * e_z
-        if abs(e_psi) <= self.s.band_psi:
-            self.xc[1] += self.dt * e_psi
-        self.xc[len(INTEGRALS) :] = cmd
-        return cmd
+        held, guess = self.advance(w, self.xc, e_z, e_psi)
+        self.xc, self.guess = np.array(held).ravel(), np.array(guess).ravel()
+        return self.xc[len(INTEGRALS) :].copy()
 
     # -- the linear equivalent ----------------------------------------------------
     def frozen(self, speed: float | None) -> Autopilot:

@@ -23,37 +23,13 @@ not reject it; a non-finite linearisation ends the run as diverged.
 from __future__ import annotations
 
 import casadi as ca
-import numpy as np
 
 from ..loops import REFERENCE_NAMES
-from ..model import STATE_INDEX, STATE_NAMES
-from .base import step_function, wrap
-from .nmpc_model import INTEGRALS, PREDICTED, REGULARISATION
+from ..model import STATE_NAMES
+from .base import step_function
+from .nmpc_model import INTEGRALS
 
-__all__ = ["condensed_step", "piecewise_linear", "piecewise_linear_slope"]
-
-
-def piecewise_linear(x, grid, values):
-    """``numpy.interp(x, grid, values)`` as a casadi expression (clamped to the ends)."""
-    grid, values = np.asarray(grid, float), np.asarray(values, float)
-    out = float(values[0])
-    for k in range(len(grid) - 1):
-        width = float(grid[k + 1] - grid[k])
-        slope = float(values[k + 1] - values[k]) / width
-        out = out + slope * ca.fmin(ca.fmax(x - float(grid[k]), 0.0), width)
-    return out
-
-
-def piecewise_linear_slope(x: float, grid, values) -> float:
-    """The slope of :func:`piecewise_linear` at ``x``: its segment's; at an inner grid point the mean of the two
-    segments (what a central difference sees); at or beyond an end, the end segment's (the side the table covers)."""
-    grid, values = np.asarray(grid, float), np.asarray(values, float)
-    slopes = np.diff(values) / np.diff(grid)
-    k = int(np.searchsorted(grid, x, side="right")) - 1
-    k = min(max(k, 0), len(slopes) - 1)
-    if 0 < k and abs(x - grid[k]) < 1e-12:
-        return float(0.5 * (slopes[k - 1] + slopes[k]))
-    return float(slopes[k])
+__all__ = ["condensed_step"]
 
 
 def _parts(ap):
@@ -64,8 +40,7 @@ def _parts(ap):
     F = ap.interval_model(x, u, thrust, refs)
     interval = ca.Function("nmpc_interval", [x, u, thrust, refs], [F, ca.jacobian(F, x), ca.jacobian(F, u)])
     w, par = ap.w_sym, ap.par_sym
-    H = ca.hessian(ap.cost, w)[0] + REGULARISATION * ca.DM.eye(w.numel())
-    cost = ca.Function("nmpc_cost", [w, par], [ca.gradient(ap.cost, w), H])
+    cost = ca.Function("nmpc_cost", [w, par], [ap.cost_gradient, ap.cost_hessian])
     eq = set(ap.eq_rows)
     ineq = [k for k in range(ap.constraints.numel()) if k not in eq]
     g_I = ap.constraints[ineq]
@@ -79,21 +54,15 @@ def condensed_step(ap) -> ca.Function:
     ``xc`` is ``[int_z, int_psi, last delta_s, last delta_r, guess]`` (the guess: the
     decision vector of the multiple-shooting problem, ``ap.trim_guess()`` at the start).
     """
-    s, N, nx, nu, nd = ap.s, ap.N, ap.nx, ap.nu, ap.n_dyn
+    N, nx, nu, nd = ap.N, ap.nx, ap.nu, ap.n_dyn
     n_int = len(INTEGRALS)
     nw = len(ap.trim_guess())
     nv = nw - nd  # fins and slacks
     xc = ca.MX.sym("xc", n_int + nu + nw)
     y, ref, gains = ca.MX.sym("y", len(STATE_NAMES)), ca.MX.sym("ref", len(REFERENCE_NAMES)), ca.MX.sym("gains", 0)
-    guess, last = xc[n_int + nu :], xc[n_int : n_int + nu]
-    # the parameters, as NMPCAutopilot._parameters: errors limited, the thrust of the trim at the measured speed
-    z, psi = y[STATE_INDEX["z"]], y[STATE_INDEX["psi"]]
-    e_z, e_psi = z - ref[0], wrap(psi - ref[1])
-    z_ref = z - ca.fmin(ca.fmax(e_z, -s.error_max_z), s.error_max_z)
-    psi_ref = psi - ca.fmin(ca.fmax(e_psi, -s.error_max_psi), s.error_max_psi)
-    x0 = ca.vertcat(*[y[STATE_INDEX[n]] for n in PREDICTED], xc[:n_int])
-    thrust = piecewise_linear(y[STATE_INDEX["u"]], ap.table_u, ap.table_X)
-    par = ca.vertcat(x0, last, z_ref, psi_ref, thrust)
+    held, guess = xc[: n_int + nu], xc[n_int + nu :]  # integrals and last command; the guess
+    par, e_z, e_psi = ap.parameters_of(y, ref, held)  # the sparse iteration's own parameters
+    x0, z_ref, psi_ref, thrust = par[:nx], par[nx + nu], par[nx + nu + 1], par[nx + nu + 2]
     intervals, cost, rows, ineq = _parts(ap)
     Xg = ca.reshape(guess[:nd], nx, N + 1)
     Ug = ca.reshape(guess[nd : nd + nu * N], nu, N)
@@ -120,16 +89,5 @@ def condensed_step(ap) -> ca.Function:
     qp = ca.conic("nmpc_condensed_qp", "daqp", {"h": ca.Sparsity.dense(nv, nv), "a": ca.Sparsity.dense(len(ineq), nv)})
     sol = qp(h=ca.densify(Hc), g=gc, a=ca.densify(Ac), lba=lba, uba=uba, lbx=lbx, ubx=ubx)
     w = guess + ca.mtimes(Z, sol["x"]) + z0
-    # the first move, saturated; the guess shifted one sample (a fraction of an interval, linearly), as the Python step
-    U0 = w[nd : nd + nu]
-    cmd = ca.fmin(ca.fmax(U0, -ap.fin_limit), ap.fin_limit)
-    a = ap.dt / ap.interval
-    nodes = [w[k * nx : (k + 1) * nx] for k in range(N + 1)]
-    fins = [w[nd + k * nu : nd + (k + 1) * nu] for k in range(N)]
-    X_next = [(1 - a) * nodes[k] + a * nodes[min(k + 1, N)] for k in range(N + 1)]
-    U_next = [(1 - a) * fins[k] + a * fins[min(k + 1, N - 1)] for k in range(N)]
-    new_guess = ca.vertcat(*X_next, *U_next, ca.MX.zeros(N))
-    int_z = ca.if_else(ca.fabs(e_z) <= s.band_z, xc[0] + ap.dt * e_z, xc[0])
-    int_psi = ca.if_else(ca.fabs(e_psi) <= s.band_psi, xc[1] + ap.dt * e_psi, xc[1])
-    xn = ca.vertcat(int_z, int_psi, cmd, new_guess)
-    return step_function("nmpc_rti_daqp", xc, y, ref, gains, xn, cmd)
+    held_next, new_guess = ap.advance(w, held, e_z, e_psi)  # the first move, the shift, the integrators
+    return step_function("nmpc_rti_daqp", xc, y, ref, gains, ca.vertcat(held_next, new_guess), held_next[n_int:])

@@ -14,8 +14,7 @@ import numpy as np
 
 from ..loops import FIN_NAMES, REFERENCE_NAMES
 from ..model import INPUT_INDEX, STATE_INDEX, STATE_NAMES
-from .nmpc_condensed import piecewise_linear_slope
-from .nmpc_model import INTEGRALS, PREDICTED
+from .nmpc_model import INTEGRALS, PREDICTED, piecewise_linear_slope
 
 __all__ = ["kkt_function", "linear_law"]
 

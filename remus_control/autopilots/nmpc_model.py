@@ -14,7 +14,15 @@ from ..errors import TrimError
 from ..loops import FIN_NAMES
 from ..model import INPUT_INDEX, STATE_INDEX, STATE_NAMES, model_parameters, symbolic
 
-__all__ = ["PREDICTED", "INTEGRALS", "REGULARISATION", "reduced_dynamics", "thrust_table"]
+__all__ = [
+    "PREDICTED",
+    "INTEGRALS",
+    "REGULARISATION",
+    "reduced_dynamics",
+    "thrust_table",
+    "piecewise_linear",
+    "piecewise_linear_slope",
+]
 
 #: Levenberg-Marquardt weight added to the QP Hessian of the real-time iteration (per variable).
 REGULARISATION = 1e-6
@@ -47,3 +55,26 @@ def thrust_table(vehicle, trim_fn, speeds) -> tuple[np.ndarray, np.ndarray]:
         us.append(float(s))
         xs.append(float(tp.u[INPUT_INDEX["X_prop"]]))
     return np.array(us), np.array(xs)
+
+
+def piecewise_linear(x, grid, values):
+    """``numpy.interp(x, grid, values)`` as a casadi expression (clamped to the ends)."""
+    grid, values = np.asarray(grid, float), np.asarray(values, float)
+    out = float(values[0])
+    for k in range(len(grid) - 1):
+        width = float(grid[k + 1] - grid[k])
+        slope = float(values[k + 1] - values[k]) / width
+        out = out + slope * ca.fmin(ca.fmax(x - float(grid[k]), 0.0), width)
+    return out
+
+
+def piecewise_linear_slope(x: float, grid, values) -> float:
+    """The slope of :func:`piecewise_linear` at ``x``: its segment's; at an inner grid point the mean of the two
+    segments (what a central difference sees); at or beyond an end, the end segment's (the side the table covers)."""
+    grid, values = np.asarray(grid, float), np.asarray(values, float)
+    slopes = np.diff(values) / np.diff(grid)
+    k = int(np.searchsorted(grid, x, side="right")) - 1
+    k = min(max(k, 0), len(slopes) - 1)
+    if 0 < k and abs(x - grid[k]) < 1e-12:
+        return float(0.5 * (slopes[k - 1] + slopes[k]))
+    return float(slopes[k])
