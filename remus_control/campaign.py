@@ -51,10 +51,14 @@ MARGIN_SETS = ("default", "envelope", "seed")
 
 
 def scenario_requirements(design: Design, sc: Scenario) -> tuple[dict, float]:
-    """The design's time-domain requirements scaled to the scenario's steps, and the duration factor."""
+    """The design's time-domain requirements scaled to the scenario's steps and speed, and the duration factor.
+
+    The speed is the scenario's (the slowest of a speed profile; the design's when it has none).
+    """
     design_steps = {loop: LOOPS[loop].step(design.manoeuvre) for loop in LOOPS}
     steps = {"depth": sc.depth_step, "heading": sc.heading_step}
-    return scale_requirements(design.requirements, design_steps, steps)
+    speeds = [s for _, s in sc.speed_profile] or [sc.speed if sc.speed is not None else design.speed]
+    return scale_requirements(design.requirements, design_steps, steps, design.speed, min(speeds))
 
 
 def fly_run(design: Design, autopilot, sc: Scenario):

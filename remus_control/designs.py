@@ -24,7 +24,7 @@ from .loops import LOOPS
 from .parameters import is_number
 from .requirements import REQUIREMENTS
 from .schema import ACTUATOR, MANOEUVRE, TOP, check_table
-from .sensors import REMUS_SUITE, SensorSuite, suite_from_table
+from .sensors import GROUND_REFERENCED, REMUS_SUITE, SensorSuite, suite_from_table
 from .vehicle import Vehicle, load_vehicle
 
 INF = math.inf
@@ -86,8 +86,9 @@ class Design:
     estimator : str
         ``"kalman"``: the autopilot gets its loop states from a Kalman filter
         (:mod:`remus_control.autopilots.estimator`); ``"none"``: from the sensors.
-    estimator_fin_noise : float
-        The filter's fin-equivalent process noise (rad).
+    estimator_options : dict
+        The filter's settings (keywords of ``Estimated``): ``fin_noise`` (rad), ``depth_rate_noise``
+        (m/s) and ``ground_referenced`` (states not fed to it: the DVL's, unless ``estimator_uses_dvl``).
     schedule : tuple
         Scheduled speeds (m/s; ``[schedule] speeds_m_s``): the design is made at each one's
         trim and its gains interpolated on the measured surge speed (empty: one design).
@@ -126,7 +127,7 @@ class Design:
     default_requirements: tuple = ()
     sensors: SensorSuite = REMUS_SUITE
     estimator: str = "none"
-    estimator_fin_noise: float = DEG
+    estimator_options: dict = field(default_factory=dict)
     schedule: tuple = ()
     authority_aware: bool = False
     fin_weight_exponent: float = 4.0
@@ -185,7 +186,7 @@ class Design:
         if estimated:
             from .autopilots.estimator import Estimated
 
-            flown = Estimated(flown, v, self.sensors, self.estimator_fin_noise, loops=estimated)
+            flown = Estimated(flown, v, self.sensors, loops=estimated, **self.estimator_options)
         flown.companion_of = self.loops[0]
         return flown
 
@@ -314,7 +315,7 @@ class Design:
         if estimated and self.estimator == "kalman":
             from .autopilots.estimator import Estimated
 
-            ap = Estimated(ap, v, self.sensors, self.estimator_fin_noise)
+            ap = Estimated(ap, v, self.sensors, **self.estimator_options)
         return ap
 
     def param(self, key: str) -> float | None:
@@ -434,7 +435,11 @@ def _from_dict(data: dict[str, Any], where: str, digest: str) -> Design:
     d.envelope = check_envelope(where, data.get("envelope", {}), d.speed)
     d.sensors = suite_from_table(where, data.get("sensors"), d.sample_time)
     d.estimator = method.estimator if top["estimator"] == "auto" else top["estimator"]
-    d.estimator_fin_noise = top["estimator_fin_noise_deg"] * DEG
+    d.estimator_options = {
+        "fin_noise": top["estimator_fin_noise_deg"] * DEG,
+        "depth_rate_noise": top["estimator_depth_rate_noise_m_s"],
+        "ground_referenced": () if top["estimator_uses_dvl"] else GROUND_REFERENCED,
+    }
     d.schedule, d.authority_aware, d.fin_weight_exponent = check_schedule(where, data.get("schedule"), d.speed)
     d.uncertainty = check_uncertainty(where, data.get("uncertainty", {}), d.envelope, d.sample_time, vehicle.B - vehicle.W)
     d.tune = check_tune(where, data.get("tune", {}), d.params)

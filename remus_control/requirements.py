@@ -2,7 +2,7 @@
 
 One place for every rule about requirements: their names and units
 (:data:`REQUIREMENTS`), which are linear margins (:data:`MARGIN_METRICS`), how time
-bounds scale with a larger step (:func:`scale_requirements`), how a set of metrics is
+bounds scale with a larger step and a lower speed (:func:`scale_requirements`), how a set of metrics is
 checked (:func:`check_requirements`), how far a run is from failing (:func:`slack`),
 the Wilson interval of a pass rate, and the penalty a tuner adds for each violation.
 """
@@ -162,19 +162,27 @@ def check_requirements(requirements: dict, metrics: dict, where: str = "design")
     return rows
 
 
-def scale_requirements(requirements: dict, design_steps: dict, steps: dict) -> tuple[dict, float]:
-    """The time-domain requirements of a run whose steps differ from the design's, and the duration factor.
+def scale_requirements(
+    requirements: dict, design_steps: dict, steps: dict, design_speed: float | None = None, speed: float | None = None
+) -> tuple[dict, float]:
+    """The time-domain requirements of a run whose steps or speed differ from the design's, and the duration factor.
 
     A time bound (``*_time_s`` but the saturated time) of a loop scales with
     ``max(1, |step| / |design step|)``: pitch and fin rate limits make a larger step take
-    proportionally longer. ``design_steps`` and ``steps`` map loop name -> step (SI;
-    None in ``steps`` keeps the design's). Returns the scaled requirements (margins
-    left out) and the largest factor (the run's duration scales with it).
+    proportionally longer; and with ``max(1, design_speed / speed)``: at the same pitch a
+    slower vehicle changes depth proportionally slower (``z' = u sin(theta)``), at the same
+    rudder it turns proportionally slower (``r = u / R``), and the fin moments that pitch
+    and turn it fall with ``u^2``. A faster run keeps the design's bounds (its reference
+    model's depth rate, not its speed, sets how fast it dives). ``design_steps`` and
+    ``steps`` map loop name -> step (SI; None in ``steps`` keeps the design's); speeds in
+    m/s (None: no speed scaling). Returns the scaled requirements (margins left out) and
+    the largest factor (the run's duration scales with it).
     """
+    slow = max(1.0, design_speed / speed) if design_speed and speed else 1.0
     factors = {}
     for loop, design_step in design_steps.items():
         step = steps.get(loop)
-        factors[loop] = max(1.0, abs(step) / abs(design_step)) if step is not None and design_step else 1.0
+        factors[loop] = slow * (max(1.0, abs(step) / abs(design_step)) if step is not None and design_step else 1.0)
     out = {}
     for key, bound in time_requirements(requirements).items():
         metric = REQUIREMENTS[key][0]

@@ -56,6 +56,8 @@ TOP = {
     "estimator": ("str:auto|kalman|none", None, None, "auto"),
     "schedule": ("table", None, None, None),
     "estimator_fin_noise_deg": ("float>", 0.0, 10.0, 1.0),
+    "estimator_depth_rate_noise_m_s": ("float", 0.0, 1.0, 0.05),
+    "estimator_uses_dvl": ("bool", None, None, False),
     "reference": ("table", None, None, None),
 }
 #: ``[reference]``: the depth command's reference model (autopilots/shaper.py); present = on.

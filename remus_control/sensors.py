@@ -28,9 +28,21 @@ from .errors import ArgumentError, DesignError
 from .model import STATE_INDEX, STATE_NAMES
 from .parameters import is_number
 
-__all__ = ["Channel", "SensorSuite", "REMUS_SUITE", "IDEAL", "SUITES", "CHANNEL_KEYS", "SensorPlan", "suite_from_table"]
+__all__ = [
+    "GROUND_REFERENCED",
+    "Channel",
+    "SensorSuite",
+    "REMUS_SUITE",
+    "IDEAL",
+    "SUITES",
+    "CHANNEL_KEYS",
+    "SensorPlan",
+    "suite_from_table",
+]
 
 DEG = math.pi / 180
+#: States the DVL's bottom track measures over the ground (the model's are through the water).
+GROUND_REFERENCED = ("u", "v", "w")
 
 
 @dataclass(frozen=True)

@@ -78,12 +78,13 @@ def test_kalman_gain_equals_python_controls_dlqe():
     d = load_design(DESIGNS / "depth_lqr.toml")
     ap = d.build(estimated=False)
     f = kalman_gains(d.vehicle(), ap.trim, "depth", d.sample_time, REMUS_SUITE, np.radians(1.0))
-    n = f["Phi"].shape[0]
-    L, P, _ = control.dlqe(f["Phi"], np.eye(n), np.eye(n), f["Q"], f["R"])
+    n, C = f["Phi"].shape[0], f["C"]
+    assert f["measured"] == ("q", "z", "theta")  # w: the DVL's is over the ground
+    L, P, _ = control.dlqe(f["Phi"], np.eye(n), C, f["Q"], f["R"])
     # python-control's P is the a-priori covariance; the current-estimator gain follows from it
-    M = P @ np.linalg.inv(P + f["R"])
-    np.testing.assert_allclose(f["M"], M, rtol=1e-6, atol=1e-10)
-    np.testing.assert_allclose(np.asarray(L), f["Phi"] @ f["M"], rtol=1e-6, atol=1e-10)  # predictor gain = Phi M
+    K = P @ C.T @ np.linalg.inv(C @ P @ C.T + f["R"])
+    np.testing.assert_allclose(f["M"], K @ C, rtol=1e-6, atol=1e-10)
+    np.testing.assert_allclose(np.asarray(L), f["Phi"] @ K, rtol=1e-6, atol=1e-10)  # predictor gain = Phi K
 
 
 def test_estimated_linear_model_is_the_jacobian_of_its_compiled_step():
@@ -124,12 +125,13 @@ def test_estimated_linear_model_is_the_jacobian_of_its_compiled_step():
 
 def test_the_filter_quiets_the_fins_and_costs_little_margin(tmp_path):
     """depth_lqr with its Kalman filter vs the same law on the raw sensors: fin activity (std over the
-    run's last quarter) drops several-fold; the filter's lag costs about 4 deg of phase margin, under 1 dB of gain."""
+    run's last quarter) more than halves (0.58 vs 1.30 deg: the filter follows the pressure sensor where its
+    model's depth rate drifts); the filter's lag costs about 4 deg of phase margin, under 1 dB of gain."""
     d = load_design(DESIGNS / "depth_lqr.toml")
     raw = _without_filter(tmp_path, "depth_lqr")
     with_kf = fly(d, d.build_flown(), Scenario("nominal"))["metrics"]["fin_activity_deg"]
     without = fly(raw, raw.build_flown(), Scenario("nominal"))["metrics"]["fin_activity_deg"]
-    assert with_kf < 0.5 < 1.0 < without
+    assert with_kf < 0.5 * without and without > 1.0
     a, b = design_margins(d, d.build()).worst, design_margins(raw, raw.build()).worst
     assert abs(a["gain_margin_db"] - b["gain_margin_db"]) < 1.0
     assert 0 < b["phase_margin_deg"] - a["phase_margin_deg"] < 5.0
@@ -143,6 +145,39 @@ def test_a_state_feedback_design_breaks_on_raw_sensors_and_holds_with_its_filter
     bad = fly(raw, raw.build_flown(), Scenario("nominal"))
     assert bad["status"] == "FAIL" and bad["metrics"]["depth_error_m"] > 0.1
     assert good["status"] == "PASS" and good["metrics"]["depth_error_m"] < 0.05
+
+
+def test_the_filter_does_not_take_the_dvls_ground_velocity_for_sway_through_the_water(tmp_path):
+    """A 0.25 m/s current abeam: the DVL's bottom-track v carries the current's body component, which a filter
+    fed with it takes for sway (heading 1.2 deg off at the end); estimated from r and psi, v stays through the water."""
+    d = load_design(DESIGNS / "heading_lqr.toml")
+    sc = Scenario("current abeam", "environment", current=(0.0, 0.25, 0.0))
+    good = fly(d, d.build_flown(), sc)
+    p = tmp_path / "heading_lqr_dvl.toml"
+    p.write_text(
+        (DESIGNS / "heading_lqr.toml").read_text().replace("plant_dt = 0.01", "plant_dt = 0.01\nestimator_uses_dvl = true", 1)
+    )
+    with_dvl = load_design(p)
+    bad = fly(with_dvl, with_dvl.build_flown(), sc)
+    assert good["status"] == "PASS" and good["metrics"]["heading_error_deg"] < 0.3
+    assert bad["status"] == "FAIL" and bad["metrics"]["heading_error_deg"] > 1.0
+
+
+def test_the_filter_follows_the_pressure_sensor_where_its_model_drifts(tmp_path):
+    """Neutral buoyancy: the vehicle slows in the dive and the filter's model (speed held at trim) predicts a
+    faster descent. Trusting its model (no depth-rate noise) it sits 0.25 m off; with it, the depth holds."""
+    d = load_design(DESIGNS / "depth_lqr.toml")
+    p = tmp_path / "depth_lqr_model_depth.toml"
+    p.write_text(
+        (DESIGNS / "depth_lqr.toml")
+        .read_text()
+        .replace("plant_dt = 0.01", "plant_dt = 0.01\nestimator_depth_rate_noise_m_s = 0.0", 1)
+    )
+    trusting = load_design(p)
+    sc = Scenario("neutral buoyancy", "environment", overrides=(("B", d.vehicle().W),))
+    good, bad = fly(d, d.build_flown(), sc), fly(trusting, trusting.build_flown(), sc)
+    assert good["status"] == "PASS" and good["metrics"]["depth_error_m"] < 0.05
+    assert bad["status"] == "FAIL" and bad["metrics"]["depth_error_m"] > 0.2
 
 
 @pytest.mark.parametrize(

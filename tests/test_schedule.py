@@ -70,17 +70,20 @@ def test_frozen_gains_are_the_members_at_grid_points_and_their_mean_between(tmp_
     assert ap.frozen(2.125).trim.x[0] == pytest.approx(2.125, abs=0.01)
 
 
-def test_unscheduled_design_fails_at_2_5_m_s_where_the_scheduled_one_passes(tmp_path):
-    """depth_lqr designed at 1.5 m/s alone: at 2.5 m/s its 5 m dive overshoots ~20 % and its delay margin
-    falls to 0.06 s; designed at every 0.25 m/s and interpolated, it passes there."""
+def test_unscheduled_design_fails_at_the_envelope_edges_where_the_scheduled_one_passes(tmp_path):
+    """depth_lqr designed at 1.5 m/s alone: at 2.5 m/s its delay margin falls to 0.06 s (scheduled: 0.15 s)
+    and its 5 m dive overshoots three times as much; at 1.25 m/s the dive overshoots ~60 % (scheduled: ~3 %)."""
     fixed, sched = _pair(tmp_path)
-    bad = fly(fixed, fixed.build_flown(), Scenario("fast", speed=2.5))
-    good = fly(sched, sched.build_flown(), Scenario("fast", speed=2.5))
-    assert bad["status"] == "FAIL" and bad["metrics"]["depth_overshoot_pct"] > 10
-    assert good["status"] == "PASS"
     dm_fixed = [r for r in margin_rows(fixed, fixed.build(), [2.5]) if r["metric"] == "delay_margin_s"][0]
     dm_sched = [r for r in margin_rows(sched, sched.build(), [2.5]) if r["metric"] == "delay_margin_s"][0]
     assert not dm_fixed["passed"] and dm_sched["passed"]
+    fast = {n: fly(d, d.build_flown(), Scenario("fast", speed=2.5)) for n, d in (("fixed", fixed), ("sched", sched))}
+    assert fast["sched"]["status"] == "PASS"
+    assert fast["fixed"]["metrics"]["depth_overshoot_pct"] > 2 * fast["sched"]["metrics"]["depth_overshoot_pct"]
+    slow = {n: fly(d, d.build_flown(), Scenario("slow", speed=1.25)) for n, d in (("fixed", fixed), ("sched", sched))}
+    over = {n: {r["requirement"]: r["passed"] for r in res["rows"]}["depth_overshoot_pct_max"] for n, res in slow.items()}
+    assert slow["fixed"]["metrics"]["depth_overshoot_pct"] > 30 and not over["fixed"]
+    assert slow["sched"]["metrics"]["depth_overshoot_pct"] < 10 and over["sched"]
 
 
 def test_frozen_midpoints_catch_a_blend_the_grid_points_miss():

@@ -302,13 +302,15 @@ def test_worst_case_finds_a_failure_a_monte_carlo_of_the_same_budget_misses(tmp_
     only compares objective values, and rescaling the one binding bound is monotone, so
     the search takes the same path at either bound.
     """
-    first = worst_case(_depth_excursion_only(tmp_path, 0.5), budget=60, seed=0)
+    # budget 100: at 60 the search (8.9 m) had not yet passed the best random draw (9.0 m) since the
+    # filter stopped trusting the DVL; at 100 it reaches 16.3 m
+    first = worst_case(_depth_excursion_only(tmp_path, 0.5), budget=100, seed=0)
     assert first.binding == "depth_excursion_m_max" and first.monte_carlo["binding"] == "depth_excursion_m_max"
     searched = first.run["metrics"]["depth_excursion_m"]
     sampled = 0.5 * (1 - first.monte_carlo["margin"])
     assert searched > sampled  # the search got further than sampling
     mid = math.sqrt(searched * sampled)
-    w = worst_case(_depth_excursion_only(tmp_path, mid), budget=60, seed=0)
+    w = worst_case(_depth_excursion_only(tmp_path, mid), budget=100, seed=0)
     assert w.found_failure and w.binding == "depth_excursion_m_max"
     assert w.run["metrics"]["depth_excursion_m"] == pytest.approx(searched)
     assert w.monte_carlo["failed"] == 0 and w.monte_carlo["margin"] > 0

@@ -11,12 +11,25 @@ loop the autopilot closes, it runs on the loop's decoupled model at the trim (de
     x_hat  = x_pred + M (y - x_pred)                          # correct (heading innovation wrapped)
     u      = autopilot(x_hat in place of the measured loop states)
 
-``M = P C' (C P C' + R)^-1`` with ``P`` the a-priori covariance of the discrete Riccati
-equation (scipy ``solve_discrete_are``). ``C = I``: each loop state has a sensor. ``R``:
-each sensor's noise variance, times its update period over the sample time (a held
-measurement brings less news than a fresh one). ``Q``: a fin-equivalent disturbance
+``M = P C' (C P C' + R)^-1 C`` with ``P`` the a-priori covariance of the discrete Riccati
+equation (scipy ``solve_discrete_are``); its columns of the states no sensor measures
+through the water are zero.
+
+``C`` picks the measurements that measure the decoupled model's states: depth, attitude
+and rates (pressure sensor, AHRS). The DVL's bottom track measures u, v, w *over the
+ground*; the model's v and w are *through the water*, and in a current they differ by
+the current's body components, which the filter would take for sway and heave (with
+them, a 0.25 m/s current left the heading 1 deg off at the end of every manoeuvre). So v
+and w (:data:`GROUND_REFERENCED`) are estimated from the model and the AHRS.
+
+``R``: each sensor's noise variance, times its update period over the sample time (a
+held measurement brings less news than a fresh one). ``Q``: a fin-equivalent disturbance
 ``Gamma Gamma' sigma_fin^2`` (everything the decoupled model leaves out enters through
-the fin's column) plus a small diagonal. With an LQR this is LQG.
+the fin's column), the depth rate the model cannot know (:data:`DEPTH_RATE_NOISE`: its
+``z' = w - u0 theta`` holds the surge speed at trim, and in a dive at constant thrust the
+vehicle slows by 0.2-0.3 m/s at 10-15 deg of pitch; without it the filter trusted its
+model's depth over the pressure sensor and held the vehicle 0.25 m off its command with
+neutral buoyancy), plus a small diagonal. With an LQR this is LQG.
 
 The filter is a casadi Function like the autopilots' steps, so a linear autopilot with
 its filter still runs inside the compiled closed loop; ``linear()`` is the filter and
@@ -38,30 +51,61 @@ from ..layout import Layout
 from ..linearize import decouple_loop, linearize
 from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES
 from ..model import STATE_INDEX, STATE_NAMES
+from ..sensors import GROUND_REFERENCED
 from .base import Autopilot, sat, step_function, step_symbols, symbol_kind, wrap
 
-__all__ = ["Estimated", "kalman_gains", "ESTIMATORS", "FIN_NOISE_DEG"]
+__all__ = ["Estimated", "kalman_gains", "ESTIMATORS", "FIN_NOISE_DEG", "DEPTH_RATE_NOISE", "GROUND_REFERENCED"]
 
 #: What a design file's ``estimator`` may say.
 ESTIMATORS = ("kalman", "none")
 #: Default standard deviation of the fin-equivalent process disturbance (deg per sample).
 FIN_NOISE_DEG = 1.0
+#: Standard deviation of the depth rate the decoupled model leaves out (m/s): 0.25 m/s of speed x sin(12 deg).
+DEPTH_RATE_NOISE = 0.05
 #: Variance floor of a measurement nobody made noisy (an ideal sensor), rad^2 or m^2.
 R_FLOOR = 1e-10
 
 
-def kalman_gains(vehicle, trim, loop: str, dt: float, sensors, fin_noise: float) -> dict:
-    """Phi, Gamma, the correction gain M and the a-priori covariance P of one loop's filter (SI)."""
+def kalman_gains(
+    vehicle,
+    trim,
+    loop: str,
+    dt: float,
+    sensors,
+    fin_noise: float,
+    depth_rate_noise: float = DEPTH_RATE_NOISE,
+    ground_referenced: tuple = GROUND_REFERENCED,
+) -> dict:
+    """One loop's filter (SI).
+
+    Parameters
+    ----------
+    depth_rate_noise : float
+        Standard deviation of the depth rate the model leaves out (m/s; depth loop).
+    ground_referenced : tuple of str
+        States whose sensor measures them over the ground: not measurements of the model's.
+
+    Returns
+    -------
+    dict
+        ``Phi``, ``Gamma`` (the ZOH loop model), ``C`` (the measured rows), the correction
+        gain ``M`` (n, n: zero columns for the states not measured), the a-priori covariance
+        ``P``, ``R`` (of the measured rows), ``Q``, ``states`` and ``measured``.
+    """
     spec = LOOPS[loop]
     model = decouple_loop(linearize(vehicle, trim), spec)
     d = control.c2d(model.sys, dt, method="zoh")
     Phi, Gamma = np.asarray(d.A), np.asarray(d.B)
     n = Phi.shape[0]
-    R = np.diag([max(sensors.std(s) ** 2 * max(1.0, sensors.period(s, dt) / dt), R_FLOOR) for s in spec.states])
+    measured = tuple(s for s in spec.states if s not in ground_referenced)
+    C = np.eye(n)[[spec.states.index(s) for s in measured]]
+    R = np.diag([max(sensors.std(s) ** 2 * max(1.0, sensors.period(s, dt) / dt), R_FLOOR) for s in measured])
     Q = Gamma @ Gamma.T * fin_noise**2 + 1e-9 * np.eye(n)
-    P = solve_discrete_are(Phi.T, np.eye(n), Q, R)
-    M = P @ np.linalg.inv(P + R)
-    return {"Phi": Phi, "Gamma": Gamma, "M": M, "P": P, "R": R, "Q": Q, "states": spec.states}
+    if "z" in spec.states:
+        Q[spec.states.index("z"), spec.states.index("z")] += (depth_rate_noise * dt) ** 2
+    P = solve_discrete_are(Phi.T, C.T, Q, R)
+    M = P @ C.T @ np.linalg.inv(C @ P @ C.T + R) @ C
+    return {"Phi": Phi, "Gamma": Gamma, "C": C, "M": M, "P": P, "R": R, "Q": Q, "states": spec.states, "measured": measured}
 
 
 class Estimated(Autopilot):
@@ -82,14 +126,23 @@ class Estimated(Autopilot):
         others' states reach ``inner`` as measured.
     filters : dict, optional
         Loop -> filter matrices (as :func:`kalman_gains` returns) to use instead of designing them.
+    **options
+        ``depth_rate_noise`` and ``ground_referenced`` of :func:`kalman_gains`.
     """
 
     def __init__(
-        self, inner: Autopilot, vehicle, sensors, fin_noise: float = math.radians(FIN_NOISE_DEG), loops=None, filters=None
+        self,
+        inner: Autopilot,
+        vehicle,
+        sensors,
+        fin_noise: float = math.radians(FIN_NOISE_DEG),
+        loops=None,
+        filters=None,
+        **options,
     ):
         super().__init__(inner.trim, inner.dt, inner.fin_limit)
         self.inner = inner
-        self.vehicle, self.fin_noise = vehicle, fin_noise
+        self.vehicle, self.fin_noise, self.options = vehicle, fin_noise, options
         self.loops = inner.loops
         self.estimated = tuple(loops) if loops is not None else tuple(inner.loops)
         self.method = inner.method
@@ -100,7 +153,7 @@ class Estimated(Autopilot):
         self.sensors = sensors
         filters = filters or {}
         self.filters = {
-            lp: filters[lp] if lp in filters else kalman_gains(vehicle, inner.trim, lp, inner.dt, sensors, fin_noise)
+            lp: filters[lp] if lp in filters else kalman_gains(vehicle, inner.trim, lp, inner.dt, sensors, fin_noise, **options)
             for lp in self.estimated
         }
         self.states = tuple(s for lp in self.estimated for s in LOOPS[lp].states)
@@ -168,7 +221,8 @@ class Estimated(Autopilot):
     def parameters(self) -> dict:
         out = dict(self.inner.parameters())
         out["estimator"] = {
-            lp: {"M_diagonal": np.diag(f["M"]).tolist(), "states": list(f["states"])} for lp, f in self.filters.items()
+            lp: {"M_diagonal": np.diag(f["M"]).tolist(), "states": list(f["states"]), "measured": list(f["measured"])}
+            for lp, f in self.filters.items()
         }
         return out
 
@@ -185,7 +239,9 @@ class Estimated(Autopilot):
         sub = getattr(self.inner, loop)
         if loop not in self.estimated:
             return sub
-        return Estimated(sub, self.vehicle, self.sensors, self.fin_noise, loops=(loop,), filters={loop: self.filters[loop]})
+        return Estimated(
+            sub, self.vehicle, self.sensors, self.fin_noise, loops=(loop,), filters={loop: self.filters[loop]}, **self.options
+        )
 
     def __getattr__(self, name):
         # ``depth`` / ``heading`` of a combined autopilot, each with its filter (hasattr is False otherwise)
