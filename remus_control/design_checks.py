@@ -17,6 +17,13 @@ from .schema import ENVELOPE, LIMIT_CYCLE_DEFAULT, OFF_AXIS_DEFAULTS, REFERENCE,
 __all__ = ["design_requirements", "check_envelope", "check_uncertainty", "check_tune", "check_schedule", "check_reference"]
 
 
+#: Default ``[schedule] authority_exponent``: the dive rate scaled by the fin left itself. 0.5 (measured
+#: on the four authority-aware shipped designs) passes more: default set LQR 49 -> 51, PID 47 -> 48, MPC
+#: 33 -> 44, H-infinity 39 -> 41 of 54; Monte Carlo 200 passed LQR 142 -> 156, PID 53 -> 69, MPC 86 -> 96,
+#: H-infinity 33 -> 35 (the dives from 1.3 to 1.45 m/s settle in time), but at 1.25 m/s, with 1.4 deg of
+#: fin left, the faster dive cannot level off: depth_lqr scheduled overshoots 58 % there instead of 3.5 %.
+#: An overshoot near the seabed is the worse failure; 1 stays the default.
+AUTHORITY_EXPONENT = 1.0
 #: Default ``[schedule] fin_weight_exponent``: LQR/MPC fin weights scale with (u / speed)^4, the fin force squared.
 FIN_WEIGHT_EXPONENT = 4.0
 
@@ -108,16 +115,18 @@ def check_tune(where: str, table: dict, params: dict) -> dict:
 
 def check_schedule(where: str, table, speed: float) -> tuple[tuple, bool, float]:
     """The ``[schedule]`` table: ``speeds_m_s`` (increasing, within [0.3, 3.0] m/s, holding the design
-    speed), ``authority_aware`` (default false) and ``fin_weight_exponent`` (default 4, within [0, 10]);
-    returns the three."""
+    speed), ``authority_aware`` (default false), ``authority_exponent`` (default 1, within (0, 2]) and
+    ``fin_weight_exponent`` (default 4, within [0, 10]); returns the speeds, the authority exponent (0:
+    not authority-aware) and the fin-weight exponent."""
     if table is None:
-        return (), False, FIN_WEIGHT_EXPONENT
+        return (), 0.0, FIN_WEIGHT_EXPONENT
     if not isinstance(table, dict):
         raise DesignError("[schedule] must be a table", where=where)
     for key in table:
-        if key not in ("speeds_m_s", "authority_aware", "fin_weight_exponent"):
+        if key not in ("speeds_m_s", "authority_aware", "authority_exponent", "fin_weight_exponent"):
             raise DesignError(
-                f"unknown key 'schedule.{key}' (allowed: authority_aware, fin_weight_exponent, speeds_m_s)", where=where
+                f"unknown key 'schedule.{key}' (allowed: authority_aware, authority_exponent, fin_weight_exponent, speeds_m_s)",
+                where=where,
             )
     exponent = table.get("fin_weight_exponent", FIN_WEIGHT_EXPONENT)
     if not (is_number(exponent) and math.isfinite(exponent) and 0.0 <= exponent <= 10.0):
@@ -125,6 +134,9 @@ def check_schedule(where: str, table, speed: float) -> tuple[tuple, bool, float]
     aware = table.get("authority_aware", False)
     if not isinstance(aware, bool):
         raise DesignError(f"key 'schedule.authority_aware' must be true or false, got {aware!r}", where=where)
+    power = table.get("authority_exponent", AUTHORITY_EXPONENT)
+    if not (is_number(power) and math.isfinite(power) and 0.0 < power <= 2.0):
+        raise DesignError(f"key 'schedule.authority_exponent' must be a number in (0, 2], got {power!r}", where=where)
     speeds = table.get("speeds_m_s")
     ok = isinstance(speeds, list) and len(speeds) >= 2 and all(is_number(v) and math.isfinite(v) for v in speeds)
     if not ok:
@@ -134,7 +146,7 @@ def check_schedule(where: str, table, speed: float) -> tuple[tuple, bool, float]
         raise DesignError(f"key 'schedule.speeds_m_s' = {speeds} must increase within [0.3, 3.0] m/s", where=where)
     if not any(abs(s - speed) < 1e-9 for s in speeds):
         raise DesignError(f"key 'schedule.speeds_m_s' = {speeds} must hold the design speed {speed} m/s", where=where)
-    return tuple(speeds), aware, float(exponent)
+    return tuple(speeds), float(power) if aware else 0.0, float(exponent)
 
 
 def check_reference(where: str, table, loops: tuple) -> dict:

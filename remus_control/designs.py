@@ -92,8 +92,9 @@ class Design:
     schedule : tuple
         Scheduled speeds (m/s; ``[schedule] speeds_m_s``): the design is made at each one's
         trim and its gains interpolated on the measured surge speed (empty: one design).
-    authority_aware : bool
-        ``[schedule] authority_aware``: scale the depth command limit with the fin left at each trim.
+    authority_exponent : float
+        ``[schedule] authority_aware`` (and ``authority_exponent``): scale the depth command limit
+        with the fin left at each trim to this power (0: not authority-aware).
     fin_weight_exponent : float
         ``[schedule] fin_weight_exponent``: a member's LQR/MPC fin weights are the file's times
         ``(u / speed)^fin_weight_exponent`` (4: the fin's force is weighed).
@@ -129,7 +130,7 @@ class Design:
     estimator: str = "none"
     estimator_options: dict = field(default_factory=dict)
     schedule: tuple = ()
-    authority_aware: bool = False
+    authority_exponent: float = 0.0
     fin_weight_exponent: float = 4.0
     reference: dict = field(default_factory=dict)
 
@@ -223,8 +224,8 @@ class Design:
         With ``[schedule] authority_aware = true`` each member's depth command limit (the
         method's ``authority_keys``: the depth error or pitch command a dive is flown at)
         (and the ``[reference]`` depth rate) is scaled by the stern-plane authority left at its trim, ``fin limit - |trim
-        delta_s|``, over the design speed's, at most 1: where less fin is left, the vehicle
-        dives more gently and can still level off.
+        delta_s|``, over the design speed's, at most 1, to the power ``[schedule] authority_exponent``
+        (default 1): where less fin is left, the vehicle dives more gently and can still level off.
         """
         from .autopilots.schedule import Scheduled
         from .model import STATE_INDEX
@@ -244,10 +245,10 @@ class Design:
 
     def _authority_scaled(self, tp, design_trim) -> Design:
         key = _methods()[self.method].authority_keys.get("depth")
-        if not self.authority_aware or "depth" not in self.loops:
+        if not self.authority_exponent or "depth" not in self.loops:
             return self
         limit = self.actuator["fin_limit_deg"] * DEG
-        ratio = min(1.0, max(0.05, (limit - abs(tp.u[0])) / (limit - abs(design_trim.u[0]))))
+        ratio = min(1.0, max(0.05, (limit - abs(tp.u[0])) / (limit - abs(design_trim.u[0])))) ** self.authority_exponent
         changes = {}
         if key is not None:
             base = self.param(f"depth.{key}")
@@ -440,7 +441,7 @@ def _from_dict(data: dict[str, Any], where: str, digest: str) -> Design:
         "depth_rate_noise": top["estimator_depth_rate_noise_m_s"],
         "ground_referenced": () if top["estimator_uses_dvl"] else GROUND_REFERENCED,
     }
-    d.schedule, d.authority_aware, d.fin_weight_exponent = check_schedule(where, data.get("schedule"), d.speed)
+    d.schedule, d.authority_exponent, d.fin_weight_exponent = check_schedule(where, data.get("schedule"), d.speed)
     d.uncertainty = check_uncertainty(where, data.get("uncertainty", {}), d.envelope, d.sample_time, vehicle.B - vehicle.W)
     d.tune = check_tune(where, data.get("tune", {}), d.params)
     d.reference = check_reference(where, data.get("reference"), d.loops)

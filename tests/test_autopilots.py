@@ -42,9 +42,8 @@ def runs():
 
 
 #: Shipped designs known to miss this check, and why (the README's verdict table says the same).
-KNOWN_MISSES = {
-    "depth_heading_hinf": "its scheduled H-infinity depth loop ends the 5 m dive about 5 cm short at 60 s (slow integral)",
-}
+#: (depth_heading_hinf ended its 5 m dive 5 cm short until the filter followed the pressure sensor.)
+KNOWN_MISSES: dict = {}
 
 
 @pytest.mark.parametrize(

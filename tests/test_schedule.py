@@ -84,6 +84,10 @@ def test_unscheduled_design_fails_at_the_envelope_edges_where_the_scheduled_one_
     over = {n: {r["requirement"]: r["passed"] for r in res["rows"]}["depth_overshoot_pct_max"] for n, res in slow.items()}
     assert slow["fixed"]["metrics"]["depth_overshoot_pct"] > 30 and not over["fixed"]
     assert slow["sched"]["metrics"]["depth_overshoot_pct"] < 10 and over["sched"]
+    # the dive rate cut by the square root of the fin left (authority_exponent = 0.5) cannot level off there
+    (tmp_path / "half.toml").write_text((tmp_path / "scheduled.toml").read_text() + "authority_exponent = 0.5\n")
+    half = load_design(tmp_path / "half.toml")
+    assert fly(half, half.build_flown(), Scenario("slow", speed=1.25))["metrics"]["depth_overshoot_pct"] > 30
 
 
 def test_frozen_midpoints_catch_a_blend_the_grid_points_miss():
@@ -108,6 +112,7 @@ def test_frozen_midpoints_catch_a_blend_the_grid_points_miss():
         ("[schedule]\nspeeds_m_s = [1.0, 1.5]\n", r"schedule.speeds_m_s': no trim at 1.0 m/s"),
         ("[schedule]\nspeeds_m_s = [1.5, 2.0]\nauthority_aware = 1\n", r"authority_aware' must be true or false"),
         ("[schedule]\nspeeds = [1.5, 2.0]\n", r"unknown key 'schedule.speeds'"),
+        ("[schedule]\nspeeds_m_s = [1.5, 2.0]\nauthority_exponent = 0\n", r"authority_exponent' must be a number in \(0, 2\]"),
     ],
 )
 def test_schedule_errors_name_the_key(tmp_path, table, message):
