@@ -1,19 +1,69 @@
 """Closed-loop cost per plant step for linear autopilots, against the open-loop RK4 cost.
 
-Run: python benchmarks/bench_closed_loop.py
+Run: python benchmarks/bench_closed_loop.py [--bodies]
 Target: a linear autopilot's closed loop within 2x the open-loop cost per step.
+
+``--bodies``: the compiled loop of each shipped design's flown autopilot (companion, filter,
+schedule) on its nominal manoeuvre, with the controller run only at the samples (the MX body
+shipped) against the previous release's SX body that evaluated it at every plant step, in
+one run, alternated; and that both give the same states bit for bit.
 """
 
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
 from _timing import best_of
 
 import remus_control as rc
+from remus_control import closedloop
 from remus_control.closedloop import Reference, simulate_closed_loop
 from remus_control.designs import load_design
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def bodies(names) -> None:
+    """CPU time of one nominal run's compiled loop, controller at samples vs at every plant step."""
+    from remus_control.manoeuvre import run_manoeuvre
+
+    print("compiled loop of a 60 s run, min / median CPU time of 30 alternated runs each:")
+    for name in names:
+        d = load_design(ROOT / f"designs/{name}.toml")
+        ap = d.build_flown()
+        ctrl = closedloop.loop_step(ap)
+        if ctrl is None or not ctrl.is_a("SXFunction"):
+            continue  # an MPC's step calls a solver: it always was an MX body
+        seen = {}
+        original = closedloop.Loop.run
+
+        def record(self, s0, seq, fixed, _run=original, seen=seen):
+            seen["args"] = (s0.copy(), seq.copy(), fixed.copy())
+            return _run(self, s0, seq, fixed)
+
+        closedloop.Loop.run = record
+        try:
+            run_manoeuvre(d, autopilot=ap)
+        finally:
+            closedloop.Loop.run = original
+        s0, seq, fixed = seen["args"]
+        loops = {
+            "at samples": closedloop.Loop(closedloop.loop_body(ctrl, ap.n_state, len(ap.gains))),
+            "every step": closedloop.Loop(closedloop.loop_body(ctrl, ap.n_state, len(ap.gains), every_step=True)),
+        }
+        times, states = {k: [] for k in loops}, {}
+        for _ in range(30):
+            for k, loop in loops.items():
+                t = time.process_time()
+                states[k] = loop.run(s0, seq, fixed)[0]
+                times[k].append(time.process_time() - t)
+        a, b = (np.array(times[k]) * 1e3 for k in ("at samples", "every step"))
+        same = np.array_equal(states["at samples"], states["every step"])
+        print(
+            f"  {name:20s} at samples {a.min():6.2f} / {np.median(a):6.2f} ms,"
+            f" every step {b.min():6.2f} / {np.median(b):6.2f} ms, ratio {np.median(b) / np.median(a):.2f}, identical {same}"
+        )
 
 
 def main():
@@ -39,4 +89,7 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    if "--bodies" in sys.argv:
+        bodies(sorted(p.stem for p in (ROOT / "designs").glob("*.toml")))
+    else:
+        main()

@@ -36,7 +36,7 @@ from .sensors import IDEAL, SensorSuite
 from .simulate import THETA_LIMIT, Trajectory, check_trajectory, rk4_step_function
 from .vehicle import Vehicle
 
-__all__ = ["simulate_closed_loop", "Reference", "SteppedFromPython", "loop_step", "prepare"]
+__all__ = ["simulate_closed_loop", "Reference", "SteppedFromPython", "loop_step", "loop_body", "prepare", "Loop"]
 
 
 class Reference:
@@ -107,19 +107,23 @@ def plant_inputs(fins, offset, f: dict):
     return ca.vertcat(*[fins[FIN_NAMES.index(n)] + offset[FIN_NAMES.index(n)] if n in FIN_NAMES else f[n] for n in INPUT_NAMES])
 
 
-def _body(ctrl: ca.Function | None, nc: int, ng: int) -> ca.Function:
-    """Loop body of one plant step; ``ctrl=None``: the command comes in from outside."""
+def loop_body(ctrl: ca.Function | None, nc: int, ng: int, every_step: bool = False) -> ca.Function:
+    """Loop body of one plant step; ``ctrl=None``: the command comes in from outside.
+
+    With a controller the body is an MX graph and the controller runs only at a sample
+    instant (a short-circuiting ``if_else``). ``every_step=True`` builds the SX body of the
+    previous release instead, which evaluated an SX controller at every plant step and kept
+    the sample's (same trajectories bit for bit; ``benchmarks/bench_closed_loop.py --bodies``
+    times the two).
+    """
     S, F = state_layout(nc), fixed_layout(ng)
-    # a controller that calls a solver (linear MPC) is an MX function: the body is then MX too,
-    # and the controller runs only at a sample instant (a short-circuiting if_else), not every plant step
-    solver_inside = ctrl is not None and not ctrl.is_a("SXFunction")
-    kind = ca.MX if solver_inside else ca.SX
+    kind = ca.SX if ctrl is None or (every_step and ctrl.is_a("SXFunction")) else ca.MX
     s, seq, fixed = kind.sym("s", S.size), kind.sym("seq", SEQ.size), kind.sym("fixed", F.size)
     st, q, f = S.split(s), SEQ.split(seq), F.split(fixed)
     x, fins, xc, cmd, pending = st["x"], st["fins"], st["xc"], st["cmd"], st["pending"]
     captured, visible = measure_function()(st["captured"], st["visible"], x, q["capture"], q["release"], q["noise"])
     sample = q["sample"] > SAMPLE_THRESHOLD
-    if solver_inside:
+    if ctrl is not None and kind is ca.MX:
         stepped = ca.if_else(sample, ca.vertcat(*ctrl(xc, visible, q["ref"], f["gains"])), ca.vertcat(xc, cmd), True)
         xc_next, cmd_new = stepped[:nc], stepped[nc:]
     elif ctrl is not None:
@@ -140,13 +144,13 @@ def _body(ctrl: ca.Function | None, nc: int, ng: int) -> ca.Function:
     u1 = plant_inputs(fins_next, off, prop)
     x_next = rk4_step_function()(x, u0, u1, f["p"], f["current"], f["dt"])
     s_next = ca.vertcat(x_next, fins_next, captured, visible, xc_next, cmd_next, pending_next)
-    name = f"remus_cl_{ctrl.name() if ctrl is not None else 'external'}"
+    name = f"remus_cl{'_sx' if every_step else ''}_{ctrl.name() if ctrl is not None else 'external'}"
     return ca.Function(name, [s, seq, fixed], [s_next, kind(0, 1)], ["s", "seq", "fixed"], ["s_next", "y"])
 
 
 @cache
 def _loop(ctrl: ca.Function | None, nc: int, ng: int) -> Loop:
-    return Loop(_body(ctrl, nc, ng))
+    return Loop(loop_body(ctrl, nc, ng))
 
 
 class SteppedFromPython:
