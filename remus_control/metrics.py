@@ -114,9 +114,10 @@ def loop_metrics(
     t = traj.t
     m: dict[str, float] = {}
     steps = {"depth": depth_step, "heading": heading_step}
+    signals = traj.signals  # built once: the property makes a new dict at every call
+    tracked = {name: np.unwrap(signals[spec.tracked]) if spec.wraps else signals[spec.tracked] for name, spec in LOOPS.items()}
     for name, spec in LOOPS.items():
-        y = traj.signals[spec.tracked]
-        y = np.unwrap(y) if spec.wraps else y
+        y = tracked[name]
         y0 = y[0]
         if name in loops:
             yd, y0d, ref = spec.display(y), spec.display(y0), spec.display(y0 + steps[name])
@@ -129,7 +130,7 @@ def loop_metrics(
             m[f"{name}_overshoot_pct"] = f["overshoot_pct"]
             m[f"{name}_overshoot_{spec.unit}"] = f["overshoot"]
             m[f"{name}_error_{spec.unit}"] = f["final_error"]
-    servo = np.column_stack([traj.signals.get(f"{f}_servo", traj.signals[f]) for f in FIN_NAMES])
+    servo = np.column_stack([signals.get(f"{f}_servo", signals[f]) for f in FIN_NAMES])
     dt = t[1] - t[0]
     m["fin_angle_deg"] = float(np.degrees(np.max(np.abs(servo))))
     m["fin_saturated_time_s"] = float(np.sum(np.any(np.abs(servo) >= fin_limit - 1e-9, axis=1)) * dt)
@@ -139,9 +140,8 @@ def loop_metrics(
     m["fin_activity_deg"] = float(np.degrees(np.max(np.std(tail, axis=0)))) if len(tail) else 0.0
     for name, spec in LOOPS.items():
         if name not in loops:
-            y = traj.signals[spec.tracked]
-            y = np.unwrap(y) if spec.wraps else y
+            y = tracked[name]
             m[f"{name}_excursion_{spec.unit}"] = float(spec.display(np.max(np.abs(y - y[0]))))
-    m["roll_excursion_deg"] = float(np.degrees(np.max(np.abs(traj.phi - trim_x[STATE_INDEX["phi"]]))))
-    m["pitch_deg"] = float(np.degrees(np.max(np.abs(traj.theta))))
+    m["roll_excursion_deg"] = float(np.degrees(np.max(np.abs(signals["phi"] - trim_x[STATE_INDEX["phi"]]))))
+    m["pitch_deg"] = float(np.degrees(np.max(np.abs(signals["theta"]))))
     return m
