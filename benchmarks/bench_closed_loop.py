@@ -19,6 +19,7 @@ from _timing import best_of
 import remus_control as rc
 from remus_control import closedloop
 from remus_control.closedloop import Reference, simulate_closed_loop
+from remus_control.codegen import Loop
 from remus_control.designs import load_design
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,21 +37,21 @@ def bodies(names) -> None:
         if ctrl is None or not ctrl.is_a("SXFunction"):
             continue  # an MPC's step calls a solver: it always was an MX body
         seen = {}
-        original = closedloop.Loop.run
+        original = Loop.run
 
         def record(self, s0, seq, fixed, _run=original, seen=seen):
             seen["args"] = (s0.copy(), seq.copy(), fixed.copy())
             return _run(self, s0, seq, fixed)
 
-        closedloop.Loop.run = record
+        Loop.run = record
         try:
             run_manoeuvre(d, autopilot=ap)
         finally:
-            closedloop.Loop.run = original
+            Loop.run = original
         s0, seq, fixed = seen["args"]
         loops = {
-            "at samples": closedloop.Loop(closedloop.loop_body(ctrl, ap.n_state, len(ap.gains))),
-            "every step": closedloop.Loop(closedloop.loop_body(ctrl, ap.n_state, len(ap.gains), every_step=True)),
+            "at samples": Loop(closedloop.loop_body(ctrl, ap.n_state, len(ap.gains))),
+            "every step": Loop(closedloop.loop_body(ctrl, ap.n_state, len(ap.gains), every_step=True)),
         }
         times, states = {k: [] for k in loops}, {}
         for _ in range(30):

@@ -36,7 +36,7 @@ from .sensors import IDEAL, SensorSuite
 from .simulate import THETA_LIMIT, Trajectory, check_trajectory, rk4_step_function
 from .vehicle import Vehicle
 
-__all__ = ["simulate_closed_loop", "Reference", "SteppedFromPython", "loop_step", "loop_body", "prepare", "Loop"]
+__all__ = ["simulate_closed_loop", "Reference", "SteppedFromPython", "loop_step", "loop_body", "prepare"]
 
 
 class Reference:

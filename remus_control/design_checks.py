@@ -113,7 +113,7 @@ def check_tune(where: str, table: dict, params: dict) -> dict:
     return {"free": out, "objective": objective, "max_evaluations": n}
 
 
-def check_schedule(where: str, table, speed: float) -> tuple[tuple, bool, float]:
+def check_schedule(where: str, table, speed: float) -> tuple[tuple, float, float]:
     """The ``[schedule]`` table: ``speeds_m_s`` (increasing, within [0.3, 3.0] m/s, holding the design
     speed), ``authority_aware`` (default false), ``authority_exponent`` (default 1, within (0, 2]) and
     ``fin_weight_exponent`` (default 4, within [0, 10]); returns the speeds, the authority exponent (0:

@@ -3,7 +3,8 @@
 Run: python scripts/readme_figures.py    (about two minutes on two cores)
 
 Each line is what the code gives now: the 0.5 m step with and without the depth reference
-model, the heading held through 10 m depth changes with the sensors' noise on and off, the
+model, the Kalman filter's effect on the fins (docs/sensors.md),
+the heading held through 10 m depth changes with the sensors' noise on and off, the
 margins of the scheduled designs at every scheduled speed and midpoint (and at the default
 fin-weight exponent), and what the LQR's Monte Carlo runs fail on.
 """
@@ -105,6 +106,21 @@ def exponent(name: str, n: float) -> Path:
     return variant(name, lambda t: re.sub(r"^fin_weight_exponent = .*$", f"fin_weight_exponent = {n}", t, flags=re.M))
 
 
+def filter_figures() -> None:
+    """docs/sensors.md: fin activity and final depth error of the nominal manoeuvre behind the filter and on the raw sensors."""
+    for name in ("depth_lqr", "depth_mpc", "depth_heading_lqr", "depth_heading_mpc", "depth_hinf"):
+        raw = variant(name, lambda t: t.replace("plant_dt = 0.01", 'plant_dt = 0.01\nestimator = "none"', 1))
+        m = {
+            k: fly(d, d.build_flown(), Scenario("nominal"))["metrics"]
+            for k, d in (("kf", load_design(ROOT / f"designs/{name}.toml")), ("raw", load_design(raw)))
+        }
+        print(
+            f"{name} nominal: fin activity {m['raw']['fin_activity_deg']:.2f} deg on the raw sensors, "
+            f"{m['kf']['fin_activity_deg']:.2f} behind the filter; "
+            f"final depth error {m['raw']['depth_error_m']:.3f} / {m['kf']['depth_error_m']:.3f} m"
+        )
+
+
 def monte_carlo() -> None:
     path = ROOT / "designs/depth_heading_lqr.toml"
     d = load_design(path)
@@ -134,6 +150,7 @@ def main() -> int:
                 for lp, a in m.loops.items()
             )
             print(f"  depth_heading_nmpc{'' if estimated else ' (true state)'} {s:.3g} m/s  {cells}")
+    filter_figures()
     monte_carlo()
     return 0
 
