@@ -168,6 +168,7 @@ class SteppedFromPython:
 
     def __init__(self, autopilot):
         self._ap, self.y, self.ref, self.cmd = autopilot, [], [], []
+        self.source = autopilot  # the autopilot stepped (propulsion reads its depth reference model)
 
     def __getattr__(self, name):
         return getattr(self._ap, name)

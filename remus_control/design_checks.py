@@ -113,13 +113,30 @@ def check_tune(where: str, table: dict, params: dict) -> dict:
     return {"free": out, "objective": objective, "max_evaluations": n}
 
 
-def check_schedule(where: str, table, speed: float) -> tuple[tuple, float, float]:
+def _fin_weight_exponents(where: str, value) -> dict:
+    """``schedule.fin_weight_exponent``: one number for both loops, or a table with one per loop."""
+    table = value if isinstance(value, dict) else {"depth": value, "heading": value}
+    for loop in table:
+        if loop not in ("depth", "heading"):
+            raise DesignError(f"unknown key 'schedule.fin_weight_exponent.{loop}' (allowed: depth, heading)", where=where)
+    out = {}
+    for loop in ("depth", "heading"):
+        n = table.get(loop, FIN_WEIGHT_EXPONENT)
+        if not (is_number(n) and math.isfinite(n) and 0.0 <= n <= 10.0):
+            key = "schedule.fin_weight_exponent" + (f".{loop}" if isinstance(value, dict) else "")
+            raise DesignError(f"key '{key}' must be a number in [0, 10], got {n!r}", where=where)
+        out[loop] = float(n)
+    return out
+
+
+def check_schedule(where: str, table, speed: float) -> tuple[tuple, float, dict]:
     """The ``[schedule]`` table: ``speeds_m_s`` (increasing, within [0.3, 3.0] m/s, holding the design
     speed), ``authority_aware`` (default false), ``authority_exponent`` (default 1, within (0, 2]) and
-    ``fin_weight_exponent`` (default 4, within [0, 10]); returns the speeds, the authority exponent (0:
-    not authority-aware) and the fin-weight exponent."""
+    ``fin_weight_exponent`` (default 4, within [0, 10]: one number, or a table ``{ depth = .., heading = .. }``
+    with one per loop, a loop it leaves out at the default); returns the speeds, the authority exponent (0:
+    not authority-aware) and the fin-weight exponent of each loop (a dict)."""
     if table is None:
-        return (), 0.0, FIN_WEIGHT_EXPONENT
+        return (), 0.0, {"depth": FIN_WEIGHT_EXPONENT, "heading": FIN_WEIGHT_EXPONENT}
     if not isinstance(table, dict):
         raise DesignError("[schedule] must be a table", where=where)
     for key in table:
@@ -128,9 +145,7 @@ def check_schedule(where: str, table, speed: float) -> tuple[tuple, float, float
                 f"unknown key 'schedule.{key}' (allowed: authority_aware, authority_exponent, fin_weight_exponent, speeds_m_s)",
                 where=where,
             )
-    exponent = table.get("fin_weight_exponent", FIN_WEIGHT_EXPONENT)
-    if not (is_number(exponent) and math.isfinite(exponent) and 0.0 <= exponent <= 10.0):
-        raise DesignError(f"key 'schedule.fin_weight_exponent' must be a number in [0, 10], got {exponent!r}", where=where)
+    exponents = _fin_weight_exponents(where, table.get("fin_weight_exponent", FIN_WEIGHT_EXPONENT))
     aware = table.get("authority_aware", False)
     if not isinstance(aware, bool):
         raise DesignError(f"key 'schedule.authority_aware' must be true or false, got {aware!r}", where=where)
@@ -146,7 +161,7 @@ def check_schedule(where: str, table, speed: float) -> tuple[tuple, float, float
         raise DesignError(f"key 'schedule.speeds_m_s' = {speeds} must increase within [0.3, 3.0] m/s", where=where)
     if not any(abs(s - speed) < 1e-9 for s in speeds):
         raise DesignError(f"key 'schedule.speeds_m_s' = {speeds} must hold the design speed {speed} m/s", where=where)
-    return tuple(speeds), float(power) if aware else 0.0, float(exponent)
+    return tuple(speeds), float(power) if aware else 0.0, exponents
 
 
 def check_reference(where: str, table, loops: tuple) -> dict:

@@ -95,9 +95,9 @@ class Design:
     authority_exponent : float
         ``[schedule] authority_aware`` (and ``authority_exponent``): scale the depth command limit
         with the fin left at each trim to this power (0: not authority-aware).
-    fin_weight_exponent : float
-        ``[schedule] fin_weight_exponent``: a member's LQR/MPC fin weights are the file's times
-        ``(u / speed)^fin_weight_exponent`` (4: the fin's force is weighed).
+    fin_weight_exponent : dict
+        ``[schedule] fin_weight_exponent``, loop -> exponent: a member's LQR/MPC fin weights are the
+        file's times ``(u / speed)^exponent`` (4: the fin's force is weighed).
     reference : dict
         ``[reference]``: ``depth_rate_m_s`` and ``depth_bandwidth_rad_s`` of the depth command's
         reference model (:mod:`remus_control.autopilots.shaper`); empty: the step goes to the law as it is.
@@ -131,7 +131,7 @@ class Design:
     estimator_options: dict = field(default_factory=dict)
     schedule: tuple = ()
     authority_exponent: float = 0.0
-    fin_weight_exponent: float = 4.0
+    fin_weight_exponent: dict = field(default_factory=lambda: {"depth": 4.0, "heading": 4.0})
     reference: dict = field(default_factory=dict)
 
     def envelope_speeds(self) -> list[float]:

@@ -52,6 +52,7 @@ class CompiledAutopilot:
 
     def __init__(self, export: Export, library: Path):
         self._export, self._lib = export, ctypes.CDLL(str(library))
+        self.source = export.autopilot  # the autopilot exported (propulsion reads its depth reference model)
         c, d = export.c_name, ctypes.c_double
         self._M = type("Measured", (ctypes.Structure,), {"_fields_": [(s, d) for s in export.signals]})
         self._R = type("Reference", (ctypes.Structure,), {"_fields_": [(k, d) for k in REFERENCES]})

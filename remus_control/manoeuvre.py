@@ -21,6 +21,7 @@ from .formatting import format_value
 from .loops import FIN_NAMES, LOOPS
 from .metrics import loop_metrics
 from .model import INPUT_INDEX, STATE_INDEX
+from .propulsion import thrust_profile
 from .requirements import Margins, check_requirements
 from .sensors import SensorSuite
 from .simulate import Trajectory
@@ -157,7 +158,17 @@ def run_manoeuvre(
         sensors=sensors if sensors is not None else design.sensors,
         environment=environment,
         thrust=(
-            _thrust_profile(plant, speed_profile, ap.trim.x[z]) if speed_profile else start.u[INPUT_INDEX["X_prop"]],
+            thrust_profile(
+                design,
+                ap,
+                plant,
+                x0,
+                (start.x[z] + dz, psi0 + dpsi),
+                T,
+                speed_profile=speed_profile,
+                speed=fly_speed,
+                thrust=start.u[INPUT_INDEX["X_prop"]],
+            ),
             plant.K_prop,
         ),
         fins0=[start.u[INPUT_INDEX[f]] for f in FIN_NAMES],
@@ -181,19 +192,6 @@ def design_margins(design: Design, autopilot, vehicle: Vehicle | None = None, pl
     autopilot = autopilot.frozen(None if plant_trim is None else float(plant_trim.x[0]))
     subs = {loop: loop_autopilot(autopilot, loop) for loop in design.loops}
     return Margins({loop: analyse_loop(v, sub, loop, plant_trim=plant_trim) for loop, sub in subs.items()})
-
-
-def _thrust_profile(plant, profile, depth: float):
-    """Thrust (N) as a function of time: the trim thrust of the speed commanded from each time on."""
-    times = np.array([float(t) for t, _ in profile])
-    thrusts = []
-    for _, s in profile:
-        try:
-            thrusts.append(trim(plant, float(s), depth=depth).u[INPUT_INDEX["X_prop"]])
-        except TrimError as exc:
-            raise TrimError(f"no trim at the commanded {s} m/s: {exc}", exc.condition, exc.closest, detail=exc.detail) from None
-    thrusts = np.array(thrusts)
-    return lambda t: thrusts[np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 1)]
 
 
 def loop_autopilot(autopilot, loop: str):

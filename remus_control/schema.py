@@ -64,6 +64,7 @@ TOP = {
 REFERENCE = {
     "depth_rate_m_s": ("float>", 0.0, 3.0, None),
     "depth_bandwidth_rad_s": ("float>", 0.0, 10.0, 0.3),
+    "dive_thrust": ("float", 0.0, 1.0, 0.0),  # propulsion.py: share of the buoyancy's pull in a dive made up by thrust
 }
 ACTUATOR = {
     "fin_limit_deg": ("float", 0.5, None, None),  # high bound: the vehicle's limit

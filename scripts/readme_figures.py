@@ -4,6 +4,7 @@ Run: python scripts/readme_figures.py    (about two minutes on two cores)
 
 Each line is what the code gives now: the 0.5 m step with and without the depth reference
 model, the Kalman filter's effect on the fins (docs/sensors.md),
+the 1.25 m/s dive with and without the dive thrust,
 the heading held through 10 m depth changes with the sensors' noise on and off, the
 margins of the scheduled designs at every scheduled speed and midpoint (and at the default
 fin-weight exponent), and what the LQR's Monte Carlo runs fail on.
@@ -121,6 +122,26 @@ def filter_figures() -> None:
         )
 
 
+def dive_thrust() -> None:
+    """The 1.25 m/s dive with and without the dive thrust, and the LQR's 10 m dive at a share of 1 and 0.75."""
+    share = lambda s: lambda t: re.sub(r"^dive_thrust = \S+", f"dive_thrust = {s}", t, flags=re.M)  # noqa: E731
+    slow = Scenario("speed 1.25 m/s", "envelope", speed=1.25)
+    for name in ("depth_heading_lqr", "depth_heading_pid", "depth_heading_mpc"):
+        for label, path in (("with its dive thrust", ROOT / f"designs/{name}.toml"), ("without", variant(name, share(0.0)))):
+            d = load_design(path)
+            res = fly_run(d, d.build_flown(), slow)
+            u = res.trajectory.x[:, STATE_INDEX["u"]]
+            print(
+                f"{name} 5 m dive at 1.25 m/s {label}: settles at {res.metrics['depth_settling_time_s']:.1f} s, "
+                f"overshoot {res.metrics['depth_overshoot_pct']:.1f} %, slowest {u.min():.2f} m/s"
+            )
+    deep = Scenario("depth step +10 m", "steps", depth_step=10.0, heading_step=0.0)
+    for s in (1.0, 0.75):
+        d = load_design(variant("depth_heading_lqr", share(s)))
+        settle = fly_run(d, d.build_flown(), deep).metrics["heading_settling_time_s"]
+        print(f"depth_heading_lqr 10 m dive at a dive-thrust share of {s}: held heading settles at {settle:.1f} s")
+
+
 def monte_carlo() -> None:
     path = ROOT / "designs/depth_heading_lqr.toml"
     d = load_design(path)
@@ -133,6 +154,7 @@ def monte_carlo() -> None:
 
 def main() -> int:
     half_metre_step()
+    dive_thrust()
     held_heading()
     print("margins at the scheduled speeds and midpoints:")
     margins(ROOT / "designs/depth_heading_lqr.toml", "depth_heading_lqr")

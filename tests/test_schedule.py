@@ -134,13 +134,14 @@ def test_pressure_scaling_keeps_the_loop_bandwidth(tmp_path):
 
 
 def test_the_scheduled_lqr_holds_every_margin_at_every_speed_and_midpoint_and_the_force_rule_does_not(tmp_path):
-    """depth_heading_lqr's members weigh the fin by (u/speed)^7: GM >= 6 dB, PM >= 45 deg and a delay margin of
-    two samples hold at each scheduled speed and at the frozen-gain midpoints between them. The same weights at
-    the default exponent (4, the fin's force) lose the delay margin at 2.5 m/s: the vehicle quickens with speed."""
+    """depth_heading_lqr's members weigh the depth fin by (u/speed)^7 and the rudder by (u/speed)^5: GM >= 6 dB,
+    PM >= 45 deg and a delay margin of two samples hold at each scheduled speed and at the frozen-gain midpoints
+    between them. Either loop at the default exponent (4, the fin's force) loses its delay margin at 2.5 m/s:
+    the vehicle quickens with speed."""
     from remus_control.trim import trim
 
     d = load_design(DESIGNS / "depth_heading_lqr.toml")
-    assert d.fin_weight_exponent == 7.0
+    assert d.fin_weight_exponent == {"depth": 7.0, "heading": 5.0}
     ap = d.build()
     grid = list(d.schedule)
     speeds = grid + [(a + b) / 2 for a, b in zip(grid, grid[1:])]
@@ -151,16 +152,39 @@ def test_the_scheduled_lqr_holds_every_margin_at_every_speed_and_midpoint_and_th
         assert m.worst["delay_margin_s"] >= 2 * d.sample_time, s
     text = (DESIGNS / "depth_heading_lqr.toml").read_text()
     path = tmp_path / "force_rule.toml"
-    path.write_text(text.replace("fin_weight_exponent = 7.0", "fin_weight_exponent = 4.0"))
-    force = load_design(path)
-    m = design_margins(force, force.build(), plant_trim=trim(force.vehicle(), 2.5, depth=z))
-    assert m.worst["delay_margin_s"] < 2 * d.sample_time
+    exponents = "fin_weight_exponent = { depth = 7.0, heading = 5.0 }"
+    assert exponents in text
+    for loop, n in (("depth", "{ depth = 4.0, heading = 5.0 }"), ("heading", "{ depth = 7.0, heading = 4.0 }")):
+        path.write_text(text.replace(exponents, f"fin_weight_exponent = {n}"))
+        force = load_design(path)
+        m = design_margins(force, force.build(), plant_trim=trim(force.vehicle(), 2.5, depth=z))
+        assert m.loops[loop].delay_margin_s < 2 * d.sample_time, loop
 
 
-@pytest.mark.parametrize("value", ["-1.0", "11.0", '"7"'])
-def test_a_bad_fin_weight_exponent_names_its_key(tmp_path, value):
-    text = (DESIGNS / "depth_heading_lqr.toml").read_text().replace("fin_weight_exponent = 7.0", f"fin_weight_exponent = {value}")
+def test_one_fin_weight_exponent_serves_both_loops(tmp_path):
+    """A number is both loops' exponent; a table leaves the loop it omits at the default 4."""
+    text = (DESIGNS / "depth_heading_lqr.toml").read_text()
+    exponents = "fin_weight_exponent = { depth = 7.0, heading = 5.0 }"
+    for value, want in (("6.0", {"depth": 6.0, "heading": 6.0}), ("{ depth = 6.0 }", {"depth": 6.0, "heading": 4.0})):
+        path = tmp_path / "d.toml"
+        path.write_text(text.replace(exponents, f"fin_weight_exponent = {value}"))
+        assert load_design(path).fin_weight_exponent == want
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        ("-1.0", r"'schedule\.fin_weight_exponent' must be a number in \[0, 10\], got -1\.0"),
+        ("11.0", r"'schedule\.fin_weight_exponent' must be a number in \[0, 10\]"),
+        ('"7"', r"'schedule\.fin_weight_exponent' must be a number in \[0, 10\]"),
+        ("{ depth = 7.0, heading = 12.0 }", r"'schedule\.fin_weight_exponent\.heading' must be a number in \[0, 10\], got 12\.0"),
+        ("{ depth = 7.0, pitch = 4.0 }", r"unknown key 'schedule\.fin_weight_exponent\.pitch' \(allowed: depth, heading\)"),
+    ],
+)
+def test_a_bad_fin_weight_exponent_names_its_key(tmp_path, value, message):
+    exponents = "fin_weight_exponent = { depth = 7.0, heading = 5.0 }"
+    text = (DESIGNS / "depth_heading_lqr.toml").read_text().replace(exponents, f"fin_weight_exponent = {value}")
     path = tmp_path / "d.toml"
     path.write_text(text)
-    with pytest.raises(DesignError, match=r"schedule\.fin_weight_exponent' must be a number in \[0, 10\]"):
+    with pytest.raises(DesignError, match=message):
         load_design(path)

@@ -45,7 +45,9 @@ def test_monte_carlo_pass_rate_reaches_99_percent(name):
     assert s["pass_rate"] >= 0.99, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
 
 
-@pytest.mark.xfail(strict=True, reason="not met: the 5 m dive at 1.25 m/s does not settle in 40 s (1.3 deg of stern plane)")
 def test_the_scheduled_lqr_passes_the_whole_envelope():
+    """Every speed of 1.25-2.5 m/s with every margin: the 1.25 m/s dive settles since the thrust makes up the buoyancy's
+    pull along the dive (``[reference] dive_thrust``; without it the vehicle slows to 1.04 m/s and never settles)."""
     r = _campaign("depth_heading_lqr", lambda d: scenario_set(d, "envelope"))
     assert r.summary()["passed"] == len(r.runs), [x["scenario"] for x in r.runs if not x["passed"]]
+    assert r.summary()["margins_passed"]

@@ -197,7 +197,7 @@ class HinfMethod(Method):
     @classmethod
     def build(cls, loop, setup, settings):
         # the fin's force is weighed (at the default exponent the fin-weight ratio's root is the pressure ratio)
-        settings = dict(settings, ks_gain=settings["ks_gain"] * math.sqrt(setup.fin_weight_ratio))
+        settings = dict(settings, ks_gain=settings["ks_gain"] * math.sqrt(setup.fin_weight_ratio(loop)))
         K, gamma = mixed_sensitivity(setup.models[loop], loop, settings, setup.dt, setup.where)
         ap = LTIAutopilot(
             setup.trim,

@@ -157,7 +157,7 @@ class LQRMethod(Method):
     @classmethod
     def build(cls, loop, setup, settings):
         s = dict(settings)
-        s["R"] = s["R"] * setup.fin_weight_ratio  # default: the fin's force is weighed at every scheduled speed
+        s["R"] = s["R"] * setup.fin_weight_ratio(loop)  # default: the fin's force is weighed at every scheduled speed
         return LQRAutopilot(
             setup.trim, setup.dt, setup.fin_limit, spec=LOOPS[loop], model=setup.models[loop], where=setup.where, **s
         )

@@ -114,8 +114,8 @@ class DesignSetup:
     design_speed: float | None = None
     #: The design vehicle (a method whose prediction model is the nonlinear one needs it).
     vehicle: Any = None
-    #: ``[schedule] fin_weight_exponent``: see :attr:`fin_weight_ratio`.
-    fin_weight_exponent: float = 4.0
+    #: ``[schedule] fin_weight_exponent``: one number, or loop -> exponent; see :meth:`fin_weight_ratio`.
+    fin_weight_exponent: float | dict = 4.0
 
     @property
     def pressure_ratio(self) -> float:
@@ -130,9 +130,8 @@ class DesignSetup:
             return 1.0
         return (float(self.trim.x[0]) / self.design_speed) ** 2
 
-    @property
-    def fin_weight_ratio(self) -> float:
-        """``(u / u_design)^fin_weight_exponent``: what LQR and MPC multiply their fin weights by at this trim.
+    def fin_weight_ratio(self, loop: str) -> float:
+        """``(u / u_design)^fin_weight_exponent``: what LQR and MPC multiply the fin weights of ``loop`` by at this trim.
 
         The PID divides its fin gains, and the H-infinity design multiplies its fin weight, by its
         square root. The default exponent 4 weighs the fin's *force* (the pressure ratio squared). The pitch
@@ -141,7 +140,8 @@ class DesignSetup:
         """
         if self.design_speed is None:
             return 1.0
-        return (float(self.trim.x[0]) / self.design_speed) ** self.fin_weight_exponent
+        n = self.fin_weight_exponent
+        return (float(self.trim.x[0]) / self.design_speed) ** (n[loop] if isinstance(n, dict) else n)
 
 
 class Method:

@@ -368,7 +368,10 @@ class MPCMethod(Method):
     @classmethod
     def build(cls, loop, setup, settings):
         s = dict(settings)
-        s["R"], s["S"] = s["R"] * setup.fin_weight_ratio, s["S"] * setup.fin_weight_ratio  # default: the fin's force is weighed
+        s["R"], s["S"] = (
+            s["R"] * setup.fin_weight_ratio(loop),
+            s["S"] * setup.fin_weight_ratio(loop),
+        )  # default: the fin's force is weighed
         hard = s.pop("pitch_limit", "soft") == "hard"
         mpc = MPCSettings(Q=tuple(s.pop("Q")), hard=hard, fin_rate=setup.fin_rate, **s)
         return MPCAutopilot(

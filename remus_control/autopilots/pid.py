@@ -266,7 +266,7 @@ class PIDMethod(Method):
         s = dict(settings)
         fin_gains = ("kp_theta", "ki_theta", "kq") if loop == "depth" else ("kp", "ki", "kr")
         for k in fin_gains:  # by the fin's force at the default exponent (sqrt of the fin-weight ratio)
-            s[k] = s[k] / math.sqrt(setup.fin_weight_ratio)
+            s[k] = s[k] / math.sqrt(setup.fin_weight_ratio(loop))
         if loop == "depth":  # depth rate per pitch grows with speed
             for k in ("kp_z", "ki_z", "kd_z"):
                 s[k] = s[k] / math.sqrt(q)
