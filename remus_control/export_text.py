@@ -110,6 +110,7 @@ def readme(design: Design, ap, core: ca.Function, c: str, signals, n_state: int,
         f"- design speed {design.speed:g} m/s"
         + (f", envelope {design.envelope_speeds()[0]:g}-{design.envelope_speeds()[-1]:g} m/s" if design.envelope else ""),
         f"- sensors: suite `{design.sensors.name}` (rates, latency and noise above; docs/sensors.md of remus-control)",
+        thrust_line(design),
         "",
         f"Whether it met its requirements there is in the design's report (`remus-control report {file}`) "
         f"and `remus-control verify {file}`; `remus-control export --check` proves this C equals "
@@ -137,3 +138,18 @@ def qp_section(c: str, qps: list) -> list[str]:
         f"If a QP fails (DAQP's exit flag is not optimal), `{c}_step` returns 2 and holds the last command.",
         "",
     ]
+
+
+def thrust_line(design) -> str:
+    """What the verification flew for thrust: not this code's output, the mission layer's."""
+    share = float(design.reference.get("dive_thrust") or 0.0) if design.reference else 0.0
+    line = "- thrust (not commanded by this code: the propulsion is the mission layer's): the trim thrust of the commanded speed"
+    if share:
+        v = design.vehicle()
+        line += (
+            f", plus in a dive {share:g} x max(0, (B - W) w_r / u) N, with B - W = {v.B - v.W:.4g} N the vehicle's net "
+            "buoyancy, w_r the "
+            "rate of this autopilot's depth reference model (m/s, down positive) and u the commanded speed "
+            "(`[reference] dive_thrust`; remus_control/propulsion.py)"
+        )
+    return line

@@ -44,9 +44,12 @@ def test_export_equals_the_python_autopilot(tmp_path, name):
     assert r.trajectory_error <= TRAJECTORY_TOL, r.text()
     assert r.passed
     assert set(r.undefined_symbols) <= LIBM, r.undefined_symbols  # no dependency beyond libm
+    readme = (e.folder / "README.md").read_text()
     if name == "depth_heading_lqr":
         assert len(r.runs) == 2  # the speed change drives the schedule across its grid
-    readme = (e.folder / "README.md").read_text()
+        # the thrust it was verified with is the mission layer's: the README says which law, with its numbers
+        v = e.design.vehicle()
+        assert f"plus in a dive 0.75 x max(0, (B - W) w_r / u) N, with B - W = {v.B - v.W:.4g} N" in readme
     assert e.design.digest in readme and len(e.design.digest) == 64
     header = (e.folder / f"{e.c_name}.h").read_text()
     for s in e.signals:
