@@ -313,6 +313,8 @@ class Design:
             from .autopilots.shaper import Shaped
 
             ap = Shaped(ap, self.reference["depth_rate_m_s"], self.reference["depth_bandwidth_rad_s"])
+            if self.reference["heading_rate_deg_s"] and "heading" in self.loops:
+                ap = Shaped(ap, self.reference["heading_rate_deg_s"] * DEG, self.reference["heading_bandwidth_rad_s"], "heading")
         if estimated and self.estimator == "kalman":
             from .autopilots.estimator import Estimated
 

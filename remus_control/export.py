@@ -72,10 +72,11 @@ def gain_labels(ap) -> list[str]:
         return head + [f"at_{s:.2f}_m_s.{lab}" for s, m in zip(ap.speeds, ap.members) for lab in gain_labels(m)]
     if hasattr(ap, "filter_layout") and ap.casadi_step is not None:  # Kalman filter in front
         return [f"inner.{lab}" for lab in gain_labels(ap.inner)] + [f"filter.{lab}" for lab in _leaf_labels(ap.filter_layout)]
-    if hasattr(ap, "shaper_gains") and ap.casadi_step is not None:  # depth reference model in front
+    if hasattr(ap, "shaper_gains") and ap.casadi_step is not None:  # depth (or heading) reference model in front
         from .autopilots.shaper import SHAPER_LAYOUT
 
-        return [f"inner.{lab}" for lab in gain_labels(ap.inner)] + [f"reference.{lab}" for lab in SHAPER_LAYOUT.names]
+        prefix = "reference" if ap.loop == "depth" else f"reference_{ap.loop}"
+        return [f"inner.{lab}" for lab in gain_labels(ap.inner)] + [f"{prefix}.{lab}" for lab in SHAPER_LAYOUT.names]
     if hasattr(ap, "depth") and hasattr(ap, "heading"):
         return [f"depth.{lab}" for lab in gain_labels(ap.depth)] + [f"heading.{lab}" for lab in gain_labels(ap.heading)]
     labels = _leaf_labels(ap.gain_layout)

@@ -61,8 +61,8 @@ def _held(times: np.ndarray, values: np.ndarray, t) -> np.ndarray:
 
 
 def _shaper(ap):
-    """The :class:`Shaped` wrapper inside ``ap`` (through filters and combinations), or None."""
-    if isinstance(ap, Shaped):
+    """The depth :class:`Shaped` wrapper inside ``ap`` (through filters, combinations, a heading shaper), or None."""
+    if isinstance(ap, Shaped) and ap.loop == "depth":
         return ap
     for name in ("inner", "depth"):
         part = ap.__dict__.get(name)
@@ -88,7 +88,7 @@ def reference_rate(ap, speed: float) -> tuple[float, float] | None:
         w = interpolation_weights(ap.speeds, speed)
         return float(sum(wi * s.rate for wi, s in zip(w, shapers))), shapers[0].omega
     inner = ap.__dict__.get("inner")
-    if not isinstance(ap, Shaped) and isinstance(inner, Scheduled):
+    if not (isinstance(ap, Shaped) and ap.loop == "depth") and isinstance(inner, Scheduled):
         return reference_rate(inner, speed)
     s = _shaper(ap)
     return None if s is None else (s.rate, s.omega)

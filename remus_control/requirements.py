@@ -196,8 +196,13 @@ def scale_requirements(
 def row_margin(row: dict) -> float:
     """How far a requirement row is from its bound, normalised by the bound (negative: violated).
 
-    A row of an :data:`EITHER` pair carries its combined ``margin`` (the better of the two).
+    A row of an :data:`EITHER` pair carries its combined ``margin`` (the better of the two). A row
+    the actuator enforces (``enforced_by_actuator``: a fin-angle bound at the fin limit, which the
+    servo never passes) is infinitely far from its bound: it would pin every saturating run's
+    margin at 0 and blind the worst-case search to the requirements that can fail.
     """
+    if row.get("enforced_by_actuator"):
+        return math.inf
     if "margin" in row:
         return row["margin"]
     v, b = row["value"], row["bound"]

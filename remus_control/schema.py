@@ -64,6 +64,8 @@ TOP = {
 REFERENCE = {
     "depth_rate_m_s": ("float>", 0.0, 3.0, None),
     "depth_bandwidth_rad_s": ("float>", 0.0, 10.0, 0.3),
+    "heading_rate_deg_s": ("float", 0.0, 180.0, 0.0),  # 0: the heading command passes unchanged
+    "heading_bandwidth_rad_s": ("float>", 0.0, 10.0, 0.5),
     "dive_thrust": ("float", 0.0, 1.0, 0.0),  # propulsion.py: share of the buoyancy's pull in a dive made up by thrust
 }
 ACTUATOR = {

@@ -235,8 +235,8 @@ def test_tracking_bandwidth_equals_an_independent_closed_loop(report):
         assert m["frequency"][loop]["input_T_bandwidth_rad_s"] > 2 * wb  # not the same figure at all
 
 
-def test_small_step_stays_linear_and_the_design_step_saturates(report):
-    """Inside the linear region nonlinear and linear agree; on the design step the linear loop
+def test_small_step_stays_linear_and_the_large_step_departs_from_it(report):
+    """Inside the linear region nonlinear and linear agree; on the large step the linear loop
     asks for far more fin than exists, which the report says instead of blaming the model."""
     m = json.loads((report.path / "metrics.json").read_text())
     for loop, e in m["time"].items():
@@ -247,7 +247,11 @@ def test_small_step_stays_linear_and_the_design_step_saturates(report):
         # depth reference model smooths it), and the page says which
         assert e["large_step"]["linear_peak_fin_deg"] > small["fin_limit_deg"]
         assert small["linear_peak_fin_deg"] < small["fin_limit_deg"]
-        assert design["max_difference_pct_of_step"] > 5 * small["max_difference_pct_of_step"]
+        # past the linear region the nonlinear loop departs from the linear one (a reference model can keep the design
+        # step inside it: depth_heading_lqr's 45 deg turn, shaped to 10 deg/s, asks the linear loop for 5.5 deg of rudder)
+        assert e["large_step"]["max_difference_pct_of_step"] > 5 * small["max_difference_pct_of_step"], loop
+        if design["linear_peak_fin_deg"] > small["fin_limit_deg"]:
+            assert design["max_difference_pct_of_step"] > 5 * small["max_difference_pct_of_step"], loop
     page = (report.path / "report.md").read_text()
     beyond = sum(e["design_step"]["linear_peak_fin_deg"] > e["small_step"]["fin_limit_deg"] for e in m["time"].values())
     assert page.count("On the design step the linear fin demand passes") == beyond

@@ -36,13 +36,24 @@ def test_the_scheduled_pid_and_lqr_pass_every_step_size_with_every_margin(name):
 @pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid"])
 @pytest.mark.xfail(
     strict=True,
-    reason="not met: the final heading (0.5 deg) and depth (5 cm) errors under the drawn compass noise and currents bind",
+    reason="not met (LQR 0.968 of 100 runs, PID 0.766): dives near the stern plane's limit at high buoyancy (LQR), the "
+    "final heading and depth errors and heading overshoots at 2.2-2.5 m/s with rudder misalignment",
 )
 def test_monte_carlo_pass_rate_reaches_99_percent(name):
     """100 Monte Carlo runs (seed 0, the default uncertainty; the issue's 1000 are `verify --monte-carlo 1000`):
     a pass rate of the feasible runs >= 99 %."""
     s = _campaign(name, lambda d: MonteCarlo(100, 0).draw(d, 0, 100)).summary()
     assert s["pass_rate"] >= 0.99, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
+
+
+def test_the_scheduled_lqr_passes_the_default_set():
+    """Steps, envelope, delay, misalignment, initial conditions, the other coefficient sets, current, buoyancy, servo
+    lag and rate, sensor noise: all 54 scenarios with every margin at every envelope speed (the issue's first target)."""
+    d = load_design(ROOT / "designs" / "depth_heading_lqr.toml")
+    runs = run_campaign(d.path, scenario_set(d, "default"), jobs=2)
+    r = CampaignResult(design=d, label="default", runs=runs, margins=margin_rows(d, d.build(), d.envelope_speeds()))
+    assert len(r.runs) == 54 and r.summary()["passed"] == 54, [x["scenario"] for x in r.runs if not x["passed"]]
+    assert r.summary()["margins_passed"]
 
 
 def test_the_scheduled_lqr_passes_the_whole_envelope():

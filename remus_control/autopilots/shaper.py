@@ -16,7 +16,13 @@ and the autopilot tracks ``z_r``. It is outside the feedback loop, so loop margi
 not change; ``linear()`` is the filter (rate limit inactive) in series with the law.
 With ``[schedule] authority_aware = true`` the rate of each scheduled member is scaled
 with the stern-plane authority left at its trim, like the method's own command limit.
-The heading reference passes unchanged.
+The heading reference passes unchanged, unless ``[reference] heading_rate_deg_s`` is set:
+then a second model of the same form shapes it (``loop="heading"``, started at the
+measured heading, the error to the command wrapped to +-180 deg, rate limited to
+``heading_rate_deg_s``), so a large heading step is flown as a turn at a bounded rate.
+Why: a law that sees a 45 deg error at once saturates the rudder, and a vehicle whose yaw
+damping is weaker than its design model's (Prestero's unadjusted coefficients: Nrr and Yvv
+a tenth) spins up past 40 deg/s, loses its speed and circles for good.
 """
 
 from __future__ import annotations
@@ -30,76 +36,90 @@ import numpy as np
 from ..actuators import NO_LIMIT
 from ..layout import Layout
 from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES
-from ..model import STATE_INDEX, STATE_NAMES
+from ..model import STATE_NAMES
 from .base import Autopilot, sat, step_function, step_symbols, symbol_kind
 
-__all__ = ["Shaped", "SHAPER_LAYOUT", "shaper_function"]
+__all__ = ["Shaped", "SHAPER_LAYOUT", "SHAPER_STATES", "shaper_function"]
 
-#: The shaper's numbers: sample time (s), bandwidth (rad/s), rate limit (m/s).
+#: The shaper's numbers: sample time (s), bandwidth (rad/s), rate limit (m/s; heading: rad/s).
 SHAPER_LAYOUT = Layout("h", "omega", "rate")
-#: The shaper's state: started (0 before the first sample, then 1), z_r (m), w_r (m/s).
-SHAPER_STATE = Layout("started", "z_r", "w_r")
+#: Each loop's shaper state: started (0 before the first sample, then 1), the shaped reference
+#: (z_r m, psi_r rad) and its rate (w_r m/s, r_r rad/s).
+SHAPER_STATES = {"depth": Layout("started", "z_r", "w_r"), "heading": Layout("started", "psi_r", "r_r")}
+#: The depth shaper's state (the one every ``[reference]`` has).
+SHAPER_STATE = SHAPER_STATES["depth"]
 
 
 @cache
-def _shaper_jacobians() -> ca.Function:
-    """``(xs, y, ref, gains) -> (A, B, C, D)`` of the reference model about ``xs`` (``started`` held at 1)."""
-    xs, y = ca.SX.sym("xs", SHAPER_STATE.size), ca.SX.sym("y", len(STATE_NAMES))
+def _shaper_jacobians(loop: str = "depth") -> ca.Function:
+    """``(xs, y, ref, gains) -> (A, B, C, D)`` of the loop's reference model about ``xs`` (``started`` held at 1)."""
+    layout = SHAPER_STATES[loop]
+    xs, y = ca.SX.sym("xs", layout.size), ca.SX.sym("y", len(STATE_NAMES))
     r, g = ca.SX.sym("ref", len(REFERENCE_NAMES)), ca.SX.sym("gains", SHAPER_LAYOUT.size)
-    xn, out = shaper_function()(xs, y, r, g)
-    keep = [SHAPER_STATE.index("z_r"), SHAPER_STATE.index("w_r")]  # ``started`` stays 1
+    xn, out = shaper_function(loop)(xs, y, r, g)
+    keep = [1, 2]  # the shaped reference and its rate; ``started`` stays 1
     xn = xn[keep]
     dx, dout = ca.jacobian(xn, xs)[:, keep], ca.jacobian(out, xs)[:, keep]
     return ca.Function("shaper_jacobians", [xs, y, r, g], [dx, ca.jacobian(xn, r), dout, ca.jacobian(out, r)])
 
 
 @cache
-def shaper_function() -> ca.Function:
-    """``(xs, y, ref, gains) -> (xs_next, ref_shaped)``: one sample of the depth reference model."""
-    xs, y = ca.SX.sym("xs", SHAPER_STATE.size), ca.SX.sym("y", len(STATE_NAMES))
+def shaper_function(loop: str = "depth") -> ca.Function:
+    """``(xs, y, ref, gains) -> (xs_next, ref_shaped)``: one sample of the loop's reference model.
+
+    The heading's error to its command is wrapped to +-pi, so the shaped heading turns the short way.
+    """
+    layout = SHAPER_STATES[loop]
+    _, value, rate = layout.names
+    xs, y = ca.SX.sym("xs", layout.size), ca.SX.sym("y", len(STATE_NAMES))
     ref, g = ca.SX.sym("ref", len(REFERENCE_NAMES)), ca.SX.sym("gains", SHAPER_LAYOUT.size)
-    s, k = SHAPER_STATE.split(xs), SHAPER_LAYOUT.split(g)
-    k_ref = REFERENCE_NAMES.index(LOOPS["depth"].reference)
+    s, k = layout.split(xs), SHAPER_LAYOUT.split(g)
+    k_ref = REFERENCE_NAMES.index(LOOPS[loop].reference)
     started = s["started"] > 0.5
-    z_r = ca.if_else(started, s["z_r"], y[STATE_INDEX["z"]])  # the first sample starts at the measured depth
-    w_r = ca.if_else(started, s["w_r"], 0)
-    a = k["omega"] ** 2 * (ref[k_ref] - z_r) - 2 * k["omega"] * w_r
-    w_next = sat(w_r + k["h"] * a, k["rate"])
-    z_next = z_r + k["h"] * w_next
-    shaped = ca.vertcat(*[z_next if i == k_ref else ref[i] for i in range(len(REFERENCE_NAMES))])
+    x_r = ca.if_else(started, s[value], y[LOOPS[loop].tracked_index])  # the first sample starts at the measured value
+    v_r = ca.if_else(started, s[rate], 0)
+    error = ref[k_ref] - x_r
+    if loop == "heading":
+        error = ca.atan2(ca.sin(error), ca.cos(error))
+    a = k["omega"] ** 2 * error - 2 * k["omega"] * v_r
+    v_next = sat(v_r + k["h"] * a, k["rate"])
+    x_next = x_r + k["h"] * v_next
+    shaped = ca.vertcat(*[x_next if i == k_ref else ref[i] for i in range(len(REFERENCE_NAMES))])
     return ca.Function(
-        "depth_shaper",
+        f"{loop}_shaper",
         [xs, y, ref, g],
-        [ca.vertcat(1, z_next, w_next), shaped],
+        [ca.vertcat(1, x_next, v_next), shaped],
         ["xs", "y", "ref", "gains"],
         ["xs_next", "ref_shaped"],
     )
 
 
 class Shaped(Autopilot):
-    """An autopilot whose depth reference passes a rate-limited second-order reference model first.
+    """An autopilot whose depth (or heading) reference passes a rate-limited second-order reference model first.
 
     Parameters
     ----------
     inner : Autopilot
-        Any autopilot closing the depth loop (compiled or stepped from Python).
+        Any autopilot closing the loop (compiled or stepped from Python).
     rate : float
-        Largest rate of the shaped depth reference (m/s).
+        Largest rate of the shaped reference (m/s; heading rad/s).
     omega : float
         Bandwidth of the reference model (rad/s; critically damped).
+    loop : str
+        ``"depth"`` (default) or ``"heading"``: the reference it shapes.
     """
 
-    def __init__(self, inner: Autopilot, rate: float, omega: float):
+    def __init__(self, inner: Autopilot, rate: float, omega: float, loop: str = "depth"):
         super().__init__(inner.trim, inner.dt, inner.fin_limit)
-        self.inner, self.rate, self.omega = inner, float(rate), float(omega)
+        self.inner, self.rate, self.omega, self.loop = inner, float(rate), float(omega), loop
         self.loops, self.method, self.settings, self.declared = inner.loops, inner.method, inner.settings, inner.declared
         self.limits = inner.limits
         self.joint = getattr(inner, "joint", False)
         self.shaper_gains = SHAPER_LAYOUT.pack(h=inner.dt, omega=omega, rate=rate)
-        self.shaper_x0 = np.zeros(SHAPER_STATE.size)
-        f = shaper_function()
+        self.shaper_x0 = np.zeros(SHAPER_STATES[loop].size)
+        f = shaper_function(loop)
         if inner.casadi_step is not None:
-            ns = SHAPER_STATE.size
+            ns = SHAPER_STATES[loop].size
             self.gain_layout = Layout(("inner", len(inner.gains)), ("shaper", SHAPER_LAYOUT.size))
             xc, y, ref, g = step_symbols(ns + inner.n_state, self.gain_layout, symbol_kind(inner.casadi_step))
             gs = self.gain_layout.split(g)
@@ -121,29 +141,35 @@ class Shaped(Autopilot):
             return super().step(y, ref)
         if self.xc is None:
             self.reset()
-        xs, shaped = shaper_function()(self.xs, np.asarray(y, float), np.asarray(ref, float), self.shaper_gains)
+        xs, shaped = shaper_function(self.loop)(self.xs, np.asarray(y, float), np.asarray(ref, float), self.shaper_gains)
         self.xs = np.array(xs).ravel()
         return self.inner.step(y, np.array(shaped).ravel())
 
     def parameters(self) -> dict:
         out = dict(self.inner.parameters())
-        out["reference"] = {"depth_rate_m_s": self.rate, "depth_bandwidth_rad_s": self.omega}
+        if self.loop == "depth":
+            out["reference"] = dict(out.get("reference", {}), depth_rate_m_s=self.rate, depth_bandwidth_rad_s=self.omega)
+        else:
+            mine = {"heading_rate_deg_s": float(np.degrees(self.rate)), "heading_bandwidth_rad_s": self.omega}
+            out["reference"] = dict(out.get("reference", {}), **mine)
         return out
 
     @property
     def linearisation_state(self) -> np.ndarray:
-        started = SHAPER_STATE.pack(started=1.0, z_r=self.trim.x[STATE_INDEX["z"]], w_r=0.0)
+        layout = SHAPER_STATES[self.loop]
+        _, value, rate = layout.names
+        started = layout.pack(started=1.0, **{value: self.trim.x[LOOPS[self.loop].tracked_index], rate: 0.0})
         return np.concatenate([started, self.inner.linearisation_state]) if self.casadi_step is not None else started
 
     def trim_command(self) -> np.ndarray:
         return self.inner.trim_command()
 
     def __getattr__(self, name):
-        # the loops of a combined ``inner``: the depth loop keeps the shaper, the heading loop has none
+        # the loops of a combined ``inner``: the shaped loop keeps the shaper, the other has none
         inner = self.__dict__.get("inner")
         if name in LOOPS and inner is not None and hasattr(inner, name):
             part = getattr(inner, name)
-            return Shaped(part, self.rate, self.omega) if name == "depth" else part
+            return Shaped(part, self.rate, self.omega, self.loop) if name == self.__dict__.get("loop") else part
         raise AttributeError(name)
 
     def shaper_linear(self) -> control.StateSpace:
@@ -152,7 +178,8 @@ class Shaped(Autopilot):
         gains[SHAPER_LAYOUT.index("rate")] = NO_LIMIT
         y0 = self.trim.x
         r0 = np.array([y0[LOOPS[name].tracked_index] for name in LOOPS])
-        A, B, C, D = (np.array(m) for m in _shaper_jacobians()(self.linearisation_state[: SHAPER_STATE.size], y0, r0, gains))
+        xs = self.linearisation_state[: SHAPER_STATES[self.loop].size]
+        A, B, C, D = (np.array(m) for m in _shaper_jacobians(self.loop)(xs, y0, r0, gains))
         return control.ss(A, B, C, D, self.dt, inputs=list(REFERENCE_NAMES), outputs=list(REFERENCE_NAMES), name="shaper")
 
     def linear(self) -> control.StateSpace:
