@@ -131,6 +131,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--range", action="append", metavar="KEY=LO:HI", help="change an [uncertainty] range, e.g. speed_m_s=1.0:2.5 (repeatable)"
     )
     s.add_argument(
+        "--coefficients-only",
+        action="store_true",
+        help="only the hydrodynamic coefficients uncertain, every other axis at the nominal run (--range still applies)",
+    )
+    s.add_argument(
         "--speeds", default=None, metavar="A:B:STEP", help="the envelope at these speeds (m/s) instead of the design's"
     )
     s.set_defaults(func=cmd_verify)

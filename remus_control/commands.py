@@ -288,10 +288,10 @@ def cmd_verify(args) -> int:
     from .designs import load_design
     from .executors import run_campaign
     from .fileio import OutputFolder, atomic_write, output_file
-    from .scenarios import MonteCarlo, Scenario, sample_scenario, scenario_set
+    from .scenarios import MonteCarlo, Scenario, coefficients_only, sample_scenario, scenario_set
 
     d = load_design(args.design)
-    ranges = _ranges(args.range)
+    ranges = {**(coefficients_only(d) if args.coefficients_only else {}), **_ranges(args.range)}
     if ranges:
         d = d.with_uncertainty(ranges)
     if args.executor == "dask" and not args.scheduler:

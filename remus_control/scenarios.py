@@ -24,6 +24,7 @@ from .model import STATE_INDEX, STATE_NAMES
 from .parameters import HYDRODYNAMIC
 
 __all__ = [
+    "coefficients_only",
     "Scenario",
     "Axis",
     "MonteCarlo",
@@ -216,6 +217,22 @@ def uncertainty_box(design: Design) -> list[Axis]:
     axes += [Axis("sensor_noise_scale", *u["sensor_noise_scale"], "sensor_noise_scale")]
     axes += [Axis(key, *u[key], key) for key in DISTURBED.values()]
     return axes
+
+
+def coefficients_only(design: Design) -> dict:
+    """``[uncertainty]`` ranges that leave only the hydrodynamic coefficients uncertain (``--coefficients-only``).
+
+    Every other axis is pinned at the nominal run: the design speed, the design vehicle's
+    net buoyancy (N), no misalignment, current, servo lag or initial disturbance, the
+    design's computation delay and the sensors' own noise (scale 1). The envelope issue's
+    worst-case target ("no failing point within +-20 % coefficients") is this box.
+    """
+    v = design.vehicle()
+    pinned = {"speed_m_s": design.speed, "net_buoyancy_N": v.B - v.W, "computation_delay_s": design.computation_delay}
+    pinned["sensor_noise_scale"] = 1.0
+    out = {key: [float(pinned.get(key, 0.0))] * 2 for key in design.uncertainty if key != "coefficients_pct"}
+    out["coefficients_pct"] = list(design.uncertainty["coefficients_pct"])
+    return out
 
 
 def scenario_at(design: Design, point: dict, name: str, index: int | None = None, noise_seed: int = 0) -> Scenario:

@@ -1,7 +1,8 @@
 """Verdict records: one design's results on every verification check, traced to its file by SHA-256.
 
 ``scripts/verdicts.py`` computes them (the steps, default and envelope sets, a worst-case
-search beside a Monte Carlo campaign of the same budget) and writes them with ``--json``;
+search beside a Monte Carlo campaign of the same budget, and a worst-case search with only the
+hydrodynamic coefficients uncertain) and writes them with ``--json``;
 the README's verdict table and the comparison page of ``remus-control report DIR
 --verdicts FILE`` are both made from them. A record whose ``file_sha256`` is not the
 design file's as it is now is shown as stale, never as the design's verdict.
@@ -17,7 +18,7 @@ from .fileio import read_json
 __all__ = ["CELLS", "FORMAT", "read_verdicts", "verdict_rows"]
 
 #: The file's ``format`` value.
-FORMAT = "remus-control verdicts 1"
+FORMAT = "remus-control verdicts 2"  # 2: the coefficients-only worst case
 #: The text cells of a record, in table order, with their column titles.
 CELLS = {
     "steps": "steps",
@@ -26,6 +27,7 @@ CELLS = {
     "failed_most": "failed most (default)",
     "worst_case": "worst case",
     "monte_carlo": "Monte Carlo, same budget",
+    "worst_case_coefficients": "worst case, coefficients +-20 % only",
 }
 
 

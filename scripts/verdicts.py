@@ -9,8 +9,10 @@ records of the designs not re-run (a partial re-run updates it).
 For each design in designs/: the ``steps`` set, the ``envelope`` set, the ``default`` set (steps, envelope,
 one sample of computation delay, misalignment, initial conditions, coefficients,
 current, buoyancy, actuators, sensor noise) with its linear margins across the speed
-envelope, and a worst-case search of the uncertainty box beside a Monte Carlo campaign
-of the same budget and seed. Each cell is what ``remus-control verify`` prints.
+envelope, a worst-case search of the uncertainty box beside a Monte Carlo campaign
+of the same budget and seed, and a worst-case search with only the hydrodynamic coefficients
+uncertain (``verify --worst-case --coefficients-only``: the envelope issue's "+-20 %
+coefficients" target). Each cell is what ``remus-control verify`` prints.
 """
 
 import argparse
@@ -22,7 +24,7 @@ from remus_control.campaign import MARGIN_SETS, CampaignResult, margin_rows
 from remus_control.designs import load_design
 from remus_control.executors import run_campaign
 from remus_control.fileio import atomic_write
-from remus_control.scenarios import scenario_set
+from remus_control.scenarios import coefficients_only, scenario_set
 from remus_control.verdicts import FORMAT, read_verdicts
 from remus_control.version import __version__
 from remus_control.worst_case import worst_case
@@ -71,10 +73,10 @@ def main(argv=None) -> int:
     records = read_verdicts(args.json) if args.json and Path(args.json).exists() else {}
     head = (
         "| design | steps | default | envelope | failed most (default) "
-        f"| worst case (budget {args.budget}) | Monte Carlo, same budget |"
+        f"| worst case (budget {args.budget}) | Monte Carlo, same budget | worst case, coefficients +-20 % only |"
     )
     print(head)
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     paths = [ROOT / f"designs/{n}.toml" for n in args.designs] or sorted((ROOT / "designs").glob("*.toml"))
     for path in paths:
         steps = campaign(path, "steps", args.jobs)
@@ -84,9 +86,11 @@ def main(argv=None) -> int:
         mc = w.monte_carlo
         wc = f"{'FAIL' if w.found_failure else 'PASS'} {w.margin:+.2g} ({w.binding})"
         mcc = f"{mc['failed']}/{mc['runs']} failed, worst {mc['margin']:+.2g}"
-        print(f"| {path.stem} | {cell(steps)} | {cell(default)} | {cell(envelope)} | {binding(default)} | {wc} | {mcc} |")
-        sys.stdout.flush()
         d = load_design(path)
+        c = worst_case(path, budget=args.budget, seed=0, jobs=args.jobs, ranges=coefficients_only(d), compare_monte_carlo=False)
+        wcc = f"{'FAIL' if c.found_failure else 'PASS'} {c.margin:+.2g} ({c.binding})"
+        print(f"| {path.stem} | {cell(steps)} | {cell(default)} | {cell(envelope)} | {binding(default)} | {wc} | {mcc} | {wcc} |")
+        sys.stdout.flush()
         records[d.name] = {
             "design": d.name,
             "file_sha256": d.digest,
@@ -97,6 +101,7 @@ def main(argv=None) -> int:
             "failed_most": binding(default),
             "worst_case": wc,
             "monte_carlo": mcc,
+            "worst_case_coefficients": wcc,
         }
         if args.json:  # after every design: a long run stopped early keeps what it finished
             out = {

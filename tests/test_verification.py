@@ -403,3 +403,33 @@ def test_campaign_page_lists_what_was_drawn_for_the_worst_runs(tmp_path):
     title = replay_title("heading_pid", f"Monte Carlo run {k}, seed 3", worst[0]["draws"])
     assert f"Monte Carlo run {k}, seed 3" in title and "speed_m_s = " in title
     assert (tmp_path / f"heading_pid_run{k}.png").stat().st_size > 1000
+
+
+def test_coefficients_only_leaves_only_the_coefficients_uncertain():
+    """``--coefficients-only``: the Monte Carlo and the worst-case search vary the six coefficient factors within +-20 %
+    and fly everything else as the nominal run does (design speed, the vehicle's buoyancy, no misalignment, ...)."""
+    from remus_control.scenarios import coefficients_only
+
+    d = load_design(DESIGNS / "depth_heading_lqr.toml")
+    ranges = coefficients_only(d)
+    v = d.vehicle()
+    assert ranges["coefficients_pct"] == [-20.0, 20.0] and ranges["speed_m_s"] == [1.5, 1.5]
+    assert ranges["net_buoyancy_N"] == [v.B - v.W] * 2 and ranges["sensor_noise_scale"] == [1.0, 1.0]
+    draws = [dict(sc.draws) for sc in MonteCarlo(20, 0, tuple((k, tuple(r)) for k, r in ranges.items())).draw(d, 0, 20)]
+    for key in draws[0]:
+        values = {dr[key] for dr in draws}
+        if key.startswith("coefficients_"):
+            assert len(values) == 20 and all(-20.0 <= x <= 20.0 for x in values), key
+        elif key != "current_bearing_deg":  # no current: its bearing does not matter
+            assert len(values) == 1, key
+
+
+def test_a_fin_angle_bound_at_the_fin_limit_does_not_pin_the_worst_case_margin():
+    """The servo never passes the fin limit, so a fin-angle bound there cannot fail; a run that saturates would read a
+    margin of exactly 0 on it and hide the requirement that comes closest. It is left out of the margin."""
+    d = load_design(DESIGNS / "depth_heading_lqr.toml")
+    assert d.requirements["fin_angle_deg_max"] == d.actuator["fin_limit_deg"]
+    run = fly(d, d.build_flown(), Scenario("speed 1.25 m/s", "envelope", speed=1.25))  # the fin at its limit in the dive
+    row = next(r for r in run["rows"] if r["requirement"] == "fin_angle_deg_max")
+    assert run["metrics"]["fin_angle_deg"] == pytest.approx(d.actuator["fin_limit_deg"]) and row["passed"]
+    assert row["enforced_by_actuator"] and 0.0 < slack(run) < math.inf
