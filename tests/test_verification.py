@@ -433,3 +433,15 @@ def test_a_fin_angle_bound_at_the_fin_limit_does_not_pin_the_worst_case_margin()
     row = next(r for r in run["rows"] if r["requirement"] == "fin_angle_deg_max")
     assert run["metrics"]["fin_angle_deg"] == pytest.approx(d.actuator["fin_limit_deg"]) and row["passed"]
     assert row["enforced_by_actuator"] and 0.0 < slack(run) < math.inf
+
+
+def test_the_cli_coefficients_only_flag_pins_the_box_and_a_range_still_wins(tmp_path):
+    design = str(DESIGNS / "heading_pid.toml")
+    out = tmp_path / "mc.json"
+    args = ["verify", design, "--monte-carlo", "3", "--quiet", "--json", str(out), "--coefficients-only"]
+    main([*args, "--range", "servo_lag_s=0.1:0.1"])
+    data = json.loads(out.read_text())
+    d = load_design(design)
+    assert data["uncertainty"]["speed_m_s"] == [d.speed, d.speed] and data["uncertainty"]["current_m_s"] == [0.0, 0.0]
+    assert data["uncertainty"]["coefficients_pct"] == [-20.0, 20.0] and data["uncertainty"]["servo_lag_s"] == [0.1, 0.1]
+    assert {r["draws"]["servo_lag_s"] for r in data["results"]} == {0.1}
