@@ -36,7 +36,7 @@ def test_the_scheduled_pid_and_lqr_pass_every_step_size_with_every_margin(name):
 @pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid"])
 @pytest.mark.xfail(
     strict=True,
-    reason="not met (LQR 0.968 of 100 runs, PID 0.766): dives that start with the stern plane near its limit (high "
+    reason="not met (LQR 0.968 of 100 runs, PID 0.968): dives that start with the stern plane near its limit (high "
     "buoyancy, misalignment) and cannot be pulled out of, final depth errors with misalignment, servo-lag limit cycles",
 )
 def test_monte_carlo_pass_rate_reaches_99_percent(name):
