@@ -64,7 +64,8 @@ def test_the_reference_model_leaves_the_loop_and_its_margins_alone_and_is_in_the
     # the measurement path is the same law; the reference paths are filtered (same DC gain, less at 1 rad/s)
     for k in range(2, la.ninputs):
         assert np.allclose(la(np.exp(1j * 0.5 * a.dt))[:, k], lb(np.exp(1j * 0.5 * b.dt))[:, k], atol=1e-9)
-    assert np.allclose(la.dcgain()[:, :2], lb.dcgain()[:, :2], rtol=1e-6, atol=1e-9)
+    # (the DC gains are ~1900 and ~36 through integrators: the cross terms are zero to rounding, ~1e-9)
+    assert np.allclose(la.dcgain()[:, :2], lb.dcgain()[:, :2], rtol=1e-6, atol=1e-6)
     w = np.exp(1j * 1.0 * a.dt)
     assert abs(la(w)[0, 0]) < 0.2 * abs(lb(w)[0, 0])
     assert abs(la(w)[1, 1]) < 0.5 * abs(lb(w)[1, 1])
