@@ -34,6 +34,14 @@ def test_the_scheduled_pid_and_lqr_pass_every_step_size_with_every_margin(name):
 
 
 @pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid"])
+def test_monte_carlo_pass_rate_holds_what_this_release_reached(name):
+    """Not the target (below): a guard on what the dive thrust, the heading reference model and the retunes reached.
+    100 runs, seed 0: 0.968 for both (91 of 94 judged; they were 0.81 and 0.65 of 200 before this release)."""
+    s = _campaign(name, lambda d: MonteCarlo(100, 0).draw(d, 0, 100)).summary()
+    assert s["pass_rate"] >= 0.95, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
+
+
+@pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid"])
 @pytest.mark.xfail(
     strict=True,
     reason="not met (LQR 0.968 of 100 runs, PID 0.968): dives that start with the stern plane near its limit (high "
