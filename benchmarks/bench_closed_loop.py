@@ -87,6 +87,24 @@ def main():
             f"  ({n} steps of {dt} s, autopilot at {d.sample_time} s)"
         )
     print("target: closed / open <= 2")
+    dive_thrust_cost(ROOT / "designs/depth_heading_lqr.toml")
+
+
+def dive_thrust_cost(path) -> None:
+    """What ``[reference] dive_thrust`` adds to a run: the thrust profile (its reference model run compiled) and its use."""
+    from remus_control.propulsion import thrust_profile
+
+    d = load_design(path)
+    ap, v = d.build_flown(), d.vehicle()
+    tp = rc.trim(v, 1.25, depth=ap.trim.x[8])
+    ref, T = (tp.x[8] + 5.0, tp.x[11] + 0.785), 72.0
+    t = np.arange(0.0, T, d.plant_dt)
+
+    def once():
+        thrust_profile(d, ap, v, tp.x, ref, T, speed=1.25, thrust=tp.thrust)(t)
+
+    once()
+    print(f"{d.name} dive thrust per 72 s run at 1.25 m/s: {best_of(once, 30) * 1e3:.3f} ms (profile and its evaluation)")
 
 
 if __name__ == "__main__":

@@ -112,10 +112,7 @@ def fly(design: Design, autopilot, sc: Scenario) -> dict:
         req, _ = scenario_requirements(design, sc)
         res = fly_run(design, autopilot, sc)
         out["metrics"] = res.metrics
-        out["rows"] = check_requirements(req, res.metrics, where=design.path)
-        for row in out["rows"]:  # a fin-angle bound at or past the fin limit cannot be reached: no margin to search on
-            if row["requirement"] == "fin_angle_deg_max" and row["bound"] >= design.actuator["fin_limit_deg"]:
-                row["enforced_by_actuator"] = True
+        out["rows"] = check_requirements(req, res.metrics, where=design.path, fin_limit_deg=design.actuator["fin_limit_deg"])
         out["passed"] = all(r["passed"] for r in out["rows"])
         out["status"] = "PASS" if out["passed"] else "FAIL"
     except TrimError as exc:  # no steady condition within the actuator limits: INFEASIBLE, not FAIL

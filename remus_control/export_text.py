@@ -14,6 +14,7 @@ import casadi as ca
 
 from .designs import Design
 from .export_qp import DAQP_VERSION, arena_cells, qp_sizes
+from .propulsion import dive_share
 from .version import __version__
 
 __all__ = ["SIGNALS", "REFERENCES", "COMMANDS", "sensor_of", "readme", "qp_section"]
@@ -142,14 +143,13 @@ def qp_section(c: str, qps: list) -> list[str]:
 
 def thrust_line(design) -> str:
     """What the verification flew for thrust: not this code's output, the mission layer's."""
-    share = float(design.reference.get("dive_thrust") or 0.0) if design.reference else 0.0
+    share = dive_share(design)
     line = "- thrust (not commanded by this code: the propulsion is the mission layer's): the trim thrust of the commanded speed"
     if share:
         v = design.vehicle()
         line += (
             f", plus in a dive {share:g} x max(0, (B - W) w_r / u) N, with B - W = {v.B - v.W:.4g} N the vehicle's net "
-            "buoyancy, w_r the "
-            "rate of this autopilot's depth reference model (m/s, down positive) and u the commanded speed "
+            "buoyancy, w_r the rate of this autopilot's depth reference model (m/s, down positive) and u the commanded speed "
             "(`[reference] dive_thrust`; remus_control/propulsion.py)"
         )
     return line

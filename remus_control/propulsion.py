@@ -39,7 +39,7 @@ from .loops import LOOPS, REFERENCE_NAMES
 from .model import INPUT_INDEX, STATE_NAMES
 from .trim import trim
 
-__all__ = ["thrust_profile", "reference_rate", "dive_thrust"]
+__all__ = ["thrust_profile", "reference_rate", "dive_thrust", "dive_share"]
 
 
 def _speed_thrusts(plant, profile, depth: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -60,38 +60,35 @@ def _held(times: np.ndarray, values: np.ndarray, t) -> np.ndarray:
     return values[np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 1)]
 
 
-def _shaper(ap):
-    """The depth :class:`Shaped` wrapper inside ``ap`` (through filters, combinations, a heading shaper), or None."""
-    if isinstance(ap, Shaped) and ap.loop == "depth":
+def _reference_part(ap):
+    """The depth :class:`Shaped` wrapper or the gain schedule inside ``ap`` (through filters, combinations, a
+    heading shaper; a stand-in such as a recorder or a compiled export names what it stands for as ``source``), or None."""
+    ap = ap.__dict__.get("source", ap)
+    if isinstance(ap, Scheduled) or (isinstance(ap, Shaped) and ap.loop == "depth"):
         return ap
-    for name in ("inner", "depth"):
-        part = ap.__dict__.get(name)
-        if part is not None:
-            found = _shaper(part)
-            if found is not None:
-                return found
-    return None
+    parts = (ap.__dict__.get(name) for name in ("inner", "depth"))
+    return next((found for part in parts if part is not None and (found := _reference_part(part)) is not None), None)
 
 
 def reference_rate(ap, speed: float) -> tuple[float, float] | None:
     """Rate limit (m/s) and bandwidth (rad/s) of ``ap``'s depth reference model at ``speed`` (m/s), or None.
 
     A gain schedule's members each have their own rate (scaled with the fin authority at
-    their trim); they are interpolated at ``speed`` as the autopilot interpolates them. A
-    stand-in (a recorder, a compiled export) names the autopilot it stands for as ``source``.
+    their trim); they are interpolated at ``speed`` as the autopilot interpolates them.
     """
-    ap = ap.__dict__.get("source", ap)
-    if isinstance(ap, Scheduled):
-        shapers = [_shaper(m) for m in ap.members]
+    part = _reference_part(ap)
+    if isinstance(part, Scheduled):
+        shapers = [_reference_part(m) for m in part.members]
         if any(s is None for s in shapers):
             return None
-        w = interpolation_weights(ap.speeds, speed)
+        w = interpolation_weights(part.speeds, speed)
         return float(sum(wi * s.rate for wi, s in zip(w, shapers))), shapers[0].omega
-    inner = ap.__dict__.get("inner")
-    if not (isinstance(ap, Shaped) and ap.loop == "depth") and isinstance(inner, Scheduled):
-        return reference_rate(inner, speed)
-    s = _shaper(ap)
-    return None if s is None else (s.rate, s.omega)
+    return None if part is None else (part.rate, part.omega)
+
+
+def dive_share(design) -> float:
+    """``[reference] dive_thrust``: the share of the buoyancy's pull along a dive made up by thrust (0: none)."""
+    return float(design.reference.get("dive_thrust") or 0.0) if design.reference else 0.0
 
 
 @cache
@@ -148,7 +145,7 @@ def thrust_profile(design, ap, plant, x0, ref, duration: float, *, speed_profile
         times, speeds, thrusts = _speed_thrusts(plant, speed_profile, z)
     else:
         times, speeds, thrusts = np.zeros(1), np.array([float(speed)]), np.array([float(thrust)])
-    share = float(design.reference.get("dive_thrust") or 0.0)
+    share = dive_share(design)
     if not share:
         return float(thrusts[0]) if len(times) == 1 else (lambda t: _held(times, thrusts, t))
     models = [reference_rate(ap, float(s)) for s in speeds]

@@ -119,7 +119,9 @@ def time_requirements(requirements: dict) -> dict:
     return {k: b for k, b in requirements.items() if not _is_margin(k)}
 
 
-def check_requirements(requirements: dict, metrics: dict, where: str = "design") -> list[dict]:
+def check_requirements(
+    requirements: dict, metrics: dict, where: str = "design", fin_limit_deg: float | None = None
+) -> list[dict]:
     """One row per requirement: name, metric, kind, bound, measured value, unit, passed.
 
     A margin requirement whose margin is not among ``metrics`` (a run's time-domain
@@ -127,7 +129,8 @@ def check_requirements(requirements: dict, metrics: dict, where: str = "design")
     does not apply to what was flown, which is a :class:`DesignError` naming ``where``.
     A value that was never reached (NaN: e.g. never settled) fails. Of a pair in
     :data:`EITHER` given together, each row passes when either is met (its ``either``
-    names the other) and its ``margin`` is the better of the two.
+    names the other) and its ``margin`` is the better of the two. Given the fin limit (deg), a
+    fin-angle bound at or past it is marked ``enforced_by_actuator``: the servo never passes it.
     """
     rows = []
     for name, bound in requirements.items():
@@ -152,6 +155,8 @@ def check_requirements(requirements: dict, metrics: dict, where: str = "design")
                 "passed": bool(passed),
             }
         )
+        if name == "fin_angle_deg_max" and fin_limit_deg is not None and bound >= fin_limit_deg:
+            rows[-1]["enforced_by_actuator"] = True
     own = {r["requirement"]: (r["passed"], row_margin(r)) for r in rows}
     for r in rows:
         other = EITHER.get(r["requirement"])

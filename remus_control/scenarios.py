@@ -228,8 +228,12 @@ def coefficients_only(design: Design) -> dict:
     worst-case target ("no failing point within +-20 % coefficients") is this box.
     """
     v = design.vehicle()
-    pinned = {"speed_m_s": design.speed, "net_buoyancy_N": v.B - v.W, "computation_delay_s": design.computation_delay}
-    pinned["sensor_noise_scale"] = 1.0
+    pinned = {
+        "speed_m_s": design.speed,
+        "net_buoyancy_N": v.B - v.W,
+        "computation_delay_s": design.computation_delay,
+        "sensor_noise_scale": 1.0,
+    }
     out = {key: [float(pinned.get(key, 0.0))] * 2 for key in design.uncertainty if key != "coefficients_pct"}
     out["coefficients_pct"] = list(design.uncertainty["coefficients_pct"])
     return out

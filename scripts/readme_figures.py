@@ -4,7 +4,8 @@ Run: python scripts/readme_figures.py    (about two minutes on two cores)
 
 Each line is what the code gives now: the 0.5 m step with and without the depth reference
 model, the Kalman filter's effect on the fins (docs/sensors.md),
-the 1.25 m/s dive with and without the dive thrust,
+the 1.25 m/s dive with and without the dive thrust, the unadjusted coefficients' turn with and
+without the heading reference model,
 the heading held through 10 m depth changes with the sensors' noise on and off, the
 margins of the scheduled designs at every scheduled speed and midpoint (and at the default
 fin-weight exponent), and what the LQR's Monte Carlo runs fail on.
@@ -142,6 +143,20 @@ def dive_thrust() -> None:
         print(f"depth_heading_lqr 10 m dive at a dive-thrust share of {s}: held heading settles at {settle:.1f} s")
 
 
+def heading_reference() -> None:
+    """The unadjusted coefficients' 45 deg turn with and without the heading reference model (depth_heading_lqr)."""
+    sc = Scenario("parameter set prestero2001-unadjusted", "coefficients", vehicle="prestero2001-unadjusted")
+    raw = variant("depth_heading_lqr", lambda t: re.sub(r"^heading_rate_deg_s = .*$", "heading_rate_deg_s = 0.0", t, flags=re.M))
+    for label, path in (("turned at 10 deg/s", ROOT / "designs/depth_heading_lqr.toml"), ("the raw step", raw)):
+        d = load_design(path)
+        res = fly_run(d, d.build_flown(), sc)
+        r = math.degrees(abs(res.trajectory.x[:, STATE_INDEX["r"]]).max())
+        print(
+            f"depth_heading_lqr, unadjusted coefficients, {label}: heading overshoot "
+            f"{res.metrics['heading_overshoot_deg']:.0f} deg, largest yaw rate {r:.1f} deg/s"
+        )
+
+
 def monte_carlo() -> None:
     path = ROOT / "designs/depth_heading_lqr.toml"
     d = load_design(path)
@@ -155,6 +170,7 @@ def monte_carlo() -> None:
 def main() -> int:
     half_metre_step()
     dive_thrust()
+    heading_reference()
     held_heading()
     print("margins at the scheduled speeds and midpoints:")
     margins(ROOT / "designs/depth_heading_lqr.toml", "depth_heading_lqr")

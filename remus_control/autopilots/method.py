@@ -12,7 +12,7 @@ parameter table all come from these declarations. See ``docs/adding-a-method.md`
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 __all__ = ["Param", "Method", "DesignSetup", "DEG"]
@@ -114,8 +114,8 @@ class DesignSetup:
     design_speed: float | None = None
     #: The design vehicle (a method whose prediction model is the nonlinear one needs it).
     vehicle: Any = None
-    #: ``[schedule] fin_weight_exponent``: one number, or loop -> exponent; see :meth:`fin_weight_ratio`.
-    fin_weight_exponent: float | dict = 4.0
+    #: ``[schedule] fin_weight_exponent``, loop -> exponent; see :meth:`fin_weight_ratio`.
+    fin_weight_exponent: dict = field(default_factory=lambda: {"depth": 4.0, "heading": 4.0})
 
     @property
     def pressure_ratio(self) -> float:
@@ -140,8 +140,7 @@ class DesignSetup:
         """
         if self.design_speed is None:
             return 1.0
-        n = self.fin_weight_exponent
-        return (float(self.trim.x[0]) / self.design_speed) ** (n[loop] if isinstance(n, dict) else n)
+        return (float(self.trim.x[0]) / self.design_speed) ** self.fin_weight_exponent[loop]
 
 
 class Method:

@@ -57,7 +57,7 @@ def _shaper_jacobians(loop: str = "depth") -> ca.Function:
     xs, y = ca.SX.sym("xs", layout.size), ca.SX.sym("y", len(STATE_NAMES))
     r, g = ca.SX.sym("ref", len(REFERENCE_NAMES)), ca.SX.sym("gains", SHAPER_LAYOUT.size)
     xn, out = shaper_function(loop)(xs, y, r, g)
-    keep = [1, 2]  # the shaped reference and its rate; ``started`` stays 1
+    keep = [layout.index(n) for n in layout.names if n != "started"]  # ``started`` stays 1
     xn = xn[keep]
     dx, dout = ca.jacobian(xn, xs)[:, keep], ca.jacobian(out, xs)[:, keep]
     return ca.Function("shaper_jacobians", [xs, y, r, g], [dx, ca.jacobian(xn, r), dout, ca.jacobian(out, r)])
