@@ -249,7 +249,7 @@ def main(argv=None):
     ap.add_argument("--long-horizon", action="store_true", help="also the shipped design with 4 s of prediction on DAQP")
     args = ap.parse_args(argv)
     print(f"NMPC, N = {args.horizon} at 0.1 s, 10-state casadi model, 5 m dive + 90 deg turn at 1.5 m/s, 60 s")
-    for scheme in args.schemes.split(","):
+    for scheme in filter(None, args.schemes.split(",")):  # --schemes "": the shipped design alone
         r = closed_loop(scheme, args.horizon)
         print(
             f"{scheme:<10} median {r['median_ms']:7.2f} ms  p99 {r['p99_ms']:7.2f} ms  max {r['max_ms']:7.2f} ms | "

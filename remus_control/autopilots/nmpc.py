@@ -2,8 +2,13 @@
 
 Prediction model: :func:`remus_control.model.symbolic`'s dynamics, reduced to the ten
 states they depend on (``u v w p q r z phi theta psi``: nothing depends on x and y),
-plus the integrals of the depth and heading errors (offset-free action), one RK4 step
-per shooting interval of the sample time. The propeller thrust is a parameter: the trim
+plus the integrals of the depth and heading errors, one RK4 step per shooting interval of
+the sample time. Offset-free action from a disturbance estimate as well (``disturbance_gain``):
+constant accelerations added to the predicted w, q (and v, r) rates, updated every sample
+by a share of what the last sample's prediction of those rates missed (the prediction made
+from the measured state, the command sent and the estimate, one RK4 step of the sample
+time): a stern-plane misalignment or a buoyancy the model does not know is learnt from the
+motion, not from a depth error the integral would wind up on in a long dive. The propeller thrust is a parameter: the trim
 thrust at the *measured* surge speed (from a trim table made at design time; the surge
 loop is the thrust's, as the issue allows), so the prediction flies at the speed the
 vehicle flies. Multiple shooting over ``horizon`` intervals; decision variables the
@@ -32,7 +37,6 @@ from __future__ import annotations
 import copy
 import math
 import time
-from dataclasses import dataclass
 
 import casadi as ca
 import control
@@ -43,46 +47,26 @@ from ..loops import FIN_NAMES, REFERENCE_NAMES
 from ..model import INPUT_INDEX, STATE_INDEX, STATE_NAMES
 from ..simulate import rk4_step
 from .base import Autopilot, quiet_c_stdout, wrap
-from .method import DEG, Method, Param
+from .method import Method
 from .nmpc_condensed import condensed_step
 from .nmpc_linear import linear_law
-from .nmpc_model import INTEGRALS, PREDICTED, REGULARISATION, piecewise_linear, reduced_dynamics, thrust_table
+from .nmpc_model import (
+    DISTURBED,
+    HELD,
+    INTEGRALS,
+    PREDICTED,
+    REGULARISATION,
+    disturbance_map,
+    piecewise_linear,
+    reduced_dynamics,
+    thrust_table,
+)
+from .nmpc_settings import NMPC_PARAMS, NMPCSettings
 
 __all__ = ["NMPCSettings", "NMPCAutopilot", "NMPCMethod", "PREDICTED", "reduced_dynamics"]
 
 #: Largest violation of the linearised constraints (rad, m, ...) of an iterate OSQP did not finish, for it to be used.
 QP_TOLERANCE = 1e-4
-
-
-@dataclass(frozen=True)
-class NMPCSettings:
-    """What the nonlinear MPC is asked to do (SI, rad)."""
-
-    horizon: int
-    #: depth weights: z, w, q, theta, int_z
-    Q_depth: tuple
-    #: heading weights: psi, v, r, int_psi
-    Q_heading: tuple
-    #: fin weights (stern plane, rudder), rad^-2
-    R: tuple
-    #: fin-move weight, rad^-2
-    S: float
-    #: soft pitch limit about the trim pitch (rad) and the penalty of its slack
-    theta_max: float
-    soft_weight: float
-    #: largest depth / heading error the prediction is given (m, rad): a long step flies at the limit
-    error_max_z: float
-    error_max_psi: float
-    #: integrate only within these errors (m, rad)
-    band_z: float
-    band_psi: float
-    fin_rate: float = math.inf
-    #: samples per prediction interval (the horizon spans ``horizon * steps_per_interval`` samples)
-    steps_per_interval: int = 1
-    #: the state cost of the last node, times this (the tail beyond the horizon)
-    terminal_weight: float = 1.0
-    #: the QP solver of the real-time iteration: osqp or qrqp (sparse, from Python) or daqp (condensed, compiled)
-    qp_solver: str = "osqp"
 
 
 class NMPCAutopilot(Autopilot):
@@ -106,31 +90,44 @@ class NMPCAutopilot(Autopilot):
         self.interval = dt * settings.steps_per_interval  # prediction interval (s): a whole number of samples
         self._build()
         self.cache: dict = {}  # functions built on first use, shared with frozen copies
-        self.xc0 = np.concatenate([np.zeros(len(INTEGRALS)), self.u_trim])  # integrals, last command
+        self.xc0 = self.held_at(trim)  # integrals, last command, disturbance estimate, prediction, started
         if settings.qp_solver == "daqp":  # the condensed iteration: one casadi function, compiled (nmpc_condensed)
             self.casadi_step = condensed_step(self)
             self.xc0 = np.concatenate([self.xc0, self.trim_guess()])
             self.gains = np.zeros(0)
 
+    def held_at(self, trim, started: float = 0.0) -> np.ndarray:
+        """The controller's :data:`HELD` values at rest at ``trim``: no integral, its fins, no disturbance, the
+        prediction at its state (``started`` 0 after a reset: the first sample has no prediction to compare)."""
+        fins = [trim.u[INPUT_INDEX[f]] for f in FIN_NAMES]
+        predicted = [trim.x[STATE_INDEX[n]] for n in PREDICTED]
+        return np.concatenate([np.zeros(len(INTEGRALS)), fins, np.zeros(len(DISTURBED)), predicted, [started]])
+
     # -- the problem ------------------------------------------------------------
     def _model(self):
         x, u, thrust = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.nu), ca.SX.sym("X_prop")
-        refs = ca.SX.sym("ref", 2)
-        plant = reduced_dynamics(self.vehicle)
+        refs, dist = ca.SX.sym("ref", 2), ca.SX.sym("d", len(DISTURBED))
+        plant, E = reduced_dynamics(self.vehicle), ca.DM(disturbance_map())
+
+        def rates(xp, uu):
+            return plant(xp, uu, thrust) + ca.mtimes(E, dist)
 
         def xdot(xr, uu):
             e_z = xr[PREDICTED.index("z")] - refs[0]
             e_psi = wrap(xr[PREDICTED.index("psi")] - refs[1])
-            return ca.vertcat(plant(xr[: len(PREDICTED)], uu, thrust), e_z, e_psi)
+            return ca.vertcat(rates(xr[: len(PREDICTED)], uu), e_z, e_psi)
 
-        return ca.Function("F", [x, u, thrust, refs], [rk4_step(xdot, x, u, u, self.interval)])
+        xp = ca.SX.sym("xp", len(PREDICTED))  # one sample of the plant alone: what the next measurement should be
+        self.sample_model = ca.Function("nmpc_sample", [xp, u, thrust, dist], [rk4_step(rates, xp, u, u, self.dt)])
+        return ca.Function("F", [x, u, thrust, refs, dist], [rk4_step(xdot, x, u, u, self.interval)])
 
     def _build(self) -> None:
         s, N, nx, nu = self.s, self.N, self.nx, self.nu
         F = self.interval_model = self._model()
         X, U, slack = ca.SX.sym("X", nx, N + 1), ca.SX.sym("U", nu, N), ca.SX.sym("s", N)
-        par = ca.SX.sym("par", nx + nu + 3)  # x0, last command, z_ref, psi_ref, thrust
+        par = ca.SX.sym("par", nx + nu + 3 + len(DISTURBED))  # x0, last command, z_ref, psi_ref, thrust, disturbance
         x0, u_last, refs, thrust = par[:nx], par[nx : nx + nu], par[nx + nu : nx + nu + 2], par[nx + nu + 2]
+        dist = par[nx + nu + 3 :]
         t = self.trim.x
         i = {n: k for k, n in enumerate(PREDICTED + INTEGRALS)}
         Qd, Qh, R = s.Q_depth, s.Q_heading, s.R
@@ -139,7 +136,7 @@ class NMPCAutopilot(Autopilot):
         for k in range(N):
             xk, uk = X[:, k + 1], U[:, k]
             self.eq_rows += list(range(len(lbg), len(lbg) + nx))
-            g.append(X[:, k + 1] - F(X[:, k], uk, thrust, refs))
+            g.append(X[:, k + 1] - F(X[:, k], uk, thrust, refs, dist))
             lbg += [0.0] * nx
             ubg += [0.0] * nx
             du = uk - (u_last if k == 0 else U[:, k - 1])
@@ -196,21 +193,31 @@ class NMPCAutopilot(Autopilot):
     def _sample_functions(self) -> None:
         """What a sample does around its QP, once for both iterations (the sparse one from Python, the condensed
         one in :mod:`.nmpc_condensed`): ``parameters_of(y, ref, held) -> (par, e_z, e_psi)`` (the errors limited,
-        the thrust of the trim at the measured speed) and ``advance(w, held, e_z, e_psi) -> (held_next, guess_next)``
-        (the first move saturated, the guess shifted one sample, the integrators); ``held`` is the integrals and
-        the last command."""
+        the thrust of the trim at the measured speed, the disturbance estimate updated by the prediction's error)
+        and ``advance(w, held, par, e_z, e_psi) -> (held_next, guess_next)`` (the first move saturated, the guess
+        shifted one sample, the integrators, the next sample's prediction); ``held`` is :data:`HELD`."""
         s, N, nx, nu, nd = self.s, self.N, self.nx, self.nu, self.n_dyn
+        ni, nw, npred = len(INTEGRALS), len(DISTURBED), len(PREDICTED)
         y, ref = ca.SX.sym("y", len(STATE_NAMES)), ca.SX.sym("ref", len(REFERENCE_NAMES))
-        held = ca.SX.sym("held", len(INTEGRALS) + nu)
+        held = ca.SX.sym("held", len(HELD))
+        h = {n: held[k] for k, n in enumerate(HELD)}
         z, psi = y[STATE_INDEX["z"]], y[STATE_INDEX["psi"]]
         e_z, e_psi = z - ref[0], wrap(psi - ref[1])
         z_ref = z - ca.fmin(ca.fmax(e_z, -s.error_max_z), s.error_max_z)
         psi_ref = psi - ca.fmin(ca.fmax(e_psi, -s.error_max_psi), s.error_max_psi)
-        x0 = ca.vertcat(*[y[STATE_INDEX[n]] for n in PREDICTED], held[: len(INTEGRALS)])
+        x0 = ca.vertcat(*[y[STATE_INDEX[n]] for n in PREDICTED], held[:ni])
         thrust = piecewise_linear(y[STATE_INDEX["u"]], self.table_u, self.table_X)
-        par = ca.vertcat(x0, held[len(INTEGRALS) :], z_ref, psi_ref, thrust)
+        # the disturbance estimate: the rates the last sample's prediction missed, a fraction per sample
+        dist = ca.vertcat(
+            *[
+                h[f"d_{n}"] + h["started"] * s.estimate_gain(n) * (y[STATE_INDEX[n]] - h[f"predicted_{n}"]) / self.dt
+                for n in DISTURBED
+            ]
+        )
+        par = ca.vertcat(x0, h["last_delta_s"], h["last_delta_r"], z_ref, psi_ref, thrust, dist)
         self.parameters_of = ca.Function("nmpc_parameters", [y, ref, held], [par, e_z, e_psi])
         w, ez, epsi = ca.SX.sym("w", len(self.lbw)), ca.SX.sym("e_z"), ca.SX.sym("e_psi")
+        p = ca.SX.sym("par", par.numel())
         cmd = ca.fmin(ca.fmax(w[nd : nd + nu], -self.fin_limit), self.fin_limit)
         a = self.dt / self.interval  # a sample is this fraction of an interval: shift linearly
         nodes = [w[k * nx : (k + 1) * nx] for k in range(N + 1)]
@@ -219,9 +226,12 @@ class NMPCAutopilot(Autopilot):
         U_next = [(1 - a) * fins[k] + a * fins[min(k + 1, N - 1)] for k in range(N)]
         int_z = ca.if_else(ca.fabs(ez) <= s.band_z, held[0] + self.dt * ez, held[0])
         int_psi = ca.if_else(ca.fabs(epsi) <= s.band_psi, held[1] + self.dt * epsi, held[1])
-        held_next = ca.vertcat(int_z, int_psi, cmd)
+        d_now = p[nx + nu + 3 :]
+        predicted = self.sample_model(p[:npred], cmd, p[nx + nu + 2], d_now)
+        held_next = ca.vertcat(int_z, int_psi, cmd, d_now, predicted, 1.0)
+        assert held_next.numel() == len(HELD) and nw == d_now.numel()
         guess_next = ca.vertcat(*X_next, *U_next, ca.SX.zeros(N))
-        self.advance = ca.Function("nmpc_advance", [w, held, ez, epsi], [held_next, guess_next])
+        self.advance = ca.Function("nmpc_advance", [w, held, p, ez, epsi], [held_next, guess_next])
 
     def trim_guess(self) -> np.ndarray:
         xt = np.concatenate([[self.trim.x[STATE_INDEX[n]] for n in PREDICTED], np.zeros(len(INTEGRALS))])
@@ -308,9 +318,15 @@ class NMPCAutopilot(Autopilot):
         w = self.guess + np.array(sol["x"]).ravel()
         if not np.all(np.isfinite(w)):
             raise SolverError("NMPC real-time iteration returned a non-finite solution", where=self.where)
-        held, guess = self.advance(w, self.xc, e_z, e_psi)
+        held, guess = self.advance(w, self.xc, par, e_z, e_psi)
         self.xc, self.guess = np.array(held).ravel(), np.array(guess).ravel()
-        return self.xc[len(INTEGRALS) :].copy()
+        return self.command_of(self.xc)
+
+    @staticmethod
+    def command_of(held):
+        """The fin command (the last command) in the controller state ``held``."""
+        k = HELD.index("last_delta_s")
+        return held[k : k + len(FIN_NAMES)].copy() if isinstance(held, np.ndarray) else held[k : k + len(FIN_NAMES)]
 
     # -- the linear equivalent ----------------------------------------------------
     def frozen(self, speed: float | None) -> Autopilot:
@@ -350,36 +366,6 @@ class NMPCAutopilot(Autopilot):
         }
 
 
-NMPC_PARAMS = {
-    "depth": (
-        Param("horizon", "int", 2, 100, 20, doc="prediction horizon (steps of the sample time), both loops"),
-        Param("Q", "list:5", 0.0, None, None, attr="Q_depth", doc="weights of z, w, q, theta, int_z"),
-        Param("R", "float>", 0.0, None, None, attr="R_depth", doc="stern-plane weight (rad^-2)"),
-        Param("S", "float", 0.0, None, 10.0, doc="fin-move weight, both fins (rad^-2)"),
-        Param("theta_max_deg", "float", 1.0, 45.0, 20.0, DEG, "theta_max", "soft pitch limit about trim"),
-        Param("soft_weight", "float", 0.0, None, 1e4, doc="penalty of the pitch slack"),
-        Param("error_max_m", "float", 0.1, 1000.0, 2.0, attr="error_max_z", doc="depth error the prediction is given at most"),
-        Param("integral_band_m", "float", 0.0, 100.0, 1.0, attr="band_z", doc="integrate only within this depth error"),
-        Param("terminal_weight", "float", 1.0, 1e4, 1.0, doc="state cost of the last node, times this"),
-        Param("steps_per_interval", "int", 1, 10, 1, doc="samples per prediction interval (a longer horizon, same size)"),
-        Param(
-            "qp_solver",
-            "str:osqp|qrqp|daqp",
-            None,
-            None,
-            "osqp",
-            doc="QP of the real-time iteration: osqp/qrqp sparse, stepped from Python; daqp condensed, compiled",
-        ),
-    ),
-    "heading": (
-        Param("Q", "list:4", 0.0, None, None, attr="Q_heading", doc="weights of psi, v, r, int_psi"),
-        Param("R", "float>", 0.0, None, None, attr="R_heading", doc="rudder weight (rad^-2)"),
-        Param("error_max_deg", "float", 1.0, 180.0, 30.0, DEG, "error_max_psi", "heading error the prediction is given at most"),
-        Param("integral_band_deg", "float", 0.0, 180.0, 5.0, DEG, "band_psi", "integrate only within this heading error"),
-    ),
-}
-
-
 class NMPCMethod(Method):
     """Nonlinear MPC of both loops on the casadi model (one controller; ``loop = "both"``)."""
 
@@ -410,6 +396,7 @@ class NMPCMethod(Method):
             qp_solver=d["qp_solver"],
             terminal_weight=d["terminal_weight"],
             steps_per_interval=d["steps_per_interval"],
+            disturbance_gain=(d["disturbance_gain"], h["disturbance_gain"]),
         )
         table = thrust_table(setup.vehicle, trim, np.arange(0.75, 3.01, 0.25))
         return NMPCAutopilot(

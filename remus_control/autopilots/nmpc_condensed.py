@@ -13,11 +13,12 @@ whole sample — parameters from the measurement, linearisation along the shifte
 condensing, the QP, the shift, the integrators — is one MX function, so it runs inside
 the compiled closed loop and exports to C like the linear MPC (DAQP inlined).
 
-The controller state carries the integrals, the last command and the guess (every node's
-states, fins and slacks). Unlike the Python iteration on OSQP there is no restart from
-the measured state: the condensed QP is strictly convex (fin weights) and always feasible
-(holding the last command meets every hard row; the pitch rows are soft), so DAQP does
-not reject it; a non-finite linearisation ends the run as diverged.
+The controller state carries the integrals, the last command, the disturbance estimate
+and this sample's prediction, and the guess (every node's states, fins and slacks).
+Unlike the Python iteration on OSQP there is no restart from the measured state: the
+condensed QP is strictly convex (fin weights) and always feasible (holding the last
+command meets every hard row; the pitch rows are soft), so DAQP does not reject it; a
+non-finite linearisation ends the run as diverged.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import casadi as ca
 from ..loops import REFERENCE_NAMES
 from ..model import STATE_NAMES
 from .base import step_function
-from .nmpc_model import INTEGRALS
+from .nmpc_model import DISTURBED, HELD
 
 __all__ = ["condensed_step"]
 
@@ -36,9 +37,9 @@ def _parts(ap):
     """The problem's pieces as small functions: one interval's linearisation (mapped over the horizon, so its
     code is generated once), the cost's gradient and Hessian, the inequality rows and their Jacobian."""
     x, u = ca.SX.sym("x", ap.nx), ca.SX.sym("u", ap.nu)
-    thrust, refs = ca.SX.sym("X_prop"), ca.SX.sym("refs", 2)
-    F = ap.interval_model(x, u, thrust, refs)
-    interval = ca.Function("nmpc_interval", [x, u, thrust, refs], [F, ca.jacobian(F, x), ca.jacobian(F, u)])
+    thrust, refs, dist = ca.SX.sym("X_prop"), ca.SX.sym("refs", 2), ca.SX.sym("d", len(DISTURBED))
+    F = ap.interval_model(x, u, thrust, refs, dist)
+    interval = ca.Function("nmpc_interval", [x, u, thrust, refs, dist], [F, ca.jacobian(F, x), ca.jacobian(F, u)])
     w, par = ap.w_sym, ap.par_sym
     cost = ca.Function("nmpc_cost", [w, par], [ap.cost_gradient, ap.cost_hessian])
     eq = set(ap.eq_rows)
@@ -51,22 +52,24 @@ def _parts(ap):
 def condensed_step(ap) -> ca.Function:
     """The step ``(xc, y, ref, gains) -> (xc_next, cmd)`` of an :class:`~remus_control.autopilots.nmpc.NMPCAutopilot`.
 
-    ``xc`` is ``[int_z, int_psi, last delta_s, last delta_r, guess]`` (the guess: the
+    ``xc`` is :data:`~remus_control.autopilots.nmpc_model.HELD` (integrals, last command,
+    disturbance estimate, the prediction of this sample, started) then the guess (the
     decision vector of the multiple-shooting problem, ``ap.trim_guess()`` at the start).
     """
     N, nx, nu, nd = ap.N, ap.nx, ap.nu, ap.n_dyn
-    n_int = len(INTEGRALS)
+    n_held = len(HELD)
     nw = len(ap.trim_guess())
     nv = nw - nd  # fins and slacks
-    xc = ca.MX.sym("xc", n_int + nu + nw)
+    xc = ca.MX.sym("xc", n_held + nw)
     y, ref, gains = ca.MX.sym("y", len(STATE_NAMES)), ca.MX.sym("ref", len(REFERENCE_NAMES)), ca.MX.sym("gains", 0)
-    held, guess = xc[: n_int + nu], xc[n_int + nu :]  # integrals and last command; the guess
+    held, guess = xc[:n_held], xc[n_held:]
     par, e_z, e_psi = ap.parameters_of(y, ref, held)  # the sparse iteration's own parameters
     x0, z_ref, psi_ref, thrust = par[:nx], par[nx + nu], par[nx + nu + 1], par[nx + nu + 2]
+    dist = par[nx + nu + 3 :]
     intervals, cost, rows, ineq = _parts(ap)
     Xg = ca.reshape(guess[:nd], nx, N + 1)
     Ug = ca.reshape(guess[nd : nd + nu * N], nu, N)
-    F, A, B = intervals(Xg[:, :N], Ug, thrust, ca.vertcat(z_ref, psi_ref))
+    F, A, B = intervals(Xg[:, :N], Ug, thrust, ca.vertcat(z_ref, psi_ref), dist)
     # the shooting gaps eliminated: dX_0 = x0 - X_0, dX_k+1 = A_k dX_k + B_k dU_k + (F_k - X_k+1) = T_k+1 dV + t_k+1
     T, t = [ca.MX(nx, nv)], [x0 - Xg[:, 0]]  # structurally zero: T stays block lower triangular (sparse products)
     for k in range(N):
@@ -89,5 +92,5 @@ def condensed_step(ap) -> ca.Function:
     qp = ca.conic("nmpc_condensed_qp", "daqp", {"h": ca.Sparsity.dense(nv, nv), "a": ca.Sparsity.dense(len(ineq), nv)})
     sol = qp(h=ca.densify(Hc), g=gc, a=ca.densify(Ac), lba=lba, uba=uba, lbx=lbx, ubx=ubx)
     w = guess + ca.mtimes(Z, sol["x"]) + z0
-    held_next, new_guess = ap.advance(w, held, e_z, e_psi)  # the first move, the shift, the integrators
-    return step_function("nmpc_rti_daqp", xc, y, ref, gains, ca.vertcat(held_next, new_guess), held_next[n_int:])
+    held_next, new_guess = ap.advance(w, held, par, e_z, e_psi)  # the first move, the shift, the integrators
+    return step_function("nmpc_rti_daqp", xc, y, ref, gains, ca.vertcat(held_next, new_guess), ap.command_of(held_next))

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..loops import FIN_NAMES, REFERENCE_NAMES
 from ..model import INPUT_INDEX, STATE_INDEX, STATE_NAMES
-from .nmpc_model import INTEGRALS, PREDICTED, piecewise_linear_slope
+from .nmpc_model import DISTURBED, INTEGRALS, PREDICTED, piecewise_linear_slope
 
 __all__ = ["kkt_function", "linear_law"]
 
@@ -36,26 +36,36 @@ def kkt_function(ap) -> ca.Function:
     return ap.cache["kkt"]
 
 
+def _sample_jacobians(ap, x_pred, fins, thrust):
+    """Jacobians of one sample's prediction (the disturbance estimate's) at the trim: state, fins, thrust, d."""
+    if "sample_jac" not in ap.cache:
+        xp, u = ca.SX.sym("xp", len(PREDICTED)), ca.SX.sym("u", ap.nu)
+        X, d = ca.SX.sym("X_prop"), ca.SX.sym("d", len(DISTURBED))
+        f = ap.sample_model(xp, u, X, d)
+        jac = [ca.jacobian(f, v) for v in (xp, u, X, d)]
+        ap.cache["sample_jac"] = ca.Function("nmpc_sample_jacobians", [xp, u, X, d], jac)
+    return [np.array(m) for m in ap.cache["sample_jac"](x_pred, fins, thrust, np.zeros(len(DISTURBED)))]
+
+
 def linear_law(ap) -> control.StateSpace:
     """The first-iteration law linearised at its trim, constraints inactive (module docstring).
 
     At the design trim, or at another speed's (:meth:`frozen`): the guess is that trim's
     state and fins at every node, the parameters that trim's state, fins, depth, heading
     and thrust; the equality-constrained QP's sensitivity does not depend on the integrals.
+    Its states: the two integrals, the last command and, for each disturbed rate whose
+    estimate is on (``disturbance_gain`` > 0), the estimate and the prediction of that rate
+    (the running law, after its first sample).
     """
     nx, nu, N, nd = ap.nx, ap.nu, ap.N, ap.n_dyn
     fun = kkt_function(ap)
     fins = np.array([ap.trim.u[INPUT_INDEX[f]] for f in FIN_NAMES])
-    xt = np.concatenate([[ap.trim.x[STATE_INDEX[n]] for n in PREDICTED], np.zeros(len(INTEGRALS))])
+    x_pred = np.array([ap.trim.x[STATE_INDEX[n]] for n in PREDICTED])
+    xt = np.concatenate([x_pred, np.zeros(len(INTEGRALS))])
     w0 = np.concatenate([np.tile(xt, N + 1), np.tile(fins, N)])
-    par0 = np.concatenate(
-        [
-            w0[:nx],
-            fins,
-            [ap.trim.x[STATE_INDEX["z"]], ap.trim.x[STATE_INDEX["psi"]]],
-            [ap.thrust(ap.trim.x[STATE_INDEX["u"]])],
-        ]
-    )
+    thrust = ap.thrust(ap.trim.x[STATE_INDEX["u"]])
+    refs0 = [ap.trim.x[STATE_INDEX["z"]], ap.trim.x[STATE_INDEX["psi"]]]
+    par0 = np.concatenate([w0[:nx], fins, refs0, [thrust], np.zeros(len(DISTURBED))])
     H, G, Jwp, Gp = (np.array(m) for m in fun(w0, par0))
     m = G.shape[0]
     K = np.block([[H, G.T], [G, np.zeros((m, m))]])
@@ -63,16 +73,40 @@ def linear_law(ap) -> control.StateSpace:
     Ku = sens[nd : nd + nu]  # the first move, (2, npar)
     dX_du = piecewise_linear_slope(float(ap.trim.x[STATE_INDEX["u"]]), ap.table_u, ap.table_X)
     nref, ny, ni = len(REFERENCE_NAMES), len(STATE_NAMES), len(INTEGRALS)
-    D = np.zeros((nu, nref + ny))
+    npred = len(PREDICTED)
+    P = np.zeros((npred, nref + ny))  # the predicted states from the input vector [refs; y]
     for k, name in enumerate(PREDICTED):
-        D[:, nref + STATE_INDEX[name]] += Ku[:, k]
-    D[:, nref + STATE_INDEX["u"]] += Ku[:, nx + nu + 2] * dX_du
-    D[:, :nref] = Ku[:, nx + nu : nx + nu + 2]
-    C = np.hstack([Ku[:, len(PREDICTED) : nx], Ku[:, nx : nx + nu]])  # integrals, last command
-    A = np.zeros((ni + nu, ni + nu))
-    B = np.zeros((ni + nu, nref + ny))
-    A[:ni, :ni] = np.eye(ni)
+        P[k, nref + STATE_INDEX[name]] = 1.0
+    Tu = np.zeros((1, nref + ny))  # the thrust of the measured speed
+    Tu[0, nref + STATE_INDEX["u"]] = dX_du
+    # the disturbance channels that are on: estimate d_k = d_k-1 + M (y_n - predicted_n)
+    gain = {n: ap.s.estimate_gain(n) for n in DISTURBED}
+    on = [k for k, n in enumerate(DISTURBED) if gain[n] > 0]
+    na = len(on)
+    M = np.diag([gain[DISTURBED[k]] / ap.dt for k in on]).reshape(na, na)
+    Sy = np.zeros((na, nref + ny))
+    Sp = np.zeros((na, npred))
+    for j, k in enumerate(on):
+        Sy[j, nref + STATE_INDEX[DISTURBED[k]]] = 1.0
+        Sp[j, PREDICTED.index(DISTURBED[k])] = 1.0
+    Kd = Ku[:, nx + nu + 3 :][:, on]
+    # states: [integrals (ni), last command (nu), estimates (na), predicted disturbed rates (na)]
+    n = ni + nu + 2 * na
+    si, sl, sd, sp = slice(0, ni), slice(ni, ni + nu), slice(ni + nu, ni + nu + na), slice(ni + nu + na, n)
+    D = Ku[:, :npred] @ P + Ku[:, nx + nu + 2 : nx + nu + 3] @ Tu + Kd @ M @ Sy
+    D[:, :nref] += Ku[:, nx + nu : nx + nu + 2]
+    C = np.zeros((nu, n))
+    C[:, si], C[:, sl], C[:, sd], C[:, sp] = Ku[:, npred:nx], Ku[:, nx : nx + nu], Kd, -Kd @ M
+    A, B = np.zeros((n, n)), np.zeros((n, nref + ny))
+    A[si, si] = np.eye(ni)
     B[0, nref + STATE_INDEX["z"]], B[0, 0] = ap.dt, -ap.dt
     B[1, nref + STATE_INDEX["psi"]], B[1, 1] = ap.dt, -ap.dt
-    A[ni:], B[ni:] = C, D  # the last command is the command
+    A[sl], B[sl] = C, D  # the last command is the command
+    A[sd, sd], A[sd, sp], B[sd] = np.eye(na), -M, M @ Sy  # the estimate after this sample's update
+    if na:
+        As, Bs, Ts, Es = _sample_jacobians(ap, x_pred, fins, thrust)
+        As, Bs, Ts, Es = Sp @ As, Sp @ Bs, Sp @ Ts, Sp @ Es[:, on]
+        # the next prediction: the sample model from the measured state, the command and the updated estimate
+        A[sp] = Bs @ C + Es @ A[sd]
+        B[sp] = As @ P + Ts @ Tu + Bs @ D + Es @ B[sd]
     return control.ss(A, B, C, D, ap.dt, inputs=list(REFERENCE_NAMES + STATE_NAMES), outputs=list(FIN_NAMES), name="nmpc")

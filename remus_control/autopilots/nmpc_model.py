@@ -17,6 +17,9 @@ from ..model import INPUT_INDEX, STATE_INDEX, STATE_NAMES, model_parameters, sym
 __all__ = [
     "PREDICTED",
     "INTEGRALS",
+    "DISTURBED",
+    "HELD",
+    "disturbance_map",
     "REGULARISATION",
     "reduced_dynamics",
     "thrust_table",
@@ -30,6 +33,17 @@ REGULARISATION = 1e-6
 #: The prediction model's plant states (x and y do not enter the dynamics), then the two integrals.
 PREDICTED = ("u", "v", "w", "p", "q", "r", "z", "phi", "theta", "psi")
 INTEGRALS = ("int_z", "int_psi")
+#: Constant accelerations the prediction adds to these rates (m/s^2, rad/s^2): the disturbance estimate
+#: (offset-free action from the prediction's own one-sample error, not from the tracking error).
+DISTURBED = ("w", "q", "v", "r")
+#: What the controller carries between samples, in this order (the condensed iteration's guess follows it).
+HELD = (
+    INTEGRALS
+    + ("last_delta_s", "last_delta_r")
+    + tuple(f"d_{n}" for n in DISTURBED)
+    + tuple(f"predicted_{n}" for n in PREDICTED)
+    + ("started",)
+)
 
 
 def reduced_dynamics(vehicle) -> ca.Function:
@@ -42,6 +56,14 @@ def reduced_dynamics(vehicle) -> ca.Function:
         full[STATE_INDEX[name]] = x[k]
     d = f(ca.vertcat(*full), ca.vertcat(u[0], u[1], thrust, vehicle.K_prop), p, ca.DM.zeros(3))
     return ca.Function("reduced", [x, u, thrust], [ca.vertcat(*[d[STATE_INDEX[n]] for n in PREDICTED])])
+
+
+def disturbance_map() -> np.ndarray:
+    """``E`` (len(PREDICTED) x len(DISTURBED)): where the disturbance accelerations enter the predicted rates."""
+    E = np.zeros((len(PREDICTED), len(DISTURBED)))
+    for k, name in enumerate(DISTURBED):
+        E[PREDICTED.index(name), k] = 1.0
+    return E
 
 
 def thrust_table(vehicle, trim_fn, speeds) -> tuple[np.ndarray, np.ndarray]:
