@@ -70,3 +70,20 @@ def test_the_scheduled_lqr_passes_the_whole_envelope():
     r = _campaign("depth_heading_lqr", lambda d: scenario_set(d, "envelope"))
     assert r.summary()["passed"] == len(r.runs), [x["scenario"] for x in r.runs if not x["passed"]]
     assert r.summary()["margins_passed"]
+
+
+def test_the_scheduled_mpc_holds_its_depth_with_neutral_buoyancy(tmp_path):
+    """The Kalman filter's depth-rate noise at its default: with 0 (the previous release of `depth_heading_mpc`) the
+    filter trusted its model's depth over the pressure sensor and held the vehicle 0.26 m off; at the default the depth
+    ends within its 5 cm."""
+    from remus_control.campaign import fly_run
+
+    path = ROOT / "designs" / "depth_heading_mpc.toml"
+    errors = {}
+    for label, text in (("default", path.read_text()), ("zero", "estimator_depth_rate_noise_m_s = 0.0\n" + path.read_text())):
+        p = tmp_path / f"{label}.toml"
+        p.write_text(text)
+        d = load_design(p)
+        (sc,) = [s for s in scenario_set(d, "default") if s.name == "neutral buoyancy"]
+        errors[label] = fly_run(d, d.build_flown(), sc).metrics["depth_error_m"]
+    assert errors["default"] <= load_design(path).requirements["depth_error_m_max"] < 0.2 <= errors["zero"], errors
