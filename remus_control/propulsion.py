@@ -81,6 +81,8 @@ def reference_rate(ap, speed: float) -> tuple[float, float] | None:
         shapers = [_reference_part(m) for m in part.members]
         if any(s is None for s in shapers):
             return None
+        if not all(isinstance(s, Shaped) for s in shapers):  # members behind one schedule of reference models
+            return reference_rate(shapers[0], speed)
         w = interpolation_weights(part.speeds, speed)
         return float(sum(wi * s.rate for wi, s in zip(w, shapers))), shapers[0].omega
     return None if part is None else (part.rate, part.omega)

@@ -90,17 +90,34 @@ def test_unscheduled_design_fails_at_the_envelope_edges_where_the_scheduled_one_
     assert fly(half, half.build_flown(), Scenario("slow", speed=1.25))["metrics"]["depth_overshoot_pct"] > 30
 
 
-def test_frozen_midpoints_catch_a_blend_the_grid_points_miss():
-    """depth_heading_hinf blends H-infinity controllers of different order: stable at every scheduled
-    speed, but the blend halfway between duplicates each member's integrator; the frozen-gain check
-    at the midpoint reports it (a closed-loop mode on the unit circle), which grid points alone would not."""
+def test_blended_laws_share_one_filter_and_the_difference_of_their_integrators_is_unreachable():
+    """depth_heading_hinf blends H-infinity controllers of different order. Until this release every member had its
+    own Kalman filter: halfway between two speeds each member's integrator integrated its own filter's depth, their
+    difference was a mode of its own (closed-loop eigenvalues 1.0001-1.0003 per sample at the midpoints of
+    depth_heading_mpc) and the midpoint margins read -inf. Now the filters (interpolated, one per speed) sit around
+    one blend of the laws: the members integrate the same error, the difference of their integrators is unreachable,
+    and the frozen blend drops it (slycot's tb01pd) without changing its input-output law."""
     d = load_design(DESIGNS / "depth_heading_hinf.toml")
     ap = d.build()
-    assert isinstance(ap, Scheduled) and not ap.interpolated
-    at_grid = design_margins(d, ap, plant_trim=ap.trim_at(1.75))
+    inner = ap.members[0].inner
+    assert isinstance(ap, Scheduled) and ap.interpolated  # the filters' numbers interpolated on the speed ...
+    assert isinstance(inner, Scheduled) and not inner.interpolated  # ... around one blend of the laws
+    assert all(m.inner is inner for m in ap.members)
     at_mid = design_margins(d, ap, plant_trim=ap.trim_at(1.625))
-    assert all(a.closed_loop_stable for a in at_grid.loops.values())
-    assert not all(a.closed_loop_stable for a in at_mid.loops.values())
+    assert all(a.closed_loop_stable for a in at_mid.loops.values())
+    frozen = inner.frozen(1.625)
+    assert len(frozen.members) == 2 and abs(sum(frozen.weights) - 1) < 1e-12  # the two neighbours, blended
+    lins = [m.linear() for m in frozen.members]
+    whole = frozen.weights[0] * lins[0]
+    for w, lin in zip(frozen.weights[1:], lins[1:]):
+        whole = whole + w * lin
+    reduced = frozen.linear()
+    near_one = lambda sys: int(np.sum(np.abs(np.linalg.eigvals(sys.A) - 1) < 1e-6))  # noqa: E731
+    assert reduced.nstates < whole.nstates and near_one(reduced) < near_one(whole)
+    for wk in (0.01, 0.3, 3.0):
+        z = np.exp(1j * wk * whole.dt)
+        resp = [s.C @ np.linalg.solve(z * np.eye(s.nstates) - s.A, s.B) + s.D for s in (whole, reduced)]
+        np.testing.assert_allclose(resp[1], resp[0], rtol=1e-6, atol=1e-9 * np.max(np.abs(resp[0])))
 
 
 @pytest.mark.parametrize(

@@ -39,6 +39,7 @@ the estimator.
 
 from __future__ import annotations
 
+import copy
 import math
 
 import casadi as ca
@@ -202,6 +203,13 @@ class Estimated(Autopilot):
         self.casadi_step = step_function(name, xc, y, ref, g, ca.vertcat(x_hat, u_used, xi), cmd)
         self.gains = self.gain_layout.pack(inner=inner.gains, filter=self.filter_gains)
         self.xc0 = np.concatenate([self.filter_x0, inner.xc0])
+
+    def rewrap(self, inner: Autopilot) -> Estimated:
+        """This filter (its own matrices and trim) in front of another ``inner`` (a gain schedule's)."""
+        out = copy.copy(self)
+        out.inner, out.limits = inner, inner.limits
+        out._compose()
+        return out
 
     def reset(self) -> None:
         super().reset()

@@ -12,8 +12,11 @@ would (bumpless; ``tests/test_schedule.py`` shows it). Members whose structure d
 H-infinity controller's order changes with the plant) cannot be interpolated (nor can
 two realisations of different controllers): every member runs, each with its own state,
 and their commands are blended with the same weights, compiled (the linear MPC's
-members too: each has its own QP). An autopilot stepped from Python (the nonlinear MPC)
-does the same from Python.
+members too: each has its own QP). The wrappers in front of such laws (the Kalman
+filter, the reference models: ``rewrap``) have one structure, so they stay interpolated
+and are shared: one filter and one shaped reference around *one* blend of the laws, whose
+integrators then integrate the same error (:func:`_shared_wrappers`). An autopilot stepped
+from Python (the nonlinear MPC) does the same from Python.
 
 For analysis the schedule is *frozen* (:meth:`Scheduled.frozen`): at a speed, the
 member-structured autopilot with the interpolated gains (or, for a blended member, the
@@ -33,7 +36,10 @@ from ..loops import REFERENCE_NAMES
 from ..model import STATE_INDEX, STATE_NAMES
 from .base import Autopilot, step_function, symbol_kind
 
-__all__ = ["Scheduled", "interpolation_weights", "blend"]
+__all__ = ["Scheduled", "interpolation_weights", "blend", "REACHABLE_TOL"]
+
+#: Rank tolerance (a lower bound on the reciprocal condition number) of the blend's reachable part.
+REACHABLE_TOL = 1e-10
 
 
 def interpolation_weights(grid, speed: float) -> np.ndarray:
@@ -69,14 +75,14 @@ class Scheduled(Autopilot):
         speeds = [float(s) for s in speeds]
         if sorted(speeds) != speeds or len(set(speeds)) != len(speeds):
             raise ValueError("scheduled speeds must increase")
+        members = _shared_wrappers(speeds, list(members), design_speed, trim_at)
         base = members[int(np.argmin(np.abs(np.asarray(speeds) - design_speed)))]
         super().__init__(base.trim, base.dt, base.fin_limit)
         self.speeds, self.members, self.base, self.trim_at = speeds, list(members), base, trim_at
         self.loops, self.method, self.settings, self.declared = base.loops, base.method, base.settings, base.declared
         self.limits = base.limits
         self.companion_of = getattr(base, "companion_of", None)
-        same = all(m.casadi_step is not None and m.casadi_step.name() == base.casadi_step.name() for m in members)
-        same = same and len({len(m.gains) for m in members}) == 1 and len({m.n_state for m in members}) == 1
+        same = _same_structure(members)
         self.interpolated = same
         if base.casadi_step is not None and not same and all(m.casadi_step is not None for m in members):
             self._compose_blend()
@@ -88,10 +94,15 @@ class Scheduled(Autopilot):
             ref, g = kind.sym("ref", len(REFERENCE_NAMES)), kind.sym("gains", n + n * ng)
             grid, rows = g[:n], ca.reshape(g[n:], ng, n)  # column i: member i's gains
             u = ca.fmin(ca.fmax(y[STATE_INDEX["u"]], grid[0]), grid[n - 1])
-            gains = rows[:, 0]
+            # entries every member has alike (the one blend of laws that wrappers share) are read, not interpolated
+            vary = [int(k) for k in np.flatnonzero(np.ptp(table, axis=0) > 0)]
+            mixed = rows[vary, 0]
             for i in range(n - 1):
                 a = ca.fmin(ca.fmax((u - grid[i]) / (grid[i + 1] - grid[i]), 0), 1)
-                gains = gains + a * (rows[:, i + 1] - rows[:, i])
+                mixed = mixed + a * (rows[vary, i + 1] - rows[vary, i])
+            gains = rows[:, 0]
+            if vary:
+                gains[vary] = mixed
             xn, cmd = base.casadi_step(xc, y, ref, gains)
             self.casadi_step = step_function(f"sched{n}_{base.casadi_step.name()}", xc, y, ref, g, xn, cmd)
             self.gains = np.concatenate([speeds, table.ravel()])  # member after member: casadi's column-major (ng, n)
@@ -170,6 +181,32 @@ class Scheduled(Autopilot):
         raise AttributeError(name)
 
 
+def _same_structure(members) -> bool:
+    """One compiled step (by name) with gains and states of one size: the gains can be interpolated."""
+    base = members[0]
+    if base.casadi_step is None or any(m.casadi_step is None for m in members):
+        return False
+    return (
+        all(m.casadi_step.name() == base.casadi_step.name() for m in members)
+        and len({len(m.gains) for m in members}) == 1
+        and len({m.n_state for m in members}) == 1
+    )
+
+
+def _shared_wrappers(speeds, members, design_speed, trim_at) -> list:
+    """Members whose law cannot be interpolated (H-infinity orders, the linear MPC's QPs) but that sit behind
+    wrappers that can (the Kalman filter, the reference models): the wrappers stay one per member, their numbers
+    interpolated on the measured speed, around *one* schedule of the laws, blended. So the blended laws see one
+    filtered state and one shaped reference, and their integrators integrate the same error: the difference of two
+    members' integrators is constant (zero) instead of a mode of its own that two filters' estimates drift."""
+    if _same_structure(members) or not all(hasattr(m, "rewrap") and m.casadi_step is not None for m in members):
+        return members
+    if len({type(m) for m in members}) != 1 or not all(m.inner.casadi_step is not None for m in members):
+        return members
+    inner = Scheduled(speeds, [m.inner for m in members], design_speed, trim_at)
+    return [m.rewrap(inner) for m in members]
+
+
 def blend(members, weights, trim) -> Autopilot:
     """A copy of the first member whose every number is the weighted sum of the members' (gains, sub-loops, filter).
 
@@ -182,7 +219,9 @@ def blend(members, weights, trim) -> Autopilot:
     if len(getattr(out, "gains", ())):
         out.gains = mix([m.gains for m in members])
     for attr in ("depth", "heading", "inner"):
-        if isinstance(out.__dict__.get(attr), Autopilot):
+        if isinstance(out.__dict__.get(attr), Scheduled):  # the one schedule the wrappers share: frozen at this speed
+            out.__dict__[attr] = out.__dict__[attr].frozen(float(trim.x[STATE_INDEX["u"]]))
+        elif isinstance(out.__dict__.get(attr), Autopilot):
             out.__dict__[attr] = blend([m.__dict__[attr] for m in members], weights, trim)
     if "filter_gains" in out.__dict__:
         out.filter_gains = mix([m.filter_gains for m in members])
@@ -211,11 +250,25 @@ class _Blend(Autopilot):
         return sum(w * m.step(y, ref) for w, m in zip(self.weights, self.members))
 
     def linear(self):
+        """The weighted sum of the members' laws, without its part no input reaches (``slycot.tb01pd``, job C).
+
+        Members behind one filter and one reference model integrate the same error, so the difference of their
+        integrators is unreachable: constant, zero from the start, in the compiled blend too. Left in, it is an
+        eigenvalue at 1 of every closed loop, which reads as a loop on the edge of stability when it is not.
+        """
         import control
+        import slycot
 
         lins = [m.linear() for m in self.members]
         out = self.weights[0] * lins[0]
         for w, lin in zip(self.weights[1:], lins[1:]):
             out = out + w * lin
         first = lins[0]
-        return control.ss(out.A, out.B, out.C, out.D, first.dt, inputs=first.input_labels, outputs=first.output_labels)
+        n, m, p = out.nstates, out.ninputs, out.noutputs
+        A, B, C = out.A, out.B, out.C
+        if n:
+            Bw, Cw = np.zeros((n, max(m, p))), np.zeros((max(1, m, p), n))
+            Bw[:, :m], Cw[:p] = B, C
+            Ar, Br, Cr, nr = slycot.tb01pd(n, m, p, A.copy(), Bw, Cw, job="C", equil="N", tol=REACHABLE_TOL)
+            A, B, C = Ar[:nr, :nr], Br[:nr, :m], Cr[:p, :nr]
+        return control.ss(A, B, C, out.D, first.dt, inputs=first.input_labels, outputs=first.output_labels)

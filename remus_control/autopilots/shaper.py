@@ -27,6 +27,7 @@ a tenth) spins up past 40 deg/s, loses its speed and circles for good.
 
 from __future__ import annotations
 
+import copy
 from functools import cache
 
 import casadi as ca
@@ -117,19 +118,29 @@ class Shaped(Autopilot):
         self.joint = getattr(inner, "joint", False)
         self.shaper_gains = SHAPER_LAYOUT.pack(h=inner.dt, omega=omega, rate=rate)
         self.shaper_x0 = np.zeros(SHAPER_STATES[loop].size)
-        f = shaper_function(loop)
-        if inner.casadi_step is not None:
-            ns = SHAPER_STATES[loop].size
-            self.gain_layout = Layout(("inner", len(inner.gains)), ("shaper", SHAPER_LAYOUT.size))
-            xc, y, ref, g = step_symbols(ns + inner.n_state, self.gain_layout, symbol_kind(inner.casadi_step))
-            gs = self.gain_layout.split(g)
-            xs, shaped = f(xc[:ns], y, ref, gs["shaper"])
-            xi, cmd = inner.casadi_step(xc[ns:], y, shaped, gs["inner"])
-            self.casadi_step = step_function(f"ref_{inner.casadi_step.name()}", xc, y, ref, g, ca.vertcat(xs, xi), cmd)
-            self.gains = self.gain_layout.pack(inner=inner.gains, shaper=self.shaper_gains)
-            self.xc0 = np.concatenate([self.shaper_x0, inner.xc0])
-        else:
+        self._compose()
+
+    def _compose(self) -> None:
+        inner, loop = self.inner, self.loop
+        if inner.casadi_step is None:
             self.stepped_from_python()
+            return
+        ns = SHAPER_STATES[loop].size
+        self.gain_layout = Layout(("inner", len(inner.gains)), ("shaper", SHAPER_LAYOUT.size))
+        xc, y, ref, g = step_symbols(ns + inner.n_state, self.gain_layout, symbol_kind(inner.casadi_step))
+        gs = self.gain_layout.split(g)
+        xs, shaped = shaper_function(loop)(xc[:ns], y, ref, gs["shaper"])
+        xi, cmd = inner.casadi_step(xc[ns:], y, shaped, gs["inner"])
+        self.casadi_step = step_function(f"ref_{inner.casadi_step.name()}", xc, y, ref, g, ca.vertcat(xs, xi), cmd)
+        self.gains = self.gain_layout.pack(inner=inner.gains, shaper=self.shaper_gains)
+        self.xc0 = np.concatenate([self.shaper_x0, inner.xc0])
+
+    def rewrap(self, inner: Autopilot) -> Shaped:
+        """This reference model (its own rate and bandwidth) in front of another ``inner`` (a gain schedule's)."""
+        out = copy.copy(self)
+        out.inner, out.limits = inner, inner.limits
+        out._compose()
+        return out
 
     def reset(self) -> None:
         super().reset()
