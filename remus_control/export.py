@@ -69,6 +69,10 @@ def gain_labels(ap) -> list[str]:
     """A name for every entry of an autopilot's gain vector (``schedule.speed[0]``, ``u_1.50.inner.depth.kp``, ...)."""
     if hasattr(ap, "members"):  # scheduled: the speed grid, then each member's gains
         head = [f"schedule.speed_m_s[{i}]" for i in range(len(ap.speeds))]
+        if getattr(ap, "varying_index", None) is not None:  # interpolated: the entries all share once, then the rest
+            labels = gain_labels(ap.members[0])
+            shared = [f"every_speed.{labels[k]}" for k in ap.shared_index]
+            return head + shared + [f"at_{s:.2f}_m_s.{labels[k]}" for s in ap.speeds for k in ap.varying_index]
         return head + [f"at_{s:.2f}_m_s.{lab}" for s, m in zip(ap.speeds, ap.members) for lab in gain_labels(m)]
     if hasattr(ap, "filter_layout") and ap.casadi_step is not None:  # Kalman filter in front
         return [f"inner.{lab}" for lab in gain_labels(ap.inner)] + [f"filter.{lab}" for lab in _leaf_labels(ap.filter_layout)]

@@ -89,25 +89,30 @@ class Scheduled(Autopilot):
         elif base.casadi_step is not None and same:
             table = np.array([m.gains for m in members], float)
             n, ng = table.shape
+            # entries every member has alike (the one blend of laws that wrappers share) are kept once and read,
+            # not interpolated; the others are interpolated, member after member
+            vary = [int(k) for k in np.flatnonzero(np.ptp(table, axis=0) > 0)]
+            const = [int(k) for k in np.flatnonzero(np.ptp(table, axis=0) == 0)]
+            nv, nc = len(vary), len(const)
             kind = symbol_kind(base.casadi_step)
             xc, y = kind.sym("xc", base.n_state), kind.sym("y", len(STATE_NAMES))
-            ref, g = kind.sym("ref", len(REFERENCE_NAMES)), kind.sym("gains", n + n * ng)
-            grid, rows = g[:n], ca.reshape(g[n:], ng, n)  # column i: member i's gains
+            ref, g = kind.sym("ref", len(REFERENCE_NAMES)), kind.sym("gains", n + nc + n * nv)
+            grid, rows = g[:n], ca.reshape(g[n + nc :], nv, n)  # column i: member i's varying gains
             u = ca.fmin(ca.fmax(y[STATE_INDEX["u"]], grid[0]), grid[n - 1])
-            # entries every member has alike (the one blend of laws that wrappers share) are read, not interpolated
-            vary = [int(k) for k in np.flatnonzero(np.ptp(table, axis=0) > 0)]
-            mixed = rows[vary, 0]
+            mixed = rows[:, 0]
             for i in range(n - 1):
                 a = ca.fmin(ca.fmax((u - grid[i]) / (grid[i + 1] - grid[i]), 0), 1)
-                mixed = mixed + a * (rows[vary, i + 1] - rows[vary, i])
-            gains = rows[:, 0]
-            if vary:
+                mixed = mixed + a * (rows[:, i + 1] - rows[:, i])
+            gains = kind.zeros(ng)
+            if nc:
+                gains[const] = g[n : n + nc]
+            if nv:
                 gains[vary] = mixed
             xn, cmd = base.casadi_step(xc, y, ref, gains)
             self.casadi_step = step_function(f"sched{n}_{base.casadi_step.name()}", xc, y, ref, g, xn, cmd)
-            self.gains = np.concatenate([speeds, table.ravel()])  # member after member: casadi's column-major (ng, n)
+            self.gains = np.concatenate([speeds, table[0, const], table[:, vary].ravel()])
             self.xc0 = np.array(base.xc0, float)
-            self.table = table
+            self.table, self.shared_index, self.varying_index = table, const, vary
         else:
             self.stepped_from_python()
 
