@@ -28,7 +28,7 @@ from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES
 from ..model import STATE_NAMES
 from ..trim import TrimPoint
 
-__all__ = ["Autopilot", "Combined", "wrap", "sat", "step_function", "quiet_c_stdout", "SAT_TOL", "NO_LIMIT"]
+__all__ = ["Autopilot", "Combined", "Wrapper", "wrap", "sat", "step_function", "quiet_c_stdout", "SAT_TOL", "NO_LIMIT"]
 
 #: A command counts as unsaturated when within this of its saturated value (rad, or the command's unit).
 SAT_TOL = 1e-12
@@ -268,3 +268,20 @@ class Combined(Autopilot):
         return control.ss(
             A, B, C, D, self.dt, inputs=list(REFERENCE_NAMES + STATE_NAMES), outputs=list(FIN_NAMES), name="combined"
         )
+
+
+class Wrapper(Autopilot):
+    """An autopilot in front of another, ``inner`` (a Kalman filter, a reference model): its own numbers, and a
+    ``_compose()`` that builds its step around ``inner``'s."""
+
+    inner: Autopilot
+
+    def _compose(self) -> None:
+        raise NotImplementedError
+
+    def rewrap(self, inner: Autopilot) -> Wrapper:
+        """This wrapper (its own numbers and trim) in front of another ``inner`` (a gain schedule's: one law shared)."""
+        out = copy.copy(self)
+        out.inner, out.limits = inner, inner.limits
+        out._compose()
+        return out

@@ -39,7 +39,6 @@ the estimator.
 
 from __future__ import annotations
 
-import copy
 import math
 
 import casadi as ca
@@ -53,7 +52,7 @@ from ..linearize import decouple_loop, linearize
 from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES
 from ..model import STATE_INDEX, STATE_NAMES
 from ..sensors import GROUND_REFERENCED
-from .base import Autopilot, sat, step_function, step_symbols, symbol_kind, wrap
+from .base import Autopilot, Wrapper, sat, step_function, step_symbols, symbol_kind, wrap
 
 __all__ = ["Estimated", "kalman_gains", "ESTIMATORS", "FIN_NOISE_DEG", "DEPTH_RATE_NOISE", "GROUND_REFERENCED"]
 
@@ -109,7 +108,7 @@ def kalman_gains(
     return {"Phi": Phi, "Gamma": Gamma, "C": C, "M": M, "P": P, "R": R, "Q": Q, "states": spec.states, "measured": measured}
 
 
-class Estimated(Autopilot):
+class Estimated(Wrapper):
     """An autopilot behind Kalman filters of the loops it closes.
 
     Parameters
@@ -203,13 +202,6 @@ class Estimated(Autopilot):
         self.casadi_step = step_function(name, xc, y, ref, g, ca.vertcat(x_hat, u_used, xi), cmd)
         self.gains = self.gain_layout.pack(inner=inner.gains, filter=self.filter_gains)
         self.xc0 = np.concatenate([self.filter_x0, inner.xc0])
-
-    def rewrap(self, inner: Autopilot) -> Estimated:
-        """This filter (its own matrices and trim) in front of another ``inner`` (a gain schedule's)."""
-        out = copy.copy(self)
-        out.inner, out.limits = inner, inner.limits
-        out._compose()
-        return out
 
     def reset(self) -> None:
         super().reset()

@@ -27,7 +27,6 @@ a tenth) spins up past 40 deg/s, loses its speed and circles for good.
 
 from __future__ import annotations
 
-import copy
 from functools import cache
 
 import casadi as ca
@@ -38,7 +37,7 @@ from ..actuators import NO_LIMIT
 from ..layout import Layout
 from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES
 from ..model import STATE_NAMES
-from .base import Autopilot, sat, step_function, step_symbols, symbol_kind
+from .base import Autopilot, Wrapper, sat, step_function, step_symbols, symbol_kind
 
 __all__ = ["Shaped", "SHAPER_LAYOUT", "SHAPER_STATES", "shaper_function"]
 
@@ -95,7 +94,7 @@ def shaper_function(loop: str = "depth") -> ca.Function:
     )
 
 
-class Shaped(Autopilot):
+class Shaped(Wrapper):
     """An autopilot whose depth (or heading) reference passes a rate-limited second-order reference model first.
 
     Parameters
@@ -134,13 +133,6 @@ class Shaped(Autopilot):
         self.casadi_step = step_function(f"ref_{inner.casadi_step.name()}", xc, y, ref, g, ca.vertcat(xs, xi), cmd)
         self.gains = self.gain_layout.pack(inner=inner.gains, shaper=self.shaper_gains)
         self.xc0 = np.concatenate([self.shaper_x0, inner.xc0])
-
-    def rewrap(self, inner: Autopilot) -> Shaped:
-        """This reference model (its own rate and bandwidth) in front of another ``inner`` (a gain schedule's)."""
-        out = copy.copy(self)
-        out.inner, out.limits = inner, inner.limits
-        out._compose()
-        return out
 
     def reset(self) -> None:
         super().reset()
