@@ -41,6 +41,14 @@ def test_monte_carlo_pass_rate_holds_what_this_release_reached(name):
     assert s["pass_rate"] >= 0.95, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
 
 
+def test_the_scheduled_mpc_monte_carlo_holds_what_this_release_reached():
+    """A guard, not the target: 100 runs, seed 0: 0.894 (84 of 94 judged) since its Kalman filter no longer trusts its
+    own depth and its blended laws share one filter (0.66 of 200 before). What is left fails like the LQR's: dives
+    with high buoyancy and the stern plane near its limit, and final depth errors."""
+    s = _campaign("depth_heading_mpc", lambda d: MonteCarlo(100, 0).draw(d, 0, 100)).summary()
+    assert s["pass_rate"] >= 0.85, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
+
+
 @pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid"])
 @pytest.mark.xfail(
     strict=True,
