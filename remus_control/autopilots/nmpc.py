@@ -361,6 +361,7 @@ class NMPCAutopilot(Autopilot):
             "S": s.S,
             "theta_max_deg": math.degrees(s.theta_max),
             "soft_weight": s.soft_weight,
+            "disturbance_gain": {"depth (w, q)": s.disturbance_gain[0], "heading (v, r)": s.disturbance_gain[1]},
             "scheme": "Gauss-Newton real-time iteration, "
             + ("condensed QP on DAQP, compiled" if s.qp_solver == "daqp" else f"sparse QP on {s.qp_solver}, from Python"),
         }
