@@ -43,6 +43,7 @@ import control
 import numpy as np
 
 from ..errors import DesignError, SolverError
+from ..layout import Layout
 from ..loops import FIN_NAMES, REFERENCE_NAMES
 from ..model import INPUT_INDEX, STATE_INDEX, STATE_NAMES
 from ..simulate import rk4_step
@@ -125,9 +126,12 @@ class NMPCAutopilot(Autopilot):
         s, N, nx, nu = self.s, self.N, self.nx, self.nu
         F = self.interval_model = self._model()
         X, U, slack = ca.SX.sym("X", nx, N + 1), ca.SX.sym("U", nu, N), ca.SX.sym("s", N)
-        par = ca.SX.sym("par", nx + nu + 3 + len(DISTURBED))  # x0, last command, z_ref, psi_ref, thrust, disturbance
-        x0, u_last, refs, thrust = par[:nx], par[nx : nx + nu], par[nx + nu : nx + nu + 2], par[nx + nu + 2]
-        dist = par[nx + nu + 3 :]
+        # the QP's parameters: the measured state and integrals, the last command, z_ref and psi_ref, the thrust of
+        # the measured speed, the disturbance estimate
+        self.par_layout = Layout(("x0", nx), ("last", nu), ("refs", 2), "thrust", ("d", len(DISTURBED)))
+        par = ca.SX.sym("par", self.par_layout.size)
+        pv = self.par_layout.split(par)
+        x0, u_last, refs, thrust, dist = pv["x0"], pv["last"], pv["refs"], pv["thrust"], pv["d"]
         t = self.trim.x
         i = {n: k for k, n in enumerate(PREDICTED + INTEGRALS)}
         Qd, Qh, R = s.Q_depth, s.Q_heading, s.R
@@ -226,8 +230,9 @@ class NMPCAutopilot(Autopilot):
         U_next = [(1 - a) * fins[k] + a * fins[min(k + 1, N - 1)] for k in range(N)]
         int_z = ca.if_else(ca.fabs(ez) <= s.band_z, held[0] + self.dt * ez, held[0])
         int_psi = ca.if_else(ca.fabs(epsi) <= s.band_psi, held[1] + self.dt * epsi, held[1])
-        d_now = p[nx + nu + 3 :]
-        predicted = self.sample_model(p[:npred], cmd, p[nx + nu + 2], d_now)
+        pv = self.par_layout.split(p)
+        d_now = pv["d"]
+        predicted = self.sample_model(pv["x0"][:npred], cmd, pv["thrust"], d_now)
         held_next = ca.vertcat(int_z, int_psi, cmd, d_now, predicted, 1.0)
         assert held_next.numel() == len(HELD) and nw == d_now.numel()
         guess_next = ca.vertcat(*X_next, *U_next, ca.SX.zeros(N))
@@ -273,7 +278,7 @@ class NMPCAutopilot(Autopilot):
         return sol
 
     def _held_guess(self, par) -> np.ndarray:
-        x0 = np.asarray(par[: self.nx], float)
+        x0 = np.asarray(par[self.par_layout.slice("x0")], float)
         return np.concatenate([np.tile(x0, self.N + 1), np.tile(self.u_trim, self.N), np.zeros(self.N)])
 
     def thrust(self, u: float) -> float:

@@ -64,8 +64,9 @@ def condensed_step(ap) -> ca.Function:
     y, ref, gains = ca.MX.sym("y", len(STATE_NAMES)), ca.MX.sym("ref", len(REFERENCE_NAMES)), ca.MX.sym("gains", 0)
     held, guess = xc[:n_held], xc[n_held:]
     par, e_z, e_psi = ap.parameters_of(y, ref, held)  # the sparse iteration's own parameters
-    x0, z_ref, psi_ref, thrust = par[:nx], par[nx + nu], par[nx + nu + 1], par[nx + nu + 2]
-    dist = par[nx + nu + 3 :]
+    pv = ap.par_layout.split(par)
+    x0, thrust, dist = pv["x0"], pv["thrust"], pv["d"]
+    z_ref, psi_ref = pv["refs"][0], pv["refs"][1]
     intervals, cost, rows, ineq = _parts(ap)
     Xg = ca.reshape(guess[:nd], nx, N + 1)
     Ug = ca.reshape(guess[nd : nd + nu * N], nu, N)

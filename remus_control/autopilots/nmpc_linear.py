@@ -65,7 +65,7 @@ def linear_law(ap) -> control.StateSpace:
     w0 = np.concatenate([np.tile(xt, N + 1), np.tile(fins, N)])
     thrust = ap.thrust(ap.trim.x[STATE_INDEX["u"]])
     refs0 = [ap.trim.x[STATE_INDEX["z"]], ap.trim.x[STATE_INDEX["psi"]]]
-    par0 = np.concatenate([w0[:nx], fins, refs0, [thrust], np.zeros(len(DISTURBED))])
+    par0 = ap.par_layout.pack(x0=w0[:nx], last=fins, refs=refs0, thrust=thrust, d=np.zeros(len(DISTURBED)))
     H, G, Jwp, Gp = (np.array(m) for m in fun(w0, par0))
     m = G.shape[0]
     K = np.block([[H, G.T], [G, np.zeros((m, m))]])
@@ -89,14 +89,16 @@ def linear_law(ap) -> control.StateSpace:
     for j, k in enumerate(on):
         Sy[j, nref + STATE_INDEX[DISTURBED[k]]] = 1.0
         Sp[j, PREDICTED.index(DISTURBED[k])] = 1.0
-    Kd = Ku[:, nx + nu + 3 :][:, on]
+    col = {name: ap.par_layout.slice(name) for name in ap.par_layout.names}  # Ku's columns by parameter
+    Kd = Ku[:, col["d"]][:, on]
     # states: [integrals (ni), last command (nu), estimates (na), predicted disturbed rates (na)]
     n = ni + nu + 2 * na
     si, sl, sd, sp = slice(0, ni), slice(ni, ni + nu), slice(ni + nu, ni + nu + na), slice(ni + nu + na, n)
-    D = Ku[:, :npred] @ P + Ku[:, nx + nu + 2 : nx + nu + 3] @ Tu + Kd @ M @ Sy
-    D[:, :nref] += Ku[:, nx + nu : nx + nu + 2]
+    Kx0 = Ku[:, col["x0"]]  # the predicted states, then the integrals
+    D = Kx0[:, :npred] @ P + Ku[:, col["thrust"]] @ Tu + Kd @ M @ Sy
+    D[:, :nref] += Ku[:, col["refs"]]
     C = np.zeros((nu, n))
-    C[:, si], C[:, sl], C[:, sd], C[:, sp] = Ku[:, npred:nx], Ku[:, nx : nx + nu], Kd, -Kd @ M
+    C[:, si], C[:, sl], C[:, sd], C[:, sp] = Kx0[:, npred:], Ku[:, col["last"]], Kd, -Kd @ M
     A, B = np.zeros((n, n)), np.zeros((n, nref + ny))
     A[si, si] = np.eye(ni)
     B[0, nref + STATE_INDEX["z"]], B[0, 0] = ap.dt, -ap.dt

@@ -34,7 +34,7 @@ import numpy as np
 
 from ..loops import REFERENCE_NAMES
 from ..model import STATE_INDEX, STATE_NAMES
-from .base import Autopilot, step_function, symbol_kind
+from .base import Autopilot, Wrapper, step_function, symbol_kind
 
 __all__ = ["Scheduled", "interpolation_weights", "blend", "REACHABLE_TOL"]
 
@@ -91,8 +91,8 @@ class Scheduled(Autopilot):
             n, ng = table.shape
             # entries every member has alike (the one blend of laws that wrappers share) are kept once and read,
             # not interpolated; the others are interpolated, member after member
-            vary = [int(k) for k in np.flatnonzero(np.ptp(table, axis=0) > 0)]
-            const = [int(k) for k in np.flatnonzero(np.ptp(table, axis=0) == 0)]
+            spread = np.ptp(table, axis=0)
+            vary, const = [int(k) for k in np.flatnonzero(spread > 0)], [int(k) for k in np.flatnonzero(spread == 0)]
             nv, nc = len(vary), len(const)
             kind = symbol_kind(base.casadi_step)
             xc, y = kind.sym("xc", base.n_state), kind.sym("y", len(STATE_NAMES))
@@ -112,7 +112,7 @@ class Scheduled(Autopilot):
             self.casadi_step = step_function(f"sched{n}_{base.casadi_step.name()}", xc, y, ref, g, xn, cmd)
             self.gains = np.concatenate([speeds, table[0, const], table[:, vary].ravel()])
             self.xc0 = np.array(base.xc0, float)
-            self.table, self.shared_index, self.varying_index = table, const, vary
+            self.shared_index, self.varying_index = const, vary  # where the gains vector's entries come from
         else:
             self.stepped_from_python()
 
@@ -204,7 +204,7 @@ def _shared_wrappers(speeds, members, design_speed, trim_at) -> list:
     interpolated on the measured speed, around *one* schedule of the laws, blended. So the blended laws see one
     filtered state and one shaped reference, and their integrators integrate the same error: the difference of two
     members' integrators is constant (zero) instead of a mode of its own that two filters' estimates drift."""
-    if _same_structure(members) or not all(hasattr(m, "rewrap") and m.casadi_step is not None for m in members):
+    if _same_structure(members) or not all(isinstance(m, Wrapper) and m.casadi_step is not None for m in members):
         return members
     if len({type(m) for m in members}) != 1 or not all(m.inner.casadi_step is not None for m in members):
         return members
