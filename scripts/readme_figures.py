@@ -1,6 +1,6 @@
 """The figures the README's "What the table says" and designs/README.md quote beside the verdict table.
 
-Run: python scripts/readme_figures.py    (about two minutes on two cores)
+Run: python scripts/readme_figures.py    (about seven minutes on two cores)
 
 Each line is what the code gives now: the 0.5 m step with and without the depth reference
 model, the Kalman filter's effect on the fins (docs/sensors.md),
@@ -8,7 +8,8 @@ the 1.25 m/s dive with and without the dive thrust, the unadjusted coefficients'
 without the heading reference model,
 the heading held through 10 m depth changes with the sensors' noise on and off, the
 margins of the scheduled designs at every scheduled speed and midpoint (and at the default
-fin-weight exponent), and what the LQR's Monte Carlo runs fail on.
+fin-weight exponent), what the LQR's Monte Carlo runs fail on, and the nonlinear and linear
+MPCs with and without what made them offset-free (docs/nmpc.md).
 """
 
 import collections
@@ -23,7 +24,7 @@ from remus_control.designs import load_design
 from remus_control.executors import run_campaign
 from remus_control.manoeuvre import design_margins
 from remus_control.model import STATE_INDEX
-from remus_control.scenarios import MonteCarlo, Scenario
+from remus_control.scenarios import MonteCarlo, Scenario, scenario_set
 from remus_control.trim import trim
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -157,6 +158,54 @@ def heading_reference() -> None:
         )
 
 
+def _sub(old: str, new: str):
+    def edit(text: str) -> str:
+        assert old in text, old
+        return text.replace(old, new, 1)
+
+    return edit
+
+
+def _verdict_figures(name: str, label: str, path: Path, runs: int = 0) -> None:
+    """Default-set count, the margins at the design speed, neutral buoyancy's end error (and a Monte Carlo count)."""
+    d = load_design(path)
+    res = run_campaign(path, scenario_set(d, "default"), jobs=2)
+    passed = sum(r["status"] == "PASS" for r in res)
+    neutral = next(r for r in res if r["scenario"] == "neutral buoyancy")["metrics"]["depth_error_m"]
+    m = design_margins(d, d.build())
+    cells = ", ".join(f"{lp} PM {a.phase_margin_deg:.1f} deg DM {a.delay_margin_s:.3f} s" for lp, a in m.loops.items())
+    line = f"{name} {label}: default set {passed}/{len(res)}, neutral buoyancy ends {neutral:.3f} m off; at 1.5 m/s {cells}"
+    if runs:
+        mc = run_campaign(path, MonteCarlo(runs, 0).draw(d, 0, runs), jobs=2)
+        line += f"; Monte Carlo {runs}: {sum(r['status'] == 'FAIL' for r in mc)} failed"
+    print(line)
+
+
+def offset_free() -> None:
+    """docs/nmpc.md and the README: the nonlinear MPC with and without its disturbance estimate and the filter's
+    default depth-rate noise, on the DVL's sway or the filter's, at heading integral 0.2 or 0.3; the linear MPC's
+    filter at 0 or the default depth-rate noise."""
+    name = "depth_heading_nmpc"
+    no_gain = _sub("disturbance_gain = 0.05 ", "disturbance_gain = 0.0 ")
+    trusting = _sub("vehicle = ", "estimator_depth_rate_noise_m_s = 0.0\nvehicle = ")  # the previous release's filter
+    dvl = _sub("estimator_uses_dvl = false", "estimator_uses_dvl = true")
+    sway = _sub("Q = [10.0, 0.1, 60.0, 0.3]", "Q = [10.0, 1.0, 60.0, 0.3]")
+    slow = _sub("Q = [10.0, 0.1, 60.0, 0.3]", "Q = [10.0, 0.1, 60.0, 0.2]")
+    cases = [  # (label, edit of the shipped file or None, Monte Carlo runs): variant() reuses one file, so made in turn
+        ("(shipped)", None, 200),
+        ("without the estimate", no_gain, 0),
+        ("without the estimate, the filter trusting its depth", lambda t: trusting(no_gain(t)), 0),
+        ("with the estimate, the filter trusting its depth", trusting, 0),
+        ("on the DVL's sway, sway weight 1", lambda t: sway(dvl(t)), 0),
+        ("heading integral 0.2", slow, 200),
+    ]
+    for label, edit, runs in cases:
+        _verdict_figures(name, label, ROOT / f"designs/{name}.toml" if edit is None else variant(name, edit), runs)
+    name = "depth_heading_mpc"
+    _verdict_figures(name, "(shipped)", ROOT / f"designs/{name}.toml", 200)
+    _verdict_figures(name, "the filter trusting its depth", variant(name, trusting), 200)
+
+
 def monte_carlo() -> None:
     path = ROOT / "designs/depth_heading_lqr.toml"
     d = load_design(path)
@@ -190,6 +239,7 @@ def main() -> int:
             print(f"  depth_heading_nmpc{'' if estimated else ' (true state)'} {s:.3g} m/s  {cells}")
     filter_figures()
     monte_carlo()
+    offset_free()
     return 0
 
 
