@@ -215,7 +215,7 @@ def test_thrust_slope_is_the_piecewise_law_s():
     assert piecewise_linear_slope(3.0, grid, vals) == 3.0 and piecewise_linear_slope(0.5, grid, vals) == 1.0
 
 
-def test_linear_law_carries_the_disturbance_estimate_over_samples():
+def test_linear_law_carries_the_disturbance_estimate_over_samples(tmp_path):
     """Over several samples (the disturbance estimate and the prediction it compares with at work), the linear law
     and the running condensed iteration answer a small measurement sequence alike: linear() holds the estimate's
     states, not only the first move."""
@@ -245,23 +245,13 @@ def test_linear_law_carries_the_disturbance_estimate_over_samples():
     np.testing.assert_allclose(moved, lin, rtol=0, atol=2e-3 * np.max(np.abs(lin)))
     # the estimate's path matters: without it (gain 0) the law is the integrals and the last command, and its
     # feedthrough from the measured w and q differs
-    plain = load_design(_variant_gain(0.0)).build(estimated=False).inner.linear()
+    plain = load_design(_variant(tmp_path, "disturbance_gain = 0.05", "disturbance_gain = 0.0")).build(estimated=False)
+    plain = plain.inner.linear()
     cols = [len(REFERENCE_NAMES) + STATE_NAMES.index(n) for n in ("w", "q")]
     assert plain.nstates == 4 and not np.allclose(plain.D[:, cols], L.D[:, cols], rtol=1e-2)
 
 
-def _variant_gain(gain: float, tmp=None) -> Path:
-    import tempfile
-
-    text = NMPC.read_text()
-    old = "disturbance_gain = 0.05"
-    assert text.count(old) == 1
-    p = Path(tempfile.mkdtemp()) / "nmpc_gain.toml"
-    p.write_text(text.replace(old, f"disturbance_gain = {gain}"))
-    return p
-
-
-def test_disturbance_estimate_removes_the_offset_of_a_misaligned_stern_plane():
+def test_disturbance_estimate_removes_the_offset_of_a_misaligned_stern_plane(tmp_path):
     """The offset-free action the method promises: a stern plane 2.5 deg off, the REMUS sensors and the filter.
     With the estimate the depth ends within its requirement; without it (gain 0, the integral alone) it does not."""
     from remus_control.campaign import fly_run
@@ -269,7 +259,7 @@ def test_disturbance_estimate_removes_the_offset_of_a_misaligned_stern_plane():
 
     errors = {}
     for gain in (0.0, 0.05):
-        d = load_design(_variant_gain(gain))
+        d = load_design(_variant(tmp_path, "disturbance_gain = 0.05", f"disturbance_gain = {gain}"))
         (sc,) = [s for s in scenario_set(d, "default") if s.name == "stern plane misaligned +2.5 deg"]
         errors[gain] = fly_run(d, d.build_flown(), sc).metrics["depth_error_m"]
     limit = load_design(NMPC).requirements["depth_error_m_max"]
