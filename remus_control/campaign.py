@@ -28,13 +28,14 @@ from .errors import RemusControlError, TrimError
 from .fileio import json_ready
 from .formatting import format_value
 from .loops import LOOPS
-from .manoeuvre import design_margins, loop_autopilot, run_manoeuvre
+from .manoeuvre import RESERVE_METRIC, design_margins, loop_autopilot, run_manoeuvre
 from .requirements import check_requirements, margin_requirements, scale_requirements, slack, wilson
 from .scenarios import Scenario
 from .vehicle import load_vehicle
 
 __all__ = [
     "CampaignResult",
+    "reserve_bins",
     "scenario_requirements",
     "fly_run",
     "fly",
@@ -153,6 +154,24 @@ def margin_rows(design: Design, autopilot, speeds=None) -> list[dict]:
     return out
 
 
+#: Edges (deg) of the bins :func:`reserve_bins` counts runs in.
+RESERVE_EDGES = (1.0, 2.0)
+
+
+def reserve_bins(runs: list[dict]) -> dict[str, int]:
+    """How many of ``runs`` had each amount of fin left at their trim (``< 1``, ``1-2``, ``>= 2`` deg).
+
+    Runs without the figure (an ERROR before the flight) are left out.
+    """
+    lo, hi = RESERVE_EDGES
+    values = [r["metrics"][RESERVE_METRIC] for r in runs if RESERVE_METRIC in r.get("metrics", {})]
+    return {
+        f"< {lo:g}": sum(v < lo for v in values),
+        f"{lo:g}-{hi:g}": sum(lo <= v < hi for v in values),
+        f">= {hi:g}": sum(v >= hi for v in values),
+    }
+
+
 def failed_requirements(result: dict) -> list[str]:
     """Names of the requirements a run failed."""
     return [r["requirement"] for r in result["rows"] if not r["passed"]]
@@ -212,6 +231,12 @@ class CampaignResult:
             "pass_rate_ci95": [lo, hi],
             "margins_passed": margins_ok,
             "all_passed": k == judged and margins_ok,
+            "fin_reserve_bins": {
+                label: {"runs": n, "failed": f}
+                for (label, n), f in zip(
+                    reserve_bins(feasible).items(), reserve_bins([r for r in feasible if r["status"] == "FAIL"]).values()
+                )
+            },
             "worst": [
                 {
                     "scenario": r["scenario"],
@@ -273,6 +298,9 @@ class CampaignResult:
             f"{s['passed']}/{s['runs']} runs passed{infeasible if s['infeasible'] else ''} (pass rate {s['pass_rate']:.3f}, "
             f"95 % CI {lo:.3f}-{hi:.3f}); margins {'PASS' if s['margins_passed'] else 'FAIL'}"
         )
+        if self.monte_carlo and s["failed"]:
+            bins = ", ".join(f"{label} deg {b['failed']} of {b['runs']}" for label, b in s["fin_reserve_bins"].items())
+            lines.append(f"failed by the fin left at the run's trim ({RESERVE_METRIC}): {bins}")
         if self.monte_carlo:
             lines.append("worst runs (replay with --replay K --seed S):")
             for w in s["worst"][:5]:
@@ -305,5 +333,6 @@ def _figures_line(result: dict, loops) -> str:
                 f"error {format_value(m[f'{loop}_error_{unit}'])} {unit}"
             )
     if m:
-        parts.append(f"fin {format_value(m['fin_angle_deg'])} deg")
+        reserve = f" ({format_value(m[RESERVE_METRIC])} deg left at trim)" if RESERVE_METRIC in m else ""
+        parts.append(f"fin {format_value(m['fin_angle_deg'])} deg{reserve}")
     return "; ".join(parts)

@@ -28,7 +28,7 @@ from .simulate import Trajectory
 from .trim import trim
 from .vehicle import Vehicle
 
-__all__ = ["RunResult", "run_manoeuvre", "design_margins", "check_design", "loop_autopilot"]
+__all__ = ["RunResult", "RESERVE_METRIC", "run_manoeuvre", "design_margins", "check_design", "loop_autopilot"]
 
 
 @dataclass
@@ -59,6 +59,10 @@ class RunResult:
             f"<tr><th>{html.escape(k)}</th><td>{html.escape(format_value(v))}</td></tr>" for k, v in self.metrics.items()
         )
         return f"<table><caption>{html.escape(self.design.name)} on {html.escape(self.vehicle.name)}</caption>{rows}</table>"
+
+
+#: The metric of the fin authority left at a run's trim (deg): see :func:`run_manoeuvre`.
+RESERVE_METRIC = "trim_fin_reserve_deg"
 
 
 def run_manoeuvre(
@@ -110,6 +114,15 @@ def run_manoeuvre(
         Commanded speed from each time on (s, m/s), the first at t = 0: the thrust is the
         trim thrust at the commanded speed (open loop, stepped at each change), the
         vehicle's speed follows with its own dynamics. The run starts at the first speed's trim.
+
+    Returns
+    -------
+    RunResult
+        Its ``metrics`` are :func:`~remus_control.metrics.loop_metrics`' and ``trim_fin_reserve_deg``:
+        the fin authority the plant's trim leaves, the smaller over both fins of limit - |trim
+        command| (the command is the trim fin less the misalignment). Not a requirement: it says
+        how much fin a run had to manoeuvre with (a trim that leaves well under a degree of stern
+        plane cannot reject the initial pitch rate of a Monte Carlo draw).
     """
     plant = vehicle or design.vehicle()
     ap = autopilot or design.build_flown()
@@ -135,8 +148,10 @@ def run_manoeuvre(
     act = actuator or design.actuator_model()
     if fin_offset is not None and any(fin_offset):
         act = Actuator(act.limit, act.rate_limit, act.time_constant, tuple(fin_offset))
+    reserve = math.inf
     for k, fin in enumerate(FIN_NAMES):  # the water sees command + misalignment: the command must reach the trim fin
         command = start.u[INPUT_INDEX[fin]] - act.offset[k]
+        reserve = min(reserve, act.limit - abs(command))
         if abs(command) > act.limit:
             detail = (
                 f"needs a {fin} command of {math.degrees(command):+.2f} deg for its trim of "
@@ -176,6 +191,7 @@ def run_manoeuvre(
     )
     bands = {name: m[f"settling_band_{spec.unit}"] for name, spec in LOOPS.items()}
     metrics = loop_metrics(traj, design.loops, start.x, act.limit, dz, dpsi, m["settling_band_pct"], bands)
+    metrics[RESERVE_METRIC] = math.degrees(reserve)
     return RunResult(design, traj, metrics, ap, plant, dz, dpsi, {"trim": start, "actuator": act})
 
 

@@ -8,7 +8,8 @@ the 1.25 m/s dive with and without the dive thrust, the unadjusted coefficients'
 without the heading reference model,
 the heading held through 10 m depth changes with the sensors' noise on and off, the
 margins of the scheduled designs at every scheduled speed and midpoint (and at the default
-fin-weight exponent), what the LQR's Monte Carlo runs fail on, and the nonlinear and linear
+fin-weight exponent), what the LQR's Monte Carlo runs fail on (and where in the uncertainty box
+the LQR's and PID's 1000 runs fail), and the nonlinear and linear
 MPCs with and without what made them offset-free (docs/nmpc.md).
 """
 
@@ -19,10 +20,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-from remus_control.campaign import fly, fly_run
+from remus_control.campaign import fly, fly_run, margin_rows, reserve_bins
 from remus_control.designs import load_design
 from remus_control.executors import run_campaign
-from remus_control.manoeuvre import design_margins
+from remus_control.manoeuvre import RESERVE_METRIC, design_margins
 from remus_control.model import STATE_INDEX
 from remus_control.scenarios import MonteCarlo, Scenario, scenario_set
 from remus_control.trim import trim
@@ -214,6 +215,36 @@ def monte_carlo() -> None:
     count = collections.Counter(req for r in failed for req in {x["requirement"] for x in r["rows"] if not x["passed"]})
     top = ", ".join(f"{k} {v}" for k, v in count.most_common(3))
     print(f"depth_heading_lqr Monte Carlo 200 (seed 0): {len(failed)} failed; failing each requirement: {top}")
+    for name in ("depth_heading_lqr", "depth_heading_pid"):
+        binding(name)
+
+
+def binding(name: str, n: int = 1000) -> None:
+    """What binds a design's Monte Carlo: failures by the fin its trim leaves and by the lag past the delay margin."""
+    path = ROOT / f"designs/{name}.toml"
+    d = load_design(path)
+    runs = [r for r in run_campaign(path, MonteCarlo(n, 0), jobs=2) if r["status"] != "INFEASIBLE"]
+    lag = next(r["bound"] for r in margin_rows(d, d.build()) if r["metric"] == "delay_margin_s")
+
+    def rate(sel):
+        k = sum(r["status"] == "PASS" for r in sel)
+        return f"{k} of {len(sel)} passed ({k / len(sel):.4f})"
+
+    def lagged(r):  # computation delay + servo lag within 0.01 s of the required delay margin, or past it
+        return r["draws"]["computation_delay_s"] + r["draws"]["servo_lag_s"] >= lag - 0.01
+
+    bins = reserve_bins(runs), reserve_bins([r for r in runs if r["status"] != "PASS"])
+    print(
+        f"{name} Monte Carlo {n} (seed 0), judged {rate(runs)}; failed by the fin left at trim: "
+        + ", ".join(f"{k} deg {bins[1][k]} of {bins[0][k]}" for k in bins[0])
+    )
+    cycles = [r for r in runs if any(x["requirement"] == "fin_limit_cycle_deg_max" and not x["passed"] for x in r["rows"])]
+    print(
+        f"  fin limit cycles {len(cycles)}, of them with delay + servo lag >= {lag - 0.01:g} s: {sum(map(lagged, cycles))} "
+        f"(such runs: {sum(map(lagged, runs))})"
+    )
+    inside = [r for r in runs if r["metrics"][RESERVE_METRIC] >= 2.0 and not lagged(r)]
+    print(f"  with >= 2 deg of fin at trim and delay + servo lag < {lag - 0.01:g} s: {rate(inside)}")
 
 
 def main() -> int:

@@ -61,7 +61,8 @@ def test_the_nonlinear_mpc_monte_carlo_holds_what_this_release_reached():
 @pytest.mark.xfail(
     strict=True,
     reason="not met (LQR 0.968 of 100 runs, PID 0.968): dives that start with the stern plane near its limit (high "
-    "buoyancy, misalignment) and cannot be pulled out of, final depth errors with misalignment, servo-lag limit cycles",
+    "buoyancy, misalignment) and cannot be pulled out of, limit cycles with more delay + servo lag than the 0.2 s delay "
+    "margin; of 1000 runs, away from those corners of the box 0.996 (LQR) and 0.991 (PID) pass (README)",
 )
 def test_monte_carlo_pass_rate_reaches_99_percent(name):
     """100 Monte Carlo runs (seed 0, the default uncertainty; the issue's 1000 are `verify --monte-carlo 1000`):

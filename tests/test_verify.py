@@ -264,3 +264,61 @@ def test_tune_never_writes_a_design_no_better_than_the_start(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "no candidate beat its objective" in printed and "nothing written" in printed
     assert not out.exists()
+
+
+def test_each_run_reports_the_fin_its_trim_leaves_and_a_misalignment_takes_it_away():
+    """``trim_fin_reserve_deg`` is limit - |trim fin - misalignment| of the run's own plant, the smaller over both fins:
+    computed here from ``trim`` alone, and a stern plane misaligned by a degree toward its trim's side takes exactly
+    that degree away (the nominal stern plane trims nose up, so -1 deg of offset asks the servo for 1 deg more)."""
+    from remus_control.campaign import fly
+    from remus_control.manoeuvre import RESERVE_METRIC
+    from remus_control.model import INPUT_INDEX
+    from remus_control.trim import trim
+
+    d = load_design(ROOT / "designs/depth_heading_lqr.toml")
+    ap = d.build_flown()
+    start = trim(d.vehicle(), d.speed, depth=ap.trim.x[8])
+    limit = math.radians(d.actuator["fin_limit_deg"])
+    ds, dr = (start.u[INPUT_INDEX[f]] for f in ("delta_s", "delta_r"))
+    expected = math.degrees(min(limit - abs(ds), limit - abs(dr)))
+    nominal = fly(d, ap, Scenario("nominal"))["metrics"][RESERVE_METRIC]
+    assert nominal == pytest.approx(expected, abs=1e-9) and 3.0 < nominal < 6.0  # about 4.5 deg at 1.5 m/s
+    side = math.copysign(1.0, ds)
+    offset = fly(d, ap, Scenario("misaligned", fin_offset=(-side * math.radians(1.0), 0.0)))["metrics"][RESERVE_METRIC]
+    assert offset == pytest.approx(nominal - 1.0, abs=1e-9)
+
+
+def test_monte_carlo_summary_counts_failures_by_the_fin_left_at_trim():
+    """The bins count judged runs and their failures; INFEASIBLE and ERROR runs are not in them; the table says it."""
+    from remus_control.campaign import CampaignResult
+
+    def run(status, reserve=None):
+        metrics = {} if reserve is None else {"trim_fin_reserve_deg": reserve, "fin_angle_deg": 13.6}
+        rows = [] if status != "FAIL" else [{"requirement": "depth_error_m_max", "passed": False, "margin": -1.0}]
+        return {
+            "scenario": "mc",
+            "group": "mc",
+            "index": 0,
+            "status": status,
+            "error": "",
+            "metrics": metrics,
+            "rows": rows,
+            "passed": status == "PASS",
+            "draws": {},
+        }
+
+    runs = [
+        run("FAIL", 0.3),
+        run("FAIL", 0.9),
+        run("PASS", 0.5),
+        run("FAIL", 1.5),
+        run("PASS", 1.99),
+        run("PASS", 4.5),
+        run("FAIL", 2.0),
+        run("INFEASIBLE"),
+        run("ERROR"),
+    ]
+    r = CampaignResult(design=load_design(HEADING_LQR), label="mc", runs=runs, monte_carlo=True)
+    bins = r.summary()["fin_reserve_bins"]
+    assert bins == {"< 1": {"runs": 3, "failed": 2}, "1-2": {"runs": 2, "failed": 1}, ">= 2": {"runs": 2, "failed": 1}}
+    assert "< 1 deg 2 of 3, 1-2 deg 1 of 2, >= 2 deg 1 of 2" in r.table()

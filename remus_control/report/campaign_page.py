@@ -71,6 +71,7 @@ KEY_FIGURES = (
     "fin_activity_deg",
     "pitch_deg",
     "roll_excursion_deg",
+    "trim_fin_reserve_deg",
 )
 
 
