@@ -76,13 +76,12 @@ def limit_cycle(signals: np.ndarray, pad: int = 8) -> float:
     n = len(signals)
     if n < 4:
         return 0.0
-    k = np.arange(n)
-    out = 0.0
-    for col in np.atleast_2d(signals.T):
-        trend = np.polyval(np.polyfit(k, col, 1), k)
-        spectrum = np.abs(np.fft.rfft(col - trend, pad * n))[1:]
-        out = max(out, 2.0 * 2.0 * float(spectrum.max()) / n)
-    return out
+    cols = np.asarray(signals, float).reshape(n, -1)
+    k = np.arange(n) - (n - 1) / 2.0  # the least-squares line in closed form, every column at once
+    centred = cols - cols.mean(axis=0)
+    slope = (k @ centred) / (k @ k)
+    spectrum = np.abs(np.fft.rfft(centred - np.outer(k, slope), pad * n, axis=0))[1:]
+    return 2.0 * 2.0 * float(spectrum.max()) / n
 
 
 def loop_metrics(

@@ -140,9 +140,15 @@ class SensorSuite:
         for c in self.channels:
             cols = [STATE_INDEX[s] for s in c.states]
             every = _every(c, n_sub, dt)
-            k = np.arange(0, n, every)
-            draws = rng.standard_normal((len(k), len(cols)))  # drawn for every channel: its noise does not shift others'
-            noise[np.ix_(k, cols)] = self.noise_scale * draws * np.asarray(c.noise) + np.asarray(c.bias)
+            rows = slice(0, n, every)
+            draws = rng.standard_normal(
+                (len(range(n)[rows]), len(cols))
+            )  # drawn for every channel: its noise does not shift others'
+            value = self.noise_scale * draws * np.asarray(c.noise) + np.asarray(c.bias)
+            if cols == list(range(cols[0], cols[0] + len(cols))):  # a channel's states are neighbours: a view, no gather
+                noise[rows, cols[0] : cols[0] + len(cols)] = value
+            else:
+                noise[np.ix_(range(n)[rows], cols)] = value
         return SensorPlan(capture, release, noise)
 
     def describe(self) -> list[dict]:
