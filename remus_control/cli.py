@@ -136,7 +136,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="only the hydrodynamic coefficients uncertain, every other axis at the nominal run (--range still applies)",
     )
     s.add_argument(
-        "--speeds", default=None, metavar="A:B:STEP", help="the envelope at these speeds (m/s) instead of the design's"
+        "--speeds",
+        default=None,
+        metavar="A:B:STEP",
+        help="the envelope at these speeds (m/s) instead of the design's; with --scenarios steps: every step at each",
     )
     s.set_defaults(func=cmd_verify)
 

@@ -288,7 +288,7 @@ def cmd_verify(args) -> int:
     from .designs import load_design
     from .executors import run_campaign
     from .fileio import OutputFolder, atomic_write, output_file
-    from .scenarios import MonteCarlo, Scenario, coefficients_only, sample_scenario, scenario_set
+    from .scenarios import MonteCarlo, Scenario, at_speeds, coefficients_only, sample_scenario, scenario_set
 
     d = load_design(args.design)
     ranges = {**(coefficients_only(d) if args.coefficients_only else {}), **_ranges(args.range)}
@@ -303,8 +303,10 @@ def cmd_verify(args) -> int:
     if args.worst_case:
         return _worst_case(args, d, ranges)
     speeds = [float(v) for v in _parse_speeds(args.speeds)] if args.speeds else None
-    if speeds is not None and args.scenarios not in ("envelope", "default", "seed"):
-        raise UsageError("goes with --scenarios envelope (or default)", where="--speeds")
+    if speeds is not None and (args.monte_carlo or args.replay is not None or args.point):
+        raise UsageError("goes with a scenario set, not --monte-carlo, --replay or --point", where="--speeds")
+    if speeds is not None and args.scenarios not in ("steps", "envelope", "default", "seed"):
+        raise UsageError("goes with --scenarios steps, envelope or default", where="--speeds")
     margin_speeds = None
     if args.point:
         scenarios = [_stored_point(d, args.point)]
@@ -320,7 +322,11 @@ def cmd_verify(args) -> int:
         label = f"scenario set {args.scenarios}"
         if args.scenarios in MARGIN_SETS:
             margin_speeds = speeds or d.envelope_speeds()
-        if speeds is not None:  # the envelope at these speeds instead of the design's grid
+        if speeds is not None and args.scenarios == "steps":  # every step at each of these speeds, margins there
+            scenarios = at_speeds(scenarios, speeds)
+            margin_speeds = speeds
+            label += f" at {', '.join(f'{s:g}' for s in speeds)} m/s"
+        elif speeds is not None:  # the envelope at these speeds instead of the design's grid
             scenarios = [sc for sc in scenarios if sc.group != "envelope"]
             scenarios += [Scenario(f"speed {s:g} m/s", "envelope", speed=s) for s in speeds]
     # every output is checked (and its folder made) before the campaign starts

@@ -13,7 +13,7 @@ on the scenario (``draws``, file units) for the JSON and the reports.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -24,6 +24,7 @@ from .model import STATE_INDEX, STATE_NAMES
 from .parameters import HYDRODYNAMIC
 
 __all__ = [
+    "at_speeds",
     "coefficients_only",
     "Scenario",
     "Axis",
@@ -117,6 +118,16 @@ def _envelope_scenarios(design: Design, include_design_speed: bool) -> list[Scen
         for s in design.envelope_speeds()
         if include_design_speed or abs(s - design.speed) > 1e-9
     ]
+
+
+def at_speeds(scenarios: list[Scenario], speeds) -> list[Scenario]:
+    """Each scenario flown at each of ``speeds`` (m/s; from that speed's own trim, named ``... at S m/s``).
+
+    The time-domain requirements scale with the speed as the envelope's do
+    (:func:`~remus_control.requirements.scale_requirements`): the steps set at the envelope's
+    slowest speed is where the stern plane has least to manoeuvre with.
+    """
+    return [replace(sc, name=f"{sc.name} at {s:g} m/s", speed=float(s)) for s in speeds for sc in scenarios]
 
 
 def scenario_set(design: Design, name: str = "default") -> list[Scenario]:

@@ -445,3 +445,28 @@ def test_the_cli_coefficients_only_flag_pins_the_box_and_a_range_still_wins(tmp_
     assert data["uncertainty"]["speed_m_s"] == [d.speed, d.speed] and data["uncertainty"]["current_m_s"] == [0.0, 0.0]
     assert data["uncertainty"]["coefficients_pct"] == [-20.0, 20.0] and data["uncertainty"]["servo_lag_s"] == [0.1, 0.1]
     assert {r["draws"]["servo_lag_s"] for r in data["results"]} == {0.1}
+
+
+def test_the_steps_set_at_other_speeds_is_named_scaled_and_margined_there(tmp_path, capsys):
+    """``--scenarios steps --speeds``: every step at each speed, from that speed's trim, its settling bound scaled
+    (40 s x 1.5 / 1.25 = 48 s at 1.25 m/s), the margins at each speed; with another set or a campaign: one line."""
+    design = str(DESIGNS / "depth_lqr.toml")
+    out = tmp_path / "v.json"
+    main(["verify", design, "--scenarios", "steps", "--speeds", "1.25,1.5", "--quiet", "--json", str(out)])
+    data = json.loads(out.read_text())
+    d = load_design(design)
+    n = len(scenario_set(d, "steps"))
+    names = [r["scenario"] for r in data["results"]]
+    assert len(names) == 2 * n and sum(x.endswith(" at 1.25 m/s") for x in names) == n
+    settle = {
+        r["scenario"]: x["bound"] for r in data["results"] for x in r["rows"] if x["requirement"] == "depth_settling_time_s_max"
+    }
+    assert settle["depth step +5 m at 1.25 m/s"] == pytest.approx(48.0) and settle["depth step +5 m at 1.5 m/s"] == pytest.approx(
+        40.0
+    )
+    assert {r["speed"] for r in data["margins"]} == {1.25, 1.5}
+    capsys.readouterr()
+    for bad in (["--scenarios", "nominal"], ["--monte-carlo", "4"]):
+        assert main(["verify", design, "--speeds", "1.25", *bad, "--quiet"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--speeds" in err[0]
