@@ -1,6 +1,6 @@
 """The figures the README's "What the table says" and designs/README.md quote beside the verdict table.
 
-Run: python scripts/readme_figures.py    (about seven minutes on two cores)
+Run: python scripts/readme_figures.py    (about thirteen minutes on two cores)
 
 Each line is what the code gives now: the 0.5 m step with and without the depth reference
 model, the Kalman filter's effect on the fins (docs/sensors.md),
@@ -9,7 +9,7 @@ without the heading reference model,
 the heading held through 10 m depth changes with the sensors' noise on and off, the
 margins of the scheduled designs at every scheduled speed and midpoint (and at the default
 fin-weight exponent), what the LQR's Monte Carlo runs fail on (and where in the uncertainty box
-the LQR's and PID's 1000 runs fail), and the nonlinear and linear
+the LQR's, PID's and MPC's 1000 runs fail), and the nonlinear and linear
 MPCs with and without what made them offset-free (docs/nmpc.md).
 """
 
@@ -207,6 +207,25 @@ def offset_free() -> None:
     _verdict_figures(name, "the filter trusting its depth", variant(name, trusting), 200)
 
 
+def mpc_slow_dives() -> None:
+    """designs/depth_heading_mpc.toml's comments and the README: its integral band and authority exponent, each undone."""
+    from remus_control.scenarios import at_speeds
+
+    name = "depth_heading_mpc"
+    wide = _sub("integral_band_m = 0.3 ", "integral_band_m = 0.73 ")
+    linear = _sub("authority_exponent = 0.5 ", "authority_exponent = 1.0 ")
+    for label, edit in (("(shipped)", None), ("exponent 1", linear), ("exponent 1, band 0.73 m", lambda t: wide(linear(t)))):
+        path = ROOT / f"designs/{name}.toml" if edit is None else variant(name, edit)
+        d = load_design(path)
+        default = run_campaign(path, scenario_set(d, "default"), jobs=2)
+        slow = run_campaign(path, at_speeds([s for s in scenario_set(d, "steps") if s.heading_step == 0.0], [1.25]), jobs=2)
+        mc = [r for r in run_campaign(path, MonteCarlo(1000, 0), jobs=2) if r["status"] != "INFEASIBLE"]
+        print(
+            f"{name} {label}: default set {sum(r['passed'] for r in default)}/{len(default)}, depth steps at 1.25 m/s "
+            f"{sum(r['passed'] for r in slow)}/{len(slow)}, Monte Carlo 1000 {sum(r['passed'] for r in mc)} of {len(mc)} passed"
+        )
+
+
 def monte_carlo() -> None:
     path = ROOT / "designs/depth_heading_lqr.toml"
     d = load_design(path)
@@ -215,7 +234,7 @@ def monte_carlo() -> None:
     count = collections.Counter(req for r in failed for req in {x["requirement"] for x in r["rows"] if not x["passed"]})
     top = ", ".join(f"{k} {v}" for k, v in count.most_common(3))
     print(f"depth_heading_lqr Monte Carlo 200 (seed 0): {len(failed)} failed; failing each requirement: {top}")
-    for name in ("depth_heading_lqr", "depth_heading_pid"):
+    for name in ("depth_heading_lqr", "depth_heading_pid", "depth_heading_mpc"):
         binding(name)
 
 
@@ -271,6 +290,7 @@ def main() -> int:
     filter_figures()
     monte_carlo()
     offset_free()
+    mpc_slow_dives()
     return 0
 
 

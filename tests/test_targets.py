@@ -12,7 +12,7 @@ import pytest
 from remus_control.campaign import CampaignResult, margin_rows
 from remus_control.designs import load_design
 from remus_control.executors import run_campaign
-from remus_control.scenarios import MonteCarlo, scenario_set
+from remus_control.scenarios import MonteCarlo, at_speeds, scenario_set
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -42,11 +42,12 @@ def test_monte_carlo_pass_rate_holds_what_this_release_reached(name):
 
 
 def test_the_scheduled_mpc_monte_carlo_holds_what_this_release_reached():
-    """A guard, not the target: 100 runs, seed 0: 0.894 (84 of 94 judged) since its Kalman filter no longer trusts its
-    own depth and its blended laws share one filter (0.66 of 200 before). What is left fails like the LQR's: dives
-    with high buoyancy and the stern plane near its limit, and final depth errors."""
+    """A guard, not the target: 100 runs, seed 0: 0.979 (92 of 94 judged) since its integral runs within 0.3 m of the
+    shaped depth and its dive rate goes with the square root of the fin left (0.894 before; 0.66 of 200 before its
+    Kalman filter stopped trusting its own depth). What is left fails like the LQR's: dives with high buoyancy and
+    the stern plane near its limit."""
     s = _campaign("depth_heading_mpc", lambda d: MonteCarlo(100, 0).draw(d, 0, 100)).summary()
-    assert s["pass_rate"] >= 0.85, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
+    assert s["pass_rate"] >= 0.95, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
 
 
 def test_the_nonlinear_mpc_monte_carlo_holds_what_this_release_reached():
@@ -57,10 +58,10 @@ def test_the_nonlinear_mpc_monte_carlo_holds_what_this_release_reached():
     assert s["pass_rate"] >= 0.35, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
 
 
-@pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid"])
+@pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid", "depth_heading_mpc"])
 @pytest.mark.xfail(
     strict=True,
-    reason="not met (LQR 0.968 of 100 runs, PID 0.968): dives that start with the stern plane near its limit (high "
+    reason="not met (LQR 0.968 of 100 runs, PID 0.968, MPC 0.979): dives that start with the stern plane near its limit (high "
     "buoyancy, misalignment) and cannot be pulled out of, limit cycles with more delay + servo lag than the 0.2 s delay "
     "margin; of 1000 runs, away from those corners of the box 0.996 (LQR) and 0.991 (PID) pass (README)",
 )
@@ -104,3 +105,20 @@ def test_the_scheduled_mpc_holds_its_depth_with_neutral_buoyancy(tmp_path):
         (sc,) = [s for s in scenario_set(d, "default") if s.name == "neutral buoyancy"]
         errors[label] = fly_run(d, d.build_flown(), sc).metrics["depth_error_m"]
     assert errors["default"] <= load_design(path).requirements["depth_error_m_max"] < 0.2 <= errors["zero"], errors
+
+
+@pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid", "depth_heading_mpc"])
+def test_the_scheduled_designs_fly_every_depth_step_at_the_slowest_speed(name):
+    """Every depth step (0.1-10 m both ways) at 1.25 m/s, where the stern plane has 1.3 deg to manoeuvre with: each
+    depth requirement met (overshoot within max(10 %, 5 cm), settling within 48 s). Before the MPC's dive rate went with the
+    square root of the fin left (``authority_exponent = 0.5``) and its integral band to 0.3 m, the 2 m steps overshot
+    22-24 % and the 5 and 10 m dives settled late (the LQR and PID passed). The MPC's -10 m climb's held heading and
+    the PID's +10 m dive's settle late (not depth rows: ``verify --scenarios steps --speeds 1.25``)."""
+    d = load_design(ROOT / "designs" / f"{name}.toml")
+    steps = at_speeds([s for s in scenario_set(d, "steps") if s.heading_step == 0.0], [1.25])
+    runs = run_campaign(d.path, steps, jobs=2)
+    failed = {
+        r["scenario"]: [x["requirement"] for x in r["rows"] if not x["passed"] and x["requirement"].startswith("depth")]
+        for r in runs
+    }
+    assert len(runs) == 14 and not any(failed.values()), failed
