@@ -1,6 +1,7 @@
 """Autopilots on the nonlinear 6-DOF model: convergence, trim holding, linear agreement, MPC constraints."""
 
 import math
+import re
 import warnings
 from pathlib import Path
 
@@ -346,3 +347,29 @@ def test_run_cli(tmp_path, capsys):
     assert "PASS" in out and "FAIL" not in out
     assert (tmp_path / "heading_lqr" / "heading_lqr.csv").exists()
     assert main(["run", str(ROOT / "designs/prestero_ch9_pd.toml"), "--out", str(tmp_path)]) == 1
+
+
+def test_hinf_synthesis_delay_buys_the_heading_margins_at_every_envelope_speed(tmp_path):
+    """``synthesis_delay_s``: the synthesis model sees the sample and hold and the computation. The shipped heading
+    law meets GM 6 dB, PM 45 deg and DM 0.2 s at every envelope speed; the same weights synthesised without the
+    delay lose them from 1.75 m/s up (at 2.5 m/s: PM 23.5 deg, delay margin 0.077 s, under a sample time)."""
+    from remus_control.manoeuvre import design_margins
+    from remus_control.trim import trim
+
+    text = (ROOT / "designs/depth_heading_hinf.toml").read_text()
+    head, _, rest = text.partition("[heading]\n")
+    assert "synthesis_delay_s = " in rest.split("[manoeuvre]")[0]
+    plain = tmp_path / "hinf_plain.toml"
+    plain.write_text(
+        head + "[heading]\n" + re.sub(r"^synthesis_delay_s = [^\n]*", "synthesis_delay_s = 0.0", rest, count=1, flags=re.M)
+    )
+
+    def heading(path, speeds):
+        d = load_design(path)
+        ap = d.build()
+        return [design_margins(d, ap, plant_trim=trim(d.vehicle(), s, depth=ap.trim.x[8])).loops["heading"] for s in speeds]
+
+    for a in heading(ROOT / "designs/depth_heading_hinf.toml", (1.25, 1.5, 1.75, 2.0, 2.25, 2.5)):
+        assert a.gain_margin_db >= 6.0 and a.phase_margin_deg >= 45.0 and a.delay_margin_s >= 0.2, a
+    (a,) = heading(plain, (2.5,))
+    assert a.phase_margin_deg < 30.0 and a.delay_margin_s < 0.1, a

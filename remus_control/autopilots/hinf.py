@@ -12,6 +12,12 @@ what the AHRS gives every real autopilot). ``mixsyn`` minimises
 * ``W2(s) = k (s / wu + 1) / (s / (100 wu) + 1)`` on the fin: a control-effort
   weight rising above ``wu``, so the controller rolls off.
 
+A continuous synthesis does not see the sample and hold (half a sample of delay), the
+computation delay or the servo; ``synthesis_delay_s`` puts a first-order Pade delay in
+front of the fin in the synthesis model, so the controller keeps its phase margin where it
+will fly (``depth_heading_hinf``'s heading weights at 2.5 m/s: PM 23.5 deg and delay margin 0.077 s
+without it, 46.4 deg and 0.203 s with 0.156 s).
+
 Three steps make the result a controller that flies:
 
 1. the plant's pole at the origin (depth and heading are integrals) lies on the
@@ -112,6 +118,9 @@ def mixed_sensitivity(model, loop: str, settings: dict, dt: float, where: str = 
     sys = model.sys
     rows = [sys.find_output(spec.tracked), sys.find_output(inner)]
     G = control.ss(sys.A, sys.B, sys.C[rows], sys.D[rows])
+    if settings["synthesis_delay"] > 0:  # the fin acts this much later: a first-order Pade lag in front of the plant
+        num, den = control.pade(settings["synthesis_delay"], 1)
+        G = control.series(control.ss(control.tf(num, den)), G)
     W1, W2 = weights(
         settings["s_peak"],
         settings["s_bandwidth"],
@@ -169,6 +178,15 @@ def _params(unit: str, error_max_default: float, factor: float) -> tuple:
             20.0,
             attr="max_pole",
             doc="controller modes faster than this are residualised",
+        ),
+        Param(
+            "synthesis_delay_s",
+            "float",
+            0.0,
+            1.0,
+            0.0,
+            attr="synthesis_delay",
+            doc="a delay the synthesis model puts in front of the fin (first-order Pade; the sample and hold's half sample)",
         ),
         Param(f"error_max_{unit}", "float", 0.01, 1000.0, error_max_default, factor, "error_max", "tracking error used at most"),
         Param(
