@@ -277,6 +277,9 @@ def main() -> int:
     margins(ROOT / "designs/depth_heading_pid.toml", "depth_heading_pid", midpoints=False)
     margins(exponent("depth_heading_pid", 4.0), "depth_heading_pid at exponent 4", midpoints=False)
     margins(ROOT / "designs/depth_heading_mpc.toml", "depth_heading_mpc", midpoints=False)
+    margins(ROOT / "designs/depth_heading_hinf.toml", "depth_heading_hinf", midpoints=False)
+    no_delay = _sub("synthesis_delay_s = 0.156", "synthesis_delay_s = 0.0")  # the heading law synthesised without it
+    margins(variant("depth_heading_hinf", no_delay), "depth_heading_hinf, heading without the synthesis delay", midpoints=False)
     nmpc = load_design(ROOT / "designs/depth_heading_nmpc.toml")
     for estimated in (True, False):  # behind its Kalman filter (as flown), and on the true state
         ap = nmpc.build(estimated=estimated)
