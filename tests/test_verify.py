@@ -288,8 +288,9 @@ def test_each_run_reports_the_fin_its_trim_leaves_and_a_misalignment_takes_it_aw
     assert offset == pytest.approx(nominal - 1.0, abs=1e-9)
 
 
-def test_monte_carlo_summary_counts_failures_by_the_fin_left_at_trim():
-    """The bins count judged runs and their failures; INFEASIBLE and ERROR runs are not in them; the table says it."""
+def test_monte_carlo_summary_counts_failures_by_the_fin_left_at_trim(tmp_path):
+    """The bins count judged runs and their failures; INFEASIBLE and ERROR runs are not in them; the table and the
+    campaign page say it."""
     from remus_control.campaign import CampaignResult
 
     def run(status, reserve=None):
@@ -322,3 +323,8 @@ def test_monte_carlo_summary_counts_failures_by_the_fin_left_at_trim():
     bins = r.summary()["fin_reserve_bins"]
     assert bins == {"< 1": {"runs": 3, "failed": 2}, "1-2": {"runs": 2, "failed": 1}, ">= 2": {"runs": 2, "failed": 1}}
     assert "< 1 deg 2 of 3, 1-2 deg 1 of 2, >= 2 deg 1 of 2" in r.table()
+    from remus_control.fileio import OutputFolder
+    from remus_control.report.campaign_page import campaign_page
+
+    page = campaign_page(r, OutputFolder(tmp_path), None).read_text()
+    assert "fin authority their trim left" in page and "&lt; 1 deg: 2 of 3; 1-2 deg: 1 of 2; &gt;= 2 deg: 1 of 2." in page
