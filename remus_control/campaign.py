@@ -158,18 +158,24 @@ def margin_rows(design: Design, autopilot, speeds=None) -> list[dict]:
 RESERVE_EDGES = (1.0, 2.0)
 
 
-def reserve_bins(runs: list[dict]) -> dict[str, int]:
-    """How many of ``runs`` had each amount of fin left at their trim (``< 1``, ``1-2``, ``>= 2`` deg).
+def reserve_bins(runs: list[dict]) -> dict[str, dict[str, int]]:
+    """``runs`` by the fin left at their trim (``< 1``, ``1-2``, ``>= 2`` deg): how many, and how many FAILed.
 
     Runs without the figure (an ERROR before the flight) are left out.
     """
     lo, hi = RESERVE_EDGES
-    values = [r["metrics"][RESERVE_METRIC] for r in runs if RESERVE_METRIC in r.get("metrics", {})]
-    return {
-        f"< {lo:g}": sum(v < lo for v in values),
-        f"{lo:g}-{hi:g}": sum(lo <= v < hi for v in values),
-        f">= {hi:g}": sum(v >= hi for v in values),
+    out = {
+        f"< {lo:g}": {"runs": 0, "failed": 0},
+        f"{lo:g}-{hi:g}": {"runs": 0, "failed": 0},
+        f">= {hi:g}": {"runs": 0, "failed": 0},
     }
+    for r in runs:
+        if RESERVE_METRIC in r.get("metrics", {}):
+            v = r["metrics"][RESERVE_METRIC]
+            b = out[f"< {lo:g}" if v < lo else f"{lo:g}-{hi:g}" if v < hi else f">= {hi:g}"]
+            b["runs"] += 1
+            b["failed"] += r["status"] == "FAIL"
+    return out
 
 
 def failed_requirements(result: dict) -> list[str]:
@@ -231,12 +237,7 @@ class CampaignResult:
             "pass_rate_ci95": [lo, hi],
             "margins_passed": margins_ok,
             "all_passed": k == judged and margins_ok,
-            "fin_reserve_bins": {
-                label: {"runs": n, "failed": f}
-                for (label, n), f in zip(
-                    reserve_bins(feasible).items(), reserve_bins([r for r in feasible if r["status"] == "FAIL"]).values()
-                )
-            },
+            "fin_reserve_bins": reserve_bins(feasible),
             "worst": [
                 {
                     "scenario": r["scenario"],

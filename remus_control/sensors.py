@@ -140,15 +140,13 @@ class SensorSuite:
         for c in self.channels:
             cols = [STATE_INDEX[s] for s in c.states]
             every = _every(c, n_sub, dt)
-            rows = slice(0, n, every)
-            draws = rng.standard_normal(
-                (len(range(n)[rows]), len(cols))
-            )  # drawn for every channel: its noise does not shift others'
+            # drawn for every channel, so its noise does not shift the others'
+            draws = rng.standard_normal((-(-n // every), len(cols)))
             value = self.noise_scale * draws * np.asarray(c.noise) + np.asarray(c.bias)
-            if cols == list(range(cols[0], cols[0] + len(cols))):  # a channel's states are neighbours: a view, no gather
-                noise[rows, cols[0] : cols[0] + len(cols)] = value
+            if cols == list(range(cols[0], cols[0] + len(cols))):  # the states are neighbours (every REMUS channel): a view
+                noise[::every, cols[0] : cols[0] + len(cols)] = value
             else:
-                noise[np.ix_(range(n)[rows], cols)] = value
+                noise[np.ix_(np.arange(0, n, every), cols)] = value
         return SensorPlan(capture, release, noise)
 
     def describe(self) -> list[dict]:

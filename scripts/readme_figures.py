@@ -25,7 +25,7 @@ from remus_control.designs import load_design
 from remus_control.executors import run_campaign
 from remus_control.manoeuvre import RESERVE_METRIC, design_margins
 from remus_control.model import STATE_INDEX
-from remus_control.scenarios import MonteCarlo, Scenario, scenario_set
+from remus_control.scenarios import MonteCarlo, Scenario, at_speeds, scenario_set
 from remus_control.trim import trim
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -209,8 +209,6 @@ def offset_free() -> None:
 
 def mpc_slow_dives() -> None:
     """designs/depth_heading_mpc.toml's comments and the README: its integral band and authority exponent, each undone."""
-    from remus_control.scenarios import at_speeds
-
     name = "depth_heading_mpc"
     wide = _sub("integral_band_m = 0.3 ", "integral_band_m = 0.73 ")
     linear = _sub("authority_exponent = 0.5 ", "authority_exponent = 1.0 ")
@@ -238,6 +236,10 @@ def monte_carlo() -> None:
         binding(name)
 
 
+#: The draws the README names for the runs whose trim leaves the fin under a degree.
+DRAWN_AT_THE_LIMIT = ("speed_m_s", "net_buoyancy_N", "fin_offset_delta_s_deg")
+
+
 def binding(name: str, n: int = 1000) -> None:
     """What binds a design's Monte Carlo: failures by the fin its trim leaves and by the lag past the delay margin."""
     path = ROOT / f"designs/{name}.toml"
@@ -252,10 +254,14 @@ def binding(name: str, n: int = 1000) -> None:
     def lagged(r):  # computation delay + servo lag within 0.01 s of the required delay margin, or past it
         return r["draws"]["computation_delay_s"] + r["draws"]["servo_lag_s"] >= lag - 0.01
 
-    bins = reserve_bins(runs), reserve_bins([r for r in runs if r["status"] != "PASS"])
     print(
         f"{name} Monte Carlo {n} (seed 0), judged {rate(runs)}; failed by the fin left at trim: "
-        + ", ".join(f"{k} deg {bins[1][k]} of {bins[0][k]}" for k in bins[0])
+        + ", ".join(f"{k} deg {b['failed']} of {b['runs']}" for k, b in reserve_bins(runs).items())
+    )
+    short = [r["draws"] for r in runs if r["metrics"][RESERVE_METRIC] < 1.0]
+    print(
+        "  the runs with < 1 deg of fin at trim: "
+        + ", ".join(f"{k} {min(x[k] for x in short):.3g} to {max(x[k] for x in short):.3g}" for k in DRAWN_AT_THE_LIMIT)
     )
     cycles = [r for r in runs if any(x["requirement"] == "fin_limit_cycle_deg_max" and not x["passed"] for x in r["rows"])]
     print(
@@ -280,6 +286,7 @@ def main() -> int:
     margins(ROOT / "designs/depth_heading_hinf.toml", "depth_heading_hinf", midpoints=False)
     no_delay = _sub("synthesis_delay_s = 0.156", "synthesis_delay_s = 0.0")  # the heading law synthesised without it
     margins(variant("depth_heading_hinf", no_delay), "depth_heading_hinf, heading without the synthesis delay", midpoints=False)
+    _verdict_figures("depth_heading_hinf", "(shipped)", ROOT / "designs/depth_heading_hinf.toml")  # its neutral buoyancy
     nmpc = load_design(ROOT / "designs/depth_heading_nmpc.toml")
     for estimated in (True, False):  # behind its Kalman filter (as flown), and on the true state
         ap = nmpc.build(estimated=estimated)

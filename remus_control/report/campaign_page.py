@@ -17,6 +17,7 @@ import numpy as np
 from ..campaign import CampaignResult, failed_requirements, fly_run
 from ..designs import Design
 from ..fileio import OutputFolder
+from ..manoeuvre import RESERVE_METRIC
 from ..requirements import slack
 from ..version import __version__
 from . import figures
@@ -71,7 +72,7 @@ KEY_FIGURES = (
     "fin_activity_deg",
     "pitch_deg",
     "roll_excursion_deg",
-    "trim_fin_reserve_deg",
+    RESERVE_METRIC,
 )
 
 
