@@ -99,6 +99,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="reports", help="output folder (default: reports/)")
     s.add_argument("--jobs", type=_int_in(1, 256), default=None, help="worker processes for a folder (default: one per core)")
     s.add_argument("--verdicts", default=None, help="verdicts file of scripts/verdicts.py --json: the comparison page shows them")
+    s.add_argument(
+        "--rebuild",
+        action="store_true",
+        help="build every report again (default: a report whose inputs are unchanged since it was built is reused)",
+    )
     s.set_defaults(func=cmd_report)
 
     s = sub.add_parser("verify", help="closed-loop verification campaign on the nonlinear model (exit 0: all pass)")

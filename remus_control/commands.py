@@ -250,17 +250,25 @@ def cmd_report(args) -> int:
 
     target = Path(args.target)
     if target.is_dir():  # a folder of designs: one report each and the comparison page
-        results = build_all(target, args.out, jobs=args.jobs, verdicts=args.verdicts)
+        results = build_all(target, args.out, jobs=args.jobs, verdicts=args.verdicts, rebuild=args.rebuild)
         failed = [r for r in results if r.error]
         for r in results:
             status = "FAILED: " + r.error if r.error else ("PASS" if r.metrics["passed"] else "FAIL (requirements)")
-            print(f"  {r.name:<22} {status}")
-        print(f"wrote {len(results) - len(failed)} report(s) and {Path(args.out) / 'index.html'}")
+            print(f"  {r.name:<22} {status}{'  (reused: inputs unchanged)' if r.reused else ''}")
+        reused = sum(r.reused for r in results)
+        print(
+            f"wrote {len(results) - len(failed) - reused} report(s), reused {reused} and wrote {Path(args.out) / 'index.html'}"
+            + (" (--rebuild builds every report again)" if reused else "")
+        )
         return 1 if failed else 0
     if args.verdicts is not None:
         raise UsageError("is for a folder of designs (the comparison page carries the verdicts)", where="--verdicts")
-    r = build_report(target, args.out)
-    print(f"wrote {r.path} ({'PASS' if r.metrics['passed'] else 'FAIL'} on its requirements)")
+    r = build_report(target, args.out, rebuild=args.rebuild)
+    verdict = "PASS" if r.metrics["passed"] else "FAIL"
+    if r.reused:
+        print(f"{r.path} is current: its inputs are unchanged since it was built ({verdict}; --rebuild builds it again)")
+    else:
+        print(f"wrote {r.path} ({verdict} on its requirements)")
     return 0
 
 

@@ -324,6 +324,12 @@ class OutputFolder:
             manifest["dirs"][name] = kind
         return OutputFolder(target, self.flag)
 
+    def made(self, name: str, kind: str) -> bool:
+        """Whether ``name`` is a sub-folder this package made as ``kind`` (by the manifest alone, not by its looks)."""
+        target = self.child(name)
+        with self.locked() as manifest:
+            return not target.is_symlink() and target.is_dir() and manifest["dirs"].get(name) == kind
+
     def _mkdir(self, target: Path) -> None:
         try:
             target.mkdir()

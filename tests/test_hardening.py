@@ -239,13 +239,13 @@ def test_a_batch_stopped_by_a_bug_rewrites_the_index_truthfully(tmp_path, monkey
     assert main(["report", str(d), "--out", str(out)]) == 0
     real = report.build_report
 
-    def second_fails(path, target):
+    def second_fails(path, target, **kw):
         if Path(path).stem == "heading_pid":
             raise RuntimeError("simulated bug")
-        return real(path, target)
+        return real(path, target, **kw)
 
     monkeypatch.setattr(report, "build_report", second_fails)
-    assert main(["report", str(d), "--out", str(out)]) == 3
+    assert main(["report", str(d), "--out", str(out), "--rebuild"]) == 3
     err = capsys.readouterr().err
     assert "Traceback" in err and err.strip().splitlines()[-1].startswith(
         "remus-control: internal error (RuntimeError): this is a bug"

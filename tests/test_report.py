@@ -189,7 +189,7 @@ def test_existing_report_survives_a_failed_rebuild(tmp_path, monkeypatch):
 
     monkeypatch.setattr(rep.figures, "png_bytes", broken)
     with pytest.raises(RuntimeError):
-        build_report(ROOT / "designs/heading_pid.toml", tmp_path)
+        build_report(ROOT / "designs/heading_pid.toml", tmp_path, rebuild=True)
     assert (r.path / "metrics.json").read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == [MANIFEST, "heading_pid"]
     assert math.isfinite(json.loads(before)["frequency"]["heading"]["gain_margin_db"])
@@ -329,7 +329,10 @@ def test_a_batch_built_by_two_workers_is_the_batch_built_by_one(tmp_path):
     one, two = tmp_path / "one", tmp_path / "two"
     assert main(["report", str(designs), "--out", str(one), "--jobs", "1"]) == 0
     assert main(["report", str(designs), "--out", str(two), "--jobs", "2"]) == 0
-    files = sorted(p.relative_to(one) for p in one.rglob("*") if p.suffix in (".png", ".json") and p.parent != one)
+    # metrics.json and the figures (build.json lists the digests of the pages too, and they carry a time stamp)
+    files = sorted(
+        p.relative_to(one) for p in one.rglob("*") if (p.suffix == ".png" or p.name == "metrics.json") and p.parent != one
+    )
     assert len(files) > 10
     for f in files:
         assert (two / f).read_bytes() == (one / f).read_bytes(), f

@@ -16,15 +16,15 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..designs import load_design
+import numpy as np
+
+from ..designs import Design, load_design
 from ..errors import ArgumentError, DesignError, RemusControlError
-from ..executors import process_pool
 from ..fileio import OutputFolder
 from ..formatting import format_value
 from ..verdicts import CELLS, read_verdicts, verdict_rows
 from ..version import __version__
-from . import figures
-from .compute import compute_report
+from . import figures, freshness
 from .environment import environment, md_escape
 
 __all__ = ["build_report", "build_all", "ReportResult", "md_escape"]
@@ -42,13 +42,18 @@ def _flatten(d: dict, prefix: str = "") -> list[tuple[str, object]]:
 
 @dataclass
 class ReportResult:
-    """What a report build produced (``error`` set when it failed)."""
+    """What a report build produced (``error`` set when it failed; ``reused``: its inputs were unchanged, nothing rebuilt).
+
+    ``metrics`` is the report's metrics.json as read back; ``curves`` holds, per loop, the
+    nonlinear design step (``t``, ``nl``, ``ref``) the comparison page overlays.
+    """
 
     name: str
     path: Path | None
     metrics: dict | None = None
     error: str = ""
     curves: dict | None = None
+    reused: bool = False
 
 
 def _figures(result: dict) -> dict[str, list[dict]]:
@@ -101,11 +106,14 @@ def _num(v):
     return {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}.get(v, v) if isinstance(v, str) else v
 
 
-def build_report(design_file: str | Path, out: str | Path | OutputFolder = "reports") -> ReportResult:
+def build_report(design_file: str | Path, out: str | Path | OutputFolder = "reports", rebuild: bool = False) -> ReportResult:
     """Compute and write the report of one design into ``out/<design name>/`` (atomically).
 
     The report folder is built beside its target and swapped in when complete; an
-    existing folder of that name is replaced only if remus-control made it.
+    existing folder of that name is replaced only if remus-control made it. An existing
+    report whose inputs are unchanged (:mod:`~remus_control.report.freshness`: design,
+    vehicle, companion, package source, library versions, compiler) and whose files are
+    the bytes it wrote is reused as it is, unless ``rebuild``.
 
     Raises
     ------
@@ -116,6 +124,12 @@ def build_report(design_file: str | Path, out: str | Path | OutputFolder = "repo
     """
     design = load_design(design_file)
     folder = out if isinstance(out, OutputFolder) else OutputFolder(out)
+    if not rebuild:
+        current = reused_report(design, folder)
+        if current is not None:
+            return current
+    from .compute import compute_report  # python-control and the models: not needed to reuse a report
+
     with folder.replace_dir(design.name, "report") as tmp:
         result = compute_report(design)
         m = result["metrics"]
@@ -125,14 +139,32 @@ def build_report(design_file: str | Path, out: str | Path | OutputFolder = "repo
         params = _flatten(m["summary"]["parameters"])
         html = env.get_template("report.html.j2").render(m=m, figs=figs, generated=generated, params=params)
         md = env.get_template("report.md.j2").render(m=m, figs=figs, params=params)
+        metrics_text = json.dumps(m, indent=2, sort_keys=True, allow_nan=False) + "\n"
         (tmp / "index.html").write_text(html, encoding="utf-8")
         (tmp / "report.md").write_text(md, encoding="utf-8")
-        (tmp / "metrics.json").write_text(json.dumps(m, indent=2, sort_keys=True, allow_nan=False) + "\n", encoding="utf-8")
+        (tmp / "metrics.json").write_text(metrics_text, encoding="utf-8")
         for items in figs.values():
             for f in items:
                 (tmp / f["file"]).write_bytes(f["png"])
-    curves = {loop: ld["curves"]["design_step"] for loop, ld in result["data"]["loops"].items()}
-    return ReportResult(design.name, folder.path / design.name, m, curves=curves)
+        curves = {loop: ld["curves"]["design_step"] for loop, ld in result["data"]["loops"].items()}
+        freshness.record(design, tmp, curves)
+    # the comparison page reads what a reused report would give it: metrics.json as written, the curves as recorded
+    curves = {
+        loop: {"t": np.asarray(c["t"], float), "nl": np.asarray(c["nl"], float), "ref": float(c["ref"])}
+        for loop, c in curves.items()
+    }
+    return ReportResult(design.name, folder.path / design.name, json.loads(metrics_text), curves=curves)
+
+
+def reused_report(design: Design, folder: OutputFolder) -> ReportResult | None:
+    """The existing report of ``design`` in ``folder`` if remus-control made it and it is current, else None."""
+    if not folder.made(design.name, "report"):
+        return None
+    current = freshness.reusable(design, folder.path / design.name)
+    if current is None:
+        return None
+    metrics, curves = current
+    return ReportResult(design.name, folder.path / design.name, metrics, curves=curves, reused=True)
 
 
 def _row(res: ReportResult) -> dict:
@@ -193,6 +225,7 @@ def build_all(
     progress: bool | None = None,
     jobs: int | None = None,
     verdicts: str | Path | None = None,
+    rebuild: bool = False,
 ) -> list[ReportResult]:
     """A report for every ``*.toml`` design in ``folder`` and the comparison page ``out/index.html``.
 
@@ -206,8 +239,12 @@ def build_all(
     ``verdicts``: a file of ``scripts/verdicts.py --json``; the comparison page then carries
     each design's verification verdicts (steps, default, envelope, worst case, Monte Carlo),
     marked stale where the design file changed since they were computed.
+    A report whose inputs are unchanged since it was built is reused (see
+    :func:`build_report`) unless ``rebuild``; only the others go to the workers.
     """
     from tqdm import tqdm
+
+    from ..executors import process_pool
 
     source = Path(folder)
     if not source.is_dir():
@@ -217,11 +254,13 @@ def build_all(
         raise DesignError("holds no *.toml design files", where=str(source))
     names: dict[str, Path] = {}
     digests: dict[str, str] = {}
+    loaded: dict[Path, Design] = {}
     for f in files:
         try:
             d = load_design(f)
         except RemusControlError:
             continue  # listed below as FAILED with its error
+        loaded[f] = d
         name = d.name
         digests[name] = d.digest
         if name in names:
@@ -240,33 +279,41 @@ def build_all(
         jobs = min(len(files), os.cpu_count() or 1)
     if not (isinstance(jobs, int) and jobs >= 1):
         raise ArgumentError(f"must be an integer >= 1, got {jobs!r}", where="jobs")
-    results: list[ReportResult] = []
-    pool = process_pool(min(jobs, len(files))) if jobs > 1 and len(files) > 1 else None
+    done: dict[Path, ReportResult] = {}
+    if not rebuild:
+        for f, d in loaded.items():
+            current = reused_report(d, target)
+            if current is not None:
+                done[f] = current
+    stale = [f for f in files if f not in done]
+    pool = process_pool(min(jobs, len(stale))) if jobs > 1 and len(stale) > 1 else None
     try:
-        tasks = [(str(f), str(target.path), target.flag) for f in files]
+        tasks = [(str(f), str(target.path), target.flag) for f in stale]
         built = pool.imap(_build_one, tasks) if pool is not None else map(_build_one, tasks)
-        for res in tqdm(built, total=len(files), desc="reports", unit="design", disable=not progress):
-            results.append(res)
+        for f, res in zip(stale, tqdm(built, total=len(stale), desc="reports", unit="design", disable=not progress)):
+            done[f] = res
     except BaseException as exc:
         if pool is not None:
             pool.terminate()  # Ctrl-C or a bug: stop every worker now
         why = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-        rest = [ReportResult(f.stem, None, error=f"not rebuilt: the batch stopped ({why})") for f in files[len(results) :]]
-        _write_index(target, results + rest, checks)
+        for f in files:
+            done.setdefault(f, ReportResult(f.stem, None, error=f"not rebuilt: the batch stopped ({why})"))
+        _write_index(target, [done[f] for f in files], checks)
         raise
     finally:
         if pool is not None:
             pool.close()
             pool.join()
+    results = [done[f] for f in files]
     _write_index(target, results, checks)
     return results
 
 
 def _build_one(task) -> ReportResult:
-    """One design's report (in a worker process or here); an expected failure is a row of the comparison page."""
+    """One design's report, rebuilt (in a worker process or here); an expected failure is a row of the comparison page."""
     path, out, flag = task
     try:
-        return build_report(path, OutputFolder(out, flag))
+        return build_report(path, OutputFolder(out, flag), rebuild=True)
     except RemusControlError as exc:
         return ReportResult(Path(path).stem, None, error=f"{type(exc).__name__}: {exc}")
 
@@ -295,6 +342,14 @@ def _write_index(target: OutputFolder, results: list[ReportResult], checks: list
     html = (
         environment()
         .get_template("index.html.j2")
-        .render(rows=rows, figs=comp, generated=generated, version=__version__, checks=checks, cells=CELLS)
+        .render(
+            rows=rows,
+            figs=comp,
+            generated=generated,
+            version=__version__,
+            checks=checks,
+            cells=CELLS,
+            reused=[r.name for r in results if r.reused],
+        )
     )
     return target.write("index.html", html)

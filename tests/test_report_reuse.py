@@ -1,0 +1,131 @@
+"""Reports reused when their inputs are unchanged: the same bytes, and rebuilt as soon as any input or file changes."""
+
+import hashlib
+import json
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+
+from remus_control.cli import main
+from remus_control.report import build_all, build_report, freshness
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def _images(index: Path) -> list[str]:
+    return re.findall(r'src="data:image/png;base64,([^"]+)"', index.read_text())
+
+
+@pytest.fixture(scope="module")
+def batch(tmp_path_factory):
+    """Two designs (one single-loop with a companion file of its own, one combined vehicle file of its own), built once."""
+    root = tmp_path_factory.mktemp("reuse")
+    designs = root / "designs"
+    designs.mkdir()
+    shutil.copy(ROOT / "remus_control/companions/hold_depth.toml", root / "hold_depth.toml")
+    text = (ROOT / "designs/heading_pid.toml").read_text()
+    (designs / "heading_pid.toml").write_text(re.sub(r"(?m)^\[", 'companion = "../hold_depth.toml"\n\n[', text, count=1))
+    shutil.copy(ROOT / "remus_control/vehicles/prestero2001.toml", root / "vehicle.toml")
+    text = (ROOT / "designs/depth_pid.toml").read_text()
+    text, n = re.subn(r'(?m)^vehicle = ".*"$', 'vehicle = "../vehicle.toml"', text)
+    if n == 0:
+        text = re.sub(r"(?m)^\[", 'vehicle = "../vehicle.toml"\n\n[', text, count=1)
+    (designs / "depth_pid.toml").write_text(text)
+    out = root / "reports"
+    first = build_all(designs, out, jobs=1)
+    assert [r.error for r in first] == ["", ""] and not any(r.reused for r in first)
+    return root, designs, out, first
+
+
+def test_an_unchanged_batch_is_reused_byte_for_byte(batch):
+    root, designs, out, first = batch
+    before = {name: _files(out / name) for name in ("depth_pid", "heading_pid")}
+    images = _images(out / "index.html")
+    again = build_all(designs, out, jobs=1)
+    assert [r.reused for r in again] == [True, True]
+    assert [r.metrics for r in again] == [r.metrics for r in first]  # metrics.json as read back, either way
+    for name, files in before.items():
+        assert _files(out / name) == files  # not rewritten, not even the page's time stamp
+    assert _images(out / "index.html") == images  # the comparison figures from the recorded curves: same bytes
+    index = (out / "index.html").read_text()
+    assert "2 of 2 reports reused" in index and "--rebuild" in index
+
+
+def test_a_rebuild_writes_what_was_reused(batch, tmp_path):
+    """The record's promise: a reused report is the bytes a rebuild writes (figures and numbers)."""
+    root, designs, out, first = batch
+    fresh = build_report(designs / "heading_pid.toml", tmp_path, rebuild=True)
+    assert not fresh.reused
+    new, old = _files(fresh.path), _files(out / "heading_pid")
+    assert sorted(new) == sorted(old) and len(new) > 10
+    stamp = re.compile(r"Generated \d{4}-\d\d-\d\d \d\d:\d\d UTC")
+    for name in new:
+        if name == "index.html":  # the page's time stamp is the one difference
+            assert stamp.sub("", new[name].decode()) == stamp.sub("", old[name].decode())
+        elif name != "build.json":  # it lists the page's digest
+            assert new[name] == old[name], name
+    a, b = (json.loads((p / "build.json").read_text()) for p in (fresh.path, out / "heading_pid"))
+    assert a["inputs_sha256"] == b["inputs_sha256"] and a["curves"] == b["curves"]  # the pages' digests carry a time stamp
+
+
+@pytest.mark.parametrize("change", ["design comment", "companion file", "vehicle file", "package source", "deleted figure"])
+def test_any_changed_input_or_file_rebuilds_that_report_only(batch, change, monkeypatch):
+    root, designs, out, first = batch
+    target = "depth_pid" if change in ("vehicle file", "deleted figure") else "heading_pid"
+    other = ({"depth_pid", "heading_pid"} - {target}).pop()
+    undo = []
+    if change == "design comment":
+        f = designs / f"{target}.toml"
+        undo.append((f, f.read_text()))
+        f.write_text(f.read_text() + "\n# a comment changes the file's SHA-256\n")
+    elif change == "companion file":
+        f = root / "hold_depth.toml"
+        undo.append((f, f.read_text()))
+        f.write_text(f.read_text() + "\n# edited\n")
+    elif change == "vehicle file":
+        f = root / "vehicle.toml"
+        undo.append((f, f.read_text()))
+        text, n = re.subn(r"(?m)^B = \{ value = 306\.0", "B = { value = 306.5", f.read_text())
+        assert n == 1
+        f.write_text(text)
+    elif change == "package source":
+        monkeypatch.setattr(freshness, "package_digest", lambda: "0" * 64)
+    else:
+        (out / target / "bode_depth.png").unlink()
+    kept = _files(out / other)
+    try:
+        again = {r.name: r for r in build_all(designs, out, jobs=1)}
+    finally:
+        for f, text in undo:
+            f.write_text(text)
+    assert not again[target].reused and again[target].error == ""
+    if change == "package source":  # every report depends on the package: all rebuilt
+        assert not again[other].reused
+    else:
+        assert again[other].reused and _files(out / other) == kept
+    record = json.loads((out / target / "build.json").read_text())
+    for name, digest in record["files"].items():  # the rebuilt folder is whole again
+        assert hashlib.sha256((out / target / name).read_bytes()).hexdigest() == digest
+    if change == "vehicle file":
+        assert again[target].metrics["vehicle"]["net_buoyancy_N"] == pytest.approx(7.5)
+    # back to the inputs the batch was built with: rebuilt once more for this test's change, then current
+    monkeypatch.undo()
+    restored = {r.name: r.reused for r in build_all(designs, out, jobs=1)}
+    assert restored == {target: change == "deleted figure", other: change != "package source"}
+
+
+def test_cli_rebuild_flag_and_single_report(batch, capsys):
+    root, designs, out, first = batch
+    assert main(["report", str(designs / "heading_pid.toml"), "--out", str(out)]) == 0
+    assert "is current: its inputs are unchanged" in capsys.readouterr().out
+    assert main(["report", str(designs / "heading_pid.toml"), "--out", str(out), "--rebuild"]) == 0
+    assert "wrote" in capsys.readouterr().out
+    assert main(["report", str(designs), "--out", str(out), "--rebuild"]) == 0
+    text = capsys.readouterr().out
+    assert "reused 0" in text and "(reused" not in text
