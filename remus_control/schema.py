@@ -163,6 +163,8 @@ def check_table(where: str, table: dict, schema: dict, section: str) -> dict:
                 raise DesignError(f"key {name!r}: weights must be finite, got {val!r}", where=where)
             if any(not v > lo for v in val):
                 raise DesignError(f"key {name!r}: weights must be positive (> 0), got {val!r}", where=where)
+            if hi is not None and any(v > hi for v in val):
+                raise DesignError(f"key {name!r}: each entry must be <= {hi}, got {val!r}", where=where)
             val = [float(v) for v in val]
         else:
             if kind == "int" and not (isinstance(val, int) and not isinstance(val, bool)):

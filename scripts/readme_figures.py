@@ -280,7 +280,9 @@ def main() -> int:
     print("margins at the scheduled speeds and midpoints:")
     margins(ROOT / "designs/depth_heading_lqr.toml", "depth_heading_lqr")
     margins(exponent("depth_heading_lqr", 4.0), "depth_heading_lqr at exponent 4", midpoints=False)
-    margins(ROOT / "designs/depth_heading_pid.toml", "depth_heading_pid", midpoints=False)
+    margins(ROOT / "designs/depth_heading_pid.toml", "depth_heading_pid")
+    one_scaling = lambda t: re.sub(r"(?m)^speed_exponents_above = .*$", "", t)  # noqa: E731 - kp_theta, ki_theta, kq alike
+    margins(variant("depth_heading_pid", one_scaling), "depth_heading_pid, one scaling for the pitch gains", midpoints=False)
     margins(exponent("depth_heading_pid", 4.0), "depth_heading_pid at exponent 4", midpoints=False)
     margins(ROOT / "designs/depth_heading_mpc.toml", "depth_heading_mpc", midpoints=False)
     margins(ROOT / "designs/depth_heading_hinf.toml", "depth_heading_hinf", midpoints=False)

@@ -328,6 +328,23 @@ BAD = [
 ]
 
 
+@pytest.mark.parametrize(
+    "new, match",
+    [
+        ("speed_exponents_above = [4.0, 3.0]", "'depth.speed_exponents_above' must be a list of 3 numbers"),
+        ("speed_exponents_above = [4.0, 3.0, 11.0]", "'depth.speed_exponents_above': each entry must be <= 10.0"),
+        ("speed_exponents_above = [4.0, 0.0, 1.6]", "'depth.speed_exponents_above': weights must be positive"),
+    ],
+)
+def test_bad_pid_speed_exponents(tmp_path, new, match):
+    text = (ROOT / "designs/depth_heading_pid.toml").read_text()
+    p = tmp_path / "bad.toml"
+    p.write_text(re.sub(r"(?m)^speed_exponents_above = \[[^]]*\]", new, text))
+    with pytest.raises(rc.DesignError) as err:
+        load_design(p).build()
+    assert match in str(err.value) and str(p) in str(err.value)
+
+
 @pytest.mark.parametrize("old, new, match", BAD)
 def test_bad_design_files(tmp_path, old, new, match):
     text = (ROOT / "tests/data/depth_lqr_fixture.toml").read_text()  # frozen: tuning the shipped design moves its numbers

@@ -5,6 +5,7 @@ xfail that states what binds (README, "What the table says"): it fails the day t
 met, so the README and this file are updated with it, and it can never pass by accident.
 """
 
+import re
 from pathlib import Path
 
 import pytest
@@ -70,6 +71,29 @@ def test_monte_carlo_pass_rate_reaches_99_percent(name):
     a pass rate of the feasible runs >= 99 %."""
     s = _campaign(name, lambda d: MonteCarlo(100, 0).draw(d, 0, 100)).summary()
     assert s["pass_rate"] >= 0.99, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
+
+
+def test_the_scheduled_pid_meets_every_margin_across_the_envelope(tmp_path):
+    """GM >= 6 dB, PM >= 45 deg, DM >= 0.2 s at every envelope speed and at the frozen gains between them, since the
+    members above 1.5 m/s scale kp_theta, ki_theta and kq by exponents of their own (``speed_exponents_above``).
+    Without them (one fin-weight scaling for all three) the depth loop has GM 5.85 dB and DM 0.182 s at 2.5 m/s."""
+    from remus_control.manoeuvre import design_margins
+    from remus_control.trim import trim
+
+    path = ROOT / "designs" / "depth_heading_pid.toml"
+    d = load_design(path)
+    rows = margin_rows(d, d.build(), d.envelope_speeds())
+    assert rows and all(r["passed"] for r in rows), [r for r in rows if not r["passed"]]
+    ap, v = d.build_flown(), d.vehicle()
+    for s in (1.375, 1.625, 1.875, 2.125, 2.375):  # between the scheduled speeds: the interpolated gains
+        worst = design_margins(d, ap, v, plant_trim=trim(v, s, depth=ap.trim.x[8])).worst
+        assert worst["gain_margin_db"] >= 6.0 and worst["phase_margin_deg"] >= 45.0 and worst["delay_margin_s"] >= 0.2, (s, worst)
+    text, n = re.subn(r"(?m)^speed_exponents_above = .*$", "", path.read_text())
+    assert n == 1
+    (tmp_path / "one.toml").write_text(text)
+    one = load_design(tmp_path / "one.toml")
+    failed = {(r["requirement"], r["speed"]) for r in margin_rows(one, one.build(), [2.5]) if not r["passed"]}
+    assert failed == {("gain_margin_db_min", 2.5), ("delay_margin_s_min", 2.5)}, failed
 
 
 def test_the_scheduled_lqr_passes_the_default_set():

@@ -111,6 +111,17 @@ PID_DEPTH_PARAMS = (
     Param("kp_theta", "float", 0.0, 50.0, None, 1.0, "kp_theta", "inner loop: deg of stern plane per deg of pitch error"),
     Param("ki_theta_per_s", "float", 0.0, 20.0, 0.0, 1.0, "ki_theta", "inner integral gain"),
     Param("kq_s", "float", 0.0, 50.0, 0.0, 1.0, "kq", "pitch-rate damping, deg of stern plane per deg/s"),
+    Param(
+        "speed_exponents_above",
+        "list:3",
+        0.0,
+        10.0,
+        (),
+        1.0,
+        "speed_exponents_above",
+        "a schedule's members above the design speed divide kp_theta, ki_theta, kq by (u/speed)^these "
+        "(default: the fin-weight scaling, like every fin gain)",
+    ),
 )
 PID_HEADING_PARAMS = (
     Param("kp", "float", 0.0, 50.0, None, 1.0, "kp", "deg of rudder per deg of heading error"),
@@ -264,9 +275,13 @@ class PIDMethod(Method):
         klass = PIDDepth if loop == "depth" else PIDHeading
         q = setup.pressure_ratio  # 1 at the design speed; a schedule's members keep the loop's bandwidth
         s = dict(settings)
+        above = s.pop("speed_exponents_above", ())
+        ratio = float(setup.trim.x[0]) / setup.design_speed if setup.design_speed is not None else 1.0
         fin_gains = ("kp_theta", "ki_theta", "kq") if loop == "depth" else ("kp", "ki", "kr")
-        for k in fin_gains:  # by the fin's force at the default exponent (sqrt of the fin-weight ratio)
-            s[k] = s[k] / math.sqrt(setup.fin_weight_ratio(loop))
+        for k, exponent in zip(fin_gains, above if (above and ratio > 1.0) else (None,) * 3):
+            # by the fin's force at the default exponent (sqrt of the fin-weight ratio), or above the design
+            # speed by a gain's own exponent: both are 1 at the design speed, so the schedule stays continuous
+            s[k] = s[k] / (ratio**exponent if exponent is not None else math.sqrt(setup.fin_weight_ratio(loop)))
         if loop == "depth":  # depth rate per pitch grows with speed
             for k in ("kp_z", "ki_z", "kd_z"):
                 s[k] = s[k] / math.sqrt(q)
