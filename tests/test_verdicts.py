@@ -53,7 +53,15 @@ def test_the_comparison_page_escapes_the_cells_and_says_what_is_stale(tmp_path):
     html = (
         environment()
         .get_template("index.html.j2")
-        .render(rows=[], figs=[], generated="now", version="x", checks=verdict_rows(records, {"a": "1", "b": "9"}), cells=CELLS)
+        .render(
+            rows=[],
+            figs=[],
+            generated="now",
+            version="x",
+            checks=verdict_rows(records, {"a": "1", "b": "9"}),
+            cells=CELLS,
+            reused=[],
+        )
     )
     assert 'id="verification"' in html
     assert "PASS &lt;b&gt;29&lt;/b&gt;/29" in html and "<b>29</b>" not in html
