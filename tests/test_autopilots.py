@@ -390,3 +390,45 @@ def test_hinf_synthesis_delay_buys_the_heading_margins_at_every_envelope_speed(t
         assert a.gain_margin_db >= 6.0 and a.phase_margin_deg >= 45.0 and a.delay_margin_s >= 0.2, a
     (a,) = heading(plain, (2.5,))
     assert a.phase_margin_deg < 30.0 and a.delay_margin_s < 0.1, a
+
+
+def test_hinf_slow_states_hold_only_while_the_fin_saturates():
+    """The H-infinity law's integrators go on with the limited error while the error is beyond ``error_max`` and the
+    fin is free, and hold while the fin saturates. Held also while the error was limited, a disturbance that needs more
+    fin than the trim's drove the vehicle past ``error_max`` before the integral took it up, and it never came back:
+    ``depth_heading_hinf`` with neutral buoyancy ended 22 m off its 5 m dive (it now ends within 2 m)."""
+    from remus_control.autopilots.lti import SHAPING
+    from remus_control.campaign import fly_run
+    from remus_control.scenarios import scenario_set
+
+    d = load_design(ROOT / "designs/depth_hinf.toml")
+    ap = d.build(estimated=False)
+    tp, ns = ap.trim, ap.n_slow
+    k = ap.gain_layout.split(np.asarray(ap.gains, float))
+    n = len(k["C"])
+    assert ns >= 1 and n > ns
+    z_ref = tp.x[8] + 1.5 * ap.settings["error_max"]  # the error limited, the shaped reference already there
+    xc = np.array(ap.linearisation_state, float)
+    xc[SHAPING.slice("reference")] = z_ref
+    slow = slice(SHAPING.size, SHAPING.size + ns)
+    xc[slow] = 1e-3
+
+    def step(fin_dev):
+        """One sample with the fast states set so that the law asks for ``fin_dev`` (rad) about the trim fin."""
+        x = xc.copy()
+        e = ap.settings["error_max"]
+        c_fast = k["C"][ns:]
+        x[SHAPING.size + ns :] = c_fast * (fin_dev - k["D"][0] * e - k["C"][:ns] @ xc[slow]) / (c_fast @ c_fast)
+        xn, u = ap.casadi_step(x, tp.x, [z_ref, tp.x[11]], ap.gains)
+        return np.array(xn).ravel(), float(np.array(u).ravel()[0])
+
+    xn, u = step(0.0)
+    assert abs(u - k["trim_delta_s"]) < 1e-9  # the fin is free: the slow states integrate the limited error
+    assert np.all(np.abs(xn[slow] - xc[slow]) > 1e-9)
+    xn, u = step(1.0)  # the law asks for more stern plane than there is
+    assert abs(abs(u) - ap.fin_limit) < 1e-12
+    np.testing.assert_array_equal(xn[slow], xc[slow])  # saturated: held
+
+    d = load_design(ROOT / "designs/depth_heading_hinf.toml")
+    (sc,) = [s for s in scenario_set(d, "default") if s.name == "neutral buoyancy"]
+    assert fly_run(d, d.build_flown(), sc).metrics["depth_error_m"] < 2.0

@@ -95,7 +95,7 @@ def with_integral_action(Kd: control.StateSpace, ki: float, dt: float) -> contro
     disturbances (the stern plane a turn needs, a buoyancy change) are not. The
     integrator of the tracking error alone removes that error; it adds phase lag only
     below ``ki`` (rad/s), well under the crossover. Its pole at ``z = 1`` is a slow mode of
-    the LTI autopilot, held while the fin saturates or the error is limited (anti-windup).
+    the LTI autopilot, held while the fin saturates (anti-windup; see :mod:`~remus_control.autopilots.lti`).
     """
     m = Kd.ninputs
     B = np.zeros((1, m))

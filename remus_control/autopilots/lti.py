@@ -9,9 +9,12 @@ limit.
 Anti-windup has two parts. The controller is put in a block-diagonal form of its
 *slow* modes (discrete poles within ``h * 0.05`` of the unit circle: integrators and
 near-integrators, time constants over 20 s) and its fast ones. The slow states hold
-while the fin saturates or the tracking error is limited (conditional integration, as
-the PID and LQR integrators do); the fast ones follow the observer (back-calculation)
-form::
+while the fin saturates (conditional integration); while the tracking error is limited
+they go on with the limited error, whose integral grows no faster than ``error_max``
+per second: a disturbance that needs more fin than the trim's (neutral buoyancy: 9 deg
+of stern plane) drives the vehicle beyond ``error_max`` before the integral has taken
+it up, and holding the slow states there (as this law did) let it run away, 22 m off
+in 60 s. The fast ones follow the observer (back-calculation) form::
 
     x_f+ = A_f x_f + B_f e + L (u_sat - u)
 
@@ -114,7 +117,7 @@ def _lti_step(loop: str, inputs: tuple, n: int, n_slow: int) -> ca.Function:
     trim_fin = k[f"trim_{spec.fin}"]
     u = sat(trim_fin + u_dev, k["fin_limit"])
     if n:
-        free = ca.logic_and(ca.fabs(trim_fin + u_dev - u) < SAT_TOL, ca.fabs(e_raw) < k["error_max"])
+        free = ca.fabs(trim_fin + u_dev - u) < SAT_TOL
         moved = A @ xc + B @ signals + L @ (u - trim_fin - u_dev)  # L is zero on the slow states
         xn = ca.vertcat(ca.if_else(free, moved[:n_slow], xc[:n_slow]), moved[n_slow:]) if n_slow else moved
     else:
