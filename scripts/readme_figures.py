@@ -207,20 +207,24 @@ def offset_free() -> None:
     _verdict_figures(name, "the filter trusting its depth", variant(name, trusting), 200)
 
 
-def mpc_slow_dives() -> None:
-    """designs/depth_heading_mpc.toml's comments and the README: its integral band and authority exponent, each undone."""
+def mpc_pitch_limit() -> None:
+    """designs/depth_heading_mpc.toml's comments and the README: the LQR's law inside the fin limits, and with a soft
+    pitch limit or the dive rate by the square root of the fin left instead."""
     name = "depth_heading_mpc"
-    wide = _sub("integral_band_m = 0.3 ", "integral_band_m = 0.73 ")
-    linear = _sub("authority_exponent = 0.5 ", "authority_exponent = 1.0 ")
-    for label, edit in (("(shipped)", None), ("exponent 1", linear), ("exponent 1, band 0.73 m", lambda t: wide(linear(t)))):
+    variants = (
+        ("(shipped)", None),
+        ("soft pitch limit 15 deg", _sub("theta_max_deg = 45.0", "theta_max_deg = 15.0")),
+        ("soft pitch limit 25 deg", _sub("theta_max_deg = 45.0", "theta_max_deg = 25.0")),
+        ("dive rate by the square root of the fin left", _sub("authority_exponent = 1.0 ", "authority_exponent = 0.5 ")),
+    )
+    for label, edit in variants:
         path = ROOT / f"designs/{name}.toml" if edit is None else variant(name, edit)
         d = load_design(path)
         default = run_campaign(path, scenario_set(d, "default"), jobs=2)
-        slow = run_campaign(path, at_speeds([s for s in scenario_set(d, "steps") if s.heading_step == 0.0], [1.25]), jobs=2)
-        mc = [r for r in run_campaign(path, MonteCarlo(1000, 0), jobs=2) if r["status"] != "INFEASIBLE"]
+        slow = run_campaign(path, at_speeds(scenario_set(d, "steps"), [1.25]), jobs=2)
         print(
-            f"{name} {label}: default set {sum(r['passed'] for r in default)}/{len(default)}, depth steps at 1.25 m/s "
-            f"{sum(r['passed'] for r in slow)}/{len(slow)}, Monte Carlo 1000 {sum(r['passed'] for r in mc)} of {len(mc)} passed"
+            f"{name} {label}: default set {sum(r['passed'] for r in default)}/{len(default)}, the steps set at 1.25 m/s "
+            f"{sum(r['passed'] for r in slow)}/{len(slow)}"
         )
 
 
@@ -284,7 +288,7 @@ def main() -> int:
     one_scaling = lambda t: re.sub(r"(?m)^speed_exponents_above = .*$", "", t)  # noqa: E731 - kp_theta, ki_theta, kq alike
     margins(variant("depth_heading_pid", one_scaling), "depth_heading_pid, one scaling for the pitch gains", midpoints=False)
     margins(exponent("depth_heading_pid", 4.0), "depth_heading_pid at exponent 4", midpoints=False)
-    margins(ROOT / "designs/depth_heading_mpc.toml", "depth_heading_mpc", midpoints=False)
+    margins(ROOT / "designs/depth_heading_mpc.toml", "depth_heading_mpc")
     margins(ROOT / "designs/depth_heading_hinf.toml", "depth_heading_hinf", midpoints=False)
     no_delay = _sub("synthesis_delay_s = 0.156", "synthesis_delay_s = 0.0")  # the heading law synthesised without it
     margins(variant("depth_heading_hinf", no_delay), "depth_heading_hinf, heading without the synthesis delay", midpoints=False)
@@ -302,7 +306,7 @@ def main() -> int:
     filter_figures()
     monte_carlo()
     offset_free()
-    mpc_slow_dives()
+    mpc_pitch_limit()
     return 0
 
 

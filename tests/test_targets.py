@@ -25,8 +25,8 @@ def _campaign(name: str, scenarios) -> CampaignResult:
     return CampaignResult(design=d, label="targets", runs=runs, margins=margin_rows(d, d.build()), scenario_set="targets")
 
 
-@pytest.mark.parametrize("name", ["depth_heading_pid", "depth_heading_lqr"])
-def test_the_scheduled_pid_and_lqr_pass_every_step_size_with_every_margin(name):
+@pytest.mark.parametrize("name", ["depth_heading_pid", "depth_heading_lqr", "depth_heading_mpc"])
+def test_the_scheduled_pid_lqr_and_mpc_pass_every_step_size_with_every_margin(name):
     """Depth steps 0.1-10 m and heading steps 2-180 deg both ways, behind the REMUS sensors (and the LQR's Kalman
     filters): overshoot within max(10 %, 5 cm) / max(10 %, 1 deg), GM >= 6 dB, PM >= 45 deg, DM >= 0.2 s at 1.5 m/s."""
     r = _campaign(name, lambda d: scenario_set(d, "steps"))
@@ -43,9 +43,9 @@ def test_monte_carlo_pass_rate_holds_what_this_release_reached(name):
 
 
 def test_the_scheduled_mpc_monte_carlo_holds_what_this_release_reached():
-    """A guard, not the target: 100 runs, seed 0: 0.979 (92 of 94 judged) since its integral runs within 0.3 m of the
-    shaped depth and its dive rate goes with the square root of the fin left (0.894 before; 0.66 of 200 before its
-    Kalman filter stopped trusting its own depth). What is left fails like the LQR's: dives with high buoyancy and
+    """A guard, not the target: 100 runs, seed 0: 0.979 (92 of 94 judged), with the LQR's law inside its fin limits
+    as with its own tuned weights before (0.894 before those had their integral band and dive rate; 0.66 of 200 before
+    its Kalman filter stopped trusting its own depth). What is left fails like the LQR's: dives with high buoyancy and
     the stern plane near its limit."""
     s = _campaign("depth_heading_mpc", lambda d: MonteCarlo(100, 0).draw(d, 0, 100)).summary()
     assert s["pass_rate"] >= 0.95, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
@@ -62,9 +62,10 @@ def test_the_nonlinear_mpc_monte_carlo_holds_what_this_release_reached():
 @pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid", "depth_heading_mpc"])
 @pytest.mark.xfail(
     strict=True,
-    reason="not met (LQR 0.968 of 100 runs, PID 0.968, MPC 0.979): dives that start with the stern plane near its limit (high "
-    "buoyancy, misalignment) and cannot be pulled out of, limit cycles with more delay + servo lag than the 0.2 s delay "
-    "margin; of 1000 runs, away from those corners of the box 0.996 (LQR) and 0.991 (PID) pass (README)",
+    reason="not met (LQR 0.968 of 100 runs, PID 0.968, MPC 0.979; of 1000: 0.969, 0.960, 0.970): dives that start with "
+    "the stern plane near its limit (high buoyancy, misalignment) and cannot be pulled out of, limit cycles with more "
+    "delay + servo lag than the 0.2 s delay margin; of 1000 runs, away from those corners of the box 0.996 (LQR) and "
+    "0.991 (PID), 0.997 (MPC) pass (README)",
 )
 def test_monte_carlo_pass_rate_reaches_99_percent(name):
     """100 Monte Carlo runs (seed 0, the default uncertainty; the issue's 1000 are `verify --monte-carlo 1000`):
@@ -96,20 +97,24 @@ def test_the_scheduled_pid_meets_every_margin_across_the_envelope(tmp_path):
     assert failed == {("gain_margin_db_min", 2.5), ("delay_margin_s_min", 2.5)}, failed
 
 
-def test_the_scheduled_lqr_passes_the_default_set():
+@pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_mpc"])
+def test_the_scheduled_lqr_and_mpc_pass_the_default_set(name):
     """Steps, envelope, delay, misalignment, initial conditions, the other coefficient sets, current, buoyancy, servo
-    lag and rate, sensor noise: all 54 scenarios with every margin at every envelope speed (the issue's first target)."""
-    d = load_design(ROOT / "designs" / "depth_heading_lqr.toml")
+    lag and rate, sensor noise: all 54 scenarios with every margin at every envelope speed (the issue's first target).
+    The MPC since its unconstrained law is the LQR's (before, with its own weights and fin-move weight: 53 of 54 and
+    depth PM 36 deg at 1.5 m/s)."""
+    d = load_design(ROOT / "designs" / f"{name}.toml")
     runs = run_campaign(d.path, scenario_set(d, "default"), jobs=2)
     r = CampaignResult(design=d, label="default", runs=runs, margins=margin_rows(d, d.build(), d.envelope_speeds()))
     assert len(r.runs) == 54 and r.summary()["passed"] == 54, [x["scenario"] for x in r.runs if not x["passed"]]
     assert r.summary()["margins_passed"]
 
 
-def test_the_scheduled_lqr_passes_the_whole_envelope():
+@pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_mpc"])
+def test_the_scheduled_lqr_and_mpc_pass_the_whole_envelope(name):
     """Every speed of 1.25-2.5 m/s with every margin: the 1.25 m/s dive settles since the thrust makes up the buoyancy's
     pull along the dive (``[reference] dive_thrust``; without it the vehicle slows to 1.04 m/s and never settles)."""
-    r = _campaign("depth_heading_lqr", lambda d: scenario_set(d, "envelope"))
+    r = _campaign(name, lambda d: scenario_set(d, "envelope"))
     assert r.summary()["passed"] == len(r.runs), [x["scenario"] for x in r.runs if not x["passed"]]
     assert r.summary()["margins_passed"]
 
@@ -134,10 +139,11 @@ def test_the_scheduled_mpc_holds_its_depth_with_neutral_buoyancy(tmp_path):
 @pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid", "depth_heading_mpc"])
 def test_the_scheduled_designs_fly_every_depth_step_at_the_slowest_speed(name):
     """Every depth step (0.1-10 m both ways) at 1.25 m/s, where the stern plane has 1.3 deg to manoeuvre with: each
-    depth requirement met (overshoot within max(10 %, 5 cm), settling within 48 s). Before the MPC's dive rate went with the
-    square root of the fin left (``authority_exponent = 0.5``) and its integral band to 0.3 m, the 2 m steps overshot
-    22-24 % and the 5 and 10 m dives settled late (the LQR and PID passed). The MPC's -10 m climb's held heading and
-    the PID's +10 m dive's settle late (not depth rows: ``verify --scenarios steps --speeds 1.25``)."""
+    depth requirement met (overshoot within max(10 %, 5 cm), settling within 48 s). The MPC with the LQR's law and a
+    soft pitch limit of 15 deg overshot these dives by 40-70 % (the QP gave the depth away to hold the pitch), hence no
+    pitch limit; with its earlier tuned weights, before its dive rate went with the square root of the fin left and
+    its integral band to 0.3 m, the 2 m steps overshot 22-24 %. The held heading of a 10 m change and the PID's +10 m
+    dive settle late there (not depth rows: ``verify --scenarios steps --speeds 1.25``)."""
     d = load_design(ROOT / "designs" / f"{name}.toml")
     steps = at_speeds([s for s in scenario_set(d, "steps") if s.heading_step == 0.0], [1.25])
     runs = run_campaign(d.path, steps, jobs=2)
