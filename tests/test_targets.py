@@ -62,10 +62,10 @@ def test_the_nonlinear_mpc_monte_carlo_holds_what_this_release_reached():
 @pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid", "depth_heading_mpc"])
 @pytest.mark.xfail(
     strict=True,
-    reason="not met (LQR 0.968 of 100 runs, PID 0.968, MPC 0.979; of 1000: 0.969, 0.960, 0.970): dives that start with "
+    reason="not met (LQR 0.968 of 100 runs, PID 0.968, MPC 0.979; of 1000: 0.969, 0.964, 0.970): dives that start with "
     "the stern plane near its limit (high buoyancy, misalignment) and cannot be pulled out of, limit cycles with more "
     "delay + servo lag than the 0.2 s delay margin; of 1000 runs, away from those corners of the box 0.996 (LQR) and "
-    "0.991 (PID), 0.997 (MPC) pass (README)",
+    "0.992 (PID), 0.997 (MPC) pass (README)",
 )
 def test_monte_carlo_pass_rate_reaches_99_percent(name):
     """100 Monte Carlo runs (seed 0, the default uncertainty; the issue's 1000 are `verify --monte-carlo 1000`):
