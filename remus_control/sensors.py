@@ -143,10 +143,7 @@ class SensorSuite:
             # drawn for every channel, so its noise does not shift the others'
             draws = rng.standard_normal((-(-n // every), len(cols)))
             value = self.noise_scale * draws * np.asarray(c.noise) + np.asarray(c.bias)
-            if cols == list(range(cols[0], cols[0] + len(cols))):  # the states are neighbours (every REMUS channel): a view
-                noise[::every, cols[0] : cols[0] + len(cols)] = value
-            else:
-                noise[np.ix_(np.arange(0, n, every), cols)] = value
+            noise[::every, cols] = value
         return SensorPlan(capture, release, noise)
 
     def describe(self) -> list[dict]:

@@ -129,3 +129,17 @@ def test_cli_rebuild_flag_and_single_report(batch, capsys):
     assert main(["report", str(designs), "--out", str(out), "--rebuild"]) == 0
     text = capsys.readouterr().out
     assert "reused 0" in text and "(reused" not in text
+
+
+@pytest.mark.parametrize("name", ["/dev/zero", "../reports", "index.html/../../x"])
+def test_a_record_naming_a_file_outside_its_folder_is_not_opened(batch, name):
+    """build.json is data anyone may edit: a listed name that is not a plain file of the folder (a device that
+    never ends, a path out of it) is not read, and the report is rebuilt."""
+    root, designs, out, first = batch
+    record = out / "heading_pid" / "build.json"
+    data = json.loads(record.read_text())
+    data["files"][name] = "0" * 64
+    record.write_text(json.dumps(data))
+    r = build_report(designs / "heading_pid.toml", out)
+    assert not r.reused and r.error == ""
+    assert name not in json.loads(record.read_text())["files"]

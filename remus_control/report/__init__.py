@@ -16,8 +16,6 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from ..designs import Design, load_design
 from ..errors import ArgumentError, DesignError, RemusControlError
 from ..fileio import OutputFolder
@@ -149,10 +147,7 @@ def build_report(design_file: str | Path, out: str | Path | OutputFolder = "repo
         curves = {loop: ld["curves"]["design_step"] for loop, ld in result["data"]["loops"].items()}
         freshness.record(design, tmp, curves)
     # the comparison page reads what a reused report would give it: metrics.json as written, the curves as recorded
-    curves = {
-        loop: {"t": np.asarray(c["t"], float), "nl": np.asarray(c["nl"], float), "ref": float(c["ref"])}
-        for loop, c in curves.items()
-    }
+    curves = freshness.comparison_curves(curves)
     return ReportResult(design.name, folder.path / design.name, json.loads(metrics_text), curves=curves)
 
 

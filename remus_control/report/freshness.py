@@ -25,7 +25,7 @@ import numpy as np
 from ..codegen import compiler_available
 from ..designs import Design
 
-__all__ = ["RECORD", "inputs", "inputs_digest", "package_digest", "record", "reusable"]
+__all__ = ["RECORD", "comparison_curves", "inputs", "inputs_digest", "package_digest", "record", "reusable"]
 
 #: The record a report build leaves in its folder.
 RECORD = "build.json"
@@ -79,22 +79,30 @@ def inputs(design: Design) -> dict:
     }
 
 
-def inputs_digest(design: Design) -> str:
-    """SHA-256 of :func:`inputs`."""
-    return hashlib.sha256(json.dumps(inputs(design), sort_keys=True).encode()).hexdigest()
+def inputs_digest(design: Design, given: dict | None = None) -> str:
+    """SHA-256 of :func:`inputs` (``given``: that dict, already made)."""
+    return hashlib.sha256(json.dumps(inputs(design) if given is None else given, sort_keys=True).encode()).hexdigest()
+
+
+def comparison_curves(curves: dict) -> dict:
+    """Per loop, the design step the comparison page overlays: ``t``, ``nl`` (float arrays) and ``ref``."""
+    return {
+        loop: {"t": np.asarray(c["t"], dtype=float), "nl": np.asarray(c["nl"], dtype=float), "ref": float(c["ref"])}
+        for loop, c in curves.items()
+    }
 
 
 def record(design: Design, folder: Path, curves: dict) -> None:
     """Write ``build.json`` into a finished report folder: its inputs, every file's SHA-256, the comparison curves."""
     files = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir()) if p.is_file()}
+    given = inputs(design)
     data = {
         "format": FORMAT,
-        "inputs_sha256": inputs_digest(design),
-        "inputs": inputs(design),
+        "inputs_sha256": inputs_digest(design, given),
+        "inputs": given,
         "files": files,
         "curves": {
-            loop: {"t": np.asarray(c["t"]).tolist(), "nl": np.asarray(c["nl"]).tolist(), "ref": float(c["ref"])}
-            for loop, c in curves.items()
+            loop: {"t": c["t"].tolist(), "nl": c["nl"].tolist(), "ref": c["ref"]} for loop, c in comparison_curves(curves).items()
         },
     }
     (folder / RECORD).write_text(json.dumps(data, indent=1, sort_keys=True) + "\n", encoding="utf-8")
@@ -105,22 +113,29 @@ def reusable(design: Design, folder: Path) -> tuple[dict, dict] | None:
 
     Current: its record is of this format with the inputs digest of ``design`` now, and
     every file it lists is present with the bytes it had. The caller has checked that
-    remus-control made ``folder``.
+    remus-control made ``folder``. The record is data in a folder anyone may edit: a file
+    name in it that is not a plain regular file of ``folder`` (a path, ``..``, a link, a
+    device) is not opened, and the report is rebuilt.
     """
     try:
         data = json.loads((folder / RECORD).read_text(encoding="utf-8"))
         if data.get("format") != FORMAT or data.get("inputs_sha256") != inputs_digest(design):
             return None
         for name, digest in data["files"].items():
-            if hashlib.sha256((folder / name).read_bytes()).hexdigest() != digest:
+            if not _own_file(folder, name) or hashlib.sha256((folder / name).read_bytes()).hexdigest() != digest:
                 return None
         metrics = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
-        curves = {
-            loop: {"t": np.asarray(c["t"], dtype=float), "nl": np.asarray(c["nl"], dtype=float), "ref": float(c["ref"])}
-            for loop, c in data["curves"].items()
-        }
+        curves = comparison_curves(data["curves"])
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None  # missing, unreadable or not what we wrote: rebuild
     if "metrics.json" not in data["files"]:
         return None
     return metrics, curves
+
+
+def _own_file(folder: Path, name) -> bool:
+    """``name`` is a plain entry of ``folder`` and a regular file there (not a link)."""
+    if not isinstance(name, str) or name in ("", ".", "..") or Path(name).name != name or "\0" in name:
+        return False
+    target = folder / name
+    return not target.is_symlink() and target.is_file()
