@@ -73,6 +73,11 @@ HEAVY = ("control", "scipy.signal", "scipy.stats", "matplotlib", "matplotlib.pyp
         ("import remus_control.cli", ()),
         ("from remus_control import load_vehicle", ("casadi",)),
         ("from remus_control.trim import trim", ("casadi",)),
+        # reading a design (what a reused report needs) builds no model: no python-control
+        *[
+            (f"from remus_control.designs import load_design; load_design({str(f)!r})", ("casadi",))
+            for f in sorted((Path(__file__).resolve().parents[1] / "designs").glob("*.toml"))
+        ],
         # python-control imports matplotlib.pyplot itself: whatever needs a StateSpace pays for it
         (
             "from remus_control.sweep import sweep",

@@ -16,9 +16,9 @@ import contextlib
 import copy
 import os
 import sys
+from typing import TYPE_CHECKING
 
 import casadi as ca
-import control
 import numpy as np
 
 from ..actuators import NO_LIMIT
@@ -27,6 +27,9 @@ from ..layout import Layout
 from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES
 from ..model import STATE_NAMES
 from ..trim import TrimPoint
+
+if TYPE_CHECKING:  # python-control costs ~1 s to import: it is imported where a model is built, not to read a design
+    import control
 
 __all__ = ["Autopilot", "Combined", "Wrapper", "wrap", "sat", "step_function", "quiet_c_stdout", "SAT_TOL", "NO_LIMIT"]
 
@@ -188,6 +191,8 @@ class Autopilot:
         deviations ``delta_s delta_r``. Computed as the exact Jacobian of the
         nonlinear step (saturations inactive), so it is the controller that runs.
         """
+        import control
+
         f = self.casadi_step
         xc, y, r = ca.SX.sym("xc", self.n_state), ca.SX.sym("y", len(STATE_NAMES)), ca.SX.sym("ref", len(REFERENCE_NAMES))
         gains = np.array(self.gains, float)
@@ -257,6 +262,8 @@ class Combined(Autopilot):
         return {"depth": self.depth.parameters(), "heading": self.heading.parameters()}
 
     def linear(self) -> control.StateSpace:
+        import control
+
         d, h = self.depth.linear(), self.heading.linear()
         k_d, k_h = LOOPS["depth"].fin_index, LOOPS["heading"].fin_index
         A = np.block([[d.A, np.zeros((d.nstates, h.nstates))], [np.zeros((h.nstates, d.nstates)), h.A]])

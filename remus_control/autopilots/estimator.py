@@ -40,9 +40,9 @@ the estimator.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import casadi as ca
-import control
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
@@ -53,6 +53,9 @@ from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES
 from ..model import STATE_INDEX, STATE_NAMES
 from ..sensors import GROUND_REFERENCED
 from .base import Autopilot, Wrapper, sat, step_function, step_symbols, symbol_kind, wrap
+
+if TYPE_CHECKING:  # python-control costs ~1 s to import: it is imported where a model is built, not to read a design
+    import control
 
 __all__ = ["Estimated", "kalman_gains", "ESTIMATORS", "FIN_NOISE_DEG", "DEPTH_RATE_NOISE", "GROUND_REFERENCED"]
 
@@ -92,6 +95,8 @@ def kalman_gains(
         gain ``M`` (n, n: zero columns for the states not measured), the a-priori covariance
         ``P``, ``R`` (of the measured rows), ``Q``, ``states`` and ``measured``.
     """
+    import control
+
     spec = LOOPS[loop]
     model = decouple_loop(linearize(vehicle, trim), spec)
     d = control.c2d(model.sys, dt, method="zoh")
@@ -251,6 +256,8 @@ class Estimated(Wrapper):
 
     def filter_linear(self) -> control.StateSpace:
         """The filter as a discrete python-control model: inputs the 12 measurements and the fins, outputs the 12 estimates."""
+        import control
+
         nf = len(self.filter_x0)
         gains = np.array(self.filter_gains, float)
         gains[self.filter_layout.index("fin_limit")] = NO_LIMIT
@@ -285,6 +292,8 @@ class Estimated(Wrapper):
         The filter's output (estimates) feeds the autopilot; the autopilot's fins feed
         the filter's prediction of the next sample (through its state: no algebraic loop).
         """
+        import control
+
         K = self.inner.linear()
         K = control.ss(
             K.A,

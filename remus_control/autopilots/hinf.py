@@ -39,8 +39,8 @@ from __future__ import annotations
 
 import math
 import warnings
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 import scipy.linalg
 
@@ -48,6 +48,9 @@ from ..errors import DesignError
 from ..loops import LOOPS
 from .lti import ERROR, LTIAutopilot
 from .method import DEG, Method, Param
+
+if TYPE_CHECKING:  # python-control costs ~1 s to import: it is imported where a model is built, not to read a design
+    import control
 
 __all__ = ["HinfMethod", "mixed_sensitivity", "residualize", "weights"]
 
@@ -58,6 +61,8 @@ INNER = {"depth": "theta", "heading": "r"}
 
 def weights(M: float, wb: float, A: float, k: float, wu: float, w_inner: float):
     """The mixed-sensitivity weights ``(W1, W2)`` of the module docstring."""
+    import control
+
     w1 = control.ss(control.tf([1 / M, wb], [1, wb * A]))
     W1 = control.append(w1, control.ss([], [], [], [[w_inner]]))
     W2 = control.ss(control.tf([k / wu, k], [1 / (100 * wu), 1]))
@@ -66,6 +71,8 @@ def weights(M: float, wb: float, A: float, k: float, wu: float, w_inner: float):
 
 def shift_origin_poles(G: control.StateSpace, eps: float) -> control.StateSpace:
     """``G`` with its poles at the origin moved to ``eps`` (1/s), the other modes unchanged."""
+    import control
+
     lam, V = np.linalg.eig(G.A)
     d = np.where(np.abs(lam) < 1e-9, eps, 0.0)
     A = np.real(G.A + V @ np.diag(d) @ np.linalg.inv(V))
@@ -74,6 +81,8 @@ def shift_origin_poles(G: control.StateSpace, eps: float) -> control.StateSpace:
 
 def residualize(K: control.StateSpace, max_pole: float) -> control.StateSpace:
     """``K`` without its modes faster than ``max_pole`` (rad/s), by singular perturbation (the DC gain is kept)."""
+    import control
+
     n = K.nstates
     T, Z, n_slow = scipy.linalg.schur(K.A, output="real", sort=lambda re, im: abs(complex(re, im)) <= max_pole)
     if n_slow == n:
@@ -97,6 +106,8 @@ def with_integral_action(Kd: control.StateSpace, ki: float, dt: float) -> contro
     below ``ki`` (rad/s), well under the crossover. Its pole at ``z = 1`` is a slow mode of
     the LTI autopilot, held while the fin saturates (anti-windup; see :mod:`~remus_control.autopilots.lti`).
     """
+    import control
+
     m = Kd.ninputs
     B = np.zeros((1, m))
     B[0, 0] = dt  # forward-Euler integral of the error
@@ -113,6 +124,8 @@ def mixed_sensitivity(model, loop: str, settings: dict, dt: float, where: str = 
     ``model`` is the loop's decoupled :class:`~remus_control.linearize.LinearModel`;
     ``settings`` the SI settings of the method's parameters.
     """
+    import control
+
     spec = LOOPS[loop]
     inner = INNER[loop]
     sys = model.sys

@@ -15,7 +15,6 @@ from __future__ import annotations
 from functools import cache
 
 import casadi as ca
-import control
 import numpy as np
 
 from ..errors import DesignError
@@ -32,6 +31,8 @@ __all__ = ["LQRAutopilot", "LQRMethod", "augmented_model", "design_state"]
 
 def augmented_model(model, dt: float, tracked: str) -> tuple[np.ndarray, np.ndarray]:
     """ZOH discretisation of a decoupled model plus a forward-Euler integrator of ``tracked``."""
+    import control
+
     sys = getattr(model, "sys", model)
     d = control.c2d(sys, dt, method="zoh")
     n = d.nstates
@@ -45,6 +46,8 @@ def augmented_model(model, dt: float, tracked: str) -> tuple[np.ndarray, np.ndar
 
 
 def _dlqr(A, B, Q, R, where):
+    import control
+
     try:
         K, _, _ = control.dlqr(A, B, np.diag(Q), np.atleast_2d(R), method="scipy")
     except Exception as exc:  # python-control raises ValueError/LinAlgError on bad weights

@@ -27,9 +27,9 @@ Unsaturated, with the error within its limit, both terms vanish, so :meth:`linea
 from __future__ import annotations
 
 from functools import cache
+from typing import TYPE_CHECKING
 
 import casadi as ca
-import control
 import numpy as np
 import scipy.linalg
 
@@ -41,6 +41,9 @@ from ..model import STATE
 from ..trim import TrimPoint
 from .base import SAT_TOL, Autopilot, sat, step_function, step_symbols, wrap
 from .pid import TRIM_FINS, command
+
+if TYPE_CHECKING:  # python-control costs ~1 s to import: it is imported where a model is built, not to read a design
+    import control
 
 __all__ = ["LTIAutopilot", "anti_windup_gain", "ERROR"]
 
@@ -54,6 +57,8 @@ SLOW_RATE = 0.05
 
 def slow_fast_form(K: control.StateSpace, dt: float) -> tuple[control.StateSpace, int]:
     """``K`` in a block-diagonal form ``[slow; fast]`` (same transfer function) and the number of slow states."""
+    import control
+
     n = K.nstates
     if n == 0:
         return K, 0
@@ -71,6 +76,8 @@ def slow_fast_form(K: control.StateSpace, dt: float) -> tuple[control.StateSpace
 
 def anti_windup_gain(A: np.ndarray, C: np.ndarray) -> np.ndarray:
     """Observer gain ``L`` (n x 1) with ``A - L C`` Schur stable: the dual discrete LQR of ``(A', C')``."""
+    import control
+
     n = A.shape[0]
     if n == 0:
         return np.zeros((0, 1))

@@ -21,9 +21,9 @@ import hashlib
 import math
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
-import control
 import numpy as np
 import scipy.linalg
 
@@ -34,6 +34,9 @@ from ..trim import TrimPoint
 from .base import Autopilot, quiet_c_stdout, step_function, wrap
 from .lqr import augmented_model
 from .method import DEG, Method, Param
+
+if TYPE_CHECKING:  # python-control costs ~1 s to import: it is imported where a model is built, not to read a design
+    import control
 
 __all__ = ["MPCSettings", "CondensedQP", "condense", "LinearMPC", "MPCAutopilot", "MPCMethod"]
 
@@ -294,6 +297,8 @@ class MPCAutopilot(Autopilot):
 
     def linear(self) -> control.StateSpace:
         """The unconstrained linear equivalent (integrator and last move as controller states)."""
+        import control
+
         Kx, Ku = self.mpc.gain()
         n = len(Kx) - 1  # plant states (the last entry is the integrator)
         sel = self._selector()  # maps [refs, 12 states] -> plant deviation states (n) and error

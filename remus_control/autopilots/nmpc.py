@@ -37,9 +37,9 @@ from __future__ import annotations
 import copy
 import math
 import time
+from typing import TYPE_CHECKING
 
 import casadi as ca
-import control
 import numpy as np
 
 from ..errors import DesignError, SolverError
@@ -63,6 +63,9 @@ from .nmpc_model import (
     thrust_table,
 )
 from .nmpc_settings import NMPC_PARAMS, NMPCSettings
+
+if TYPE_CHECKING:  # python-control costs ~1 s to import: it is imported where a model is built, not to read a design
+    import control
 
 __all__ = ["NMPCSettings", "NMPCAutopilot", "NMPCMethod", "PREDICTED", "reduced_dynamics"]
 

@@ -8,13 +8,17 @@ dependence on the parameters is linear and the multipliers' curvature is not in 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import casadi as ca
-import control
 import numpy as np
 
 from ..loops import FIN_NAMES, REFERENCE_NAMES
 from ..model import INPUT_INDEX, STATE_INDEX, STATE_NAMES
 from .nmpc_model import DISTURBED, INTEGRALS, PREDICTED, piecewise_linear_slope
+
+if TYPE_CHECKING:  # python-control costs ~1 s to import: it is imported where a model is built, not to read a design
+    import control
 
 __all__ = ["kkt_function", "linear_law"]
 
@@ -57,6 +61,8 @@ def linear_law(ap) -> control.StateSpace:
     estimate is on (``disturbance_gain`` > 0), the estimate and the prediction of that rate
     (the running law, after its first sample).
     """
+    import control
+
     nx, nu, N, nd = ap.nx, ap.nu, ap.N, ap.n_dyn
     fun = kkt_function(ap)
     fins = np.array([ap.trim.u[INPUT_INDEX[f]] for f in FIN_NAMES])

@@ -28,9 +28,9 @@ a tenth) spins up past 40 deg/s, loses its speed and circles for good.
 from __future__ import annotations
 
 from functools import cache
+from typing import TYPE_CHECKING
 
 import casadi as ca
-import control
 import numpy as np
 
 from ..actuators import NO_LIMIT
@@ -38,6 +38,9 @@ from ..layout import Layout
 from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES
 from ..model import STATE_NAMES
 from .base import Autopilot, Wrapper, sat, step_function, step_symbols, symbol_kind
+
+if TYPE_CHECKING:  # python-control costs ~1 s to import: it is imported where a model is built, not to read a design
+    import control
 
 __all__ = ["Shaped", "SHAPER_LAYOUT", "SHAPER_STATES", "shaper_function"]
 
@@ -177,6 +180,8 @@ class Shaped(Wrapper):
 
     def shaper_linear(self) -> control.StateSpace:
         """The reference model with its rate limit inactive: inputs the references, outputs the shaped references."""
+        import control
+
         gains = np.array(self.shaper_gains, float)
         gains[SHAPER_LAYOUT.index("rate")] = NO_LIMIT
         y0 = self.trim.x
@@ -187,6 +192,8 @@ class Shaped(Wrapper):
 
     def linear(self) -> control.StateSpace:
         """The reference model in series with the law: inputs the references and the 12 measurements, outputs the fins."""
+        import control
+
         K, S = self.inner.linear(), self.shaper_linear()
         nr, nk = len(REFERENCE_NAMES), K.nstates
         Br, By = K.B[:, :nr], K.B[:, nr:]
