@@ -309,6 +309,16 @@ class OutputFolder:
             manifest["files"][name] = hashlib.sha256(blob).hexdigest()
         return target
 
+    def read_own(self, name: str) -> bytes | None:
+        """The bytes of file ``name`` if the manifest records this package writing them (unchanged since), else None."""
+        target = self.child(name)
+        with self.locked() as manifest:
+            digest = manifest["files"].get(name)
+            if digest is None or target.is_symlink() or not target.is_file():
+                return None
+            data = target.read_bytes()
+        return data if hashlib.sha256(data).hexdigest() == digest else None
+
     def subfolder(self, name: str, kind: str = "output") -> OutputFolder:
         """A sub-folder this package owns (made if missing; an existing one must be ours)."""
         target = self.child(name)

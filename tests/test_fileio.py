@@ -40,6 +40,16 @@ def test_a_file_is_replaced_only_while_it_is_what_we_wrote(tmp_path):
     assert json.loads((tmp_path / MANIFEST).read_text())["files"].keys() == {"a.csv"}
 
 
+def test_read_own_returns_only_what_this_package_wrote_unchanged(tmp_path):
+    out = OutputFolder(tmp_path)
+    out.write("page.html", "ours")
+    assert out.read_own("page.html") == b"ours"
+    (tmp_path / "page.html").write_text("edited")
+    (tmp_path / "theirs.html").write_text("theirs")
+    (tmp_path / "link.html").symlink_to(tmp_path / "theirs.html")
+    assert [out.read_own(n) for n in ("page.html", "theirs.html", "link.html", "missing.html")] == [None] * 4
+
+
 @pytest.mark.parametrize("name", ["../x.csv", "/tmp/x.csv", "sub/x.csv", ".hidden", "..", ""])
 def test_writes_stay_inside_the_folder(tmp_path, name):
     out = OutputFolder(tmp_path / "R")

@@ -57,6 +57,49 @@ def test_an_unchanged_batch_is_reused_byte_for_byte(batch):
     assert "2 of 2 reports reused" in index and "--rebuild" in index
 
 
+def test_the_comparison_figures_are_drawn_only_when_their_inputs_changed(batch, monkeypatch):
+    """All reused: the page's figures are taken from the page written last (matplotlib is not needed); a figure
+    whose inputs' digest differs is drawn, and gives the bytes it had."""
+    import matplotlib.pyplot as plt
+
+    from remus_control.report import figures, palette
+
+    assert palette.PALETTE == tuple(plt.get_cmap("tab10").colors)  # the page's colours are the figures' own
+    root, designs, out, first = batch
+    images = _images(out / "index.html")
+    assert len(images) == 3 and len(re.findall(r'data-inputs="[0-9a-f]{64}"', (out / "index.html").read_text())) == 3
+
+    def never(*args):
+        raise AssertionError("a comparison figure was drawn again")
+
+    with monkeypatch.context() as m:
+        m.setattr(figures, "comparison", never)
+        m.setattr(figures, "envelope_comparison", never)
+        build_all(designs, out, jobs=1)
+    assert _images(out / "index.html") == images
+    drawn = []
+    for kind in ("comparison", "envelope_comparison"):
+        real = getattr(figures, kind)
+        monkeypatch.setattr(figures, kind, lambda *a, _real=real, _kind=kind: drawn.append(_kind) or _real(*a))
+    monkeypatch.setattr(freshness, "figure_digest", lambda *parts: "f" * 64)  # as if the drawing code had changed
+    build_all(designs, out, jobs=1)
+    assert drawn == ["comparison", "comparison", "envelope_comparison"] and _images(out / "index.html") == images
+
+
+def test_a_batch_of_reused_reports_imports_neither_python_control_nor_matplotlib(batch):
+    import subprocess
+    import sys
+
+    root, designs, out, first = batch
+    build_all(designs, out, jobs=1)  # current again after any test before
+    code = (
+        "import sys; from remus_control.report import build_all; "
+        f"r = build_all({str(designs)!r}, {str(out)!r}, jobs=1); assert all(x.reused for x in r); "
+        "print(','.join(m for m in ('control', 'matplotlib', 'scipy.signal') if m in sys.modules))"
+    )
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == ""
+
+
 def test_a_rebuild_writes_what_was_reused(batch, tmp_path):
     """The record's promise: a reused report is the bytes a rebuild writes (figures and numbers)."""
     root, designs, out, first = batch

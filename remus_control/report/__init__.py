@@ -12,6 +12,7 @@ import datetime
 import json
 import math
 import os
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +23,7 @@ from ..fileio import OutputFolder
 from ..formatting import format_value
 from ..verdicts import CELLS, read_verdicts, verdict_rows
 from ..version import __version__
-from . import figures, freshness
+from . import freshness, palette
 from .environment import environment, md_escape
 
 __all__ = ["build_report", "build_all", "ReportResult", "md_escape"]
@@ -55,6 +56,8 @@ class ReportResult:
 
 
 def _figures(result: dict) -> dict[str, list[dict]]:
+    from . import figures  # matplotlib: only when a report is drawn
+
     m, data = result["metrics"], result["data"]
     name = m["design"]["name"]
     figs: dict[str, list] = {"fins": [], "poles": []}
@@ -164,7 +167,7 @@ def reused_report(design: Design, folder: OutputFolder) -> ReportResult | None:
 
 def _row(res: ReportResult) -> dict:
     if res.error:
-        return {"name": res.name, "error": res.error, "colour": _hex(res.name)}
+        return {"name": res.name, "error": res.error, "colour": palette.hex_colour(res.name)}
     m = res.metrics
     freq = m["frequency"]
     loops = list(freq)
@@ -181,7 +184,7 @@ def _row(res: ReportResult) -> dict:
     return {
         "name": res.name,
         "error": "",
-        "colour": _hex(res.name),
+        "colour": palette.hex_colour(res.name),
         "method": m["design"]["method"],
         "loop": m["design"]["loop"],
         "gm": worst("gain_margin_db"),
@@ -207,11 +210,6 @@ def _envelope_cell(rows: list[dict]) -> dict:
     """The envelope verdict of the comparison page: PASS only if every speed trims and passes."""
     counts = {s: sum(r["status"] == s for r in rows) for s in ("PASS", "FAIL", "INFEASIBLE", "ERROR")}
     return {"passed": counts["PASS"] == len(rows), "counts": counts, "speeds": [r["speed_m_s"] for r in rows]}
-
-
-def _hex(name: str) -> str:
-    r, g, b = figures.colour(name)
-    return f"#{int(r * 255):02x}{int(g * 255):02x}{int(b * 255):02x}"
 
 
 def build_all(
@@ -267,7 +265,7 @@ def build_all(
     checks = verdict_rows(read_verdicts(verdicts), digests) if verdicts is not None else None  # read before the work
     target = out if isinstance(out, OutputFolder) else OutputFolder(out)
     target.check("index.html", *names)  # refuse before the first report, not after the last
-    figures.set_designs(f.stem for f in files)  # before the workers fork: every page colours a design alike
+    palette.set_designs(f.stem for f in files)  # before the workers fork: every page colours a design alike
     if progress is None:
         progress = sys.stderr.isatty()
     if jobs is None:
@@ -313,26 +311,43 @@ def _build_one(task) -> ReportResult:
         return ReportResult(Path(path).stem, None, error=f"{type(exc).__name__}: {exc}")
 
 
-def _write_index(target: OutputFolder, results: list[ReportResult], checks: list[dict] | None = None) -> Path:
-    rows = [_row(r) for r in results]
-    comp = []
+#: A figure of the comparison page as written: the digest of its inputs, then the PNG.
+_PAGE_FIGURE = re.compile(r'data-inputs="([0-9a-f]{64})" src="data:image/png;base64,([A-Za-z0-9+/=]+)"')
+
+
+def _comparison_figures(target: OutputFolder, results: list[ReportResult]) -> list[dict]:
+    """The comparison page's figures; one whose inputs are those of a figure on the page this package last wrote is reused.
+
+    Each figure's ``inputs`` is the SHA-256 of the data it is drawn from, the designs' colours,
+    the package files and the library versions (:func:`~remus_control.report.freshness.figure_digest`);
+    the previous page is read only if the folder's manifest says this package wrote it, unchanged.
+    """
+    wanted = []
     for loop in ("depth", "heading"):
         entries = [(r.name, r.curves[loop]) for r in results if r.curves and loop in r.curves]
         if entries:
-            png = figures.png_bytes(figures.comparison(loop, entries))
-            comp.append(
-                {"title": f"{loop} steps", "alt": f"overlaid {loop} step responses", "b64": base64.b64encode(png).decode()}
-            )
+            wanted.append((f"{loop} steps", f"overlaid {loop} step responses", "comparison", (loop, entries)))
     env_entries = [(r.name, r.metrics["envelope"]) for r in results if r.metrics and r.metrics.get("envelope")]
     if env_entries:
-        png = figures.png_bytes(figures.envelope_comparison(env_entries))
-        comp.append(
-            {
-                "title": "margins and steps vs speed",
-                "alt": "margins and design-step figures vs speed, every design",
-                "b64": base64.b64encode(png).decode(),
-            }
-        )
+        title, alt = "margins and steps vs speed", "margins and design-step figures vs speed, every design"
+        wanted.append((title, alt, "envelope_comparison", (env_entries,)))
+    page = target.read_own("index.html")
+    drawn = dict(_PAGE_FIGURE.findall(page.decode("utf-8", "replace"))) if page is not None else {}
+    comp = []
+    for title, alt, kind, args in wanted:
+        key = freshness.figure_digest(kind, args, [palette.colour(name) for name, _ in args[-1]])
+        b64 = drawn.get(key)
+        if b64 is None:
+            from . import figures  # matplotlib: only when a figure is drawn
+
+            b64 = base64.b64encode(figures.png_bytes(getattr(figures, kind)(*args))).decode()
+        comp.append({"title": title, "alt": alt, "b64": b64, "inputs": key})
+    return comp
+
+
+def _write_index(target: OutputFolder, results: list[ReportResult], checks: list[dict] | None = None) -> Path:
+    rows = [_row(r) for r in results]
+    comp = _comparison_figures(target, results)
     generated = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     html = (
         environment()

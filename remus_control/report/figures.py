@@ -7,13 +7,14 @@ a design keeps its colour on every page (chosen from its name).
 from __future__ import annotations
 
 import io
-import zlib
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+from .palette import colour  # noqa: E402
 
 __all__ = [
     "colour",
@@ -33,11 +34,6 @@ __all__ = [
     "comparison",
 ]
 
-PALETTE = plt.get_cmap("tab10").colors
-
-
-_ORDER: list[str] = []
-
 
 def fixed_layout(fig, left=0.85, right=0.25, bottom=0.6, top=0.4, wspace=0.2, hspace=0.2) -> None:
     """Fixed margins in inches (spacing between axes as a fraction of their size): no layout pass.
@@ -48,18 +44,6 @@ def fixed_layout(fig, left=0.85, right=0.25, bottom=0.6, top=0.4, wspace=0.2, hs
     """
     w, h = fig.get_size_inches()
     fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h, wspace=wspace, hspace=hspace)
-
-
-def set_designs(names) -> None:
-    """Fix the colours of a set of designs (sorted names take the palette in order)."""
-    _ORDER[:] = sorted(names)
-
-
-def colour(name: str):
-    """The colour of a design, the same on every page of one build (a lone design: from its name)."""
-    if name in _ORDER:
-        return PALETTE[_ORDER.index(name) % len(PALETTE)]
-    return PALETTE[zlib.crc32(name.encode()) % len(PALETTE)]
 
 
 def png_bytes(fig) -> bytes:

@@ -84,6 +84,12 @@ def inputs_digest(design: Design, given: dict | None = None) -> str:
     return hashlib.sha256(json.dumps(inputs(design) if given is None else given, sort_keys=True).encode()).hexdigest()
 
 
+def figure_digest(*parts) -> str:
+    """SHA-256 of what a figure is drawn from: ``parts`` (JSON-ready data or arrays), the package files, the libraries."""
+    data = [parts, package_digest(), _toolchain()["libraries"]]
+    return hashlib.sha256(json.dumps(data, sort_keys=True, default=lambda a: np.asarray(a).tolist()).encode()).hexdigest()
+
+
 def comparison_curves(curves: dict) -> dict:
     """Per loop, the design step the comparison page overlays: ``t``, ``nl`` (float arrays) and ``ref``."""
     return {
