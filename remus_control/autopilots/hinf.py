@@ -57,18 +57,14 @@ __all__ = ["HinfMethod", "mixed_sensitivity", "residualize", "weights"]
 INF = math.inf
 #: The inner measurement of each loop's synthesis model.
 INNER = {"depth": "theta", "heading": "r"}
-#: The rate a loop's synthesis model may measure besides (``rate_weight`` > 0): the AHRS's pitch rate.
-RATE = {"depth": "q"}
 
 
-def weights(M: float, wb: float, A: float, k: float, wu: float, w_inner: float, w_rate: float = 0.0):
-    """The mixed-sensitivity weights ``(W1, W2)`` of the module docstring (``w_rate`` > 0: a third, measured output)."""
+def weights(M: float, wb: float, A: float, k: float, wu: float, w_inner: float):
+    """The mixed-sensitivity weights ``(W1, W2)`` of the module docstring."""
     import control
 
     w1 = control.ss(control.tf([1 / M, wb], [1, wb * A]))
     W1 = control.append(w1, control.ss([], [], [], [[w_inner]]))
-    if w_rate > 0:
-        W1 = control.append(W1, control.ss([], [], [], [[w_rate]]))
     W2 = control.ss(control.tf([k / wu, k], [1 / (100 * wu), 1]))
     return W1, W2
 
@@ -131,9 +127,9 @@ def mixed_sensitivity(model, loop: str, settings: dict, dt: float, where: str = 
     import control
 
     spec = LOOPS[loop]
-    measured = [INNER[loop]] + ([RATE[loop]] if settings.get("rate_weight", 0.0) > 0 else [])
+    inner = INNER[loop]
     sys = model.sys
-    rows = [sys.find_output(spec.tracked)] + [sys.find_output(s) for s in measured]
+    rows = [sys.find_output(spec.tracked), sys.find_output(inner)]
     G = control.ss(sys.A, sys.B, sys.C[rows], sys.D[rows])
     if settings["synthesis_delay"] > 0:  # the fin acts this much later: a first-order Pade lag in front of the plant
         num, den = control.pade(settings["synthesis_delay"], 1)
@@ -145,7 +141,6 @@ def mixed_sensitivity(model, loop: str, settings: dict, dt: float, where: str = 
         settings["ks_gain"],
         settings["ks_bandwidth"],
         settings["inner_weight"],
-        settings.get("rate_weight", 0.0),
     )
     try:
         with warnings.catch_warnings():  # python-control's mixsyn calls its own deprecated connect()
@@ -161,9 +156,9 @@ def mixed_sensitivity(model, loop: str, settings: dict, dt: float, where: str = 
     # mixsyn's measurement is w - G u for every output: the error of the tracked state (r - y)
     # and, for the inner one (reference 0), minus its deviation: fold that sign into the controller.
     B, D = Kd.B.copy(), Kd.D.copy()
-    B[:, 1:] *= -1.0
-    D[:, 1:] *= -1.0
-    controller = control.ss(Kd.A, B, Kd.C, D, dt, inputs=[ERROR, *measured], outputs=[spec.fin], name=f"hinf_{loop}")
+    B[:, 1] *= -1.0
+    D[:, 1] *= -1.0
+    controller = control.ss(Kd.A, B, Kd.C, D, dt, inputs=[ERROR, inner], outputs=[spec.fin], name=f"hinf_{loop}")
     return controller, gamma
 
 
@@ -228,16 +223,7 @@ class HinfMethod(Method):
     authority_keys = {"depth": "error_max_m"}
     name = "hinf"
     description = "H-infinity mixed sensitivity (S/KS) on the fin -> (tracked, inner) plant; LTI autopilot with anti-windup"
-    parameters = {
-        "depth": (
-            *_params("m", 2.0, 1.0),
-            Param(
-                "rate_weight", "float", 0.0, 100.0, 0.0,
-                doc="weight of the pitch rate q (rad/s) as a further measurement of the law (0: the law does not see q)",
-            ),
-        ),
-        "heading": _params("deg", 30.0, DEG),
-    }  # fmt: skip
+    parameters = {"depth": _params("m", 2.0, 1.0), "heading": _params("deg", 30.0, DEG)}
 
     @classmethod
     def build(cls, loop, setup, settings):
