@@ -207,7 +207,7 @@ def test_pid_without_conditional_integration_would_wind_up():
     d = load_design(ROOT / "designs/depth_pid.toml")
     ap = d.build()
     f = ap.casadi_step
-    xc, y, r_, g = ca.SX.sym("xc", 5), ca.SX.sym("y", 12), ca.SX.sym("r", 2), ca.SX.sym("g", 13)
+    xc, y, r_, g = ca.SX.sym("xc", 5), ca.SX.sym("y", 12), ca.SX.sym("r", 2), ca.SX.sym("g", len(ap.gains))
     xn, u = f(xc, y, r_, g)
     e = r_[0] - y[8]
     xn_windup = ca.vertcat(xc[0] + g[0] * e, xn[1:])
@@ -216,6 +216,24 @@ def test_pid_without_conditional_integration_would_wind_up():
     good = fly_ideal(d, depth_step=20.0, duration=120.0).metrics["depth_overshoot_pct"]
     assert bad > good + 5.0
     assert pid  # the module whose law is replaced here
+
+
+@pytest.mark.parametrize("band", [None, 0.02])
+def test_pid_depth_integral_runs_only_within_its_band(tmp_path, band):
+    """``[depth] integral_band_m``: the depth integral moves for an error inside the band and holds outside it
+    (with no band, both move); the pitch command and the fin are inside their limits for both errors."""
+    text = (ROOT / "designs/depth_pid.toml").read_text()
+    if band is not None:
+        text = text.replace("[depth]\n", f"[depth]\nintegral_band_m = {band}\n", 1)
+    (tmp_path / "d.toml").write_text(text)
+    ap = load_design(tmp_path / "d.toml").build()
+    y = ap.trim.x.copy()
+    moved = {}
+    for e in (0.01, 0.03):
+        xn, u = ap.casadi_step(ap.linearisation_state, y, [y[8] + e, y[11]], ap.gains)
+        assert abs(float(u[0])) < ap.fin_limit - 0.01
+        moved[e] = float(xn[0]) != 0.0
+    assert moved == {0.01: True, 0.03: band is None}
 
 
 @pytest.mark.parametrize("name", ["depth_pid", "depth_lqr", "depth_mpc", "heading_pid", "heading_lqr", "heading_mpc"])

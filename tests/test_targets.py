@@ -37,7 +37,7 @@ def test_the_scheduled_pid_lqr_and_mpc_pass_every_step_size_with_every_margin(na
 @pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid"])
 def test_monte_carlo_pass_rate_holds_what_this_release_reached(name):
     """Not the target (below): a guard on what the dive thrust, the heading reference model and the retunes reached.
-    100 runs, seed 0: 0.968 for both (91 of 94 judged; they were 0.81 and 0.65 of 200 before this release)."""
+    100 runs, seed 0: LQR 0.968 (91 of 94 judged), PID 0.979 (92 of 94; 0.968 before its depth integral's band)."""
     s = _campaign(name, lambda d: MonteCarlo(100, 0).draw(d, 0, 100)).summary()
     assert s["pass_rate"] >= 0.95, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
 
@@ -62,10 +62,10 @@ def test_the_nonlinear_mpc_monte_carlo_holds_what_this_release_reached():
 @pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid", "depth_heading_mpc"])
 @pytest.mark.xfail(
     strict=True,
-    reason="not met (LQR 0.968 of 100 runs, PID 0.968, MPC 0.979; of 1000: 0.969, 0.964, 0.970): dives that start with "
+    reason="not met (LQR 0.968 of 100 runs, PID 0.979, MPC 0.979; of 1000: 0.969, 0.967, 0.970): dives that start with "
     "the stern plane near its limit (high buoyancy, misalignment) and cannot be pulled out of, limit cycles with more "
     "delay + servo lag than the 0.2 s delay margin; of 1000 runs, away from those corners of the box 0.996 (LQR) and "
-    "0.992 (PID), 0.997 (MPC) pass (README)",
+    "0.996 (PID), 0.997 (MPC) pass (README)",
 )
 def test_monte_carlo_pass_rate_reaches_99_percent(name):
     """100 Monte Carlo runs (seed 0, the default uncertainty; the issue's 1000 are `verify --monte-carlo 1000`):
@@ -110,8 +110,29 @@ def test_the_scheduled_lqr_and_mpc_pass_the_default_set(name):
     assert r.summary()["margins_passed"]
 
 
-@pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_mpc"])
-def test_the_scheduled_lqr_and_mpc_pass_the_whole_envelope(name):
+def test_the_scheduled_pid_holds_its_depth_with_neutral_buoyancy_and_in_the_slow_dive(tmp_path):
+    """The depth integral (1.0 deg per m s) runs only within 0.3 m of the target (``integral_band_m``): neutral
+    buoyancy and the 1.25 m/s 5 m dive end within the 5 cm allowed (with the integral of 0.05 before: 7.6 / 5.8 cm).
+    Without the band the same integral winds up through the dive's last metre and they end outside it."""
+    from remus_control.campaign import fly_run
+
+    path = ROOT / "designs" / "depth_heading_pid.toml"
+    text, n = re.subn(r"(?m)^integral_band_m = .*$", "", path.read_text())
+    assert n == 1
+    (tmp_path / "depth_heading_pid.toml").write_text(text)
+    errors = {}
+    for label, p in (("band", path), ("none", tmp_path / "depth_heading_pid.toml")):
+        d = load_design(p)
+        ap = d.build_flown()
+        scenarios = [s for s in scenario_set(d, "default") if s.name == "neutral buoyancy" or s.name.startswith("speed 1.25 ")]
+        assert len(scenarios) == 2
+        errors[label] = [fly_run(d, ap, s).metrics["depth_error_m"] for s in scenarios]
+    bound = load_design(path).requirements["depth_error_m_max"]
+    assert max(errors["band"]) <= bound < max(errors["none"]), errors
+
+
+@pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_mpc", "depth_heading_pid"])
+def test_the_scheduled_lqr_mpc_and_pid_pass_the_whole_envelope(name):
     """Every speed of 1.25-2.5 m/s with every margin: the 1.25 m/s dive settles since the thrust makes up the buoyancy's
     pull along the dive (``[reference] dive_thrust``; without it the vehicle slows to 1.04 m/s and never settles)."""
     r = _campaign(name, lambda d: scenario_set(d, "envelope"))

@@ -14,6 +14,7 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
+from ..actuators import NO_LIMIT
 from ..layout import Layout
 from ..loops import FIN_NAMES, LOOPS
 from ..model import STATE
@@ -34,7 +35,7 @@ def command(loop_fin: str, value, gains: dict):
 TRIM_FINS = tuple(f"trim_{f}" for f in FIN_NAMES)
 
 PID_DEPTH_GAINS = Layout(
-    "h", "kp_z", "ki_z", "kd_z", "tf", "theta_max", "kp_theta", "ki_theta", "kq", *TRIM_FINS, "theta0", "fin_limit"
+    "h", "kp_z", "ki_z", "kd_z", "tf", "theta_max", "kp_theta", "ki_theta", "kq", *TRIM_FINS, "theta0", "fin_limit", "band_z"
 )
 PID_DEPTH_STATE = Layout("int_z", "derivative", "z_prev", "int_theta", "started")
 
@@ -55,7 +56,7 @@ def _pid_depth() -> ca.Function:
     ds_u = k[f"trim_{DEPTH.fin}"] + k["kp_theta"] * e_th + k["ki_theta"] * s["int_theta"] + k["kq"] * m["q"]
     ds = sat(ds_u, k["fin_limit"])
     fin_free = ca.fabs(ds_u - ds) < SAT_TOL
-    outer_free = ca.logic_and(ca.fabs(th_u - th_c) < SAT_TOL, fin_free)
+    outer_free = ca.logic_and(ca.logic_and(ca.fabs(th_u - th_c) < SAT_TOL, fin_free), ca.fabs(e) <= k["band_z"])
     Iz_next = ca.if_else(outer_free, s["int_z"] + h * e, s["int_z"])
     Ith_next = ca.if_else(fin_free, s["int_theta"] + h * e_th, s["int_theta"])
     xn = ca.vertcat(Iz_next, D_next, z, Ith_next, 1)
@@ -105,6 +106,16 @@ def _trim_fins(trim: TrimPoint) -> dict:
 PID_DEPTH_PARAMS = (
     Param("kp_z_deg_per_m", "float", 0.0, 90.0, None, DEG, "kp_z", "outer loop: deg of pitch command per m of depth error"),
     Param("ki_z_deg_per_m_s", "float", 0.0, 20.0, 0.0, DEG, "ki_z", "deg of pitch command per m s"),
+    Param(
+        "integral_band_m",
+        "float>",
+        0.0,
+        math.inf,
+        math.inf,
+        1.0,
+        "band_z",
+        "the depth integral runs only while |depth error| is within this (m; inf: always)",
+    ),
     Param("kd_z_deg_per_m_per_s", "float", 0.0, 200.0, 0.0, DEG, "kd_z", "deg of pitch command per m/s"),
     Param("derivative_filter_s", "float", 0.01, 10.0, 0.5, 1.0, "tf", "time constant of the derivative filter"),
     Param("theta_max_deg", "float", 1.0, 45.0, 20.0, DEG, "theta_max", "pitch command limit about trim"),
@@ -157,6 +168,9 @@ class PIDDepth(Autopilot):
         Inner loop: rad of stern plane per rad of pitch error, per rad s.
     kq : float
         Pitch-rate damping: rad of stern plane per rad/s.
+    band_z : float
+        The depth integral runs only while the depth error is within this (m; inf: always): a faster
+        integral that does not wind up through the last metres of a large step.
     """
 
     method = "pid"
@@ -179,14 +193,24 @@ class PIDDepth(Autopilot):
         kp_theta,
         ki_theta=0.0,
         kq=0.0,
+        band_z=math.inf,
     ):
         super().__init__(trim, dt, fin_limit)
         self.settings = dict(
-            kp_z=kp_z, ki_z=ki_z, kd_z=kd_z, tf=tf, theta_max=theta_max, kp_theta=kp_theta, ki_theta=ki_theta, kq=kq
+            kp_z=kp_z,
+            ki_z=ki_z,
+            kd_z=kd_z,
+            tf=tf,
+            theta_max=theta_max,
+            kp_theta=kp_theta,
+            ki_theta=ki_theta,
+            kq=kq,
+            band_z=band_z,
         )
         self.casadi_step = _pid_depth()
+        finite = dict(self.settings, band_z=min(band_z, NO_LIMIT))  # compiled and exported code holds no inf
         self.gains = PID_DEPTH_GAINS.pack(
-            self.settings, h=dt, theta0=trim.x[STATE.index("theta")], fin_limit=fin_limit, **_trim_fins(trim)
+            finite, h=dt, theta0=trim.x[STATE.index("theta")], fin_limit=fin_limit, **_trim_fins(trim)
         )
         self.xc0 = np.zeros(PID_DEPTH_STATE.size)
 
