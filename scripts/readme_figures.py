@@ -20,9 +20,12 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from remus_control.campaign import fly, fly_run, margin_rows, reserve_bins
 from remus_control.designs import load_design
 from remus_control.executors import run_campaign
+from remus_control.linearize import decouple_loop, linearize
 from remus_control.manoeuvre import RESERVE_METRIC, design_margins
 from remus_control.model import STATE_INDEX
 from remus_control.scenarios import MonteCarlo, Scenario, at_speeds, scenario_set
@@ -104,6 +107,25 @@ def margins(path: Path, label: str, midpoints: bool = True) -> None:
         f"  {label} lowest: GM {low['gain_margin_db']:.1f} dB, PM {low['phase_margin_deg']:.1f} deg, "
         f"DM {low['delay_margin_s']:.3f} s"
     )
+
+
+def hinf_depth_binding() -> None:
+    """What bounds depth_heading_hinf's depth gain margin at 2.5 m/s: its upper and lower margins, and the integral's part."""
+    v = load_design(ROOT / "designs/depth_heading_hinf.toml").vehicle()
+    for s in (1.5, 2.5):
+        poles = np.linalg.eigvals(decouple_loop(linearize(v, trim(v, s)), "depth").sys.A)
+        print(f"  the depth plant at {s} m/s: its fastest unstable pole {max(poles.real):.2f} rad/s (real part)")
+    for ki in (None, 0.0, 0.2):
+        edit = _sub("integral_gain_per_s = 0.1\n", f"integral_gain_per_s = {ki}\n") if ki is not None else (lambda t: t)
+        d = load_design(variant("depth_heading_hinf", edit))
+        ap = d.build()
+        for s in (1.5, 2.5):
+            a = design_margins(d, ap, plant_trim=trim(d.vehicle(), s, depth=ap.trim.x[STATE_INDEX["z"]])).loops["depth"]
+            print(
+                f"  depth_heading_hinf{'' if ki is None else f' depth integral {ki}'} {s} m/s depth: upper GM "
+                f"{a.upper_gain_margin_db:.2f} dB at {a.phase_crossover_rad_s:.1f} rad/s, lower {a.lower_gain_margin_db:.2f} dB, "
+                f"PM {a.phase_margin_deg:.1f} deg at {a.gain_crossover_rad_s:.2f} rad/s"
+            )
 
 
 def exponent(name: str, n: float) -> Path:
@@ -292,6 +314,7 @@ def main() -> int:
     margins(ROOT / "designs/depth_heading_hinf.toml", "depth_heading_hinf", midpoints=False)
     no_delay = _sub("synthesis_delay_s = 0.156", "synthesis_delay_s = 0.0")  # the heading law synthesised without it
     margins(variant("depth_heading_hinf", no_delay), "depth_heading_hinf, heading without the synthesis delay", midpoints=False)
+    hinf_depth_binding()
     _verdict_figures("depth_heading_hinf", "(shipped)", ROOT / "designs/depth_heading_hinf.toml")  # its neutral buoyancy
     nmpc = load_design(ROOT / "designs/depth_heading_nmpc.toml")
     for estimated in (True, False):  # behind its Kalman filter (as flown), and on the true state
