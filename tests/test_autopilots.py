@@ -450,3 +450,23 @@ def test_hinf_slow_states_hold_only_while_the_fin_saturates():
     d = load_design(ROOT / "designs/depth_heading_hinf.toml")
     (sc,) = [s for s in scenario_set(d, "default") if s.name == "neutral buoyancy"]
     assert fly_run(d, d.build_flown(), sc).metrics["depth_error_m"] < 2.0
+
+
+def test_hinf_heading_reference_model_keeps_the_misaligned_turn_within_its_overshoot(tmp_path):
+    """``depth_heading_hinf``'s heading command goes through its reference model with a 6 s time constant: with a
+    2.5 deg rudder misalignment the 45 deg turn does not overshoot; with the 3 s it had, 5.2 deg (4.5 allowed)."""
+    path = ROOT / "designs/depth_heading_hinf.toml"
+    depth, heading = path.read_text().split("[heading]\n")
+    heading, n = re.subn(r"(?m)^reference_time_constant_s = 6\.0$", "reference_time_constant_s = 3.0", heading)
+    assert n == 1
+    (tmp_path / "depth_heading_hinf.toml").write_text(depth + "[heading]\n" + heading)
+    from remus_control.campaign import fly_run
+    from remus_control.scenarios import scenario_set
+
+    overshoot = {}
+    for label, p in (("6 s", path), ("3 s", tmp_path / "depth_heading_hinf.toml")):
+        d = load_design(p)
+        (sc,) = [s for s in scenario_set(d, "default") if s.name == "rudder misaligned -2.5 deg"]
+        overshoot[label] = fly_run(d, d.build_flown(), sc).metrics["heading_overshoot_deg"]
+    bound = max(0.1 * 45.0, load_design(path).requirements["heading_overshoot_deg_max"])
+    assert overshoot["6 s"] < 1.0 and bound < overshoot["3 s"], overshoot
