@@ -1,5 +1,6 @@
 """Dive thrust: the buoyancy's pull along a commanded dive made up by thrust, and what it buys at 1.25 m/s."""
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -71,9 +72,12 @@ def test_a_bad_dive_thrust_names_its_key(tmp_path, line, message):
         _variant(tmp_path, line)
 
 
-def test_dive_thrust_with_an_autopilot_that_has_no_reference_model_is_refused():
+def test_dive_thrust_with_an_autopilot_that_has_no_reference_model_is_refused(tmp_path):
     """The thrust follows the flown autopilot's depth reference model; one without it gets a clear error, not a guess."""
     d = load_design(LQR)
-    bare = load_design(ROOT / "designs" / "depth_heading_hinf.toml").build_flown()  # no [reference]
+    text = re.sub(r"(?m)^\[reference\]\n(?:[^\[\n][^\n]*\n)*", "", (ROOT / "designs" / "depth_heading_hinf.toml").read_text())
+    assert "[reference]" not in text
+    (tmp_path / "bare.toml").write_text(text)
+    bare = load_design(tmp_path / "bare.toml").build_flown()  # no [reference]
     with pytest.raises(DesignError, match=r"reference\.dive_thrust' needs the autopilot's depth reference model"):
         run_manoeuvre(d, autopilot=bare)

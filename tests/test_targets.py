@@ -173,3 +173,28 @@ def test_the_scheduled_designs_fly_every_depth_step_at_the_slowest_speed(name):
         for r in runs
     }
     assert len(runs) == 14 and not any(failed.values()), failed
+
+
+def test_the_scheduled_hinf_has_no_failing_point_within_20_percent_coefficients(tmp_path):
+    """The worst-case target for H-infinity (``verify --worst-case --coefficients-only``, budget 200): closest +0.22,
+    its pitch, since its depth command goes through the LQR's reference model with the dive thrust; with the law's
+    own depth reference model and the level-flight thrust (before) the search finds a violating point (-1.5, the
+    depth error). The Monte Carlo guard below it: 200 runs, seed 0, 22 failed (67 before)."""
+    from remus_control.scenarios import coefficients_only
+    from remus_control.worst_case import worst_case
+
+    path = ROOT / "designs" / "depth_heading_hinf.toml"
+    d = load_design(path)
+    shipped = worst_case(path, budget=200, jobs=2, ranges=coefficients_only(d), compare_monte_carlo=False)
+    assert shipped.margin > 0.0, shipped.table()
+    depth, heading = path.read_text().split("[heading]\n")
+    depth, n = re.subn(r"(?m)^\[reference\]\n(?:[^\[\n][^\n]*\n)*", "", depth)
+    assert n == 1
+    depth = depth.replace("[depth]\n", "[depth]\nreference_rate_m_s = 0.2\nreference_time_constant_s = 6.0\n", 1)
+    (tmp_path / "depth_heading_hinf.toml").write_text(depth + "[heading]\n" + heading)
+    before = worst_case(
+        tmp_path / "depth_heading_hinf.toml", budget=200, jobs=2, ranges=coefficients_only(d), compare_monte_carlo=False
+    )
+    assert before.margin < 0.0, before.table()
+    s = _campaign("depth_heading_hinf", lambda d: MonteCarlo(200, 0).draw(d, 0, 200)).summary()
+    assert s["failed"] <= 30 and s["infeasible"] == 16, s  # 75 without the dive thrust, 67 before both
