@@ -264,3 +264,19 @@ def test_disturbance_estimate_removes_the_offset_of_a_misaligned_stern_plane(tmp
         errors[gain] = fly_run(d, d.build_flown(), sc).metrics["depth_error_m"]
     limit = load_design(NMPC).requirements["depth_error_m_max"]
     assert errors[0.05] <= limit < 0.2 <= errors[0.0], errors
+
+
+def test_the_dive_thrust_lets_the_slowest_dive_settle(tmp_path):
+    """``[reference] dive_thrust = 1.0``: at 1.25 m/s the 5 m dive settles within its 48 s (23.5 s); at the
+    level-flight thrust the vehicle slows in the dive and it does not settle."""
+    from remus_control.campaign import fly
+    from remus_control.scenarios import scenario_set
+
+    level = _variant(tmp_path, "dive_thrust = 1.0", "dive_thrust = 0.0")
+    settled = {}
+    for label, p in (("dive thrust", NMPC), ("level", level)):
+        d = load_design(p)
+        (sc,) = [s for s in scenario_set(d, "envelope") if s.name.startswith("speed 1.25 ")]
+        (row,) = [x for x in fly(d, d.build_flown(), sc)["rows"] if x["requirement"] == "depth_settling_time_s_max"]
+        settled[label] = (row["passed"], row["value"], row["bound"])
+    assert settled["dive thrust"][0] and not settled["level"][0], settled

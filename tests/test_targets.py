@@ -52,11 +52,12 @@ def test_the_scheduled_mpc_monte_carlo_holds_what_this_release_reached():
 
 
 def test_the_nonlinear_mpc_monte_carlo_holds_what_this_release_reached():
-    """A guard, not the target: 100 runs, seed 0: 0.426 (40 of 94 judged) since its disturbance estimate, its filter's
-    default depth-rate noise, the filter's sway instead of the DVL's and a heading integral of 0.3 (0.03 of 200
-    before). Most of what is left: rudder misalignments its heading integral trims out too slowly."""
+    """A guard, not the target: 100 runs, seed 0: 0.468 (44 of 94 judged) since its dive thrust (0.426 before), its
+    disturbance estimate, its filter's default depth-rate noise, the filter's sway instead of the DVL's and a heading
+    integral of 0.3 (0.03 of 200 before). Most of what is left: rudder misalignments its heading integral trims out
+    too slowly."""
     s = _campaign("depth_heading_nmpc", lambda d: MonteCarlo(100, 0).draw(d, 0, 100)).summary()
-    assert s["pass_rate"] >= 0.35, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
+    assert s["pass_rate"] >= 0.40, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
 
 
 @pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid", "depth_heading_mpc"])
