@@ -200,7 +200,7 @@ def _verdict_figures(name: str, label: str, path: Path, runs: int = 0) -> None:
     line = f"{name} {label}: default set {passed}/{len(res)}, neutral buoyancy ends {neutral:.3f} m off; at 1.5 m/s {cells}"
     if runs:
         mc = run_campaign(path, MonteCarlo(runs, 0).draw(d, 0, runs), jobs=2)
-        line += f"; Monte Carlo {runs}: {sum(r['status'] == 'FAIL' for r in mc)} failed"
+        line += f"; Monte Carlo {runs}: {sum(r['status'] in ('FAIL', 'ERROR') for r in mc)} failed"  # as verify counts them
     print(line)
 
 
@@ -214,13 +214,19 @@ def offset_free() -> None:
     dvl = _sub("estimator_uses_dvl = false", "estimator_uses_dvl = true")
     sway = _sub("Q = [10.0, 0.1, 60.0, 0.3]", "Q = [10.0, 1.0, 60.0, 0.3]")
     slow = _sub("Q = [10.0, 0.1, 60.0, 0.3]", "Q = [10.0, 0.1, 60.0, 0.2]")
+    level = _sub("dive_thrust = 1.0", "dive_thrust = 0.0")  # the offset-free figures were made before the dive thrust
     cases = [  # (label, edit of the shipped file or None, Monte Carlo runs): variant() reuses one file, so made in turn
         ("(shipped)", None, 200),
-        ("without the estimate", no_gain, 0),
-        ("without the estimate, the filter trusting its depth", lambda t: trusting(no_gain(t)), 0),
-        ("with the estimate, the filter trusting its depth", trusting, 0),
-        ("on the DVL's sway, sway weight 1", lambda t: sway(dvl(t)), 0),
-        ("heading integral 0.2", slow, 200),
+        ("without the dive thrust", level, 200),
+        ("without the dive thrust, without the estimate", lambda t: no_gain(level(t)), 0),
+        (
+            "without the dive thrust, without the estimate, the filter trusting its depth",
+            lambda t: trusting(no_gain(level(t))),
+            0,
+        ),
+        ("without the dive thrust, with the estimate, the filter trusting its depth", lambda t: trusting(level(t)), 0),
+        ("without the dive thrust, on the DVL's sway, sway weight 1", lambda t: sway(dvl(level(t))), 0),
+        ("without the dive thrust, heading integral 0.2", lambda t: slow(level(t)), 200),
     ]
     for label, edit, runs in cases:
         _verdict_figures(name, label, ROOT / f"designs/{name}.toml" if edit is None else variant(name, edit), runs)
@@ -315,7 +321,15 @@ def main() -> int:
     no_delay = _sub("synthesis_delay_s = 0.156", "synthesis_delay_s = 0.0")  # the heading law synthesised without it
     margins(variant("depth_heading_hinf", no_delay), "depth_heading_hinf, heading without the synthesis delay", midpoints=False)
     hinf_depth_binding()
-    _verdict_figures("depth_heading_hinf", "(shipped)", ROOT / "designs/depth_heading_hinf.toml")  # its neutral buoyancy
+    _verdict_figures("depth_heading_hinf", "(shipped)", ROOT / "designs/depth_heading_hinf.toml", 200)  # its neutral buoyancy
+
+    def own_shaping(text: str) -> str:  # before this release: the law's own depth reference model, no dive thrust
+        depth, heading = text.split("[heading]\n")
+        depth = re.sub(r"(?m)^\[reference\]\n(?:[^\[\n][^\n]*\n)*", "", depth)
+        depth = depth.replace("[depth]\n", "[depth]\nreference_rate_m_s = 0.2\nreference_time_constant_s = 6.0\n", 1)
+        return depth + "[heading]\n" + heading
+
+    _verdict_figures("depth_heading_hinf", "with its own depth reference model", variant("depth_heading_hinf", own_shaping), 200)
     nmpc = load_design(ROOT / "designs/depth_heading_nmpc.toml")
     for estimated in (True, False):  # behind its Kalman filter (as flown), and on the true state
         ap = nmpc.build(estimated=estimated)
