@@ -99,10 +99,17 @@ def test_blended_laws_share_one_filter_and_the_difference_of_their_integrators_i
     and the frozen blend drops it (slycot's tb01pd) without changing its input-output law."""
     d = load_design(DESIGNS / "depth_heading_hinf.toml")
     ap = d.build()
-    inner = ap.members[0].inner
     assert isinstance(ap, Scheduled) and ap.interpolated  # the filters' numbers interpolated on the speed ...
+
+    def blends(node) -> list:  # through the interpolated layers (the filters, the depth reference model) to the laws
+        if isinstance(node, Scheduled) and node.interpolated:
+            return [b for m in node.members for b in blends(m.inner)]
+        return [node]
+
+    found = blends(ap)
+    inner = found[0]
     assert isinstance(inner, Scheduled) and not inner.interpolated  # ... around one blend of the laws
-    assert all(m.inner is inner for m in ap.members)
+    assert len(found) >= len(ap.members) and all(b is inner for b in found)  # one, shared by every member
     at_mid = design_margins(d, ap, plant_trim=ap.trim_at(1.625))
     assert all(a.closed_loop_stable for a in at_mid.loops.values())
     frozen = inner.frozen(1.625)
