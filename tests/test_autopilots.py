@@ -363,6 +363,25 @@ def test_bad_pid_speed_exponents(tmp_path, new, match):
     assert match in str(err.value) and str(p) in str(err.value)
 
 
+@pytest.mark.parametrize(
+    "value, match",
+    [
+        ("0.0", r"'depth.integral_band_m' = 0.0 is out of range \(0.0, inf\]"),
+        ('"wide"', "'depth.integral_band_m' must be a number"),
+    ],
+)
+def test_bad_pid_integral_band(tmp_path, value, match):
+    text, n = re.subn(
+        r"(?m)^integral_band_m = 0\.3", f"integral_band_m = {value}", (ROOT / "designs/depth_heading_pid.toml").read_text()
+    )
+    assert n == 1
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    with pytest.raises(rc.DesignError, match=match) as err:
+        load_design(p).build()
+    assert str(p) in str(err.value)
+
+
 @pytest.mark.parametrize("old, new, match", BAD)
 def test_bad_design_files(tmp_path, old, new, match):
     text = (ROOT / "tests/data/depth_lqr_fixture.toml").read_text()  # frozen: tuning the shipped design moves its numbers
