@@ -58,6 +58,7 @@ __all__ = [
     "OutputFolder",
     "output_file",
     "json_ready",
+    "is_entry_name",
     "MANIFEST",
 ]
 
@@ -130,6 +131,11 @@ def _read(path, error: type, kind: str, parse, parse_error: type, language: str)
         raise error(f"not a UTF-8 text file (byte {exc.start})", where=where) from None
     except parse_error as exc:
         raise error(f"not valid {language}: {exc}", where=where) from None
+
+
+def is_entry_name(name) -> bool:
+    """Whether ``name`` is a plain entry of a folder this package writes (no path, no ``..``; see ``_ENTRY``)."""
+    return isinstance(name, str) and bool(_ENTRY.fullmatch(name)) and ".." not in name
 
 
 def sha256_file(path: Path) -> str:
@@ -235,7 +241,7 @@ class OutputFolder:
     # -- locations ---------------------------------------------------------------
     def child(self, name: str) -> Path:
         """``path / name``, refusing any name that is not a plain entry of this folder."""
-        if not isinstance(name, str) or not _ENTRY.fullmatch(name) or ".." in name:
+        if not is_entry_name(name):
             raise OutputError(f"{name!r} is not a plain file name inside the folder", where=f"{self.flag} {self.path}")
         target = self.path / name
         if target.resolve().parent != self.path.resolve() and not target.is_symlink():

@@ -24,6 +24,7 @@ import numpy as np
 
 from ..codegen import compiler_available
 from ..designs import Design
+from ..fileio import is_entry_name, sha256_file
 
 __all__ = ["RECORD", "comparison_curves", "inputs", "inputs_digest", "package_digest", "record", "reusable"]
 
@@ -100,7 +101,7 @@ def comparison_curves(curves: dict) -> dict:
 
 def record(design: Design, folder: Path, curves: dict) -> None:
     """Write ``build.json`` into a finished report folder: its inputs, every file's SHA-256, the comparison curves."""
-    files = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir()) if p.is_file()}
+    files = {p.name: sha256_file(p) for p in sorted(folder.iterdir()) if p.is_file()}
     given = inputs(design)
     data = {
         "format": FORMAT,
@@ -128,7 +129,7 @@ def reusable(design: Design, folder: Path) -> tuple[dict, dict] | None:
         if data.get("format") != FORMAT or data.get("inputs_sha256") != inputs_digest(design):
             return None
         for name, digest in data["files"].items():
-            if not _own_file(folder, name) or hashlib.sha256((folder / name).read_bytes()).hexdigest() != digest:
+            if not _own_file(folder, name) or sha256_file(folder / name) != digest:
                 return None
         metrics = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
         curves = comparison_curves(data["curves"])
@@ -140,8 +141,8 @@ def reusable(design: Design, folder: Path) -> tuple[dict, dict] | None:
 
 
 def _own_file(folder: Path, name) -> bool:
-    """``name`` is a plain entry of ``folder`` and a regular file there (not a link)."""
-    if not isinstance(name, str) or name in ("", ".", "..") or Path(name).name != name or "\0" in name:
+    """``name`` is a plain entry of ``folder`` (the output folders' rule) and a regular file there (not a link)."""
+    if not is_entry_name(name):
         return False
     target = folder / name
     return not target.is_symlink() and target.is_file()
