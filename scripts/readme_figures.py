@@ -304,6 +304,82 @@ def binding(name: str, n: int = 1000) -> None:
     print(f"  with >= 2 deg of fin at trim and delay + servo lag < {lag - 0.01:g} s: {rate(inside)}")
 
 
+def own_shaping(text: str) -> str:
+    """depth_heading_hinf before this release's depth shaping: the law's own depth reference model, no dive thrust."""
+    depth, heading = text.split("[heading]\n")
+    depth = re.sub(r"(?m)^\[reference\]\n(?:[^\[\n][^\n]*\n)*", "", depth)
+    depth = depth.replace("[depth]\n", "[depth]\nreference_rate_m_s = 0.2\nreference_time_constant_s = 6.0\n", 1)
+    return depth + "[heading]\n" + heading
+
+
+def _in_section(section: str, key: str, value) -> callable:
+    """An edit setting ``key = value`` in ``[section]`` (added there if absent; removed if ``value`` is None)."""
+
+    def edit(text: str) -> str:
+        head, sep, rest = text.partition(f"[{section}]\n")
+        body, sep2, tail = rest.partition("\n[")
+        body = re.sub(rf"(?m)^{key} = .*\n", "", body)
+        if value is not None:
+            body = f"{key} = {value}\n" + body
+        return head + sep + body + sep2 + tail
+
+    return edit
+
+
+def this_release() -> None:
+    """The README's and design files' figures for this release's PID depth integral band, H-infinity heading and depth
+    shaping and the nonlinear MPC's dive thrust (each variant as it was measured)."""
+    pid = "depth_heading_pid"
+    named = ("neutral buoyancy", "speed 1.25 m/s (envelope 1.25-2.5)")
+    before = lambda t: _in_section("depth", "ki_z_deg_per_m_s", 0.05)(  # noqa: E731
+        _in_section("depth", "integral_band_m", None)(_in_section("depth", "speed_exponents_above", "[4.0, 3.0, 1.6]")(t))
+    )
+    for label, edit in (
+        ("(shipped)", None),
+        ("without the band", _in_section("depth", "integral_band_m", None)),
+        ("ki_z 0.5 with the band", _in_section("depth", "ki_z_deg_per_m_s", 0.5)),
+        ("before (ki_z 0.05, no band)", before),
+    ):
+        d = load_design(ROOT / f"designs/{pid}.toml" if edit is None else variant(pid, edit))
+        ap = d.build_flown()
+        err = {s.name: fly_run(d, ap, s).metrics["depth_error_m"] for s in scenario_set(d, "default") if s.name in named}
+        print(
+            f"{pid} {label}: neutral buoyancy / 1.25 m/s dive end " + " / ".join(f"{err[n] * 100:.1f}" for n in named) + " cm off"
+        )
+    hinf = "depth_heading_hinf"
+    turns = ("rudder misaligned -2.5 deg", "current 0.25 m/s towards 270 deg", "parameter set prestero2001-unadjusted")
+    for tc in (3.0, 6.0):
+        d = load_design(variant(hinf, lambda t, tc=tc: _in_section("heading", "reference_time_constant_s", tc)(own_shaping(t))))
+        ap = d.build_flown()
+        past = [fly(d, ap, s)["metrics"]["heading_overshoot_deg"] for s in scenario_set(d, "default") if s.name in turns]
+        print(
+            f"{hinf}, its own depth shaping, heading reference {tc:g} s: the turns go "
+            + " / ".join(f"{x:.2f}" for x in past)
+            + " deg past"
+        )
+    for tc in (4.0, 5.0, 8.0):
+        edit = lambda t, tc=tc: _in_section("heading", "reference_time_constant_s", tc)(own_shaping(t))  # noqa: E731
+        _verdict_figures(hinf, f"its own depth shaping, heading reference {tc:g} s", variant(hinf, edit), 200)
+    for bw, rate, share in (
+        (0.2, 0.3, 1.0),
+        (0.167, 0.2, 1.0),
+        (0.167, 0.2, 0.0),
+        (0.25, 0.4, 0.75),
+        (0.3, 0.4, 0.75),
+        (0.25, 0.4, 1.0),
+    ):
+
+        def edit(t, bw=bw, rate=rate, share=share):
+            for key, value in (("depth_rate_m_s", rate), ("depth_bandwidth_rad_s", bw), ("dive_thrust", share)):
+                t = _in_section("reference", key, value)(t)
+            return t
+
+        _verdict_figures(hinf, f"depth shaper {rate:g} m/s, {bw:g} rad/s, dive thrust {share:g}", variant(hinf, edit), 200)
+    for share in (0.75, 0.5):
+        edit = _in_section("reference", "dive_thrust", share)
+        _verdict_figures("depth_heading_nmpc", f"dive thrust {share:g}", variant("depth_heading_nmpc", edit), 200)
+
+
 def main() -> int:
     half_metre_step()
     dive_thrust()
@@ -323,12 +399,6 @@ def main() -> int:
     hinf_depth_binding()
     _verdict_figures("depth_heading_hinf", "(shipped)", ROOT / "designs/depth_heading_hinf.toml", 200)  # its neutral buoyancy
 
-    def own_shaping(text: str) -> str:  # before this release: the law's own depth reference model, no dive thrust
-        depth, heading = text.split("[heading]\n")
-        depth = re.sub(r"(?m)^\[reference\]\n(?:[^\[\n][^\n]*\n)*", "", depth)
-        depth = depth.replace("[depth]\n", "[depth]\nreference_rate_m_s = 0.2\nreference_time_constant_s = 6.0\n", 1)
-        return depth + "[heading]\n" + heading
-
     _verdict_figures("depth_heading_hinf", "with its own depth reference model", variant("depth_heading_hinf", own_shaping), 200)
     nmpc = load_design(ROOT / "designs/depth_heading_nmpc.toml")
     for estimated in (True, False):  # behind its Kalman filter (as flown), and on the true state
@@ -344,6 +414,7 @@ def main() -> int:
     monte_carlo()
     offset_free()
     mpc_pitch_limit()
+    this_release()
     return 0
 
 
