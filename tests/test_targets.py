@@ -9,27 +9,21 @@ import re
 from pathlib import Path
 
 import pytest
+from shipped import monte_carlo, scenario_campaign
 
-from remus_control.campaign import CampaignResult, margin_rows
+from remus_control.campaign import margin_rows
 from remus_control.designs import load_design
 from remus_control.executors import run_campaign
-from remus_control.scenarios import MonteCarlo, at_speeds, scenario_set
+from remus_control.scenarios import at_speeds, scenario_set
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _campaign(name: str, scenarios) -> CampaignResult:
-    path = ROOT / "designs" / f"{name}.toml"
-    d = load_design(path)
-    runs = run_campaign(path, scenarios(d), jobs=2)
-    return CampaignResult(design=d, label="targets", runs=runs, margins=margin_rows(d, d.build()), scenario_set="targets")
 
 
 @pytest.mark.parametrize("name", ["depth_heading_pid", "depth_heading_lqr", "depth_heading_mpc"])
 def test_the_scheduled_pid_lqr_and_mpc_pass_every_step_size_with_every_margin(name):
     """Depth steps 0.1-10 m and heading steps 2-180 deg both ways, behind the REMUS sensors (and the LQR's Kalman
     filters): overshoot within max(10 %, 5 cm) / max(10 %, 1 deg), GM >= 6 dB, PM >= 45 deg, DM >= 0.2 s at 1.5 m/s."""
-    r = _campaign(name, lambda d: scenario_set(d, "steps"))
+    r = scenario_campaign(name, "steps")
     s = r.summary()
     assert s["runs"] == 29 and s["passed"] == 29 and s["margins_passed"], [x["scenario"] for x in r.runs if not x["passed"]]
 
@@ -38,7 +32,7 @@ def test_the_scheduled_pid_lqr_and_mpc_pass_every_step_size_with_every_margin(na
 def test_monte_carlo_pass_rate_holds_what_this_release_reached(name):
     """Not the target (below): a guard on what the dive thrust, the heading reference model and the retunes reached.
     100 runs, seed 0: LQR 0.968 (91 of 94 judged), PID 0.979 (92 of 94; 0.968 before its depth integral's band)."""
-    s = _campaign(name, lambda d: MonteCarlo(100, 0).draw(d, 0, 100)).summary()
+    s = monte_carlo(name, 100).summary()
     assert s["pass_rate"] >= 0.95, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
 
 
@@ -47,7 +41,7 @@ def test_the_scheduled_mpc_monte_carlo_holds_what_this_release_reached():
     as with its own tuned weights before (0.894 before those had their integral band and dive rate; 0.66 of 200 before
     its Kalman filter stopped trusting its own depth). What is left fails like the LQR's: dives with high buoyancy and
     the stern plane near its limit."""
-    s = _campaign("depth_heading_mpc", lambda d: MonteCarlo(100, 0).draw(d, 0, 100)).summary()
+    s = monte_carlo("depth_heading_mpc", 100).summary()
     assert s["pass_rate"] >= 0.95, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
 
 
@@ -56,7 +50,7 @@ def test_the_nonlinear_mpc_monte_carlo_holds_what_this_release_reached():
     disturbance estimate, its filter's default depth-rate noise, the filter's sway instead of the DVL's and a heading
     integral of 0.3 (0.03 of 200 before). Most of what is left: rudder misalignments its heading integral trims out
     too slowly."""
-    s = _campaign("depth_heading_nmpc", lambda d: MonteCarlo(100, 0).draw(d, 0, 100)).summary()
+    s = monte_carlo("depth_heading_nmpc", 100).summary()
     assert s["pass_rate"] >= 0.40, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
 
 
@@ -71,7 +65,7 @@ def test_the_nonlinear_mpc_monte_carlo_holds_what_this_release_reached():
 def test_monte_carlo_pass_rate_reaches_99_percent(name):
     """100 Monte Carlo runs (seed 0, the default uncertainty; the issue's 1000 are `verify --monte-carlo 1000`):
     a pass rate of the feasible runs >= 99 %."""
-    s = _campaign(name, lambda d: MonteCarlo(100, 0).draw(d, 0, 100)).summary()
+    s = monte_carlo(name, 100).summary()
     assert s["pass_rate"] >= 0.99, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
 
 
@@ -104,9 +98,7 @@ def test_the_scheduled_lqr_and_mpc_pass_the_default_set(name):
     lag and rate, sensor noise: all 54 scenarios with every margin at every envelope speed (the issue's first target).
     The MPC since its unconstrained law is the LQR's (before, with its own weights and fin-move weight: 53 of 54 and
     depth PM 36 deg at 1.5 m/s)."""
-    d = load_design(ROOT / "designs" / f"{name}.toml")
-    runs = run_campaign(d.path, scenario_set(d, "default"), jobs=2)
-    r = CampaignResult(design=d, label="default", runs=runs, margins=margin_rows(d, d.build(), d.envelope_speeds()))
+    r = scenario_campaign(name, "default")
     assert len(r.runs) == 54 and r.summary()["passed"] == 54, [x["scenario"] for x in r.runs if not x["passed"]]
     assert r.summary()["margins_passed"]
 
@@ -136,7 +128,7 @@ def test_the_scheduled_pid_holds_its_depth_with_neutral_buoyancy_and_in_the_slow
 def test_the_scheduled_lqr_mpc_and_pid_pass_the_whole_envelope(name):
     """Every speed of 1.25-2.5 m/s with every margin: the 1.25 m/s dive settles since the thrust makes up the buoyancy's
     pull along the dive (``[reference] dive_thrust``; without it the vehicle slows to 1.04 m/s and never settles)."""
-    r = _campaign(name, lambda d: scenario_set(d, "envelope"))
+    r = scenario_campaign(name, "envelope")
     assert r.summary()["passed"] == len(r.runs), [x["scenario"] for x in r.runs if not x["passed"]]
     assert r.summary()["margins_passed"]
 
@@ -197,5 +189,5 @@ def test_the_scheduled_hinf_has_no_failing_point_within_20_percent_coefficients(
         tmp_path / "depth_heading_hinf.toml", budget=200, jobs=2, ranges=coefficients_only(d), compare_monte_carlo=False
     )
     assert before.margin < 0.0, before.table()
-    s = _campaign("depth_heading_hinf", lambda d: MonteCarlo(200, 0).draw(d, 0, 200)).summary()
+    s = monte_carlo("depth_heading_hinf", 200).summary()
     assert s["failed"] <= 30 and s["infeasible"] == 16, s  # 75 without the dive thrust, 67 before both

@@ -7,6 +7,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+from shipped import scenario_campaign
 
 from remus_control.cli import main
 from remus_control.designs import load_design
@@ -223,9 +224,7 @@ def test_shipped_design_verdicts_are_the_readme_table(name, monkeypatch):
     monkeypatch.syspath_prepend(str(ROOT / "scripts"))
     import verdicts
 
-    path = ROOT / f"designs/{name}.toml"
-    steps, default = verdicts.campaign(path, "steps", 2), verdicts.campaign(path, "default", 2)
-    envelope = verdicts.campaign(path, "envelope", 2)
+    steps, default, envelope = (scenario_campaign(name, s) for s in ("steps", "default", "envelope"))
     readme = _readme_verdicts()[name]
     assert [verdicts.cell(steps), verdicts.cell(default), verdicts.cell(envelope), verdicts.binding(default)] == readme[:4]
 
