@@ -123,15 +123,18 @@ def _controller_part(K: control.StateSpace, spec: LoopSpec, signals, h: float, *
     return control.ss(K.A, K.B[:, cols], K.C[row : row + 1], K.D[row : row + 1, cols], h, **names)
 
 
-def loop_transfer(vehicle, autopilot, loop: str | LoopSpec, plant_trim=None):
+def loop_transfer(vehicle, autopilot, loop: str | LoopSpec, plant_trim=None, full_model: bool = False):
     """``(L, P, Ky)``: the loop broken at the plant input, the ZOH plant, the feedback part of the autopilot.
 
     With ``u = K_r r + K_y y`` (``y``: the decoupled model's states), ``L = -K_y P``. The
     plant is linearised at the autopilot's trim, or at ``plant_trim`` (another speed).
+    ``full_model`` (a depth + heading autopilot whose linear model reads all 12 states):
+    the loop broken at this fin on the full 12-state model with the other loop closed,
+    as for a joint law (the roll mode and the coupling between the axes are in it).
     """
     spec = loop_spec(loop)
     h = autopilot.dt
-    if getattr(autopilot, "joint", False):
+    if full_model or getattr(autopilot, "joint", False):
         return _joint_loop_transfer(vehicle, autopilot, spec, plant_trim)
     P = control.c2d(_plant(vehicle, autopilot, spec, plant_trim).sys, h, method="zoh")
     Ky = _controller_part(autopilot.linear(), spec, spec.states, h)
@@ -176,15 +179,16 @@ def _joint_loop_transfer(vehicle, autopilot, spec: LoopSpec, plant_trim=None):
     return control.ss(L.A, L.B, -L.C, -L.D, h), Pi, Ki  # L = -(fin in -> fin command)
 
 
-def analyse_loop(vehicle, autopilot, loop: str | LoopSpec, plant_trim=None) -> LoopAnalysis:
+def analyse_loop(vehicle, autopilot, loop: str | LoopSpec, plant_trim=None, full_model: bool = False) -> LoopAnalysis:
     """Margins at the plant input of ``loop`` (python-control ``stability_margins``, ``disk_margins``).
 
     ``plant_trim``: analyse the autopilot's gains on the plant linearised at another trim
-    (e.g. another speed of the envelope); default its own.
+    (e.g. another speed of the envelope); default its own. ``full_model``: on the full
+    12-state model with the other loop closed (:func:`loop_transfer`).
     """
     spec = loop_spec(loop)
     h = autopilot.dt
-    L, P, Ky = loop_transfer(vehicle, autopilot, spec, plant_trim)
+    L, P, Ky = loop_transfer(vehicle, autopilot, spec, plant_trim, full_model)
     # python-control's polynomial margin method returns spurious crossings on these
     # high-order discrete loops (it warns and falls back to a coarse grid), so the loop
     # is evaluated exactly on a dense grid up to the Nyquist frequency and handed to
@@ -197,7 +201,7 @@ def analyse_loop(vehicle, autopilot, loop: str | LoopSpec, plant_trim=None) -> L
     Sm = np.abs(1 / (1 + Lw))
     Tm = np.abs(Lw / (1 + Lw))
     dm = control.disk_margins(L, w)
-    cl = closed_loop_linear(vehicle, autopilot, spec, plant_trim)
+    cl = closed_loop_linear(vehicle, autopilot, spec, plant_trim, full_model)
     stable = internally_stable(cl)
     below = np.flatnonzero(Tm < Tm[0] / math.sqrt(2))
     tracking = np.abs(frequency_response(cl[list(cl.output_labels).index(spec.tracked), 0], w, h))
@@ -318,11 +322,15 @@ def internally_stable(sys) -> bool:
     return all(abs(lam) < 1 - 1e-9 or _unobservable(sys, lam) for lam in np.linalg.eigvals(sys.A))
 
 
-def closed_loop_linear(vehicle, autopilot, loop: str | LoopSpec, plant_trim=None) -> control.StateSpace:
-    """Discrete linear closed loop from the reference of ``loop`` to the plant states and the fin."""
+def closed_loop_linear(vehicle, autopilot, loop: str | LoopSpec, plant_trim=None, full_model: bool = False) -> control.StateSpace:
+    """Discrete linear closed loop from the reference of ``loop`` to the plant states and the fin.
+
+    On the decoupled model of the loop; on the full 12-state model with both loops closed for a
+    joint law or with ``full_model`` (a depth + heading autopilot).
+    """
     spec = loop_spec(loop)
     h = autopilot.dt
-    if getattr(autopilot, "joint", False):  # one law of both loops: both closed, on the full model
+    if full_model or getattr(autopilot, "joint", False):  # both loops closed, on the full model
         full = closed_loop_linear_full(vehicle, autopilot, plant_trim)
         j = list(full.input_labels).index(spec.reference)  # the other loop's reference is left at zero
         rows = [list(full.output_labels).index(o) for o in (*spec.states, spec.fin)]

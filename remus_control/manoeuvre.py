@@ -195,17 +195,29 @@ def run_manoeuvre(
     return RunResult(design, traj, metrics, ap, plant, dz, dpsi, {"trim": start, "actuator": act})
 
 
-def design_margins(design: Design, autopilot, vehicle: Vehicle | None = None, plant_trim=None) -> Margins:
+def design_margins(
+    design: Design, autopilot, vehicle: Vehicle | None = None, plant_trim=None, full_model: bool | None = None
+) -> Margins:
     """The linear margins of each of the design's own loops (a :class:`Margins`).
 
     At the autopilot's trim, or at ``plant_trim`` (another speed's trim: the design's
-    gains on that speed's plant). A companion's loop is not the design's and is left out.
+    gains on that speed's plant). A depth + heading design's loops are each broken at their
+    fin on the full 12-state linearisation with the other loop closed (its estimator
+    included): the loop the vehicle has, with the roll mode and the coupling of the axes,
+    which the decoupled models leave out. A single-loop design's loop is analysed on its
+    decoupled model: its companion's loop is not the design's and is left out.
+    ``full_model=False`` analyses a depth + heading design's loops on the decoupled models
+    too (the design view, for comparison).
     """
     from .analysis import analyse_loop
 
     v = vehicle or design.vehicle()
     # the law as it stands at the speed analysed: a schedule's frozen there, the NMPC's linearised at that trim
     autopilot = autopilot.frozen(None if plant_trim is None else float(plant_trim.x[0]))
+    if full_model is None:
+        full_model = set(design.loops) == set(LOOPS)
+    if full_model:
+        return Margins({loop: analyse_loop(v, autopilot, loop, plant_trim=plant_trim, full_model=True) for loop in design.loops})
     subs = {loop: loop_autopilot(autopilot, loop) for loop in design.loops}
     return Margins({loop: analyse_loop(v, sub, loop, plant_trim=plant_trim) for loop, sub in subs.items()})
 

@@ -69,7 +69,8 @@ class TuneResult:
 
 
 def linear_figures(design: Design, autopilot=None) -> dict:
-    """Step figures of the decoupled linear closed loop and margins at the plant input, per loop, flat."""
+    """Step figures of the decoupled linear closed loop and margins at the plant input (a depth + heading design's on
+    the full 12-state model with the other loop closed), per loop, flat."""
     ap = autopilot or design.build()
     v = design.vehicle()
     out: dict = {}
@@ -92,8 +93,9 @@ def linear_figures(design: Design, autopilot=None) -> dict:
         out[f"{loop}_overshoot_pct"] = f["overshoot_pct"]
         trim_fin = sub.trim.u[spec.fin_index]
         out["fin_angle_deg"] = max(out.get("fin_angle_deg", 0.0), float(np.degrees(np.max(np.abs(u + trim_fin)))))
-        # margins from frequency-response data (as analysis.analyse_loop, coarser grid, no disk margin)
-        L, _, _ = loop_transfer(v, sub, loop)
+        # margins from frequency-response data (as analysis.analyse_loop, coarser grid, no disk margin); a depth +
+        # heading design's on the full 12-state model with the other loop closed, as verification takes them
+        L, _, _ = loop_transfer(v, ap, loop, full_model=True) if len(design.loops) == 2 else loop_transfer(v, sub, loop)
         w = frequency_grid(ap.dt, 800)
         mg = margins_from_response(frequency_response(L, w, ap.dt), w, ap.dt)
         if "disk_margin_min" in design.requirements:

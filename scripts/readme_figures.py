@@ -380,6 +380,60 @@ def this_release() -> None:
         _verdict_figures("depth_heading_nmpc", f"dive thrust {share:g}", variant("depth_heading_nmpc", edit), 200)
 
 
+def full_model_margins() -> None:
+    """Each combined design's lowest margins over its envelope speeds and midpoints on the full 12-state model (the
+    verification's) against the decoupled models (the design view), the roll mode, and the LQR's rudder weight."""
+    v = load_design(ROOT / "designs/depth_heading_lqr.toml").vehicle()
+    for s in (1.25, 1.75, 2.5):
+        ev = np.linalg.eigvals(np.asarray(linearize(v, trim(v, s)).sys.A))
+        roll = max((e for e in ev if e.imag > 1.0), key=lambda e: e.imag)
+        print(f"  roll mode at {s} m/s: {abs(roll):.2f} rad/s, damping ratio {-roll.real / abs(roll):.4f}")
+    from remus_control.analysis import frequency_response
+
+    nmpc = load_design(ROOT / "designs/depth_heading_nmpc.toml")
+    ap = nmpc.build()
+    for s in (1.5, 1.75, 2.5):
+        a = design_margins(nmpc, ap, plant_trim=trim(v, s, depth=ap.trim.x[STATE_INDEX["z"]])).loops["heading"]
+        w = np.linspace(4.6, 5.3, 141)
+        peak = np.abs(frequency_response(a.L, w, nmpc.sample_time))
+        at4 = abs(frequency_response(a.L, np.array([4.0]), nmpc.sample_time)[0])
+        print(
+            f"  depth_heading_nmpc {s} m/s heading loop gain: {at4:.2f} at 4 rad/s, peak {peak.max():.2f} at "
+            f"{w[peak.argmax()]:.2f} rad/s; crossover {a.gain_crossover_rad_s:.2f} rad/s, DM {a.delay_margin_s:.3f} s"
+        )
+    r65 = _in_section("heading", "R", 6.5)
+    same = lambda t: t  # noqa: E731
+    cases = [(n, n, same) for n in ("depth_heading_lqr", "depth_heading_mpc", "depth_heading_pid", "depth_heading_hinf")]
+    cases += [("depth_heading_lqr with R 6.5", "depth_heading_lqr", r65)]
+    for n in (6.0, 7.0):  # the heading's fin-weight exponent instead of its rudder weight
+        edit = _sub(
+            "fin_weight_exponent = { depth = 7.0, heading = 5.0 }", f"fin_weight_exponent = {{ depth = 7.0, heading = {n} }}"
+        )
+        cases += [(f"depth_heading_lqr with R 6.5, heading exponent {n}", "depth_heading_lqr", lambda t, e=edit: e(r65(t)))]
+    for label, name, edit in cases:  # each variant written just before it is read: variant() reuses one path per name
+        d = load_design(ROOT / f"designs/{name}.toml" if edit is same else variant(name, edit))
+        ap = d.build()
+        grid = d.envelope_speeds()
+        speeds = sorted(set(grid + [(a + b) / 2 for a, b in zip(grid, grid[1:])]))
+        z = ap.trim.x[STATE_INDEX["z"]]
+        for full in (False, True):
+            low = {}
+            for s in speeds:
+                m = design_margins(d, ap, plant_trim=trim(d.vehicle(), s, depth=z), full_model=full)
+                for lp, a in m.loops.items():
+                    for k in ("gain_margin_db", "phase_margin_deg", "delay_margin_s"):
+                        val = getattr(a, k)
+                        if val < low.get((lp, k), (math.inf,))[0]:
+                            low[(lp, k)] = (val, s)
+            cells = "; ".join(
+                f"{lp} GM {low[(lp, 'gain_margin_db')][0]:.2f} dB ({low[(lp, 'gain_margin_db')][1]:g}) "
+                f"PM {low[(lp, 'phase_margin_deg')][0]:.1f} ({low[(lp, 'phase_margin_deg')][1]:g}) "
+                f"DM {low[(lp, 'delay_margin_s')][0]:.3f} s ({low[(lp, 'delay_margin_s')][1]:g})"
+                for lp in ("depth", "heading")
+            )
+            print(f"  {label}, {'full 12-state model' if full else 'decoupled models'}: lowest {cells}")
+
+
 def main() -> int:
     half_metre_step()
     dive_thrust()
@@ -415,6 +469,7 @@ def main() -> int:
     offset_free()
     mpc_pitch_limit()
     this_release()
+    full_model_margins()
     return 0
 
 

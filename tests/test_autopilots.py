@@ -405,8 +405,10 @@ def test_run_cli(tmp_path, capsys):
 
 def test_hinf_synthesis_delay_buys_the_heading_margins_at_every_envelope_speed(tmp_path):
     """``synthesis_delay_s``: the synthesis model sees the sample and hold and the computation. The shipped heading
-    law meets GM 6 dB, PM 45 deg and DM 0.2 s at every envelope speed; the same weights synthesised without the
-    delay lose them from 1.75 m/s up (at 2.5 m/s: PM 23.5 deg, delay margin 0.077 s, under a sample time)."""
+    law meets GM 6 dB, PM 45 deg and DM 0.2 s at every envelope speed on the decoupled yaw model it is synthesised on;
+    the same weights synthesised without the delay lose them from 1.75 m/s up (at 2.5 m/s: PM 23.5 deg, delay margin
+    0.077 s, under a sample time). On the full 12-state model (the verification's) the shipped law misses the delay
+    margin from 2.25 m/s (0.186 s at 2.5 m/s): the roll mode is in that loop (README)."""
     from remus_control.manoeuvre import design_margins
     from remus_control.trim import trim
 
@@ -418,15 +420,20 @@ def test_hinf_synthesis_delay_buys_the_heading_margins_at_every_envelope_speed(t
         head + "[heading]\n" + re.sub(r"^synthesis_delay_s = [^\n]*", "synthesis_delay_s = 0.0", rest, count=1, flags=re.M)
     )
 
-    def heading(path, speeds):
+    def heading(path, speeds, full_model=False):
         d = load_design(path)
         ap = d.build()
-        return [design_margins(d, ap, plant_trim=trim(d.vehicle(), s, depth=ap.trim.x[8])).loops["heading"] for s in speeds]
+        return [
+            design_margins(d, ap, plant_trim=trim(d.vehicle(), s, depth=ap.trim.x[8]), full_model=full_model).loops["heading"]
+            for s in speeds
+        ]
 
     for a in heading(ROOT / "designs/depth_heading_hinf.toml", (1.25, 1.5, 1.75, 2.0, 2.25, 2.5)):
         assert a.gain_margin_db >= 6.0 and a.phase_margin_deg >= 45.0 and a.delay_margin_s >= 0.2, a
     (a,) = heading(plain, (2.5,))
     assert a.phase_margin_deg < 30.0 and a.delay_margin_s < 0.1, a
+    (a,) = heading(ROOT / "designs/depth_heading_hinf.toml", (2.5,), full_model=True)
+    assert a.delay_margin_s < 0.2, a
 
 
 def test_hinf_slow_states_hold_only_while_the_fin_saturates():

@@ -123,31 +123,39 @@ def test_metrics_json_provenance(report):
 
 
 def test_margins_equal_python_control(report):
-    """Build the loop transfer independently (ZOH plant, the autopilot's linear model) and ask
-    python-control's stability_margins; the report must say the same."""
-    from remus_control.linearize import decouple, linearize
+    """Build each loop transfer independently and ask python-control's stability_margins; the report must say the
+    same. A depth + heading design's loops are broken one at a time on the full 12-state ZOH model with the other
+    loop closed: here by frequency-response algebra on the 2 x 2 map from fin inputs to fin commands,
+    ``L_i = -(M_ii + M_ij M_ji / (1 - M_jj))``, not by the interconnection the package uses."""
+    from remus_control.linearize import linearize
+    from remus_control.model import STATE_NAMES
 
     warnings.simplefilter("ignore")
     m = json.loads((report.path / "metrics.json").read_text())
     d = load_design(ROOT / "designs/depth_heading_lqr.toml")
     ap = d.build()
-    pitch, yaw = decouple(linearize(d.vehicle(), ap.trim))
-    for loop, plant, fin_row, states in (("depth", pitch, 0, ["w", "q", "z", "theta"]), ("heading", yaw, 1, ["v", "r", "psi"])):
-        sub = getattr(ap, loop)
-        P = control.c2d(plant.sys, d.sample_time)
-        K = sub.linear()
-        cols = [list(K.input_labels).index(s) for s in states]
-        Ky = control.ss(K.A, K.B[:, cols], K.C[fin_row : fin_row + 1], K.D[fin_row : fin_row + 1, cols], d.sample_time)
-        L = -Ky * P
-        w = np.logspace(-4, np.log10(np.pi / d.sample_time * 0.999999), 4000)
+    h = d.sample_time
+    full = linearize(d.vehicle(), ap.trim).sys
+    fins = [list(full.input_labels).index(f) for f in ("delta_s", "delta_r")]
+    P = control.c2d(control.ss(full.A, full.B[:, fins], full.C, full.D[:, fins]), h)
+    K = ap.linear()
+    cols = [list(K.input_labels).index(s) for s in STATE_NAMES]
+    Ky = control.ss(K.A, K.B[:, cols], K.C, K.D[:, cols], h)
+    w = np.logspace(-4, np.log10(np.pi / h * 0.999999), 4000)
+    Pw = control.frequency_response(P, w).complex  # (12, 2, n)
+    Kw = control.frequency_response(Ky, w).complex  # (2, 12, n)
+    M = np.einsum("ikn,kjn->ijn", Kw, Pw)  # fin inputs -> fin commands
+    for loop, i in (("depth", 0), ("heading", 1)):
+        j = 1 - i
+        L = -(M[i, i] + M[i, j] * M[j, i] / (1 - M[j, j]))
         gm, pm, _, _, _, _ = control.stability_margins(control.frd(L, w), returnall=True)
         gm_db = np.min(np.abs(20 * np.log10(np.asarray(gm)[np.asarray(gm) > 0])))
         pm_deg = np.min(np.abs((np.asarray(pm) + 180) % 360 - 180))
         f = m["frequency"][loop]
         assert f["gain_margin_db"] == pytest.approx(gm_db, rel=1e-3)
         assert f["phase_margin_deg"] == pytest.approx(pm_deg, rel=1e-3)
-        dm = control.disk_margins(L, w)
-        assert f["disk_margin"] == pytest.approx(float(np.min(dm[0])), rel=1e-3)
+        # the balanced disk margin (skew 0): 1 / max |S - 1/2| (Seiler, Packard, Gahinet 2020)
+        assert f["disk_margin"] == pytest.approx(1.0 / np.max(np.abs(1.0 / (1.0 + L) - 0.5)), rel=1e-3)
 
 
 def test_rerun_gives_identical_metrics_json(report, tmp_path):

@@ -212,3 +212,32 @@ def test_a_bad_fin_weight_exponent_names_its_key(tmp_path, value, message):
     path.write_text(text)
     with pytest.raises(DesignError, match=message):
         load_design(path)
+
+
+def test_combined_margins_are_the_full_models_with_the_other_loop_closed(tmp_path):
+    """A depth + heading design's loops are broken at their fin on the full 12-state model with the other loop
+    closed: the roll mode (4.9 rad/s, damping ratio under 0.01) shows in the heading loop there and not on the
+    decoupled yaw model. depth_heading_lqr's previous rudder weight (R 6.5) holds the two-sample delay margin on the
+    decoupled model at 2.5 m/s (0.205 s) and misses it on the full one (0.193 s); the shipped 10 holds it on both."""
+    from remus_control.analysis import frequency_response
+    from remus_control.trim import trim
+
+    path = DESIGNS / "depth_heading_lqr.toml"
+    depth, heading = path.read_text().split("[heading]\n")
+    assert heading.count("\nR = 10.0\n") == 1
+    (tmp_path / "r65.toml").write_text(depth + "[heading]\n" + heading.replace("\nR = 10.0\n", "\nR = 6.5\n"))
+    dm = {}
+    for label, p in (("shipped", path), ("r65", tmp_path / "r65.toml")):
+        d = load_design(p)
+        ap = d.build()
+        tp = trim(d.vehicle(), 2.5, depth=ap.trim.x[STATE_INDEX["z"]])
+        full, decoupled = design_margins(d, ap, plant_trim=tp), design_margins(d, ap, plant_trim=tp, full_model=False)
+        dm[label] = (decoupled.loops["heading"].delay_margin_s, full.loops["heading"].delay_margin_s)
+        if label == "shipped":
+            peak = []
+            for m in (decoupled, full):
+                a = m.loops["heading"]
+                w = np.linspace(4.5, 5.4, 200)
+                peak.append(np.max(np.abs(frequency_response(a.L, w, d.sample_time))))
+            assert peak[1] > 1.2 * peak[0], peak  # the roll mode's peak is the full model's alone
+    assert min(dm["shipped"]) >= 0.2 and dm["r65"][0] >= 0.2 > dm["r65"][1], dm

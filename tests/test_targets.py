@@ -57,7 +57,7 @@ def test_the_nonlinear_mpc_monte_carlo_holds_what_this_release_reached():
 @pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid", "depth_heading_mpc"])
 @pytest.mark.xfail(
     strict=True,
-    reason="not met (LQR 0.968 of 100 runs, PID 0.979, MPC 0.979; of 1000: 0.969, 0.967, 0.970): dives that start with "
+    reason="not met (LQR 0.968 of 100 runs, PID 0.979, MPC 0.979; of 1000: 0.972, 0.967, 0.973): dives that start with "
     "the stern plane near its limit (high buoyancy, misalignment) and cannot be pulled out of, limit cycles with more "
     "delay + servo lag than the 0.2 s delay margin; of 1000 runs, away from those corners of the box 0.996 (LQR) and "
     "0.996 (PID), 0.997 (MPC) pass (README)",
