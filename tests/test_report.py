@@ -204,33 +204,36 @@ def test_existing_report_survives_a_failed_rebuild(tmp_path, monkeypatch):
 
 
 def test_tracking_bandwidth_equals_an_independent_closed_loop(report):
-    """z_ref -> z and psi_ref -> psi: the closed loop assembled by hand from the ZOH plant and the
-    autopilot's linear model, its -3 dB point found by root finding on |T(e^jwh)|."""
+    """z_ref -> z and psi_ref -> psi: the closed loop assembled by hand from the full 12-state ZOH plant and the
+    autopilot's linear model (both loops closed, the other reference at zero), its -3 dB point found by root finding
+    on |T(e^jwh)|."""
     from scipy.linalg import expm
     from scipy.optimize import brentq
 
-    from remus_control.linearize import decouple, linearize
+    from remus_control.linearize import linearize
 
     m = json.loads((report.path / "metrics.json").read_text())
     d = load_design(ROOT / "designs/depth_heading_lqr.toml")
     ap = d.build()
     h = d.sample_time
-    pitch, yaw = decouple(linearize(d.vehicle(), ap.trim))
-    for loop, plant, row, ref, out in (("depth", pitch, 0, "z_ref", "z"), ("heading", yaw, 1, "psi_ref", "psi")):
-        sub = getattr(ap, loop)
-        A, B = plant.sys.A, plant.sys.B
-        n = A.shape[0]
-        E = expm(np.block([[A, B], [np.zeros((1, n + 1))]]) * h)  # zero-order hold by the matrix exponential
-        Ad, Bd = E[:n, :n], E[:n, n:]
-        K = sub.linear()
-        labels = list(K.input_labels)
-        cy = [labels.index(s) for s in plant.sys.state_labels]
+    # a depth + heading design's loops are judged on the full 12-state model with both loops closed
+    full = linearize(d.vehicle(), ap.trim).sys
+    fins = [list(full.input_labels).index(f) for f in ("delta_s", "delta_r")]
+    A, B = full.A, full.B[:, fins]
+    n = A.shape[0]
+    E = expm(np.block([[A, B], [np.zeros((2, n + 2))]]) * h)  # zero-order hold by the matrix exponential
+    Ad, Bd = E[:n, :n], E[:n, n:]
+    K = ap.linear()
+    labels = list(K.input_labels)
+    states = list(full.state_labels)
+    cy = [labels.index(s) for s in states]
+    for loop, ref, out in (("depth", "z_ref", "z"), ("heading", "psi_ref", "psi")):
         cr = labels.index(ref)
-        Ak, Bk, Ck, Dk = K.A, K.B, K.C[row : row + 1], K.D[row : row + 1]
+        Ak, Bk, Ck, Dk = K.A, K.B, K.C, K.D
         Acl = np.block([[Ad + Bd @ Dk[:, cy], Bd @ Ck], [Bk[:, cy], Ak]])
-        Bcl = np.vstack([Bd * Dk[0, cr], Bk[:, cr : cr + 1]])
+        Bcl = np.vstack([Bd @ Dk[:, cr : cr + 1], Bk[:, cr : cr + 1]])
         Ccl = np.zeros((1, Acl.shape[0]))
-        Ccl[0, list(plant.sys.state_labels).index(out)] = 1.0
+        Ccl[0, states.index(out)] = 1.0
 
         def gain(w, Acl=Acl, Bcl=Bcl, Ccl=Ccl):
             z = np.exp(1j * w * h)
