@@ -1,7 +1,8 @@
-"""Linear analysis of an autopilot on the decoupled plant: loop transfers, margins, closed loop.
+"""Linear analysis of an autopilot: loop transfers, margins, closed loop.
 
 The plant is the decoupled model of the design's trim discretised by zero-order
-hold at the autopilot's sample time; the controller is the autopilot's own
+hold at the autopilot's sample time, or (``full_model``, and for a joint law) the
+full 12-state model with the other loop closed; the controller is the autopilot's own
 ``linear()`` model (the Jacobian of the step that runs, or the unconstrained
 equivalent of an MPC). Loops are broken at the plant input (the fin): with
 ``u = K_r r + K_y y``, the loop transfer is ``L = -K_y P``. Which fin, states and
