@@ -85,6 +85,8 @@ def check_trajectory(t: np.ndarray, x: np.ndarray, theta_limit: float = THETA_LI
     t : numpy.ndarray, shape (n,)
     x : numpy.ndarray, shape (n, 12)
     """
+    if np.isfinite(x).all() and np.abs(x[:, STATE_INDEX["theta"]]).max(initial=0.0) <= theta_limit:
+        return  # the common case in one pass each; the search below only when something is wrong
     bad_nan = ~np.all(np.isfinite(x), axis=1)
     bad_theta = np.zeros(len(t), bool)
     finite = ~bad_nan
