@@ -28,7 +28,7 @@ from .errors import RemusControlError, TrimError
 from .fileio import json_ready
 from .formatting import format_value
 from .loops import LOOPS
-from .manoeuvre import RESERVE_METRIC, design_margins, loop_autopilot, run_manoeuvre
+from .manoeuvre import RESERVE_METRIC, design_margins, run_manoeuvre
 from .requirements import check_requirements, margin_requirements, scale_requirements, slack, wilson
 from .scenarios import Scenario
 from .vehicle import load_vehicle
@@ -127,16 +127,19 @@ def fly(design: Design, autopilot, sc: Scenario) -> dict:
 def margin_rows(design: Design, autopilot, speeds=None) -> list[dict]:
     """The margin requirements, checked on the linear loops: at the design trim, or at each of ``speeds``.
 
-    At another speed the plant is linearised at that speed's own trim and the design's
-    gains are kept. A speed with no admissible trim gives one ``INFEASIBLE`` row that
-    names the fin it would need.
+    The loops of the autopilot as it flies (a single-loop design's with its companion; see
+    :func:`~remus_control.manoeuvre.design_margins`). At another speed the plant is
+    linearised at that speed's own trim and the design's gains are kept. A speed with no
+    admissible trim gives one ``INFEASIBLE`` row that names the fin it would need.
     """
     from .trim import trim
 
     req = margin_requirements(design.requirements)
     if not req:
         return []
-    own = loop_autopilot(autopilot, design.loops[0]) if len(design.loops) == 1 else autopilot
+    if len(design.loops) == 1 and not hasattr(autopilot, "companion_of"):
+        autopilot = design.build_flown()  # its loop as it flies: the companion holding the other axis closes it
+    own = autopilot
     if speeds is None:
         rows = check_requirements(req, design_margins(design, own).worst, where=design.path)
         return [{**r, "speed": design.speed, "status": "PASS" if r["passed"] else "FAIL"} for r in rows]

@@ -201,22 +201,23 @@ def design_margins(
     """The linear margins of each of the design's own loops (a :class:`Margins`).
 
     At the autopilot's trim, or at ``plant_trim`` (another speed's trim: the design's
-    gains on that speed's plant). A depth + heading design's loops are each broken at their
-    fin on the full 12-state linearisation with the other loop closed (its estimator
-    included): the loop the vehicle has, with the roll mode and the coupling of the axes,
-    which the decoupled models leave out. A single-loop design's loop is analysed on its
-    decoupled model: its companion's loop is not the design's and is left out.
-    ``full_model=False`` analyses a depth + heading design's loops on the decoupled models
-    too (the design view, for comparison).
+    gains on that speed's plant). An autopilot of both loops — a depth + heading design's,
+    or a single-loop design's as it flies, with its companion (``Design.build_flown``) —
+    has each of the design's loops broken at its fin on the full 12-state linearisation
+    with the other loop closed (its estimator included): the loop the vehicle has, with the
+    roll mode and the coupling of the axes, which the decoupled models leave out. A bare
+    single-loop autopilot is analysed on its loop's decoupled model. Only the design's own
+    loops are reported: a companion's loop is not the design's. ``full_model=False``
+    analyses on the decoupled models in every case (the design view, for comparison).
     """
     from .analysis import analyse_loop
 
     v = vehicle or design.vehicle()
     # the law as it stands at the speed analysed: a schedule's frozen there, the NMPC's linearised at that trim
+    flown_with_companion = getattr(autopilot, "companion_of", None) is not None
     autopilot = autopilot.frozen(None if plant_trim is None else float(plant_trim.x[0]))
-    if full_model is None:
-        full_model = set(design.loops) == set(LOOPS)
-    if full_model:
+    both = getattr(autopilot, "joint", False) or set(design.loops) == set(LOOPS) or flown_with_companion
+    if (both if full_model is None else full_model) and both:
         return Margins({loop: analyse_loop(v, autopilot, loop, plant_trim=plant_trim, full_model=True) for loop in design.loops})
     subs = {loop: loop_autopilot(autopilot, loop) for loop in design.loops}
     return Margins({loop: analyse_loop(v, sub, loop, plant_trim=plant_trim) for loop, sub in subs.items()})

@@ -241,3 +241,17 @@ def test_combined_margins_are_the_full_models_with_the_other_loop_closed(tmp_pat
                 peak.append(np.max(np.abs(frequency_response(a.L, w, d.sample_time))))
             assert peak[1] > 1.2 * peak[0], peak  # the roll mode's peak is the full model's alone
     assert min(dm["shipped"]) >= 0.2 and dm["r65"][0] >= 0.2 > dm["r65"][1], dm
+
+
+def test_a_single_loop_designs_margins_are_those_of_its_loop_with_the_companion():
+    """heading_lqr flies with a depth companion: its margin rows are its heading loop broken at the rudder on the
+    full model with the companion's depth loop closed (delay margin 0.208 s at 1.5 m/s), not the decoupled yaw
+    model's (0.223 s)."""
+    from remus_control.manoeuvre import design_margins
+
+    d = load_design(DESIGNS / "heading_lqr.toml")
+    rows = {r["metric"]: r["value"] for r in margin_rows(d, d.build())}
+    flown = design_margins(d, d.build_flown()).loops["heading"]
+    decoupled = design_margins(d, d.build()).loops["heading"]
+    assert rows["delay_margin_s"] == flown.delay_margin_s and rows["gain_margin_db"] == flown.gain_margin_db
+    assert decoupled.delay_margin_s > flown.delay_margin_s + 0.01, (decoupled.delay_margin_s, flown.delay_margin_s)

@@ -50,14 +50,14 @@ def compute_report(design: Design) -> dict:
     tp = ap.trim
     full = linearize(vehicle, tp)
     pitch, yaw = decouple(full)
-    margins = design_margins(design, ap, vehicle)
+    flown = design.build_flown(vehicle)  # as it flies: with its companion holding the other axis
+    margins = design_margins(design, flown, vehicle)  # the loops it flies: on the full model, the other loop closed
     unstable = [lp for lp, a in margins.loops.items() if not a.closed_loop_stable]
     if unstable:
         raise DesignError(
             f"{design.path}: the linear closed loop of the {' and '.join(unstable)} loop is unstable "
             "at the design trim; no report for an unstable design"
         )
-    flown = design.build_flown(vehicle)  # as it flies: with its companion holding the other axis
     run = run_manoeuvre(design, autopilot=flown)
     m = design.manoeuvre
     big = run_manoeuvre(
@@ -255,7 +255,7 @@ def small_signal_step(cl, spec, step: float, h: float, trim_fin: float, limit: f
 def envelope_figures(design: Design, vehicle, ap, flown) -> list[dict]:
     """Per speed of the design's envelope: the linear margins at that speed's own trim (design gains)
     and the nonlinear manoeuvre's figures, or INFEASIBLE with the fin that trim would need."""
-    own = loop_autopilot(ap, design.loops[0]) if len(design.loops) == 1 else ap
+    own = flown if len(design.loops) == 1 else ap  # the loops it flies: a single-loop design's with its companion
     z = own.trim.x[LOOPS["depth"].tracked_index]
     out = []
     for speed in design.envelope_speeds():
