@@ -448,7 +448,7 @@ def main() -> int:
     margins(exponent("depth_heading_pid", 4.0), "depth_heading_pid at exponent 4", midpoints=False)
     margins(ROOT / "designs/depth_heading_mpc.toml", "depth_heading_mpc")
     margins(ROOT / "designs/depth_heading_hinf.toml", "depth_heading_hinf", midpoints=False)
-    no_delay = _sub("synthesis_delay_s = 0.156", "synthesis_delay_s = 0.0")  # the heading law synthesised without it
+    no_delay = _sub("synthesis_delay_s = 0.197", "synthesis_delay_s = 0.0")  # the heading law synthesised without it
     margins(variant("depth_heading_hinf", no_delay), "depth_heading_hinf, heading without the synthesis delay", midpoints=False)
     hinf_depth_binding()
     _verdict_figures("depth_heading_hinf", "(shipped)", ROOT / "designs/depth_heading_hinf.toml", 200)  # its neutral buoyancy

@@ -405,10 +405,11 @@ def test_run_cli(tmp_path, capsys):
 
 def test_hinf_synthesis_delay_buys_the_heading_margins_at_every_envelope_speed(tmp_path):
     """``synthesis_delay_s``: the synthesis model sees the sample and hold and the computation. The shipped heading
-    law meets GM 6 dB, PM 45 deg and DM 0.2 s at every envelope speed on the decoupled yaw model it is synthesised on;
-    the same weights synthesised without the delay lose them from 1.75 m/s up (at 2.5 m/s: PM 23.5 deg, delay margin
-    0.077 s, under a sample time). On the full 12-state model (the verification's) the shipped law misses the delay
-    margin from 2.25 m/s (0.186 s at 2.5 m/s): the roll mode is in that loop (README)."""
+    law meets GM 6 dB, PM 45 deg and DM 0.2 s at every envelope speed, on the full 12-state model with the depth loop
+    closed (the verification's; lowest 6.04 dB, 52.5 deg, 0.211 s) and on the decoupled yaw model; the same weights
+    synthesised without the delay lose them at 2.5 m/s (on the decoupled model PM < 30 deg, delay margin < 0.1 s, under
+    a sample time). The previous weights, searched on the decoupled model, missed the delay margin on the full one
+    from 2.25 m/s (0.186 s at 2.5 m/s): the roll mode is in that loop (README)."""
     from remus_control.manoeuvre import design_margins
     from remus_control.trim import trim
 
@@ -428,11 +429,19 @@ def test_hinf_synthesis_delay_buys_the_heading_margins_at_every_envelope_speed(t
             for s in speeds
         ]
 
-    for a in heading(ROOT / "designs/depth_heading_hinf.toml", (1.25, 1.5, 1.75, 2.0, 2.25, 2.5)):
-        assert a.gain_margin_db >= 6.0 and a.phase_margin_deg >= 45.0 and a.delay_margin_s >= 0.2, a
+    speeds = (1.25, 1.5, 1.75, 2.0, 2.25, 2.5)
+    for full in (True, False):
+        for a in heading(ROOT / "designs/depth_heading_hinf.toml", speeds, full_model=full):
+            assert a.gain_margin_db >= 6.0 and a.phase_margin_deg >= 45.0 and a.delay_margin_s >= 0.2, (full, a)
     (a,) = heading(plain, (2.5,))
     assert a.phase_margin_deg < 30.0 and a.delay_margin_s < 0.1, a
-    (a,) = heading(ROOT / "designs/depth_heading_hinf.toml", (2.5,), full_model=True)
+    previous = tmp_path / "hinf_previous.toml"
+    old = {"synthesis_delay_s": 0.156, "s_peak": 1.54, "s_bandwidth_rad_s": 0.352, "ks_gain": 0.0402, "inner_weight": 0.142}
+    for key, value in old.items():
+        rest, n = re.subn(rf"(?m)^{key} = [^\n]*", f"{key} = {value}", rest, count=1)
+        assert n == 1, key
+    previous.write_text(head + "[heading]\n" + rest)
+    (a,) = heading(previous, (2.5,), full_model=True)
     assert a.delay_margin_s < 0.2, a
 
 

@@ -169,10 +169,11 @@ def test_the_scheduled_designs_fly_every_depth_step_at_the_slowest_speed(name):
 
 
 def test_the_scheduled_hinf_has_no_failing_point_within_20_percent_coefficients(tmp_path):
-    """The worst-case target for H-infinity (``verify --worst-case --coefficients-only``, budget 200): closest +0.22,
+    """The worst-case target for H-infinity (``verify --worst-case --coefficients-only``, budget 200): closest +0.21,
     its pitch, since its depth command goes through the LQR's reference model with the dive thrust; with the law's
     own depth reference model and the level-flight thrust (before) the search finds a violating point (-1.5, the
-    depth error). The Monte Carlo guard below it: 200 runs, seed 0, 22 failed (67 before)."""
+    depth error). The Monte Carlo guard below it: 200 runs, seed 0, 21 failed
+    (22 before its heading weights were searched on the full model, 67 before both)."""
     from remus_control.scenarios import coefficients_only
     from remus_control.worst_case import worst_case
 
