@@ -31,6 +31,7 @@ __all__ = [
     "closed_loop_linear_full",
     "margins_from_response",
     "frequency_grid",
+    "loop_grid",
     "frequency_response",
     "internally_stable",
     "minimal_poles",
@@ -194,7 +195,7 @@ def analyse_loop(vehicle, autopilot, loop: str | LoopSpec, plant_trim=None, full
     # high-order discrete loops (it warns and falls back to a coarse grid), so the loop
     # is evaluated exactly on a dense grid up to the Nyquist frequency and handed to
     # stability_margins as frequency-response data, which it interpolates.
-    w = frequency_grid(h)
+    w = loop_grid(L, h)
     Lw = frequency_response(L, w, h)
     mg = margins_from_response(Lw, w, h)
     S = control.feedback(control.ss([], [], [], [[1.0]], h), L)
@@ -263,6 +264,32 @@ def frequency_grid(h: float, n: int = 2000) -> np.ndarray:
     """Log-spaced frequencies (rad/s) from 1e-4 to the Nyquist frequency pi/h, which is included."""
     nyquist = math.pi / h * (1 - 1e-9)
     return np.unique(np.concatenate([np.logspace(-4, math.log10(nyquist), n), [nyquist]]))
+
+
+def loop_grid(L: control.StateSpace, h: float, n: int = 2000, damping: float = 0.05, points: int = 201) -> np.ndarray:
+    """:func:`frequency_grid` with every lightly damped mode of ``L`` resolved.
+
+    A mode of damping ratio ``zeta < damping`` at ``w_n`` (from the discrete pole ``p = exp(s h)``)
+    has a resonance about ``2 zeta w_n`` wide: the roll mode of the full model (4.9 rad/s,
+    zeta ~0.005) is 0.05 rad/s wide, under two points of the log grid, and a crossover on
+    its flank would be read off by interpolation. ``points`` frequencies are added across
+    ``w_n +- 20 zeta w_n`` (at least +-1 %).
+    """
+    w = frequency_grid(h, n)
+    nyquist = w[-1]
+    extra = []
+    for p in np.linalg.eigvals(L.A) if L.A.size else []:
+        if abs(p) < 1e-12:
+            continue
+        sc = np.log(complex(p)) / h
+        wn = abs(sc)
+        if wn <= 0 or abs(sc.imag) < 1e-9 or wn >= nyquist:
+            continue
+        zeta = -sc.real / wn
+        if zeta < damping:
+            half = max(20 * abs(zeta) * wn, 0.01 * wn)
+            extra.append(np.linspace(max(wn - half, w[0]), min(wn + half, nyquist), points))
+    return np.unique(np.concatenate([w, *extra])) if extra else w
 
 
 def frequency_response(sys: control.StateSpace, w: np.ndarray, h: float) -> np.ndarray:

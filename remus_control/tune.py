@@ -22,9 +22,9 @@ from scipy.optimize import differential_evolution, minimize
 
 from .analysis import (
     closed_loop_linear,
-    frequency_grid,
     frequency_response,
     internally_stable,
+    loop_grid,
     loop_transfer,
     margins_from_response,
 )
@@ -69,9 +69,13 @@ class TuneResult:
 
 
 def linear_figures(design: Design, autopilot=None) -> dict:
-    """Step figures of the decoupled linear closed loop and margins at the plant input (a depth + heading design's on
-    the full 12-state model with the other loop closed), per loop, flat."""
+    """Step figures of the decoupled linear closed loop and margins at the plant input, per loop, flat.
+
+    The margins as verification takes them: on the full 12-state model with the other loop closed (by the design's
+    own law, or by a single-loop design's companion, the autopilot as it flies)."""
     ap = autopilot or design.build()
+    flown = ap if len(design.loops) == 2 or autopilot is not None else design.build_flown()
+    full = len(design.loops) == 2 or getattr(flown, "companion_of", None) is not None
     v = design.vehicle()
     out: dict = {}
     for loop in design.loops:
@@ -93,10 +97,9 @@ def linear_figures(design: Design, autopilot=None) -> dict:
         out[f"{loop}_overshoot_pct"] = f["overshoot_pct"]
         trim_fin = sub.trim.u[spec.fin_index]
         out["fin_angle_deg"] = max(out.get("fin_angle_deg", 0.0), float(np.degrees(np.max(np.abs(u + trim_fin)))))
-        # margins from frequency-response data (as analysis.analyse_loop, coarser grid, no disk margin); a depth +
-        # heading design's on the full 12-state model with the other loop closed, as verification takes them
-        L, _, _ = loop_transfer(v, ap, loop, full_model=True) if len(design.loops) == 2 else loop_transfer(v, sub, loop)
-        w = frequency_grid(ap.dt, 800)
+        # margins from frequency-response data (as analysis.analyse_loop, coarser grid, no disk margin)
+        L, _, _ = loop_transfer(v, flown, loop, full_model=True) if full else loop_transfer(v, sub, loop)
+        w = loop_grid(L, ap.dt, 800)
         mg = margins_from_response(frequency_response(L, w, ap.dt), w, ap.dt)
         if "disk_margin_min" in design.requirements:
             mg["disk_margin"] = float(np.min(control.disk_margins(L, w)[0]))
