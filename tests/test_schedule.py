@@ -260,7 +260,8 @@ def test_a_single_loop_designs_margins_are_those_of_its_loop_with_the_companion(
 def test_the_margins_resolve_the_roll_resonance():
     """The roll mode is 0.05 rad/s wide: on the plain 2000-point log grid a crossing on its flank is read off by
     interpolation (depth_heading_lqr's heading delay margin at 1.25 m/s: 0.212 s); the loop's own grid
-    (``loop_grid``, the lightly damped modes resolved) gives what a 200,000-point grid gives (0.232 s)."""
+    (``loop_grid``, the lightly damped modes resolved) gives what a 20,000-point grid gives (0.232 s; 200,000
+    points give the same)."""
     from remus_control.analysis import frequency_grid, frequency_response, loop_grid, loop_transfer, margins_from_response
     from remus_control.trim import trim
 
@@ -269,7 +270,7 @@ def test_the_margins_resolve_the_roll_resonance():
     h = d.sample_time
     L = loop_transfer(d.vehicle(), ap.frozen(1.25), "heading", trim(d.vehicle(), 1.25, depth=ap.trim.x[8]), full_model=True)[0]
     dm = {}
-    for label, w in (("plain", frequency_grid(h)), ("loop", loop_grid(L, h)), ("dense", frequency_grid(h, 200_000))):
+    for label, w in (("plain", frequency_grid(h)), ("loop", loop_grid(L, h)), ("dense", frequency_grid(h, 20_000))):
         dm[label] = margins_from_response(frequency_response(L, w, h), w, h)["delay_margin_s"]
     assert dm["loop"] == pytest.approx(dm["dense"], abs=1e-4) and abs(dm["plain"] - dm["dense"]) > 0.01, dm
     assert (
