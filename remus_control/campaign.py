@@ -28,7 +28,7 @@ from .errors import RemusControlError, TrimError
 from .fileio import json_ready
 from .formatting import format_value
 from .loops import LOOPS
-from .manoeuvre import RESERVE_METRIC, design_margins, run_manoeuvre
+from .manoeuvre import RESERVE_METRIC, design_margins, flies_both_loops, run_manoeuvre
 from .requirements import check_requirements, margin_requirements, scale_requirements, slack, wilson
 from .scenarios import Scenario
 from .vehicle import load_vehicle
@@ -137,9 +137,7 @@ def margin_rows(design: Design, autopilot, speeds=None) -> list[dict]:
     req = margin_requirements(design.requirements)
     if not req:
         return []
-    if len(design.loops) == 1 and not hasattr(autopilot, "companion_of"):
-        autopilot = design.build_flown()  # its loop as it flies: the companion holding the other axis closes it
-    own = autopilot
+    own = autopilot if flies_both_loops(design, autopilot) else design.build_flown()  # a single loop as it flies
     if speeds is None:
         rows = check_requirements(req, design_margins(design, own).worst, where=design.path)
         return [{**r, "speed": design.speed, "status": "PASS" if r["passed"] else "FAIL"} for r in rows]

@@ -28,7 +28,7 @@ from .simulate import Trajectory
 from .trim import trim
 from .vehicle import Vehicle
 
-__all__ = ["RunResult", "RESERVE_METRIC", "run_manoeuvre", "design_margins", "check_design", "loop_autopilot"]
+__all__ = ["RunResult", "RESERVE_METRIC", "run_manoeuvre", "design_margins", "check_design", "loop_autopilot", "flies_both_loops"]
 
 
 @dataclass
@@ -214,13 +214,19 @@ def design_margins(
 
     v = vehicle or design.vehicle()
     # the law as it stands at the speed analysed: a schedule's frozen there, the NMPC's linearised at that trim
-    flown_with_companion = getattr(autopilot, "companion_of", None) is not None
+    both = flies_both_loops(design, autopilot)
     autopilot = autopilot.frozen(None if plant_trim is None else float(plant_trim.x[0]))
-    both = getattr(autopilot, "joint", False) or set(design.loops) == set(LOOPS) or flown_with_companion
-    if (both if full_model is None else full_model) and both:
+    if both and full_model is not False:
         return Margins({loop: analyse_loop(v, autopilot, loop, plant_trim=plant_trim, full_model=True) for loop in design.loops})
     subs = {loop: loop_autopilot(autopilot, loop) for loop in design.loops}
     return Margins({loop: analyse_loop(v, sub, loop, plant_trim=plant_trim) for loop, sub in subs.items()})
+
+
+def flies_both_loops(design: Design, autopilot) -> bool:
+    """True when ``autopilot`` closes both loops: a joint law, a depth + heading design's, or a single-loop
+    design's as it flies (``Design.build_flown``, with its companion)."""
+    joint = getattr(autopilot, "joint", False)
+    return joint or set(design.loops) == set(LOOPS) or getattr(autopilot, "companion_of", None) is not None
 
 
 def loop_autopilot(autopilot, loop: str):

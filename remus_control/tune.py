@@ -75,7 +75,9 @@ def linear_figures(design: Design, autopilot=None) -> dict:
     own law, or by a single-loop design's companion, the autopilot as it flies)."""
     ap = autopilot or design.build()
     flown = ap if len(design.loops) == 2 or autopilot is not None else design.build_flown()
-    full = len(design.loops) == 2 or getattr(flown, "companion_of", None) is not None
+    from .manoeuvre import flies_both_loops
+
+    full = flies_both_loops(design, flown)
     v = design.vehicle()
     out: dict = {}
     for loop in design.loops:
