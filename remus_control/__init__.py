@@ -12,7 +12,10 @@ import importlib
 import sys
 import types
 
+from .reproducibility import pin_blas_kernel
 from .version import __version__
+
+pin_blas_kernel()  # before numpy loads: one BLAS kernel on every x86-64 machine (reproducibility.py)
 
 #: Public name -> the module that defines it.
 _WHERE = {

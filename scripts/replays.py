@@ -5,6 +5,9 @@ Each scenario is flown as shipped (neutral buoyancy, B = W) and with the default
 set's 7 N of positive buoyancy, to show what the buoyancy does to these open-loop runs.
 """
 
+import remus_control  # noqa: F401  before numpy: one BLAS kernel on every machine (remus_control/reproducibility.py)
+
+# isort: split
 from pathlib import Path
 
 import numpy as np

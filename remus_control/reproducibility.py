@@ -1,0 +1,65 @@
+"""One BLAS kernel on every x86-64 machine, so that verdicts are the same bit for bit across machines.
+
+The designs are computed with LAPACK and BLAS (Riccati equations, Kalman filters, the
+H-infinity synthesis in slycot), and OpenBLAS — the BLAS that numpy, scipy and slycot
+wheels ship — picks its kernels by the CPU it runs on. Two kernels round differently:
+an LQR's gains then differ by 1e-14 (relative, median) and an H-infinity controller's by
+2e-7 (its gamma iteration and its Schur forms amplify the rounding), and a closed-loop
+run that ends on a bound (``depth_heading_hinf`` on Prestero's table 8.2 coefficients
+ended its dive 0.04996 m off with OpenBLAS's ``Haswell`` kernel and 0.05004 m off with
+``Prescott``, 0.05 m allowed) passes on one machine and fails on another.
+
+So importing :mod:`remus_control` asks OpenBLAS for its ``Haswell`` kernel (AVX2 and
+FMA: every x86-64 CPU since 2013, Intel and AMD; on AMD Zen it is OpenBLAS's own
+choice) before numpy loads, unless the user set ``OPENBLAS_CORETYPE`` already. Elsewhere
+(no AVX2/FMA, another architecture, or numpy imported first) nothing is changed, and
+:func:`blas_kernel_pinned` says so. Worker processes inherit the variable.
+
+The figures this changes are rounding-level only; what it buys is that a verdict
+printed on one machine is the verdict printed on another.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import sys
+
+__all__ = ["BLAS_KERNEL", "pin_blas_kernel", "blas_kernel_pinned"]
+
+#: The OpenBLAS kernel asked for on x86-64 CPUs with AVX2 and FMA.
+BLAS_KERNEL = "Haswell"
+
+_PINNED = False
+
+
+def _cpu_has_avx2_fma() -> bool:
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return False
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    flags = set(line.split(":", 1)[1].split())
+                    return {"avx2", "fma"} <= flags
+    except OSError:
+        return False
+    return False
+
+
+def pin_blas_kernel() -> bool:
+    """Set ``OPENBLAS_CORETYPE`` to :data:`BLAS_KERNEL` if it can still take effect; True if it is in force."""
+    global _PINNED
+    if os.environ.get("OPENBLAS_CORETYPE"):
+        _PINNED = os.environ["OPENBLAS_CORETYPE"] == BLAS_KERNEL
+        return _PINNED
+    if "numpy" in sys.modules or not _cpu_has_avx2_fma():
+        return False
+    os.environ["OPENBLAS_CORETYPE"] = BLAS_KERNEL
+    _PINNED = True
+    return True
+
+
+def blas_kernel_pinned() -> bool:
+    """True when this process runs OpenBLAS's :data:`BLAS_KERNEL` kernel by :func:`pin_blas_kernel` (or the user's choice)."""
+    return _PINNED
