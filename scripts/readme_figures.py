@@ -13,6 +13,9 @@ the LQR's, PID's and MPC's 1000 runs fail), and the nonlinear and linear
 MPCs with and without what made them offset-free (docs/nmpc.md).
 """
 
+import remus_control  # noqa: F401  before numpy: one BLAS kernel on every machine (remus_control/reproducibility.py)
+
+# isort: split
 import collections
 import math
 import re
@@ -202,6 +205,21 @@ def _verdict_figures(name: str, label: str, path: Path, runs: int = 0) -> None:
         mc = run_campaign(path, MonteCarlo(runs, 0).draw(d, 0, runs), jobs=2)
         line += f"; Monte Carlo {runs}: {sum(r['status'] in ('FAIL', 'ERROR') for r in mc)} failed"  # as verify counts them
     print(line)
+
+
+def hinf_error_limit() -> None:
+    """depth_heading_hinf's depth error limit: neutral buoyancy's largest pitch and end error, and Monte Carlo 200."""
+    for em in (0.73, 1.5, 2.0, 5.0):
+        path = variant("depth_heading_hinf", lambda t, em=em: re.sub(r"(?m)^error_max_m = .*$", f"error_max_m = {em}", t))
+        d = load_design(path)
+        sc = next(s for s in scenario_set(d, "default") if s.name == "neutral buoyancy")
+        tr = fly_run(d, d.build_flown(), sc).trajectory
+        mc = run_campaign(path, MonteCarlo(200, 0).draw(d, 0, 200), jobs=2)
+        print(
+            f"  depth_heading_hinf error_max_m {em}: neutral buoyancy pitch up to {np.abs(tr.deg('theta')).max():.1f} deg, "
+            f"ends {abs(tr.z[-1] - tr.z_ref[-1]):.3f} m off; Monte Carlo 200: "
+            f"{sum(r['status'] in ('FAIL', 'ERROR') for r in mc)} failed"
+        )
 
 
 def offset_free() -> None:
@@ -451,6 +469,7 @@ def main() -> int:
     no_delay = _sub("synthesis_delay_s = 0.197", "synthesis_delay_s = 0.0")  # the heading law synthesised without it
     margins(variant("depth_heading_hinf", no_delay), "depth_heading_hinf, heading without the synthesis delay", midpoints=False)
     hinf_depth_binding()
+    hinf_error_limit()
     _verdict_figures("depth_heading_hinf", "(shipped)", ROOT / "designs/depth_heading_hinf.toml", 200)  # its neutral buoyancy
 
     _verdict_figures("depth_heading_hinf", "with its own depth reference model", variant("depth_heading_hinf", own_shaping), 200)

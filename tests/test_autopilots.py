@@ -487,6 +487,29 @@ def test_hinf_slow_states_hold_only_while_the_fin_saturates():
     assert fly_run(d, d.build_flown(), sc).metrics["depth_error_m"] < 2.0
 
 
+def test_hinf_depth_error_limit_leaves_its_conditionally_stable_loop_stable_in_the_large(tmp_path):
+    """``depth_heading_hinf``'s depth loop is only conditionally stable (at neutral buoyancy 4.6 dB less loop gain
+    destabilises it), and limiting the depth error is less gain: with the error limited to 0.73 m (the LQR's figure,
+    before) neutral buoyancy's 5 m dive swung the pitch +-50 deg with growing amplitude; limited to 2 m it stays within
+    15 deg and ends 0.13 m off (still beyond the 5 cm its requirement allows: the README says so)."""
+    from remus_control.campaign import fly_run
+    from remus_control.scenarios import scenario_set
+
+    path = ROOT / "designs/depth_heading_hinf.toml"
+    before = tmp_path / "depth_heading_hinf.toml"
+    text, n = re.subn(r"(?m)^error_max_m = 2.0$", "error_max_m = 0.73", path.read_text())
+    assert n == 1
+    before.write_text(text)
+    flown = {}
+    for label, p in (("shipped", path), ("0.73 m", before)):
+        d = load_design(p)
+        (sc,) = [s for s in scenario_set(d, "default") if s.name == "neutral buoyancy"]
+        tr = fly_run(d, d.build_flown(), sc).trajectory
+        flown[label] = (float(np.abs(tr.deg("theta")).max()), float(abs(tr.z[-1] - tr.z_ref[-1])))
+    assert flown["shipped"][0] < 15.0 and flown["shipped"][1] < 0.2, flown
+    assert flown["0.73 m"][0] > 45.0 and flown["0.73 m"][1] > 1.0, flown
+
+
 def test_hinf_heading_reference_model_keeps_the_misaligned_turn_within_its_overshoot(tmp_path):
     """``depth_heading_hinf``'s heading command goes through its reference model with a 6 s time constant: with a
     2.5 deg rudder misalignment the 45 deg turn does not overshoot; with the 3 s it had, 5.2 deg (4.5 allowed)."""

@@ -169,11 +169,13 @@ def test_the_scheduled_designs_fly_every_depth_step_at_the_slowest_speed(name):
 
 
 def test_the_scheduled_hinf_has_no_failing_point_within_20_percent_coefficients(tmp_path):
-    """The worst-case target for H-infinity (``verify --worst-case --coefficients-only``, budget 200): closest +0.21,
-    its pitch, since its depth command goes through the LQR's reference model with the dive thrust; with the law's
-    own depth reference model and the level-flight thrust (before) the search finds a violating point (-1.5, the
-    depth error). The Monte Carlo guard below it: 200 runs, seed 0, 21 failed
-    (22 before its heading weights were searched on the full model, 67 before both)."""
+    """The worst-case target for H-infinity (``verify --worst-case --coefficients-only``, budget 200): closest +0.24,
+    its heading settling (+0.21 with the depth error limited to 0.73 m), since its depth command goes through the
+    LQR's reference model with the dive thrust; with the law's own depth reference model and the level-flight thrust
+    (before, its depth error limited to 0.73 m as it was then) the search finds a violating point (-1.5, the depth
+    error; with the 2 m limit that design has none either, +0.15). The Monte Carlo guard below it: 200 runs,
+    seed 0, 8 failed (21 with the depth error limited to 0.73 m, 22 before its heading weights were searched on the
+    full model, 67 before its reference model and dive thrust)."""
     from remus_control.scenarios import coefficients_only
     from remus_control.worst_case import worst_case
 
@@ -185,10 +187,12 @@ def test_the_scheduled_hinf_has_no_failing_point_within_20_percent_coefficients(
     depth, n = re.subn(r"(?m)^\[reference\]\n(?:[^\[\n][^\n]*\n)*", "", depth)
     assert n == 1
     depth = depth.replace("[depth]\n", "[depth]\nreference_rate_m_s = 0.2\nreference_time_constant_s = 6.0\n", 1)
+    depth, n = re.subn(r"(?m)^error_max_m = 2.0$", "error_max_m = 0.73", depth)  # as it was then (with 2 m: +0.15)
+    assert n == 1
     (tmp_path / "depth_heading_hinf.toml").write_text(depth + "[heading]\n" + heading)
     before = worst_case(
         tmp_path / "depth_heading_hinf.toml", budget=200, jobs=2, ranges=coefficients_only(d), compare_monte_carlo=False
     )
     assert before.margin < 0.0, before.table()
     s = monte_carlo("depth_heading_hinf", 200).summary()
-    assert s["failed"] <= 30 and s["infeasible"] == 16, s  # 75 without the dive thrust, 67 before both
+    assert s["failed"] <= 12 and s["infeasible"] == 16, s  # 21 with the 0.73 m error limit, 75 without the dive thrust
