@@ -5,8 +5,8 @@ H-infinity synthesis in slycot), and OpenBLAS — the BLAS that numpy, scipy and
 wheels ship — picks its kernels by the CPU it runs on. Two kernels round differently:
 an LQR's gains then differ by 1e-14 (relative, median) and an H-infinity controller's by
 2e-7 (its gamma iteration and its Schur forms amplify the rounding), and a closed-loop
-run that ends on a bound (``depth_heading_hinf`` on Prestero's table 8.2 coefficients
-ended its dive 0.04996 m off with OpenBLAS's ``Haswell`` kernel and 0.05004 m off with
+run that ends on a bound (``depth_heading_hinf``, with its earlier 0.73 m depth error limit, on
+Prestero's table 8.2 coefficients ended its dive 0.04996 m off with OpenBLAS's ``Haswell`` kernel and 0.05004 m off with
 ``Prescott``, 0.05 m allowed) passes on one machine and fails on another.
 
 So importing :mod:`remus_control` asks OpenBLAS for its ``Haswell`` kernel (AVX2 and

@@ -31,6 +31,7 @@ from .analysis import (
 from .designs import Design, load_design
 from .errors import ArgumentError, DesignError, OutputError, RemusControlError
 from .fileio import output_file
+from .frd_margins import disk_margins_frd
 from .loops import LOOPS
 from .metrics import step_figures
 from .requirements import REQUIREMENTS, check_requirements, violation
@@ -102,9 +103,10 @@ def linear_figures(design: Design, autopilot=None) -> dict:
         # margins from frequency-response data (as analysis.analyse_loop, coarser grid, no disk margin)
         L, _, _ = loop_transfer(v, flown, loop, full_model=True) if full else loop_transfer(v, sub, loop)
         w = loop_grid(L, ap.dt, 800)
-        mg = margins_from_response(frequency_response(L, w, ap.dt), w, ap.dt)
+        Lw = frequency_response(L, w, ap.dt)
+        mg = margins_from_response(Lw, w)
         if "disk_margin_min" in design.requirements:
-            mg["disk_margin"] = float(np.min(control.disk_margins(L, w)[0]))
+            mg["disk_margin"] = float(np.min(disk_margins_frd(Lw)[0]))
         for key in MARGINS:
             if key in mg:
                 out[key] = min(out.get(key, math.inf), mg[key])

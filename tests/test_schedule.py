@@ -271,7 +271,7 @@ def test_the_margins_resolve_the_roll_resonance():
     L = loop_transfer(d.vehicle(), ap.frozen(1.25), "heading", trim(d.vehicle(), 1.25, depth=ap.trim.x[8]), full_model=True)[0]
     dm = {}
     for label, w in (("plain", frequency_grid(h)), ("loop", loop_grid(L, h)), ("dense", frequency_grid(h, 20_000))):
-        dm[label] = margins_from_response(frequency_response(L, w, h), w, h)["delay_margin_s"]
+        dm[label] = margins_from_response(frequency_response(L, w, h), w)["delay_margin_s"]
     assert dm["loop"] == pytest.approx(dm["dense"], abs=1e-4) and abs(dm["plain"] - dm["dense"]) > 0.01, dm
     assert (
         design_margins(d, ap, plant_trim=trim(d.vehicle(), 1.25, depth=ap.trim.x[8])).loops["heading"].delay_margin_s

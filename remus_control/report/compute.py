@@ -38,7 +38,7 @@ def output_loop(L_parts: dict, out: str, w: np.ndarray, h: float) -> dict:
     """
     rest = sum(v for k, v in L_parts.items() if k != out)
     Lo = -L_parts[out] / (1 - rest)
-    m = margins_from_response(Lo, w, h)
+    m = margins_from_response(Lo, w)
     keys = ("gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s")
     return {**{k: m[k] for k in keys}, "response": Lo}
 
