@@ -291,26 +291,44 @@ def loop_grid(L: control.StateSpace, h: float, n: int = 2000, damping: float = 0
 
 
 def frequency_response(sys: control.StateSpace, w: np.ndarray, h: float) -> np.ndarray:
-    """Exact SISO response ``C (zI - A)^-1 B + D`` at ``z = exp(j w h)``, through an eigendecomposition."""
+    """SISO response ``C (zI - A)^-1 B + D`` at ``z = exp(j w h)``, to 1e-9 relative or better.
+
+    Through an eigendecomposition of ``A`` when that is accurate: it is checked against a
+    direct solve at :data:`_CHECKS` frequencies of the grid, and where they differ by more
+    than ``1e-10`` (relative; an H-infinity depth loop's eigenvectors, condition number
+    2e9, gave 3e-4 somewhere on its grid and 1.5e-7 at its disk margin's frequency) every
+    frequency is solved directly, stacked (LAPACK solves each alike: the same figures as one
+    call per frequency).
+    """
     A, B, C, D = sys.A, sys.B, sys.C, sys.D
     if A.shape[0] == 0:
         return np.full(len(w), complex(D[0, 0]))
+    z = np.exp(1j * np.asarray(w, float) * h)
     lam, V = np.linalg.eig(A)
     if np.linalg.cond(V) < 1e10:
         Bt = np.linalg.solve(V, B)[:, 0]
         Ct = (C @ V)[0]
-        z = np.exp(1j * w * h)
-        return (Ct * Bt / (z[:, None] - lam[None, :])).sum(axis=1) + D[0, 0]
-    # a nearly defective A: one solve of (zI - A) x = B per frequency, stacked (LAPACK solves each alike: the same
-    # figures as one call per frequency, 1.3x faster on the 20-31-state loops here), in blocks that keep the stack small
+        out = (Ct * Bt / (z[:, None] - lam[None, :])).sum(axis=1) + D[0, 0]
+        k = np.unique(np.linspace(0, len(z) - 1, _CHECKS).astype(int))
+        direct = _solved(A, B, C, D, z[k])
+        if np.all(np.abs(out[k] - direct) <= 1e-10 * np.maximum(np.abs(direct), 1.0)):
+            return out
+    return _solved(A, B, C, D, z)
+
+
+def _solved(A, B, C, D, z: np.ndarray) -> np.ndarray:
+    """``C (zI - A)^-1 B + D`` by one LU solve per ``z``, stacked in blocks that keep the stack small."""
     I = np.eye(A.shape[0])
-    z = np.exp(1j * w * h)
     out = np.empty(len(z), complex)
     for k in range(0, len(z), _BLOCK):
         zz = z[k : k + _BLOCK]
         x = np.linalg.solve(zz[:, None, None] * I - A, np.broadcast_to(B, (len(zz), *B.shape)))
         out[k : k + _BLOCK] = (C @ x + D)[:, 0, 0]
     return out
+
+
+#: Frequencies at which :func:`frequency_response` checks its eigendecomposition against a direct solve.
+_CHECKS = 24
 
 
 #: Frequencies per stacked solve in :func:`frequency_response` (a 60-state loop: 256 x 60 x 60 complex, 15 MB).

@@ -83,3 +83,25 @@ def test_a_shipped_loops_disk_margins_are_python_controls():
     for a in design_margins(d, d.build()).loops.values():
         _disk_same(a.L, a.Lw, a.w)
         assert a.disk_margin == float(np.min(disk_margins_frd(a.Lw)[0]))
+
+
+def _direct(L, w):
+    I = np.eye(L.nstates)
+    return np.array([(L.C @ np.linalg.solve(z * I - L.A, L.B) + L.D)[0, 0] for z in np.exp(1j * w * H)])
+
+
+def test_the_response_is_exact_where_the_eigenvectors_are_ill_conditioned():
+    """An eigendecomposition of a nearly defective A loses digits: on ``depth_hinf``'s depth loop (eigenvector
+    condition number 2e9) it was 5e-4 off somewhere on the grid and 1.5e-7 at the disk margin's frequency, and its
+    margins moved by 1e-5. The response is checked and, there, solved at every frequency."""
+    rng = np.random.default_rng(0)
+    J = np.array([[0.9, 1.0, 0.0], [0.0, 0.9, 1.0], [1e-9, 0.0, 0.9]])  # a perturbed Jordan block
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    synthetic = control.ss(Q @ J @ Q.T, rng.normal(size=(3, 1)), rng.normal(size=(1, 3)), [[0.0]], H)
+    assert np.linalg.cond(np.linalg.eig(synthetic.A)[1]) > 1e5
+    d = load_design(ROOT / "designs/depth_hinf.toml")
+    shipped = design_margins(d, d.build()).loops["depth"].L
+    for L in (synthetic, shipped):
+        w = loop_grid(L, H)
+        exact = _direct(L, w)
+        np.testing.assert_allclose(frequency_response(L, w, H), exact, rtol=1e-9, atol=1e-12)  # checked to 1e-10 at 24
