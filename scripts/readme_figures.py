@@ -220,6 +220,15 @@ def hinf_error_limit() -> None:
             f"ends {abs(tr.z[-1] - tr.z_ref[-1]):.3f} m off; Monte Carlo 200: "
             f"{sum(r['status'] in ('FAIL', 'ERROR') for r in mc)} failed"
         )
+    for q in (0.005, 0.01, 0.02, 0.05):  # what holds the dive off at neutral buoyancy: the filter's depth-rate model
+        edit = lambda t, q=q: re.sub(r"(?m)^estimator_depth_rate_noise_m_s = \S+", f"estimator_depth_rate_noise_m_s = {q}", t)  # noqa: E731
+        d = load_design(variant("depth_heading_hinf", edit))
+        sc = next(s for s in scenario_set(d, "default") if s.name == "neutral buoyancy")
+        m = fly(d, d.build_flown(), sc)["metrics"]
+        print(
+            f"  depth_heading_hinf filter depth-rate noise {q} m/s: neutral buoyancy depth error {m['depth_error_m']:.3f} m, "
+            f"fin limit cycle {m['fin_limit_cycle_deg']:.2f} deg"
+        )
 
 
 def offset_free() -> None:

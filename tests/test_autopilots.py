@@ -491,7 +491,8 @@ def test_hinf_depth_error_limit_leaves_its_conditionally_stable_loop_stable_in_t
     """``depth_heading_hinf``'s depth loop is only conditionally stable (at neutral buoyancy 4.6 dB less loop gain
     destabilises it), and limiting the depth error is less gain: with the error limited to 0.73 m (the LQR's figure,
     before) neutral buoyancy's 5 m dive swung the pitch +-50 deg with growing amplitude; limited to 2 m it stays within
-    15 deg and ends 0.13 m off (still beyond the 5 cm its requirement allows: the README says so)."""
+    15 deg and ends 0.13 m off (still beyond the 5 cm its requirement allows, held off by its filter's depth-rate model:
+    the README says so)."""
     from remus_control.campaign import fly_run
     from remus_control.scenarios import scenario_set
 
