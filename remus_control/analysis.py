@@ -291,11 +291,11 @@ def loop_grid(L: control.StateSpace, h: float, n: int = 2000, damping: float = 0
 
 
 def frequency_response(sys: control.StateSpace, w: np.ndarray, h: float) -> np.ndarray:
-    """SISO response ``C (zI - A)^-1 B + D`` at ``z = exp(j w h)``, to 1e-9 relative or better.
+    """SISO response ``C (zI - A)^-1 B + D`` at ``z = exp(j w h)``.
 
     Through an eigendecomposition of ``A`` when that is accurate: it is checked against a
     direct solve at :data:`_CHECKS` frequencies of the grid, and where they differ by more
-    than ``1e-10`` (relative; an H-infinity depth loop's eigenvectors, condition number
+    than ``1e-10 max(|L|, 1)`` (an H-infinity depth loop's eigenvectors, condition number
     2e9, gave 3e-4 somewhere on its grid and 1.5e-7 at its disk margin's frequency) every
     frequency is solved directly, stacked (LAPACK solves each alike: the same figures as one
     call per frequency).

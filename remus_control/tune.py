@@ -100,7 +100,7 @@ def linear_figures(design: Design, autopilot=None) -> dict:
         out[f"{loop}_overshoot_pct"] = f["overshoot_pct"]
         trim_fin = sub.trim.u[spec.fin_index]
         out["fin_angle_deg"] = max(out.get("fin_angle_deg", 0.0), float(np.degrees(np.max(np.abs(u + trim_fin)))))
-        # margins from frequency-response data (as analysis.analyse_loop, coarser grid, no disk margin)
+        # margins from frequency-response data (as analysis.analyse_loop, coarser grid; the disk margin only when required)
         L, _, _ = loop_transfer(v, flown, loop, full_model=True) if full else loop_transfer(v, sub, loop)
         w = loop_grid(L, ap.dt, 800)
         Lw = frequency_response(L, w, ap.dt)

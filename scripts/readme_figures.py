@@ -207,13 +207,17 @@ def _verdict_figures(name: str, label: str, path: Path, runs: int = 0) -> None:
     print(line)
 
 
+def _neutral_buoyancy(d):
+    """The default set's neutral-buoyancy run of design ``d``, flown (a RunResult)."""
+    return fly_run(d, d.build_flown(), next(s for s in scenario_set(d, "default") if s.name == "neutral buoyancy"))
+
+
 def hinf_error_limit() -> None:
     """depth_heading_hinf's depth error limit: neutral buoyancy's largest pitch and end error, and Monte Carlo 200."""
     for em in (0.73, 1.5, 2.0, 5.0):
         path = variant("depth_heading_hinf", lambda t, em=em: re.sub(r"(?m)^error_max_m = .*$", f"error_max_m = {em}", t))
         d = load_design(path)
-        sc = next(s for s in scenario_set(d, "default") if s.name == "neutral buoyancy")
-        tr = fly_run(d, d.build_flown(), sc).trajectory
+        tr = _neutral_buoyancy(d).trajectory
         mc = run_campaign(path, MonteCarlo(200, 0).draw(d, 0, 200), jobs=2)
         print(
             f"  depth_heading_hinf error_max_m {em}: neutral buoyancy pitch up to {np.abs(tr.deg('theta')).max():.1f} deg, "
@@ -222,9 +226,7 @@ def hinf_error_limit() -> None:
         )
     for q in (0.005, 0.01, 0.02, 0.05):  # what holds the dive off at neutral buoyancy: the filter's depth-rate model
         edit = lambda t, q=q: re.sub(r"(?m)^estimator_depth_rate_noise_m_s = \S+", f"estimator_depth_rate_noise_m_s = {q}", t)  # noqa: E731
-        d = load_design(variant("depth_heading_hinf", edit))
-        sc = next(s for s in scenario_set(d, "default") if s.name == "neutral buoyancy")
-        m = fly(d, d.build_flown(), sc)["metrics"]
+        m = _neutral_buoyancy(load_design(variant("depth_heading_hinf", edit))).metrics
         print(
             f"  depth_heading_hinf filter depth-rate noise {q} m/s: neutral buoyancy depth error {m['depth_error_m']:.3f} m, "
             f"fin limit cycle {m['fin_limit_cycle_deg']:.2f} deg"
