@@ -88,7 +88,8 @@ class Design:
         (:mod:`remus_control.autopilots.estimator`); ``"none"``: from the sensors.
     estimator_options : dict
         The filter's settings (keywords of ``Estimated``): ``fin_noise`` (rad), ``depth_rate_noise``
-        (m/s) and ``ground_referenced`` (states not fed to it: the DVL's, unless ``estimator_uses_dvl``).
+        (m/s), ``depth_rate_bias`` (m/s: a constant depth rate estimated, 0: none) and
+        ``ground_referenced`` (states not fed to it: the DVL's, unless ``estimator_uses_dvl``).
     schedule : tuple
         Scheduled speeds (m/s; ``[schedule] speeds_m_s``): the design is made at each one's
         trim and its gains interpolated on the measured surge speed (empty: one design).
@@ -438,11 +439,9 @@ def _from_dict(data: dict[str, Any], where: str, digest: str) -> Design:
     d.envelope = check_envelope(where, data.get("envelope", {}), d.speed)
     d.sensors = suite_from_table(where, data.get("sensors"), d.sample_time)
     d.estimator = method.estimator if top["estimator"] == "auto" else top["estimator"]
-    d.estimator_options = {
-        "fin_noise": top["estimator_fin_noise_deg"] * DEG,
-        "depth_rate_noise": top["estimator_depth_rate_noise_m_s"],
-        "ground_referenced": () if top["estimator_uses_dvl"] else GROUND_REFERENCED,
-    }
+    dvl = top["estimator_uses_dvl"]
+    d.estimator_options = dict(fin_noise=top["estimator_fin_noise_deg"] * DEG, ground_referenced=() if dvl else GROUND_REFERENCED)
+    d.estimator_options |= {k: top[f"estimator_{k}_m_s"] for k in ("depth_rate_noise", "depth_rate_bias")}
     d.schedule, d.authority_exponent, d.fin_weight_exponent = check_schedule(where, data.get("schedule"), d.speed)
     d.uncertainty = check_uncertainty(where, data.get("uncertainty", {}), d.envelope, d.sample_time, vehicle.B - vehicle.W)
     d.tune = check_tune(where, data.get("tune", {}), d.params)

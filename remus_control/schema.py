@@ -58,6 +58,7 @@ TOP = {
     "estimator_fin_noise_deg": ("float>", 0.0, 10.0, 1.0),
     "estimator_depth_rate_noise_m_s": ("float", 0.0, 1.0, 0.05),
     "estimator_uses_dvl": ("bool", None, None, False),
+    "estimator_depth_rate_bias_m_s": ("float", 0.0, 1.0, 0.0),  # depth: a constant depth rate estimated (0: none)
     "reference": ("table", None, None, None),
 }
 #: ``[reference]``: the depth command's reference model (autopilots/shaper.py); present = on.

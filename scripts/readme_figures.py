@@ -233,6 +233,23 @@ def hinf_error_limit() -> None:
         )
 
 
+def hinf_depth_rate_bias() -> None:
+    """depth_heading_hinf with its filter estimating a constant depth rate (``estimator_depth_rate_bias_m_s``):
+    neutral buoyancy's end error and fin limit cycle, and Monte Carlo 1000 (seed 0)."""
+    for b in (0.0, 0.0005, 0.001, 0.005):
+        edit = lambda t, b=b: t.replace("\nvehicle = ", f"\nestimator_depth_rate_bias_m_s = {b}\nvehicle = ", 1)  # noqa: E731
+        path = variant("depth_heading_hinf", edit)
+        d = load_design(path)
+        m = _neutral_buoyancy(d).metrics
+        mc = run_campaign(path, MonteCarlo(1000, 0), jobs=2)
+        judged = [r for r in mc if r["status"] != "INFEASIBLE"]
+        passed = sum(r["passed"] for r in judged)
+        print(
+            f"  depth_heading_hinf depth-rate bias {b} m/s: neutral buoyancy depth error {m['depth_error_m']:.3f} m, fin limit "
+            f"cycle {m['fin_limit_cycle_deg']:.2f} deg; Monte Carlo 1000 passed {passed} of {len(judged)}"
+        )
+
+
 def offset_free() -> None:
     """docs/nmpc.md and the README: the nonlinear MPC with and without its disturbance estimate and the filter's
     default depth-rate noise, on the DVL's sway or the filter's, at heading integral 0.2 or 0.3; the linear MPC's
@@ -481,6 +498,7 @@ def main() -> int:
     margins(variant("depth_heading_hinf", no_delay), "depth_heading_hinf, heading without the synthesis delay", midpoints=False)
     hinf_depth_binding()
     hinf_error_limit()
+    hinf_depth_rate_bias()
     _verdict_figures("depth_heading_hinf", "(shipped)", ROOT / "designs/depth_heading_hinf.toml", 200)  # its neutral buoyancy
 
     _verdict_figures("depth_heading_hinf", "with its own depth reference model", variant("depth_heading_hinf", own_shaping), 200)

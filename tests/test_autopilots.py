@@ -492,7 +492,8 @@ def test_hinf_depth_error_limit_leaves_its_conditionally_stable_loop_stable_in_t
     destabilises it), and limiting the depth error is less gain: with the error limited to 0.73 m (the LQR's figure,
     before) neutral buoyancy's 5 m dive swung the pitch +-50 deg with growing amplitude; limited to 2 m it stays within
     15 deg and ends 0.13 m off (still beyond the 5 cm its requirement allows, held off by its filter's depth-rate model:
-    the README says so)."""
+    the README says so). With the filter estimating a constant depth rate (``estimator_depth_rate_bias_m_s``) it ends
+    within 5 cm: not shipped, it costs Monte Carlo runs (README)."""
     from remus_control.campaign import fly_run
     from remus_control.scenarios import scenario_set
 
@@ -501,14 +502,18 @@ def test_hinf_depth_error_limit_leaves_its_conditionally_stable_loop_stable_in_t
     text, n = re.subn(r"(?m)^error_max_m = 2.0$", "error_max_m = 0.73", path.read_text())
     assert n == 1
     before.write_text(text)
+    biased = tmp_path / "biased" / "depth_heading_hinf.toml"  # its filter estimating a constant depth rate
+    biased.parent.mkdir()
+    biased.write_text(path.read_text().replace("\nvehicle = ", "\nestimator_depth_rate_bias_m_s = 0.0005\nvehicle = ", 1))
     flown = {}
-    for label, p in (("shipped", path), ("0.73 m", before)):
+    for label, p in (("shipped", path), ("0.73 m", before), ("bias", biased)):
         d = load_design(p)
         (sc,) = [s for s in scenario_set(d, "default") if s.name == "neutral buoyancy"]
         tr = fly_run(d, d.build_flown(), sc).trajectory
         flown[label] = (float(np.abs(tr.deg("theta")).max()), float(abs(tr.z[-1] - tr.z_ref[-1])))
     assert flown["shipped"][0] < 15.0 and flown["shipped"][1] < 0.2, flown
     assert flown["0.73 m"][0] > 45.0 and flown["0.73 m"][1] > 1.0, flown
+    assert flown["shipped"][1] > 0.1 and flown["bias"][1] < 0.05, flown  # the filter, not the law, held it off
 
 
 def test_hinf_heading_reference_model_keeps_the_misaligned_turn_within_its_overshoot(tmp_path):

@@ -87,6 +87,34 @@ def test_kalman_gain_equals_python_controls_dlqe():
     np.testing.assert_allclose(np.asarray(L), f["Phi"] @ K, rtol=1e-6, atol=1e-10)  # predictor gain = Phi K
 
 
+def test_a_depth_rate_bias_state_tracks_a_depth_rate_the_model_does_not_predict():
+    """A vehicle sinking at 5 cm/s at trim attitude (what a buoyancy other than the design's does): the filter that
+    trusts its model's depth rate (depth-rate noise 0.005 m/s, as the H-infinity designs have it) lags the pressure
+    sensor by centimetres for good; with ``depth_rate_bias`` its depth estimate converges onto the measurement and
+    the bias onto the sinking rate. The Riccati gain of the augmented model is python-control's ``dlqe`` too."""
+    d = load_design(DESIGNS / "depth_heading_hinf.toml")
+    trim = d.build(estimated=False).trim
+    dt, rate = d.sample_time, 0.05
+    lag = {}
+    for bias in (0.0, 0.001):
+        f = kalman_gains(d.vehicle(), trim, "depth", dt, REMUS_SUITE, np.radians(1.0), 0.005, depth_rate_bias=bias)
+        n, nb = len(f["states"]), len(f["biases"])
+        assert f["M"].shape == (n + nb, n) and f["biases"] == (("depth_rate_bias",) if bias else ())
+        Ca = np.hstack([f["C"], np.zeros((len(f["measured"]), nb))])
+        _, P, _ = control.dlqe(f["Phi"], np.eye(n + nb), Ca, f["Q"], f["R"])
+        np.testing.assert_allclose(f["M"], P @ Ca.T @ np.linalg.inv(Ca @ P @ Ca.T + f["R"]) @ f["C"], rtol=1e-6, atol=1e-10)
+        x, iz = np.zeros(n + nb), f["states"].index("z")
+        for k in range(1, 1201):  # 120 s
+            meas = np.zeros(n)
+            meas[iz] = rate * k * dt
+            x_pred = f["Phi"] @ x
+            x = x_pred + f["M"] @ (meas - x_pred[:n])
+        lag[bias] = meas[iz] - x[iz]
+        if bias:
+            assert abs(x[n] - rate) < 0.005 * rate, x[n]  # the bias is the sinking rate
+    assert lag[0.0] > 0.02 and abs(lag[0.001]) < 1e-4, lag
+
+
 def test_estimated_linear_model_is_the_jacobian_of_its_compiled_step():
     """linear() interconnects filter and law with python-control; the casadi step that flies is composed by hand.
     The two must be the same controller."""

@@ -31,6 +31,16 @@ vehicle slows by 0.2-0.3 m/s at 10-15 deg of pitch; without it the filter truste
 model's depth over the pressure sensor and held the vehicle 0.25 m off its command with
 neutral buoyancy), plus a small diagonal. With an LQR this is LQG.
 
+Biases (depth loop, off unless a design asks): the decoupled model's depth rate assumes the
+design's buoyancy; with another, its prediction is biased and the filter holds the vehicle
+off its command (``depth_heading_hinf``, which trusts its model's depth rate, ended a neutral-
+buoyancy dive 0.13 m off). ``depth_rate_bias`` adds a constant depth rate to the model's
+``z' = w - u0 theta``, a random walk of that standard deviation per sample (m/s), estimated
+with the states (an offset-free estimator in the sense of Pannocchia and Rawlings, 2003); the
+autopilot sees the estimated states only. Measured on ``depth_heading_hinf`` (README): it takes
+the neutral-buoyancy dive from 0.13 to 0.02 m off, and costs Monte Carlo runs (a constant bias
+is not what a dive's slowing does to the depth rate), so no shipped design turns it on.
+
 The filter is a casadi Function like the autopilots' steps, so a linear autopilot with
 its filter still runs inside the compiled closed loop; ``linear()`` is the filter and
 the autopilot interconnected (python-control), so margins are those of the loop with
@@ -78,6 +88,7 @@ def kalman_gains(
     fin_noise: float,
     depth_rate_noise: float = DEPTH_RATE_NOISE,
     ground_referenced: tuple = GROUND_REFERENCED,
+    depth_rate_bias: float = 0.0,
 ) -> dict:
     """One loop's filter (SI).
 
@@ -87,13 +98,17 @@ def kalman_gains(
         Standard deviation of the depth rate the model leaves out (m/s; depth loop).
     ground_referenced : tuple of str
         States whose sensor measures them over the ground: not measurements of the model's.
+    depth_rate_bias : float
+        Depth loop: standard deviation per sample of the random walk of a constant depth rate (m/s)
+        estimated with the states; 0: not estimated.
 
     Returns
     -------
     dict
-        ``Phi``, ``Gamma`` (the ZOH loop model), ``C`` (the measured rows), the correction
-        gain ``M`` (n, n: zero columns for the states not measured), the a-priori covariance
-        ``P``, ``R`` (of the measured rows), ``Q``, ``states`` and ``measured``.
+        ``Phi``, ``Gamma`` (the ZOH loop model, biases appended to its state), ``C`` (the measured
+        rows of the loop states), the correction gain ``M`` (n + biases, n: zero columns for the
+        states not measured), the a-priori covariance ``P``, ``R`` (of the measured rows), ``Q``,
+        ``states``, ``measured`` and ``biases`` (their names).
     """
     import control
 
@@ -108,9 +123,30 @@ def kalman_gains(
     Q = Gamma @ Gamma.T * fin_noise**2 + 1e-9 * np.eye(n)
     if "z" in spec.states:
         Q[spec.states.index("z"), spec.states.index("z")] += (depth_rate_noise * dt) ** 2
-    P = solve_discrete_are(Phi.T, C.T, Q, R)
-    M = P @ C.T @ np.linalg.inv(C @ P @ C.T + R) @ C
-    return {"Phi": Phi, "Gamma": Gamma, "C": C, "M": M, "P": P, "R": R, "Q": Q, "states": spec.states, "measured": measured}
+    columns, walks = [], []
+    if "z" in spec.states and depth_rate_bias > 0:
+        columns.append(("depth_rate_bias", dt * np.eye(n)[spec.states.index("z")]))
+        walks.append((depth_rate_bias * dt) ** 2)
+    nb = len(columns)
+    if nb:  # x_b' = x_b: each bias a random walk, entering through its column
+        Phi = np.block([[Phi, np.column_stack([c for _, c in columns])], [np.zeros((nb, n)), np.eye(nb)]])
+        Gamma = np.vstack([Gamma, np.zeros((nb, Gamma.shape[1]))])
+        Q = np.block([[Q, np.zeros((n, nb))], [np.zeros((nb, n)), np.diag(walks)]])
+    Ca = np.hstack([C, np.zeros((C.shape[0], nb))])
+    P = solve_discrete_are(Phi.T, Ca.T, Q, R)
+    M = P @ Ca.T @ np.linalg.inv(Ca @ P @ Ca.T + R) @ C
+    return {
+        "Phi": Phi,
+        "Gamma": Gamma,
+        "C": C,
+        "M": M,
+        "P": P,
+        "R": R,
+        "Q": Q,
+        "states": spec.states,
+        "measured": measured,
+        "biases": tuple(name for name, _ in columns),
+    }
 
 
 class Estimated(Wrapper):
@@ -132,7 +168,7 @@ class Estimated(Wrapper):
     filters : dict, optional
         Loop -> filter matrices (as :func:`kalman_gains` returns) to use instead of designing them.
     **options
-        ``depth_rate_noise`` and ``ground_referenced`` of :func:`kalman_gains`.
+        ``depth_rate_noise``, ``ground_referenced`` and ``depth_rate_bias`` of :func:`kalman_gains`.
     """
 
     def __init__(
@@ -163,19 +199,25 @@ class Estimated(Wrapper):
         }
         self.states = tuple(s for lp in self.estimated for s in LOOPS[lp].states)
         ne = len(self.states)
-        Phi, Gamma, M = np.zeros((ne, ne)), np.zeros((ne, len(FIN_NAMES))), np.zeros((ne, ne))
-        k = 0
+        # the filter's state: every loop's states, then every loop's biases (kalman_gains: appended to its own)
+        index, k, kb = {}, 0, ne
         for lp in self.estimated:
-            f, n = self.filters[lp], len(LOOPS[lp].states)
-            Phi[k : k + n, k : k + n], M[k : k + n, k : k + n] = f["Phi"], f["M"]
-            Gamma[k : k + n, LOOPS[lp].fin_index] = f["Gamma"][:, 0]
-            k += n
+            n, nb = len(LOOPS[lp].states), len(self.filters[lp].get("biases", ()))
+            index[lp] = list(range(k, k + n)) + list(range(kb, kb + nb))
+            k, kb = k + n, kb + nb
+        nx = kb
+        Phi, Gamma, M = np.zeros((nx, nx)), np.zeros((nx, len(FIN_NAMES))), np.zeros((nx, ne))
+        for lp in self.estimated:
+            f, rows = self.filters[lp], index[lp]
+            Phi[np.ix_(rows, rows)] = f["Phi"]
+            M[np.ix_(rows, rows[: len(LOOPS[lp].states)])] = f["M"]
+            Gamma[rows, LOOPS[lp].fin_index] = f["Gamma"][:, 0]
         x_trim = np.array([inner.trim.x[STATE_INDEX[s]] for s in self.states])
         u_trim = inner.trim_command()
         self.filter_layout = Layout(
-            ("Phi", ne * ne),
-            ("Gamma", ne * len(FIN_NAMES)),
-            ("M", ne * ne),
+            ("Phi", nx * nx),
+            ("Gamma", nx * len(FIN_NAMES)),
+            ("M", nx * ne),
             ("x_trim", ne),
             ("u_trim", len(FIN_NAMES)),
             "fin_limit",
@@ -188,8 +230,8 @@ class Estimated(Wrapper):
             u_trim=u_trim,
             fin_limit=inner.fin_limit,
         )
-        self.filter = _filter_function(self.states)
-        self.filter_x0 = np.concatenate([np.zeros(ne), u_trim])  # x_hat at trim, last command the trim fins
+        self.filter = _filter_function(self.states, nx - ne)
+        self.filter_x0 = np.concatenate([np.zeros(nx), u_trim])  # x_hat at trim, no bias, last command the trim fins
         if inner.casadi_step is not None:
             self._compose()
         else:
@@ -274,7 +316,7 @@ class Estimated(Wrapper):
                 ca.jacobian(y_hat, ca.vertcat(y, u)),
             ],
         )
-        A, B, C, D = (np.array(m) for m in J(self.filter_x0, self.trim.x, self.filter_x0[len(self.states) :]))
+        A, B, C, D = (np.array(m) for m in J(self.filter_x0, self.trim.x, self.filter_x0[-len(FIN_NAMES) :]))
         return control.ss(
             A,
             B,
@@ -331,17 +373,18 @@ class Estimated(Wrapper):
         )
 
 
-def _filter_function(states: tuple) -> ca.Function:
-    """``(xf, y, gains) -> (xf_next_estimate, y_hat)``: one current-estimator update; ``xf = [x_hat, u_prev]``."""
+def _filter_function(states: tuple, n_bias: int = 0) -> ca.Function:
+    """``(xf, y, gains) -> (xf_next_estimate, y_hat)``: one current-estimator update; ``xf = [x_hat, biases, u_prev]``."""
     ne, nu = len(states), len(FIN_NAMES)
-    layout = Layout(("Phi", ne * ne), ("Gamma", ne * nu), ("M", ne * ne), ("x_trim", ne), ("u_trim", nu), "fin_limit")
-    xf, y, g = ca.SX.sym("xf", ne + nu), ca.SX.sym("y", len(STATE_NAMES)), ca.SX.sym("gains", layout.size)
+    nx = ne + n_bias
+    layout = Layout(("Phi", nx * nx), ("Gamma", nx * nu), ("M", nx * ne), ("x_trim", ne), ("u_trim", nu), "fin_limit")
+    xf, y, g = ca.SX.sym("xf", nx + nu), ca.SX.sym("y", len(STATE_NAMES)), ca.SX.sym("gains", layout.size)
     k = layout.split(g)
-    Phi, Gamma, M = ca.reshape(k["Phi"], ne, ne), ca.reshape(k["Gamma"], ne, nu), ca.reshape(k["M"], ne, ne)
-    x_hat, u_prev = xf[:ne], xf[ne:]
+    Phi, Gamma, M = ca.reshape(k["Phi"], nx, nx), ca.reshape(k["Gamma"], nx, nu), ca.reshape(k["M"], nx, ne)
+    x_hat, u_prev = xf[:nx], xf[nx:]
     x_pred = Phi @ x_hat + Gamma @ (u_prev - k["u_trim"])
     meas = ca.vertcat(*[y[STATE_INDEX[s]] for s in states]) - k["x_trim"]
-    innovation = meas - x_pred
+    innovation = meas - x_pred[:ne]
     innovation = ca.vertcat(*[wrap(innovation[i]) if s == "psi" else innovation[i] for i, s in enumerate(states)])
     x_new = x_pred + M @ innovation
     est = {s: x_new[i] + k["x_trim"][i] for i, s in enumerate(states)}
