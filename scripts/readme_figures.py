@@ -250,6 +250,52 @@ def hinf_depth_rate_bias() -> None:
         )
 
 
+def nmpc_margin_search(evaluations: int = 120) -> None:
+    """docs/nmpc.md: the Nelder-Mead search of depth_heading_nmpc's weights for its largest worst margin over the envelope
+    speeds, each normalised by its requirement, from the weights before this release with the roll rate not fed back
+    (about 5 s an evaluation; not run by main())."""
+    from scipy.optimize import minimize
+
+    start = {"S": 50.0, "Rd": 1.0, "Rh": 1.0, "Qpsi": 10.0, "Qr": 60.0, "Qq": 40.0, "Qth": 5.0, "ed": 4.0, "eh": 2.0}
+    keys, seen = list(start), []
+
+    def edit(p):
+        subs = [
+            (r"(?m)^Q = \[1\.5, 5\.0, [^\]]*\]", f"Q = [1.5, 5.0, {p['Qq']:.4g}, {p['Qth']:.4g}, 0.05]"),
+            (r"(?m)^R = \S+\nS = \S+", f"R = {p['Rd']:.4g}\nS = {p['S']:.4g}"),
+            (r"(?m)^fin_weight_exponent = \S+(\s+# the stern)", f"fin_weight_exponent = {p['ed']:.3g}\\1"),
+            (r"(?m)^Q = \[[^\]]*\](\s+# psi)", f"Q = [{p['Qpsi']:.4g}, 0.1, {p['Qr']:.4g}, 0.3]\\1"),
+            (r"(?m)^R = \S+(\nfin_weight_exponent = \S+\s+# the rudder)", f"R = {p['Rh']:.4g}\\1"),
+            (r"(?m)^fin_weight_exponent = \S+(\s+# the rudder)", f"fin_weight_exponent = {p['eh']:.3g}\\1"),
+        ]
+
+        def apply(text):
+            for pattern, new in subs:
+                text, n = re.subn(pattern, new, text)
+                assert n == 1, pattern
+            return text
+
+        return apply
+
+    def worst(z):
+        p = {k: start[k] + 4 * v if k in ("ed", "eh") else start[k] * math.exp(v) for k, v in zip(keys, z)}
+        p["ed"], p["eh"] = max(p["ed"], 0.0), max(p["eh"], 0.0)
+        d = load_design(variant("depth_heading_nmpc", edit(p)))
+        ap = d.build()
+        low = math.inf
+        for s in d.envelope_speeds():
+            m = design_margins(d, ap, plant_trim=trim(d.vehicle(), s, depth=ap.trim.x[STATE_INDEX["z"]]))
+            for a in m.loops.values():
+                low = min(low, a.gain_margin_db / 6.0, a.phase_margin_deg / 45.0, a.delay_margin_s / 0.2)
+        seen.append((low, p))
+        print(f"  nmpc search {len(seen)}: worst normalised margin {low:.3f} {p}")
+        return -low
+
+    simplex = np.vstack([np.zeros(len(keys)), -0.5 * np.eye(len(keys))])
+    minimize(worst, np.zeros(len(keys)), method="Nelder-Mead", options={"maxfev": evaluations, "initial_simplex": simplex})
+    print(f"  nmpc search best: {max(seen, key=lambda r: r[0])}")
+
+
 def offset_free() -> None:
     """docs/nmpc.md and the README: the nonlinear MPC with and without its disturbance estimate and the filter's
     default depth-rate noise, on the DVL's sway or the filter's, at heading integral 0.2 or 0.3; the linear MPC's

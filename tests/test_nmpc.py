@@ -16,7 +16,8 @@ from remus_control.designs import load_design
 from remus_control.errors import DesignError
 from remus_control.loops import FIN_NAMES, REFERENCE_NAMES
 from remus_control.manoeuvre import check_design, design_margins, run_manoeuvre
-from remus_control.model import STATE_NAMES
+from remus_control.model import STATE_INDEX, STATE_NAMES
+from remus_control.trim import trim
 
 ROOT = Path(__file__).resolve().parents[1]
 NMPC = ROOT / "designs/depth_heading_nmpc.toml"
@@ -163,7 +164,8 @@ def test_design_manoeuvre_holds_the_hard_limits_and_its_requirements():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="the depth disturbance estimate costs phase: depth PM 41.4 deg at 1.5 m/s (46.0 without it), required 45",
+    reason="the depth disturbance estimate costs phase: depth PM 42.7 deg at 1.5 m/s (41.4 before the weights of docs/nmpc.md, "
+    "46.0 without the estimate), required 45",
 )
 def test_nmpc_depth_phase_margin_meets_its_requirement_at_the_design_speed():
     d = load_design(NMPC)
@@ -173,8 +175,8 @@ def test_nmpc_depth_phase_margin_meets_its_requirement_at_the_design_speed():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="the roll mode (4.93 rad/s, damping ratio 0.005) lifts the heading loop gain to 1.10 at 1.5 m/s: a second "
-    "crossover there with the phase short, heading PM 36.2 deg and delay margin 0.128 s at 1.5 m/s (README)",
+    reason="heading PM 43.9 deg at 1.5 m/s, required 45 (delay margin 0.307 s): the weights of docs/nmpc.md trade its phase "
+    "against the delay margin at 2.5 m/s (0.184 s); before them, with the roll rate fed back, 36.2 deg and 0.128 s",
 )
 def test_nmpc_heading_margins_meet_their_requirements_at_the_design_speed():
     d = load_design(NMPC)
@@ -182,6 +184,33 @@ def test_nmpc_heading_margins_meet_their_requirements_at_the_design_speed():
     assert (
         a.phase_margin_deg >= d.requirements["phase_margin_deg_min"] and a.delay_margin_s >= d.requirements["delay_margin_s_min"]
     )
+
+
+def test_without_roll_rate_feedback_the_heading_crossover_leaves_the_roll_mode(tmp_path):
+    """Started from the AHRS's roll rate, the prediction turns roll into yaw and the heading loop crosses 1 on the barely
+    damped roll mode (4.93 rad/s), its delay margin below the two sample times required; from the trim's roll rate (as
+    shipped) it crosses near 2.5 rad/s with three times the delay margin, the depth loop untouched."""
+    fed = load_design(_variant(tmp_path, "roll_rate_feedback = false", "roll_rate_feedback = true"))
+    shipped = load_design(NMPC)
+    a, b = (design_margins(d, d.build()).loops for d in (shipped, fed))
+    assert a["heading"].gain_crossover_rad_s < 3.0 and a["heading"].delay_margin_s > 0.25, a["heading"]
+    assert 4.8 < b["heading"].gain_crossover_rad_s < 5.1 and b["heading"].delay_margin_s < 0.2, b["heading"]
+    assert a["depth"].delay_margin_s == pytest.approx(b["depth"].delay_margin_s, rel=0.02)
+
+
+def test_fin_weights_that_follow_the_measured_speed_hold_the_depth_crossover_down_at_speed(tmp_path):
+    """The stern-plane weight times (u / 1.5)^5 on the measured speed (shipped): at 2.5 m/s the law's depth crossover is
+    lower and its delay margin larger than with the fixed weight; at the design speed the law is the same."""
+    fixed = load_design(_variant(tmp_path, "fin_weight_exponent = 5.0", "fin_weight_exponent = 0.0"))
+    shipped = load_design(NMPC)
+    out = {}
+    for label, d in (("shipped", shipped), ("fixed", fixed)):
+        ap = d.build()
+        fast = trim(d.vehicle(), 2.5, depth=ap.trim.x[STATE_INDEX["z"]])
+        out[label] = (design_margins(d, ap).loops["depth"], design_margins(d, ap, plant_trim=fast).loops["depth"])
+    assert out["shipped"][0].delay_margin_s == pytest.approx(out["fixed"][0].delay_margin_s, rel=1e-9)
+    assert out["shipped"][1].gain_crossover_rad_s < out["fixed"][1].gain_crossover_rad_s - 0.1, out
+    assert out["shipped"][1].delay_margin_s > out["fixed"][1].delay_margin_s + 0.01, out
 
 
 def test_the_sparse_iteration_does_not_export_and_says_why(tmp_path, capsys):

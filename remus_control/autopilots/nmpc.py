@@ -85,6 +85,8 @@ class NMPCAutopilot(Autopilot):
     def __init__(self, trim, dt: float, fin_limit: float, *, vehicle, settings: NMPCSettings, thrust, where="NMPC"):
         super().__init__(trim, dt, fin_limit)
         self.s, self.vehicle, self.where = settings, vehicle, where
+        #: the predicted states the law starts from as measured (the others from their trim value)
+        self.fed_back = tuple(n for n in PREDICTED if n != "p" or settings.roll_rate_feedback)
         self.declared = NMPCMethod.parameters["depth"] + NMPCMethod.parameters["heading"]
         self.table_u, self.table_X = thrust
         if len(self.table_u) < 2:
@@ -138,6 +140,8 @@ class NMPCAutopilot(Autopilot):
         t = self.trim.x
         i = {n: k for k, n in enumerate(PREDICTED + INTEGRALS)}
         Qd, Qh, R = s.Q_depth, s.Q_heading, s.R
+        ratio = x0[i["u"]] / t[STATE_INDEX["u"]]  # the fin weights scale with the measured speed over the trim's
+        Rw = [r * ratio**e if e else r for r, e in zip(R, s.fin_weight_exponent)]
         J, g, lbg, ubg = 0, [X[:, 0] - x0], [0.0] * nx, [0.0] * nx
         self.eq_rows = list(range(nx))  # the equality rows (initial state, shooting gaps): linear() keeps these
         for k in range(N):
@@ -162,7 +166,7 @@ class NMPCAutopilot(Autopilot):
             Jk += Qh[0] * e_psi**2 + Qh[1] * (xk[i["v"]] - t[STATE_INDEX["v"]]) ** 2 + Qh[2] * xk[i["r"]] ** 2
             Jk += Qh[3] * xk[i["int_psi"]] ** 2
             J += Jk * (s.terminal_weight if k == N - 1 else 1.0)  # the last node stands for the tail beyond the horizon
-            J += R[0] * (uk[0] - self.u_trim[0]) ** 2 + R[1] * (uk[1] - self.u_trim[1]) ** 2 + s.S * ca.sumsqr(du)
+            J += Rw[0] * (uk[0] - self.u_trim[0]) ** 2 + Rw[1] * (uk[1] - self.u_trim[1]) ** 2 + s.S * ca.sumsqr(du)
             J += s.soft_weight * (slack[k] ** 2 + slack[k])
         self.w_sym = ca.vertcat(ca.vec(X), ca.vec(U), slack)
         self.par_sym, self.cost, self.constraints = par, J, ca.vertcat(*g)
@@ -212,7 +216,8 @@ class NMPCAutopilot(Autopilot):
         e_z, e_psi = z - ref[0], wrap(psi - ref[1])
         z_ref = z - ca.fmin(ca.fmax(e_z, -s.error_max_z), s.error_max_z)
         psi_ref = psi - ca.fmin(ca.fmax(e_psi, -s.error_max_psi), s.error_max_psi)
-        x0 = ca.vertcat(*[y[STATE_INDEX[n]] for n in PREDICTED], held[:ni])
+        fed = [y[STATE_INDEX[n]] if n in self.fed_back else self.trim.x[STATE_INDEX[n]] for n in PREDICTED]
+        x0 = ca.vertcat(*fed, held[:ni])
         thrust = piecewise_linear(y[STATE_INDEX["u"]], self.table_u, self.table_X)
         # the disturbance estimate: the rates the last sample's prediction missed, a fraction per sample
         dist = ca.vertcat(
@@ -406,6 +411,8 @@ class NMPCMethod(Method):
             terminal_weight=d["terminal_weight"],
             steps_per_interval=d["steps_per_interval"],
             disturbance_gain=(d["disturbance_gain"], h["disturbance_gain"]),
+            fin_weight_exponent=(d["fin_weight_exponent"], h["fin_weight_exponent"]),
+            roll_rate_feedback=h["roll_rate_feedback"],
         )
         table = thrust_table(setup.vehicle, trim, np.arange(0.75, 3.01, 0.25))
         return NMPCAutopilot(

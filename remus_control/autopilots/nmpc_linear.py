@@ -2,8 +2,11 @@
 
 The sensitivity of the first fin move of the equality-constrained Gauss-Newton QP to the
 parameters (measured state, references, integrals, last command, the thrust of the
-measured speed), from its KKT system at the trim guess (exact there: the cost gradient's
-dependence on the parameters is linear and the multipliers' curvature is not in the QP).
+measured speed), from its KKT system at the trim guess: the QP's step and multipliers
+there are solved for, and the parameters' effect on the whole KKT residual (gradient,
+Hessian times the step, constraint Jacobian times the multipliers) is differentiated, so it
+is exact where the step is not zero too (another speed's trim, where the fin weights, a
+function of the measured speed, pull the fins towards the design trim's).
 """
 
 from __future__ import annotations
@@ -24,8 +27,10 @@ __all__ = ["kkt_function", "linear_law"]
 
 
 def kkt_function(ap) -> ca.Function:
-    """``(w, par) -> (H, G_eq, d grad/d par, d g_eq/d par)`` of the equality-constrained QP, built once
-    (in ``ap.cache``, shared by the copies ``NMPCAutopilot.frozen`` makes: it does not depend on the trim)."""
+    """``(w, par, dw, lam) -> (H, G_eq, grad, g_eq, d r1/d par, d r2/d par)`` of the equality-constrained QP about
+    the guess ``w``, with ``r1 = H dw + grad + G_eq' lam`` and ``r2 = G_eq dw + g_eq`` its KKT residual at the step
+    ``dw`` and multipliers ``lam``; built once (in ``ap.cache``, shared by the copies ``NMPCAutopilot.frozen``
+    makes: it does not depend on the trim)."""
     if "kkt" not in ap.cache:
         nu, N, nd = ap.nu, ap.N, ap.n_dyn
         w_full = ap.w_sym
@@ -35,8 +40,11 @@ def kkt_function(ap) -> ca.Function:
         g_eq = ca.substitute(ap.constraints, w_full[nd + nu * N :], slack0)[ap.eq_rows]
         grad = ca.gradient(J, keep)
         jac = ca.jacobian
-        outs = [ca.hessian(J, keep)[0], jac(g_eq, keep), jac(grad, ap.par_sym), jac(g_eq, ap.par_sym)]
-        ap.cache["kkt"] = ca.Function("kkt", [keep, ap.par_sym], outs)
+        H, G = ca.hessian(J, keep)[0], jac(g_eq, keep)
+        dw, lam = ca.SX.sym("dw", keep.numel()), ca.SX.sym("lam", g_eq.numel())
+        r1, r2 = ca.mtimes(H, dw) + grad + ca.mtimes(G.T, lam), ca.mtimes(G, dw) + g_eq
+        outs = [H, G, grad, g_eq, jac(r1, ap.par_sym), jac(r2, ap.par_sym)]
+        ap.cache["kkt"] = ca.Function("kkt", [keep, ap.par_sym, dw, lam], outs)
     return ap.cache["kkt"]
 
 
@@ -72,17 +80,19 @@ def linear_law(ap) -> control.StateSpace:
     thrust = ap.thrust(ap.trim.x[STATE_INDEX["u"]])
     refs0 = [ap.trim.x[STATE_INDEX["z"]], ap.trim.x[STATE_INDEX["psi"]]]
     par0 = ap.par_layout.pack(x0=w0[:nx], last=fins, refs=refs0, thrust=thrust, d=np.zeros(len(DISTURBED)))
-    H, G, Jwp, Gp = (np.array(m) for m in fun(w0, par0))
+    H, G, grad, g_eq, _, _ = (np.array(m) for m in fun(w0, par0, np.zeros(len(w0)), np.zeros(fun.size1_in(3))))
     m = G.shape[0]
     K = np.block([[H, G.T], [G, np.zeros((m, m))]])
-    sens = -np.linalg.solve(K, np.vstack([Jwp, Gp]))[: len(w0)]  # dw / dpar
+    step = -np.linalg.solve(K, np.concatenate([grad.ravel(), g_eq.ravel()]))  # the QP's step and multipliers there
+    *_, R1p, R2p = (np.array(m) for m in fun(w0, par0, step[: len(w0)], step[len(w0) :]))
+    sens = -np.linalg.solve(K, np.vstack([R1p, R2p]))[: len(w0)]  # dw / dpar
     Ku = sens[nd : nd + nu]  # the first move, (2, npar)
     dX_du = piecewise_linear_slope(float(ap.trim.x[STATE_INDEX["u"]]), ap.table_u, ap.table_X)
     nref, ny, ni = len(REFERENCE_NAMES), len(STATE_NAMES), len(INTEGRALS)
     npred = len(PREDICTED)
     P = np.zeros((npred, nref + ny))  # the predicted states from the input vector [refs; y]
     for k, name in enumerate(PREDICTED):
-        P[k, nref + STATE_INDEX[name]] = 1.0
+        P[k, nref + STATE_INDEX[name]] = 1.0 if name in ap.fed_back else 0.0  # the others start at their trim
     Tu = np.zeros((1, nref + ny))  # the thrust of the measured speed
     Tu[0, nref + STATE_INDEX["u"]] = dX_du
     # the disturbance channels that are on: estimate d_k = d_k-1 + M (y_n - predicted_n)

@@ -42,6 +42,12 @@ class NMPCSettings:
     #: fraction of the prediction's one-sample error in (w, q) and (v, r) taken into the disturbance estimate per
     #: sample (0: no estimate)
     disturbance_gain: tuple = (0.0, 0.0)
+    #: the fin weights times (u / u_trim)^these (stern plane, rudder; u the measured surge speed): the fin's force
+    #: grows with u^2, so fixed weights make the loop's crossover climb with speed (0: fixed weights)
+    fin_weight_exponent: tuple = (0.0, 0.0)
+    #: the prediction starts from the measured roll rate (False: from the trim's): fed back, it put the heading
+    #: loop's crossover on the barely damped roll mode (4.9 rad/s; docs/nmpc.md)
+    roll_rate_feedback: bool = True
 
     def estimate_gain(self, rate: str) -> float:
         """The ``disturbance_gain`` of the loop a disturbed rate belongs to (w, q: depth; v, r: heading)."""
@@ -59,6 +65,7 @@ NMPC_PARAMS = {
         Param("error_max_m", "float", 0.1, 1000.0, 2.0, attr="error_max_z", doc="depth error the prediction is given at most"),
         Param("integral_band_m", "float", 0.0, 100.0, 1.0, attr="band_z", doc="integrate only within this depth error"),
         Param("disturbance_gain", "float", 0.0, 1.0, 0.0, doc="share of the prediction's w, q error estimated per sample"),
+        Param("fin_weight_exponent", "float", 0.0, 20.0, 0.0, doc="stern-plane weight times (u / trim speed)^this, u measured"),
         Param("terminal_weight", "float", 1.0, 1e4, 1.0, doc="state cost of the last node, times this"),
         Param("steps_per_interval", "int", 1, 10, 1, doc="samples per prediction interval (a longer horizon, same size)"),
         Param(
@@ -76,5 +83,7 @@ NMPC_PARAMS = {
         Param("error_max_deg", "float", 1.0, 180.0, 30.0, DEG, "error_max_psi", "heading error the prediction is given at most"),
         Param("integral_band_deg", "float", 0.0, 180.0, 5.0, DEG, "band_psi", "integrate only within this heading error"),
         Param("disturbance_gain", "float", 0.0, 1.0, 0.0, doc="share of the prediction's v, r error estimated per sample"),
+        Param("fin_weight_exponent", "float", 0.0, 20.0, 0.0, doc="rudder weight times (u / trim speed)^this, u measured"),
+        Param("roll_rate_feedback", "bool", None, None, True, doc="the prediction starts from the measured roll rate"),
     ),
 }
