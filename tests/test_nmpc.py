@@ -175,8 +175,8 @@ def test_nmpc_depth_phase_margin_meets_its_requirement_at_the_design_speed():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="heading PM 43.9 deg at 1.5 m/s, required 45 (delay margin 0.307 s): the weights of docs/nmpc.md trade its phase "
-    "against the delay margin at 2.5 m/s (0.184 s); before them, with the roll rate fed back, 36.2 deg and 0.128 s",
+    reason="heading PM 43.5 deg at 1.5 m/s, required 45 (delay margin 0.302 s): the weights of docs/nmpc.md trade its phase "
+    "against the delay margin at 2.5 m/s (0.182 s); before them, with the roll rate fed back, 36.2 deg and 0.128 s",
 )
 def test_nmpc_heading_margins_meet_their_requirements_at_the_design_speed():
     d = load_design(NMPC)

@@ -46,12 +46,13 @@ def test_the_scheduled_mpc_monte_carlo_holds_what_this_release_reached():
 
 
 def test_the_nonlinear_mpc_monte_carlo_holds_what_this_release_reached():
-    """A guard, not the target: 100 runs, seed 0: 0.745 (70 of 94 judged) since its roll rate is not fed back and its
-    fin weights follow the speed (docs/nmpc.md; 0.468 before, 0.426 before its dive thrust, 0.03 of 200 before its
+    """A guard, not the target: 100 runs, seed 0: 0.862 (81 of 94 judged) since its roll rate is not fed back, its fin
+    weights follow the speed and its heading integral weight is 0.8 (docs/nmpc.md; 0.745 with 0.3, 0.468 before those,
+    0.426 before its dive thrust, 0.03 of 200 before its
     disturbance estimate, its filter's default depth-rate noise, the filter's sway instead of the DVL's and a heading
     integral of 0.3). Most of what is left: rudder misalignments its heading integral trims out too slowly."""
     s = monte_carlo("depth_heading_nmpc", 100).summary()
-    assert s["pass_rate"] >= 0.70, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
+    assert s["pass_rate"] >= 0.80, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
 
 
 @pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid", "depth_heading_mpc"])
