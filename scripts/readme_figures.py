@@ -192,6 +192,17 @@ def _sub(old: str, new: str):
     return edit
 
 
+def _chain(*edits):
+    """The edits applied in turn."""
+
+    def edit(text: str) -> str:
+        for e in edits:
+            text = e(text)
+        return text
+
+    return edit
+
+
 def _verdict_figures(name: str, label: str, path: Path, runs: int = 0) -> None:
     """Default-set count, the margins at the design speed, neutral buoyancy's end error (and a Monte Carlo count)."""
     d = load_design(path)
@@ -301,12 +312,23 @@ def offset_free() -> None:
     default depth-rate noise, on the DVL's sway or the filter's, at heading integral 0.2 or 0.3; the linear MPC's
     filter at 0 or the default depth-rate noise."""
     name = "depth_heading_nmpc"
+    # the figures below were measured with its weights before the roll rate stopped being fed back (docs/nmpc.md)
+    before = [
+        ("Q = [1.5, 5.0, 42.5, 3.34, 0.05]", "Q = [1.5, 5.0, 40.0, 5.0, 0.05]"),
+        ("R = 1.18\nS = 45.3", "R = 1.0\nS = 50.0"),
+        ("fin_weight_exponent = 5.0 ", "fin_weight_exponent = 0.0 "),
+        ("Q = [7.86, 0.1, 40.9, 0.8]", "Q = [10.0, 0.1, 60.0, 0.3]"),
+        ("R = 0.856", "R = 1.0"),
+        ("fin_weight_exponent = 1.36", "fin_weight_exponent = 0.0"),
+        ("roll_rate_feedback = false", "roll_rate_feedback = true"),
+    ]
+    earlier = _chain(*(_sub(a, b) for a, b in before))
     no_gain = _sub("disturbance_gain = 0.05 ", "disturbance_gain = 0.0 ")
     trusting = _sub("vehicle = ", "estimator_depth_rate_noise_m_s = 0.0\nvehicle = ")  # the previous release's filter
     dvl = _sub("estimator_uses_dvl = false", "estimator_uses_dvl = true")
     sway = _sub("Q = [10.0, 0.1, 60.0, 0.3]", "Q = [10.0, 1.0, 60.0, 0.3]")
     slow = _sub("Q = [10.0, 0.1, 60.0, 0.3]", "Q = [10.0, 0.1, 60.0, 0.2]")
-    level = _sub("dive_thrust = 1.0", "dive_thrust = 0.0")  # the offset-free figures were made before the dive thrust
+    level = _chain(earlier, _sub("dive_thrust = 1.0", "dive_thrust = 0.0"))  # made before the dive thrust
     cases = [  # (label, edit of the shipped file or None, Monte Carlo runs): variant() reuses one file, so made in turn
         ("(shipped)", None, 200),
         ("without the dive thrust", level, 200),
