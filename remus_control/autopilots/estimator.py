@@ -123,15 +123,13 @@ def kalman_gains(
     Q = Gamma @ Gamma.T * fin_noise**2 + 1e-9 * np.eye(n)
     if "z" in spec.states:
         Q[spec.states.index("z"), spec.states.index("z")] += (depth_rate_noise * dt) ** 2
-    columns, walks = [], []
-    if "z" in spec.states and depth_rate_bias > 0:
-        columns.append(("depth_rate_bias", dt * np.eye(n)[spec.states.index("z")]))
-        walks.append((depth_rate_bias * dt) ** 2)
-    nb = len(columns)
-    if nb:  # x_b' = x_b: each bias a random walk, entering through its column
-        Phi = np.block([[Phi, np.column_stack([c for _, c in columns])], [np.zeros((nb, n)), np.eye(nb)]])
-        Gamma = np.vstack([Gamma, np.zeros((nb, Gamma.shape[1]))])
-        Q = np.block([[Q, np.zeros((n, nb))], [np.zeros((nb, n)), np.diag(walks)]])
+    biases = ("depth_rate_bias",) if "z" in spec.states and depth_rate_bias > 0 else ()
+    nb = len(biases)
+    if nb:  # b' = b, a random walk; z' += b
+        rate = dt * np.eye(n)[:, [spec.states.index("z")]]
+        Phi = np.block([[Phi, rate], [np.zeros((1, n)), np.eye(1)]])
+        Gamma = np.vstack([Gamma, np.zeros((1, Gamma.shape[1]))])
+        Q = np.block([[Q, np.zeros((n, 1))], [np.zeros((1, n)), np.eye(1) * (depth_rate_bias * dt) ** 2]])
     Ca = np.hstack([C, np.zeros((C.shape[0], nb))])
     P = solve_discrete_are(Phi.T, Ca.T, Q, R)
     M = P @ Ca.T @ np.linalg.inv(Ca @ P @ Ca.T + R) @ C
@@ -145,7 +143,7 @@ def kalman_gains(
         "Q": Q,
         "states": spec.states,
         "measured": measured,
-        "biases": tuple(name for name, _ in columns),
+        "biases": biases,
     }
 
 
@@ -202,7 +200,7 @@ class Estimated(Wrapper):
         # the filter's state: every loop's states, then every loop's biases (kalman_gains: appended to its own)
         index, k, kb = {}, 0, ne
         for lp in self.estimated:
-            n, nb = len(LOOPS[lp].states), len(self.filters[lp].get("biases", ()))
+            n, nb = len(LOOPS[lp].states), len(self.filters[lp]["biases"])
             index[lp] = list(range(k, k + n)) + list(range(kb, kb + nb))
             k, kb = k + n, kb + nb
         nx = kb

@@ -26,11 +26,11 @@ if TYPE_CHECKING:  # python-control costs ~1 s to import: it is imported where a
 __all__ = ["kkt_function", "linear_law"]
 
 
-def kkt_function(ap) -> ca.Function:
-    """``(w, par, dw, lam) -> (H, G_eq, grad, g_eq, d r1/d par, d r2/d par)`` of the equality-constrained QP about
-    the guess ``w``, with ``r1 = H dw + grad + G_eq' lam`` and ``r2 = G_eq dw + g_eq`` its KKT residual at the step
-    ``dw`` and multipliers ``lam``; built once (in ``ap.cache``, shared by the copies ``NMPCAutopilot.frozen``
-    makes: it does not depend on the trim)."""
+def kkt_function(ap) -> tuple[ca.Function, ca.Function]:
+    """The equality-constrained QP about the guess ``w``: ``(w, par) -> (H, G_eq, grad, g_eq)``, and
+    ``(w, par, dw, lam) -> (d r1/d par, d r2/d par)`` of its KKT residual ``r1 = H dw + grad + G_eq' lam``,
+    ``r2 = G_eq dw + g_eq`` at the step ``dw`` and multipliers ``lam``; built once (in ``ap.cache``, shared by the
+    copies ``NMPCAutopilot.frozen`` makes: they do not depend on the trim)."""
     if "kkt" not in ap.cache:
         nu, N, nd = ap.nu, ap.N, ap.n_dyn
         w_full = ap.w_sym
@@ -43,8 +43,10 @@ def kkt_function(ap) -> ca.Function:
         H, G = ca.hessian(J, keep)[0], jac(g_eq, keep)
         dw, lam = ca.SX.sym("dw", keep.numel()), ca.SX.sym("lam", g_eq.numel())
         r1, r2 = ca.mtimes(H, dw) + grad + ca.mtimes(G.T, lam), ca.mtimes(G, dw) + g_eq
-        outs = [H, G, grad, g_eq, jac(r1, ap.par_sym), jac(r2, ap.par_sym)]
-        ap.cache["kkt"] = ca.Function("kkt", [keep, ap.par_sym, dw, lam], outs)
+        ap.cache["kkt"] = (
+            ca.Function("kkt", [keep, ap.par_sym], [H, G, grad, g_eq]),
+            ca.Function("kkt_par", [keep, ap.par_sym, dw, lam], [jac(r1, ap.par_sym), jac(r2, ap.par_sym)]),
+        )
     return ap.cache["kkt"]
 
 
@@ -72,7 +74,7 @@ def linear_law(ap) -> control.StateSpace:
     import control
 
     nx, nu, N, nd = ap.nx, ap.nu, ap.N, ap.n_dyn
-    fun = kkt_function(ap)
+    qp, residual_par = kkt_function(ap)
     fins = np.array([ap.trim.u[INPUT_INDEX[f]] for f in FIN_NAMES])
     x_pred = np.array([ap.trim.x[STATE_INDEX[n]] for n in PREDICTED])
     xt = np.concatenate([x_pred, np.zeros(len(INTEGRALS))])
@@ -80,11 +82,11 @@ def linear_law(ap) -> control.StateSpace:
     thrust = ap.thrust(ap.trim.x[STATE_INDEX["u"]])
     refs0 = [ap.trim.x[STATE_INDEX["z"]], ap.trim.x[STATE_INDEX["psi"]]]
     par0 = ap.par_layout.pack(x0=w0[:nx], last=fins, refs=refs0, thrust=thrust, d=np.zeros(len(DISTURBED)))
-    H, G, grad, g_eq, _, _ = (np.array(m) for m in fun(w0, par0, np.zeros(len(w0)), np.zeros(fun.size1_in(3))))
+    H, G, grad, g_eq = (np.array(m) for m in qp(w0, par0))
     m = G.shape[0]
     K = np.block([[H, G.T], [G, np.zeros((m, m))]])
     step = -np.linalg.solve(K, np.concatenate([grad.ravel(), g_eq.ravel()]))  # the QP's step and multipliers there
-    *_, R1p, R2p = (np.array(m) for m in fun(w0, par0, step[: len(w0)], step[len(w0) :]))
+    R1p, R2p = (np.array(m) for m in residual_par(w0, par0, step[: len(w0)], step[len(w0) :]))
     sens = -np.linalg.solve(K, np.vstack([R1p, R2p]))[: len(w0)]  # dw / dpar
     Ku = sens[nd : nd + nu]  # the first move, (2, npar)
     dX_du = piecewise_linear_slope(float(ap.trim.x[STATE_INDEX["u"]]), ap.table_u, ap.table_X)
