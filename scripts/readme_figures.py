@@ -296,6 +296,9 @@ def nmpc_margin_search(evaluations: int = 120) -> None:
         low = math.inf
         for s in d.envelope_speeds():
             m = design_margins(d, ap, plant_trim=trim(d.vehicle(), s, depth=ap.trim.x[STATE_INDEX["z"]]))
+            if not m.stable:  # a loop's figures mean nothing when its closed loop is unstable
+                low = -math.inf
+                break
             for a in m.loops.values():
                 low = min(low, a.gain_margin_db / 6.0, a.phase_margin_deg / 45.0, a.delay_margin_s / 0.2)
         seen.append((low, p))
