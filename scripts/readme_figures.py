@@ -310,6 +310,76 @@ def nmpc_margin_search(evaluations: int = 120) -> None:
     print(f"  nmpc search best: {max(seen, key=lambda r: r[0])}")
 
 
+def _loop_table(text: str, loop: str) -> tuple[str, str, str]:
+    head, sep, rest = text.partition(f"[{loop}]\n")
+    body, sep2, tail = rest.partition("\n[")
+    return head + sep, body, sep2 + tail
+
+
+def _set_key(body: str, key: str, value) -> str:
+    body, n = re.subn(rf"(?m)^{key} = \S.*?(?=\s+#|$)", f"{key} = {value}", body, count=1)
+    assert n == 1, key
+    return body
+
+
+def nmpc_flight_search(evaluations: int = 70, start: Path | None = None) -> None:
+    """docs/nmpc.md: Nelder-Mead over depth_heading_nmpc's weights scoring the margins and the flights together:
+    the worst normalised margin over the envelope speeds (-1 for an unstable loop) less 1, or the worst normalised
+    distance of a steps-set run to a requirement, whichever is lower, plus a twentieth of the runs' mean shortfall
+    (about 15 s an evaluation; not run by main())."""
+    import json
+
+    from scipy.optimize import minimize
+
+    from remus_control.requirements import slack
+
+    src = (start or ROOT / "designs/depth_heading_nmpc.toml").read_text()
+    dQ = json.loads(re.search(r"(?m)^Q = (\[.*?\])", _loop_table(src, "depth")[1]).group(1))
+    hQ = json.loads(re.search(r"(?m)^Q = (\[.*?\])", _loop_table(src, "heading")[1]).group(1))
+
+    def value(loop, key):
+        return float(re.search(rf"(?m)^{key} = (\S+)", _loop_table(src, loop)[1]).group(1))
+
+    x0 = {"Qq": dQ[2], "Qth": dQ[3], "Rd": value("depth", "R"), "S": value("depth", "S")}
+    x0 |= {"dg": value("depth", "disturbance_gain"), "ed": value("depth", "fin_weight_exponent")}
+    x0 |= {"Qpsi": hQ[0], "Qr": hQ[2], "Qi": hQ[3], "Rh": value("heading", "R"), "eh": value("heading", "fin_weight_exponent")}
+    keys, seen = list(x0), []
+
+    def text_of(p):
+        a, b, c = _loop_table(src, "depth")
+        q = [*dQ[:2], round(p["Qq"], 4), round(p["Qth"], 4), *dQ[4:]]
+        for key, v in (("Q", q), ("R", f"{p['Rd']:.4g}"), ("S", f"{p['S']:.4g}"), ("disturbance_gain", f"{p['dg']:.4g}")):
+            b = _set_key(b, key, v)
+        text = a + _set_key(b, "fin_weight_exponent", f"{p['ed']:.3g}") + c
+        a, b, c = _loop_table(text, "heading")
+        q = [round(p["Qpsi"], 4), hQ[1], round(p["Qr"], 4), round(p["Qi"], 4)]
+        b = _set_key(_set_key(b, "Q", q), "R", f"{p['Rh']:.4g}")
+        return a + _set_key(b, "fin_weight_exponent", f"{p['eh']:.3g}") + c
+
+    def score(z):
+        p = {k: x0[k] + 2 * v if k in ("ed", "eh") else x0[k] * math.exp(v) for k, v in zip(keys, z)}
+        p["ed"], p["eh"] = max(p["ed"], 0.0), max(p["eh"], 0.0)
+        d = load_design(variant("depth_heading_nmpc", lambda _t: text_of(p)))
+        ap = d.build()
+        low = math.inf
+        for s in d.envelope_speeds():
+            m = design_margins(d, ap, plant_trim=trim(d.vehicle(), s, depth=ap.trim.x[STATE_INDEX["z"]]))
+            if not m.stable:
+                low = -1.0
+                break
+            for a in m.loops.values():
+                low = min(low, a.gain_margin_db / 6.0, a.phase_margin_deg / 45.0, a.delay_margin_s / 0.2)
+        runs = [max(slack(fly(d, ap, sc)), -3.0) for sc in scenario_set(d, "steps")] if low > 0 else [-3.0]
+        val = min(low - 1.0, min(runs)) + 0.05 * float(np.mean(np.minimum(runs, 0.0)))
+        seen.append((val, low, sum(r >= 0 for r in runs), p))
+        print(f"  nmpc flight search {len(seen)}: score {val:.4f}, margin {low:.3f}, steps {seen[-1][2]}/{len(runs)} {p}")
+        return -val
+
+    simplex = np.vstack([np.zeros(len(keys)), -0.25 * np.eye(len(keys))])
+    minimize(score, np.zeros(len(keys)), method="Nelder-Mead", options={"maxfev": evaluations, "initial_simplex": simplex})
+    print(f"  nmpc flight search best: {max(seen, key=lambda r: r[0])}")
+
+
 def offset_free() -> None:
     """docs/nmpc.md and the README: the nonlinear MPC with and without its disturbance estimate and the filter's
     default depth-rate noise, on the DVL's sway or the filter's, at heading integral 0.2 or 0.3; the linear MPC's
