@@ -64,6 +64,12 @@ MARGIN_KEYS = (
 class LoopAnalysis:
     """Margins and transfer functions of one loop broken at the plant input.
 
+    The margin figures are read off the loop's frequency response (python-control's
+    crossings) and are computed whether or not the loop is stable; when
+    ``closed_loop_stable`` is False they describe nothing (the loop is already unstable
+    at nominal gain). Compare designs by :attr:`~remus_control.requirements.Margins.worst`,
+    which is ``-inf`` then.
+
     Attributes
     ----------
     gain_margin_db, upper_gain_margin_db, lower_gain_margin_db : float

@@ -19,6 +19,7 @@ from remus_control.cli import main
 from remus_control.designs import load_design
 from remus_control.errors import DesignError
 from remus_control.fileio import json_ready
+from remus_control.loops import LOOPS
 from remus_control.requirements import check_requirements, slack
 from remus_control.scenarios import MonteCarlo, Scenario, sample_scenario, scenario_at, scenario_set
 from remus_control.worst_case import worst_case
@@ -125,6 +126,21 @@ def test_depth_pid_delay_margin_is_below_one_sample_and_fails():
     rows = {r["requirement"]: r for r in margin_rows(d, d.build())}
     dm = rows["delay_margin_s_min"]
     assert dm["value"] < d.sample_time and not dm["passed"]
+
+
+def test_an_unstable_loop_fails_its_margins_whatever_its_crossings_read():
+    """depth_pid (one trim, 1.5 m/s) at 2.5 m/s: its linear closed loop is unstable, yet the figures read off the
+    loop's crossings say 18.7 dB of gain margin. The margin rows must fail it (-inf), not pass the figure."""
+    from remus_control.manoeuvre import design_margins
+    from remus_control.trim import trim
+
+    d = load_design(DESIGNS / "depth_pid.toml")
+    flown = d.build_flown()
+    m = design_margins(d, flown, plant_trim=trim(d.vehicle(), 2.5, depth=flown.trim.x[LOOPS["depth"].tracked_index]))
+    assert not m.stable and m.loops["depth"].gain_margin_db > d.requirements["gain_margin_db_min"]
+    assert all(v == -math.inf for v in m.worst.values())
+    rows = margin_rows(d, d.build(), speeds=[2.5])
+    assert rows and all(r["value"] == -math.inf and not r["passed"] and r["status"] == "FAIL" for r in rows)
 
 
 def test_one_sample_of_delay_destabilises_depth_pid_into_a_fin_limit_cycle():
