@@ -261,6 +261,19 @@ def hinf_depth_rate_bias() -> None:
         )
 
 
+def worst_normalised_margin(d, ap) -> float:
+    """The lowest of GM / 6 dB, PM / 45 deg and DM / 0.2 s over ``d``'s loops at its envelope speeds (1: every margin
+    just met); -inf when a loop's closed loop is unstable at any of them (its figures then mean nothing)."""
+    low = math.inf
+    for s in d.envelope_speeds():
+        m = design_margins(d, ap, plant_trim=trim(d.vehicle(), s, depth=ap.trim.x[STATE_INDEX["z"]]))
+        if not m.stable:
+            return -math.inf
+        for a in m.loops.values():
+            low = min(low, a.gain_margin_db / 6.0, a.phase_margin_deg / 45.0, a.delay_margin_s / 0.2)
+    return low
+
+
 def nmpc_margin_search(evaluations: int = 120) -> None:
     """docs/nmpc.md: the Nelder-Mead search of depth_heading_nmpc's weights for its largest worst margin over the envelope
     speeds, each normalised by its requirement, from the weights before this release with the roll rate not fed back
@@ -292,15 +305,7 @@ def nmpc_margin_search(evaluations: int = 120) -> None:
         p = {k: start[k] + 4 * v if k in ("ed", "eh") else start[k] * math.exp(v) for k, v in zip(keys, z)}
         p["ed"], p["eh"] = max(p["ed"], 0.0), max(p["eh"], 0.0)
         d = load_design(variant("depth_heading_nmpc", edit(p)))
-        ap = d.build()
-        low = math.inf
-        for s in d.envelope_speeds():
-            m = design_margins(d, ap, plant_trim=trim(d.vehicle(), s, depth=ap.trim.x[STATE_INDEX["z"]]))
-            if not m.stable:  # a loop's figures mean nothing when its closed loop is unstable
-                low = -math.inf
-                break
-            for a in m.loops.values():
-                low = min(low, a.gain_margin_db / 6.0, a.phase_margin_deg / 45.0, a.delay_margin_s / 0.2)
+        low = worst_normalised_margin(d, d.build())
         seen.append((low, p))
         print(f"  nmpc search {len(seen)}: worst normalised margin {low:.3f} {p}")
         return -low
@@ -310,65 +315,33 @@ def nmpc_margin_search(evaluations: int = 120) -> None:
     print(f"  nmpc search best: {max(seen, key=lambda r: r[0])}")
 
 
-def _loop_table(text: str, loop: str) -> tuple[str, str, str]:
-    head, sep, rest = text.partition(f"[{loop}]\n")
-    body, sep2, tail = rest.partition("\n[")
-    return head + sep, body, sep2 + tail
-
-
-def _set_key(body: str, key: str, value) -> str:
-    body, n = re.subn(rf"(?m)^{key} = \S.*?(?=\s+#|$)", f"{key} = {value}", body, count=1)
-    assert n == 1, key
-    return body
-
-
 def nmpc_flight_search(evaluations: int = 70, start: Path | None = None) -> None:
     """docs/nmpc.md: Nelder-Mead over depth_heading_nmpc's weights scoring the margins and the flights together:
     the worst normalised margin over the envelope speeds (-1 for an unstable loop) less 1, or the worst normalised
     distance of a steps-set run to a requirement, whichever is lower, plus a twentieth of the runs' mean shortfall
     (about 15 s an evaluation; not run by main())."""
-    import json
-
     from scipy.optimize import minimize
 
     from remus_control.requirements import slack
 
-    src = (start or ROOT / "designs/depth_heading_nmpc.toml").read_text()
-    dQ = json.loads(re.search(r"(?m)^Q = (\[.*?\])", _loop_table(src, "depth")[1]).group(1))
-    hQ = json.loads(re.search(r"(?m)^Q = (\[.*?\])", _loop_table(src, "heading")[1]).group(1))
-
-    def value(loop, key):
-        return float(re.search(rf"(?m)^{key} = (\S+)", _loop_table(src, loop)[1]).group(1))
-
-    x0 = {"Qq": dQ[2], "Qth": dQ[3], "Rd": value("depth", "R"), "S": value("depth", "S")}
-    x0 |= {"dg": value("depth", "disturbance_gain"), "ed": value("depth", "fin_weight_exponent")}
-    x0 |= {"Qpsi": hQ[0], "Qr": hQ[2], "Qi": hQ[3], "Rh": value("heading", "R"), "eh": value("heading", "fin_weight_exponent")}
-    keys, seen = list(x0), []
-
-    def text_of(p):
-        a, b, c = _loop_table(src, "depth")
-        q = [*dQ[:2], round(p["Qq"], 4), round(p["Qth"], 4), *dQ[4:]]
-        for key, v in (("Q", q), ("R", f"{p['Rd']:.4g}"), ("S", f"{p['S']:.4g}"), ("disturbance_gain", f"{p['dg']:.4g}")):
-            b = _set_key(b, key, v)
-        text = a + _set_key(b, "fin_weight_exponent", f"{p['ed']:.3g}") + c
-        a, b, c = _loop_table(text, "heading")
-        q = [round(p["Qpsi"], 4), hQ[1], round(p["Qr"], 4), round(p["Qi"], 4)]
-        b = _set_key(_set_key(b, "Q", q), "R", f"{p['Rh']:.4g}")
-        return a + _set_key(b, "fin_weight_exponent", f"{p['eh']:.3g}") + c
+    base = load_design(start or ROOT / "designs/depth_heading_nmpc.toml")
+    keys = {  # Design.with_params key -> digits kept (the exponents: 3 significant)
+        "depth.Q[2]": 4, "depth.Q[3]": 4, "depth.R": 4, "depth.S": 4, "depth.disturbance_gain": 4,
+        "depth.fin_weight_exponent": 3, "heading.Q[0]": 4, "heading.Q[2]": 4, "heading.Q[3]": 4, "heading.R": 4,
+        "heading.fin_weight_exponent": 3,
+    }  # fmt: skip
+    x0 = {k: base.param(k) for k in keys}
+    seen = []
 
     def score(z):
-        p = {k: x0[k] + 2 * v if k in ("ed", "eh") else x0[k] * math.exp(v) for k, v in zip(keys, z)}
-        p["ed"], p["eh"] = max(p["ed"], 0.0), max(p["eh"], 0.0)
-        d = load_design(variant("depth_heading_nmpc", lambda _t: text_of(p)))
+        p = {}
+        for (k, digits), v in zip(keys.items(), z):
+            exponent = k.endswith("fin_weight_exponent")
+            value = max(x0[k] + 2 * v, 0.0) if exponent else x0[k] * math.exp(v)
+            p[k] = float(f"{value:.{digits}g}") if exponent or not k.endswith("]") else round(value, digits)
+        d = base.with_params(p)
         ap = d.build()
-        low = math.inf
-        for s in d.envelope_speeds():
-            m = design_margins(d, ap, plant_trim=trim(d.vehicle(), s, depth=ap.trim.x[STATE_INDEX["z"]]))
-            if not m.stable:
-                low = -1.0
-                break
-            for a in m.loops.values():
-                low = min(low, a.gain_margin_db / 6.0, a.phase_margin_deg / 45.0, a.delay_margin_s / 0.2)
+        low = max(worst_normalised_margin(d, ap), -1.0)
         runs = [max(slack(fly(d, ap, sc)), -3.0) for sc in scenario_set(d, "steps")] if low > 0 else [-3.0]
         val = min(low - 1.0, min(runs)) + 0.05 * float(np.mean(np.minimum(runs, 0.0)))
         seen.append((val, low, sum(r >= 0 for r in runs), p))
