@@ -27,6 +27,7 @@ import numpy as np
 
 from remus_control.campaign import fly, fly_run, margin_rows, reserve_bins
 from remus_control.designs import load_design
+from remus_control.errors import RemusControlError
 from remus_control.executors import run_campaign
 from remus_control.linearize import decouple_loop, linearize
 from remus_control.manoeuvre import RESERVE_METRIC, design_margins
@@ -112,20 +113,33 @@ def margins(path: Path, label: str, midpoints: bool = True) -> None:
     )
 
 
+def continuous_hinf_depth(text: str) -> str:
+    """depth_heading_hinf's depth law before its sampled synthesis: synthesised for the continuous plant, a 0.15 s Pade
+    delay in front of the fin, and the weights searched for that synthesis."""
+    before = {
+        "synthesis": None, "synthesis_delay_s": 0.15, "s_peak": 1.5, "s_bandwidth_rad_s": 1.0, "ks_gain": 0.005,
+        "ks_bandwidth_rad_s": 3.0, "inner_weight": 0.3, "integral_gain_per_s": 0.1,
+    }  # fmt: skip
+    return _chain(*(_in_section("depth", k, v) for k, v in before.items()))(text)
+
+
 def hinf_depth_binding() -> None:
-    """What bounds depth_heading_hinf's depth gain margin at 2.5 m/s: its upper and lower margins, and the integral's part."""
+    """What bounded depth_heading_hinf's depth gain margin at 2.5 m/s with its continuous synthesis: its upper and lower
+    margins, and the integral's part; and the same figures of the shipped (sampled) synthesis."""
     v = load_design(ROOT / "designs/depth_heading_hinf.toml").vehicle()
     for s in (1.5, 2.5):
         poles = np.linalg.eigvals(decouple_loop(linearize(v, trim(v, s)), "depth").sys.A)
         print(f"  the depth plant at {s} m/s: its fastest unstable pole {max(poles.real):.2f} rad/s (real part)")
-    for ki in (None, 0.0, 0.2):
-        edit = _sub("integral_gain_per_s = 0.1\n", f"integral_gain_per_s = {ki}\n") if ki is not None else (lambda t: t)
-        d = load_design(variant("depth_heading_hinf", edit))
+    cases = [("continuous synthesis", None), ("continuous synthesis", 0.0), ("continuous synthesis", 0.2), ("shipped", None)]
+    for label, ki in cases:
+        edits = [] if label == "shipped" else [continuous_hinf_depth]
+        edits += [] if ki is None else [_in_section("depth", "integral_gain_per_s", ki)]
+        d = load_design(variant("depth_heading_hinf", _chain(*edits)))
         ap = d.build()
         for s in (1.5, 2.5):
             a = design_margins(d, ap, plant_trim=trim(d.vehicle(), s, depth=ap.trim.x[STATE_INDEX["z"]])).loops["depth"]
             print(
-                f"  depth_heading_hinf{'' if ki is None else f' depth integral {ki}'} {s} m/s depth: upper GM "
+                f"  depth_heading_hinf ({label}{'' if ki is None else f', depth integral {ki}'}) {s} m/s depth: upper GM "
                 f"{a.upper_gain_margin_db:.2f} dB at {a.phase_crossover_rad_s:.1f} rad/s, lower {a.lower_gain_margin_db:.2f} dB, "
                 f"PM {a.phase_margin_deg:.1f} deg at {a.gain_crossover_rad_s:.2f} rad/s"
             )
@@ -223,41 +237,45 @@ def _neutral_buoyancy(d):
     return fly_run(d, d.build_flown(), next(s for s in scenario_set(d, "default") if s.name == "neutral buoyancy"))
 
 
-def hinf_error_limit() -> None:
-    """depth_heading_hinf's depth error limit: neutral buoyancy's largest pitch and end error, and Monte Carlo 200."""
+def hinf_error_limit(law=lambda t: t, label: str = "") -> None:
+    """depth_heading_hinf's depth error limit: neutral buoyancy's largest pitch and end error, and Monte Carlo 200
+    (``law``: an edit of the shipped file, e.g. :func:`continuous_hinf_depth`)."""
     for em in (0.73, 1.5, 2.0, 5.0):
-        path = variant("depth_heading_hinf", lambda t, em=em: re.sub(r"(?m)^error_max_m = .*$", f"error_max_m = {em}", t))
+        path = variant("depth_heading_hinf", _chain(law, _in_section("depth", "error_max_m", em)))
         d = load_design(path)
         tr = _neutral_buoyancy(d).trajectory
         mc = run_campaign(path, MonteCarlo(200, 0).draw(d, 0, 200), jobs=2)
         print(
-            f"  depth_heading_hinf error_max_m {em}: neutral buoyancy pitch up to {np.abs(tr.deg('theta')).max():.1f} deg, "
+            f"  depth_heading_hinf{label} error_max_m {em}: neutral buoyancy pitch up to "
+            f"{np.abs(tr.deg('theta')).max():.1f} deg, "
             f"ends {abs(tr.z[-1] - tr.z_ref[-1]):.3f} m off; Monte Carlo 200: "
             f"{sum(r['status'] in ('FAIL', 'ERROR') for r in mc)} failed"
         )
     for q in (0.005, 0.01, 0.02, 0.05):  # what holds the dive off at neutral buoyancy: the filter's depth-rate model
         edit = lambda t, q=q: re.sub(r"(?m)^estimator_depth_rate_noise_m_s = \S+", f"estimator_depth_rate_noise_m_s = {q}", t)  # noqa: E731
-        m = _neutral_buoyancy(load_design(variant("depth_heading_hinf", edit))).metrics
+        m = _neutral_buoyancy(load_design(variant("depth_heading_hinf", _chain(law, edit)))).metrics
         print(
-            f"  depth_heading_hinf filter depth-rate noise {q} m/s: neutral buoyancy depth error {m['depth_error_m']:.3f} m, "
+            f"  depth_heading_hinf{label} filter depth-rate noise {q} m/s: neutral buoyancy depth error "
+            f"{m['depth_error_m']:.3f} m, "
             f"fin limit cycle {m['fin_limit_cycle_deg']:.2f} deg"
         )
 
 
-def hinf_depth_rate_bias() -> None:
+def hinf_depth_rate_bias(law=lambda t: t, label: str = "") -> None:
     """depth_heading_hinf with its filter estimating a constant depth rate (``estimator_depth_rate_bias_m_s``):
-    neutral buoyancy's end error and fin limit cycle, and Monte Carlo 1000 (seed 0)."""
+    neutral buoyancy's end error and fin limit cycle, and Monte Carlo 1000 (seed 0); ``law`` as in :func:`hinf_error_limit`."""
     for b in (0.0, 0.0005, 0.001, 0.005):
         edit = lambda t, b=b: t.replace("\nvehicle = ", f"\nestimator_depth_rate_bias_m_s = {b}\nvehicle = ", 1)  # noqa: E731
-        path = variant("depth_heading_hinf", edit)
+        path = variant("depth_heading_hinf", _chain(law, edit))
         d = load_design(path)
         m = _neutral_buoyancy(d).metrics
         mc = run_campaign(path, MonteCarlo(1000, 0), jobs=2)
         judged = [r for r in mc if r["status"] != "INFEASIBLE"]
         passed = sum(r["passed"] for r in judged)
         print(
-            f"  depth_heading_hinf depth-rate bias {b} m/s: neutral buoyancy depth error {m['depth_error_m']:.3f} m, fin limit "
-            f"cycle {m['fin_limit_cycle_deg']:.2f} deg; Monte Carlo 1000 passed {passed} of {len(judged)}"
+            f"  depth_heading_hinf{label} depth-rate bias {b} m/s: neutral buoyancy depth error "
+            f"{m['depth_error_m']:.3f} m, fin limit cycle {m['fin_limit_cycle_deg']:.2f} deg; "
+            f"Monte Carlo 1000 passed {passed} of {len(judged)}"
         )
 
 
@@ -315,42 +333,74 @@ def nmpc_margin_search(evaluations: int = 120) -> None:
     print(f"  nmpc search best: {max(seen, key=lambda r: r[0])}")
 
 
-def nmpc_flight_search(evaluations: int = 70, start: Path | None = None) -> None:
-    """docs/nmpc.md: Nelder-Mead over depth_heading_nmpc's weights scoring the margins and the flights together:
-    the worst normalised margin over the envelope speeds (-1 for an unstable loop) less 1, or the worst normalised
-    distance of a steps-set run to a requirement, whichever is lower, plus a twentieth of the runs' mean shortfall
-    (about 15 s an evaluation; not run by main())."""
+def flight_search(base, keys: dict, evaluations: int, label: str, exponents: tuple = (), sets: tuple = ("steps",)) -> list:
+    """Nelder-Mead over ``base``'s parameters ``keys`` (Design.with_params key -> digits kept: significant ones,
+    decimals for a list entry) scoring the margins and the flights together: the worst normalised margin over the
+    envelope speeds (-1 for an unstable loop) less 1, or the worst normalised distance of a run of the scenario
+    ``sets`` to a requirement, whichever is lower, plus a twentieth of the runs' mean shortfall. A key in
+    ``exponents`` moves by steps of 2 from its start, the others by factors of e. Returns the evaluations as (score,
+    margin, runs passed, parameters)."""
+
     from scipy.optimize import minimize
 
     from remus_control.requirements import slack
 
-    base = load_design(start or ROOT / "designs/depth_heading_nmpc.toml")
-    keys = {  # Design.with_params key -> digits kept (the exponents: 3 significant)
-        "depth.Q[2]": 4, "depth.Q[3]": 4, "depth.R": 4, "depth.S": 4, "depth.disturbance_gain": 4,
-        "depth.fin_weight_exponent": 3, "heading.Q[0]": 4, "heading.Q[2]": 4, "heading.Q[3]": 4, "heading.R": 4,
-        "heading.fin_weight_exponent": 3,
-    }  # fmt: skip
     x0 = {k: base.param(k) for k in keys}
     seen = []
 
     def score(z):
         p = {}
         for (k, digits), v in zip(keys.items(), z):
-            exponent = k.endswith("fin_weight_exponent")
-            value = max(x0[k] + 2 * v, 0.0) if exponent else x0[k] * math.exp(v)
-            p[k] = float(f"{value:.{digits}g}") if exponent or not k.endswith("]") else round(value, digits)
-        d = base.with_params(p)
-        ap = d.build()
+            value = max(x0[k] + 2 * v, 0.0) if k in exponents else x0[k] * math.exp(v)
+            p[k] = round(value, digits) if k.endswith("]") and k not in exponents else float(f"{value:.{digits}g}")
+        try:
+            d = base.with_params(p)
+            ap = d.build()
+        except RemusControlError as exc:  # the weights leave the method's range or have no solution
+            print(f"  {label} {len(seen) + 1}: {exc}")
+            seen.append((-10.0, -math.inf, 0, p))
+            return 10.0
         low = max(worst_normalised_margin(d, ap), -1.0)
-        runs = [max(slack(fly(d, ap, sc)), -3.0) for sc in scenario_set(d, "steps")] if low > 0 else [-3.0]
+        flown = [sc for name in sets for sc in scenario_set(d, name)]
+        runs = [max(slack(fly(d, ap, sc)), -3.0) for sc in flown] if low > 0 else [-3.0]
         val = min(low - 1.0, min(runs)) + 0.05 * float(np.mean(np.minimum(runs, 0.0)))
         seen.append((val, low, sum(r >= 0 for r in runs), p))
-        print(f"  nmpc flight search {len(seen)}: score {val:.4f}, margin {low:.3f}, steps {seen[-1][2]}/{len(runs)} {p}")
+        print(f"  {label} {len(seen)}: score {val:.4f}, margin {low:.3f}, runs {seen[-1][2]}/{len(runs)} {p}", flush=True)
         return -val
 
     simplex = np.vstack([np.zeros(len(keys)), -0.25 * np.eye(len(keys))])
     minimize(score, np.zeros(len(keys)), method="Nelder-Mead", options={"maxfev": evaluations, "initial_simplex": simplex})
-    print(f"  nmpc flight search best: {max(seen, key=lambda r: r[0])}")
+    print(f"  {label} best: {max(seen, key=lambda r: r[0])}")
+    return seen
+
+
+def nmpc_flight_search(evaluations: int = 70, start: Path | None = None) -> None:
+    """docs/nmpc.md: :func:`flight_search` over depth_heading_nmpc's weights (about 15 s an evaluation; not run by
+    main())."""
+    keys = {  # Design.with_params key -> digits kept (the exponents: 3 significant)
+        "depth.Q[2]": 4, "depth.Q[3]": 4, "depth.R": 4, "depth.S": 4, "depth.disturbance_gain": 4,
+        "depth.fin_weight_exponent": 3, "heading.Q[0]": 4, "heading.Q[2]": 4, "heading.Q[3]": 4, "heading.R": 4,
+        "heading.fin_weight_exponent": 3,
+    }  # fmt: skip
+    base = load_design(start or ROOT / "designs/depth_heading_nmpc.toml")
+    flight_search(base, keys, evaluations, "nmpc flight search", ("depth.fin_weight_exponent", "heading.fin_weight_exponent"))
+
+
+#: The point the README's margin-only search of depth_heading_hinf's sampled depth law reached (worst margin 1.077).
+HINF_MARGIN_POINT = {
+    "depth.synthesis_delay_s": 0.0216, "depth.s_peak": 1.06, "depth.s_bandwidth_rad_s": 0.271, "depth.ks_gain": 0.00694,
+    "depth.ks_bandwidth_rad_s": 13.3, "depth.inner_weight": 0.182, "depth.integral_gain_per_s": 0.1,
+}  # fmt: skip
+
+
+def hinf_sampled_search(evaluations: int = 70, start: dict | None = None, sets: tuple = ("steps", "envelope")) -> list:
+    """The README: :func:`flight_search` over depth_heading_hinf's depth weights from the shipped file with ``start``
+    (Design.with_params changes) applied (about 4 s an evaluation; not run by main()). The README's two stages:
+    ``hinf_sampled_search(70, HINF_MARGIN_POINT, ("steps",))``, then from its best with both sets."""
+    keys = {f"depth.{k}": 3 for k in ("synthesis_delay_s", "s_peak", "s_bandwidth_rad_s", "ks_gain", "ks_bandwidth_rad_s")}
+    keys.update({"depth.inner_weight": 3, "depth.integral_gain_per_s": 3})
+    base = load_design(ROOT / "designs/depth_heading_hinf.toml").with_params(start or {})
+    return flight_search(base, keys, evaluations, "hinf sampled search", sets=sets)
 
 
 def offset_free() -> None:
@@ -488,7 +538,8 @@ def _in_section(section: str, key: str, value) -> callable:
 
 def this_release() -> None:
     """The README's and design files' figures for this release's PID depth integral band, H-infinity heading and depth
-    shaping and the nonlinear MPC's dive thrust (each variant as it was measured)."""
+    shaping and the nonlinear MPC's dive thrust (each variant as it was measured: the H-infinity ones with the depth
+    law of its continuous synthesis)."""
     pid = "depth_heading_pid"
     named = ("neutral buoyancy", "speed 1.25 m/s (envelope 1.25-2.5)")
     before = lambda t: _in_section("depth", "ki_z_deg_per_m_s", 0.05)(  # noqa: E731
@@ -509,7 +560,8 @@ def this_release() -> None:
     hinf = "depth_heading_hinf"
     turns = ("rudder misaligned -2.5 deg", "current 0.25 m/s towards 270 deg", "parameter set prestero2001-unadjusted")
     for tc in (3.0, 6.0):
-        d = load_design(variant(hinf, lambda t, tc=tc: _in_section("heading", "reference_time_constant_s", tc)(own_shaping(t))))
+        edit = _chain(continuous_hinf_depth, own_shaping, _in_section("heading", "reference_time_constant_s", tc))
+        d = load_design(variant(hinf, edit))
         ap = d.build_flown()
         past = [fly(d, ap, s)["metrics"]["heading_overshoot_deg"] for s in scenario_set(d, "default") if s.name in turns]
         print(
@@ -518,7 +570,7 @@ def this_release() -> None:
             + " deg past"
         )
     for tc in (4.0, 5.0, 8.0):
-        edit = lambda t, tc=tc: _in_section("heading", "reference_time_constant_s", tc)(own_shaping(t))  # noqa: E731
+        edit = _chain(continuous_hinf_depth, own_shaping, _in_section("heading", "reference_time_constant_s", tc))
         _verdict_figures(hinf, f"its own depth shaping, heading reference {tc:g} s", variant(hinf, edit), 200)
     for bw, rate, share in (
         (0.2, 0.3, 1.0),
@@ -530,6 +582,7 @@ def this_release() -> None:
     ):
 
         def edit(t, bw=bw, rate=rate, share=share):
+            t = continuous_hinf_depth(t)  # measured with that depth law
             for key, value in (("depth_rate_m_s", rate), ("depth_bandwidth_rad_s", bw), ("dive_thrust", share)):
                 t = _in_section("reference", key, value)(t)
             return t
@@ -611,11 +664,13 @@ def main() -> int:
     no_delay = _sub("synthesis_delay_s = 0.197", "synthesis_delay_s = 0.0")  # the heading law synthesised without it
     margins(variant("depth_heading_hinf", no_delay), "depth_heading_hinf, heading without the synthesis delay", midpoints=False)
     hinf_depth_binding()
-    hinf_error_limit()
-    hinf_depth_rate_bias()
+    before = " (continuous synthesis)"  # the README's figures of the error limit and the bias are of that depth law
+    hinf_error_limit(continuous_hinf_depth, before)
+    hinf_depth_rate_bias(continuous_hinf_depth, before)
     _verdict_figures("depth_heading_hinf", "(shipped)", ROOT / "designs/depth_heading_hinf.toml", 200)  # its neutral buoyancy
 
-    _verdict_figures("depth_heading_hinf", "with its own depth reference model", variant("depth_heading_hinf", own_shaping), 200)
+    previous = variant("depth_heading_hinf", _chain(continuous_hinf_depth, own_shaping))
+    _verdict_figures("depth_heading_hinf", "with its own depth reference model (continuous synthesis)", previous, 200)
     nmpc = load_design(ROOT / "designs/depth_heading_nmpc.toml")
     for estimated in (True, False):  # behind its Kalman filter (as flown), and on the true state
         ap = nmpc.build(estimated=estimated)

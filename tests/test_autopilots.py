@@ -445,6 +445,61 @@ def test_hinf_synthesis_delay_buys_the_heading_margins_at_every_envelope_speed(t
     assert a.delay_margin_s < 0.2, a
 
 
+def test_inverse_tustin_is_undone_by_tustin_and_maps_the_unit_circle_to_the_imaginary_axis():
+    """``inverse_tustin``: Tustin's transform of its result is the sampled system it was given, and its response at
+    ``w = (2 / dt) tan(omega dt / 2)`` is the sampled one at ``z = exp(j omega dt)`` (so the H-infinity norms agree)."""
+    import control
+
+    from remus_control.autopilots.hinf import inverse_tustin, shift_origin_poles
+    from remus_control.linearize import decouple_loop, linearize
+    from remus_control.trim import trim
+
+    v = load_design(ROOT / "designs/depth_heading_hinf.toml").vehicle()
+    G = shift_origin_poles(decouple_loop(linearize(v, trim(v, 2.5)), "depth").sys, 1e-3)  # its unstable pitch mode too
+    dt = 0.1
+    Gd = control.c2d(G, dt, method="zoh")
+    Gw = inverse_tustin(Gd)
+    back = control.c2d(Gw, dt, method="tustin")
+    omega = np.array([0.01, 0.3, 1.0, 5.0, 20.0, 31.0])
+    ref = Gd(np.exp(1j * omega * dt))
+    np.testing.assert_allclose(back(np.exp(1j * omega * dt)), ref, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(Gw(1j * (2 / dt) * np.tan(omega * dt / 2)), ref, rtol=1e-9, atol=1e-12)
+    unstable_w = np.linalg.eigvals(Gw.A).real > 0
+    unstable_z = np.abs(np.linalg.eigvals(Gd.A)) > 1
+    assert Gw.isctime() and unstable_w.sum() == unstable_z.sum() >= 2  # the pitch modes and the shifted depth integral
+
+
+def test_hinf_sampled_synthesis_buys_the_depth_margins_at_every_envelope_speed(tmp_path):
+    """``synthesis = "sampled"``: ``depth_heading_hinf``'s depth law is synthesised for the plant sampled with its hold
+    (w-plane). It meets GM 6 dB, PM 45 deg and DM 0.2 s at every envelope speed on the full 12-state model (lowest
+    6.60 dB, 48.0 deg, 0.216 s at 2.5 m/s); the same weights synthesised for the continuous plant lose the gain and
+    delay margins at 2.5 m/s (5.30 dB, 0.165 s), as every continuous synthesis tried did (README)."""
+    from remus_control.manoeuvre import design_margins
+    from remus_control.trim import trim
+
+    path = ROOT / "designs/depth_heading_hinf.toml"
+    text = path.read_text()
+    continuous = tmp_path / "hinf_continuous.toml"
+    text, n = re.subn(r'(?m)^synthesis = "sampled"$', 'synthesis = "continuous"', text)
+    assert n == 1
+    continuous.write_text(text)
+
+    def depth(p, speeds):
+        d = load_design(p)
+        ap = d.build()
+        out = []
+        for s in speeds:
+            m = design_margins(d, ap, plant_trim=trim(d.vehicle(), s, depth=ap.trim.x[8]))
+            assert m.stable, (p, s)
+            out.append(m.loops["depth"])
+        return out
+
+    for a in depth(path, (1.25, 1.5, 1.75, 2.0, 2.25, 2.5)):
+        assert a.gain_margin_db >= 6.0 and a.phase_margin_deg >= 45.0 and a.delay_margin_s >= 0.2, a
+    (a,) = depth(continuous, (2.5,))
+    assert a.gain_margin_db < 6.0 and a.delay_margin_s < 0.2, a
+
+
 def test_hinf_slow_states_hold_only_while_the_fin_saturates():
     """The H-infinity law's integrators go on with the limited error while the error is beyond ``error_max`` and the
     fin is free, and hold while the fin saturates. Held also while the error was limited, a disturbance that needs more

@@ -112,19 +112,21 @@ def test_blended_laws_share_one_filter_and_the_difference_of_their_integrators_i
     assert len(found) >= len(ap.members) and all(b is inner for b in found)  # one, shared by every member
     at_mid = design_margins(d, ap, plant_trim=ap.trim_at(1.625))
     assert all(a.closed_loop_stable for a in at_mid.loops.values())
-    frozen = inner.frozen(1.625)
-    assert len(frozen.members) == 2 and abs(sum(frozen.weights) - 1) < 1e-12  # the two neighbours, blended
-    lins = [m.linear() for m in frozen.members]
-    whole = frozen.weights[0] * lins[0]
-    for w, lin in zip(frozen.weights[1:], lins[1:]):
-        whole = whole + w * lin
-    reduced = frozen.linear()
     near_one = lambda sys: int(np.sum(np.abs(np.linalg.eigvals(sys.A) - 1) < 1e-6))  # noqa: E731
-    assert reduced.nstates < whole.nstates and near_one(reduced) < near_one(whole)
-    for wk in (0.01, 0.3, 3.0):
-        z = np.exp(1j * wk * whole.dt)
-        resp = [s.C @ np.linalg.solve(z * np.eye(s.nstates) - s.A, s.B) + s.D for s in (whole, reduced)]
-        np.testing.assert_allclose(resp[1], resp[0], rtol=1e-6, atol=1e-9 * np.max(np.abs(resp[0])))
+    grid = list(d.schedule)
+    for mid in [(a + b) / 2 for a, b in zip(grid, grid[1:])]:  # every midpoint (1e-10 as the rank tolerance missed some)
+        frozen = inner.frozen(mid)
+        assert len(frozen.members) == 2 and abs(sum(frozen.weights) - 1) < 1e-12  # the two neighbours, blended
+        lins = [m.linear() for m in frozen.members]
+        whole = frozen.weights[0] * lins[0]
+        for w, lin in zip(frozen.weights[1:], lins[1:]):
+            whole = whole + w * lin
+        reduced = frozen.linear()
+        assert reduced.nstates < whole.nstates and near_one(reduced) == near_one(whole) - 2, mid  # depth's, heading's
+        for wk in (0.01, 0.3, 3.0):
+            z = np.exp(1j * wk * whole.dt)
+            resp = [s.C @ np.linalg.solve(z * np.eye(s.nstates) - s.A, s.B) + s.D for s in (whole, reduced)]
+            np.testing.assert_allclose(resp[1], resp[0], rtol=1e-6, atol=1e-9 * np.max(np.abs(resp[0])))
 
 
 @pytest.mark.parametrize(

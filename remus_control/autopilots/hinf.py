@@ -18,6 +18,15 @@ front of the fin in the synthesis model, so the controller keeps its phase margi
 will fly (``depth_heading_hinf``'s heading weights at 2.5 m/s: PM 23.5 deg and delay margin 0.077 s
 without it, 46.4 deg and 0.203 s with 0.156 s).
 
+``synthesis = "sampled"`` makes the synthesis see the sampling itself: the plant is sampled
+with its zero-order hold (exact at the sample times), mapped to the w-plane by the inverse of
+the Tustin transform (:func:`inverse_tustin`; the unit circle goes to the imaginary axis, so
+the discrete H-infinity norm is the w-plane one), synthesised there and mapped back by Tustin:
+the sampled controller is the solution of the discrete problem, not an approximation of a
+continuous one, and the hold's delay needs no Pade (``synthesis_delay_s`` is then only what
+acts beyond it). The weights' frequencies are w-plane ones, ``w = (2 / dt) tan(omega dt / 2)``:
+the same as omega well below the Nyquist frequency.
+
 Three steps make the result a controller that flies:
 
 1. the plant's pole at the origin (depth and heading are integrals) lies on the
@@ -28,7 +37,7 @@ Three steps make the result a controller that flies:
 2. controller modes faster than ``max_pole_rad_s`` (``mixsyn``'s near-improper
    modes, at 10^8 rad/s) are removed by singular perturbation, which keeps the
    DC gain;
-3. the continuous controller is sampled by the Tustin transform.
+3. the continuous (or w-plane) controller is sampled by the Tustin transform.
 
 The result runs as an :class:`~remus_control.autopilots.lti.LTIAutopilot` (saturation,
 anti-windup, trim); its inputs are the tracking error and the inner measurement's
@@ -52,7 +61,7 @@ from .method import DEG, Method, Param
 if TYPE_CHECKING:  # python-control costs ~1 s to import: it is imported where a model is built, not to read a design
     import control
 
-__all__ = ["HinfMethod", "mixed_sensitivity", "residualize", "weights"]
+__all__ = ["HinfMethod", "inverse_tustin", "mixed_sensitivity", "residualize", "weights"]
 
 INF = math.inf
 #: The inner measurement of each loop's synthesis model.
@@ -77,6 +86,22 @@ def shift_origin_poles(G: control.StateSpace, eps: float) -> control.StateSpace:
     d = np.where(np.abs(lam) < 1e-9, eps, 0.0)
     A = np.real(G.A + V @ np.diag(d) @ np.linalg.inv(V))
     return control.ss(A, G.B, G.C, G.D)
+
+
+def inverse_tustin(Gd: control.StateSpace) -> control.StateSpace:
+    """The continuous (w-plane) system whose Tustin transform at ``Gd.dt`` is ``Gd``.
+
+    ``z = (1 + w dt / 2) / (1 - w dt / 2)``: with ``a = 2 / dt`` and ``P = I + A``,
+    ``A_w = a P^-1 (A - I)``, ``B_w = sqrt(2 a) P^-1 B``, ``C_w = sqrt(2 a) C P^-1``,
+    ``D_w = D - C P^-1 B`` (``Gd`` must have no pole at ``z = -1``).
+    """
+    import control
+
+    a = 2.0 / Gd.dt
+    n = Gd.nstates
+    P_inv = np.linalg.inv(np.eye(n) + Gd.A)
+    root = math.sqrt(2.0 * a)
+    return control.ss(a * P_inv @ (Gd.A - np.eye(n)), root * P_inv @ Gd.B, root * Gd.C @ P_inv, Gd.D - Gd.C @ P_inv @ Gd.B)
 
 
 def residualize(K: control.StateSpace, max_pole: float) -> control.StateSpace:
@@ -142,10 +167,13 @@ def mixed_sensitivity(model, loop: str, settings: dict, dt: float, where: str = 
         settings["ks_bandwidth"],
         settings["inner_weight"],
     )
+    G = shift_origin_poles(G, settings["origin_shift"])
+    if settings["synthesis"] == "sampled":  # the hold exactly: the w-plane image of the zero-order-hold sampled plant
+        G = inverse_tustin(control.c2d(G, dt, method="zoh"))
     try:
         with warnings.catch_warnings():  # python-control's mixsyn calls its own deprecated connect()
             warnings.filterwarnings("ignore", message="connect\\(\\) is deprecated")
-            K, _, info = control.mixsyn(shift_origin_poles(G, settings["origin_shift"]), W1, W2, None)
+            K, _, info = control.mixsyn(G, W1, W2, None)
     except Exception as exc:  # slycot raises ValueError/ArithmeticError when no solution exists
         raise DesignError(f"H-infinity synthesis failed ({type(exc).__name__}: {exc}); relax the weights", where=where) from None
     gamma = float(info[0])
@@ -200,6 +228,12 @@ def _params(unit: str, error_max_default: float, factor: float) -> tuple:
             0.0,
             attr="synthesis_delay",
             doc="a delay the synthesis model puts in front of the fin (first-order Pade; the sample and hold's half sample)",
+        ),
+        Param(
+            "synthesis",
+            "str:continuous|sampled",
+            default="continuous",
+            doc="continuous: synthesise for the continuous plant, then sample; sampled: for the sampled plant (w-plane)",
         ),
         Param(f"error_max_{unit}", "float", 0.01, 1000.0, error_max_default, factor, "error_max", "tracking error used at most"),
         Param(

@@ -38,8 +38,11 @@ from .base import Autopilot, Wrapper, step_function, symbol_kind
 
 __all__ = ["Scheduled", "interpolation_weights", "blend", "REACHABLE_TOL"]
 
-#: Rank tolerance (a lower bound on the reciprocal condition number) of the blend's reachable part.
-REACHABLE_TOL = 1e-10
+#: Rank tolerance (a lower bound on the reciprocal condition number) of the blend's reachable part. 1e-10 kept the
+#: integrators' difference of depth_heading_hinf's sampled laws at some midpoints (their weight's slow pole, near 1, is
+#: nearly but not exactly shared by the neighbours, and the staircase could not tell the two apart); at 1e-7 it goes at
+#: every midpoint, the blend's response unchanged to 4e-9 relative, the MPC's blends bit for bit as at 1e-10.
+REACHABLE_TOL = 1e-7
 
 
 def interpolation_weights(grid, speed: float) -> np.ndarray:
