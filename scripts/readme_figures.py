@@ -113,14 +113,25 @@ def margins(path: Path, label: str, midpoints: bool = True) -> None:
     )
 
 
+def _top(key: str, value) -> callable:
+    """An edit setting the top-level ``key = value`` (put before ``vehicle = ``; removed if ``value`` is None)."""
+
+    def edit(text: str) -> str:
+        text = re.sub(rf"(?m)^{key} = .*\n", "", text)
+        return text if value is None else text.replace("\nvehicle = ", f"\n{key} = {value}\nvehicle = ", 1)
+
+    return edit
+
+
 def continuous_hinf_depth(text: str) -> str:
     """depth_heading_hinf's depth law before its sampled synthesis: synthesised for the continuous plant, a 0.15 s Pade
-    delay in front of the fin, and the weights searched for that synthesis."""
+    delay in front of the fin, and the weights searched for that synthesis; its filter without the depth-rate bias."""
     before = {
         "synthesis": None, "synthesis_delay_s": 0.15, "s_peak": 1.5, "s_bandwidth_rad_s": 1.0, "ks_gain": 0.005,
         "ks_bandwidth_rad_s": 3.0, "inner_weight": 0.3, "integral_gain_per_s": 0.1,
     }  # fmt: skip
-    return _chain(*(_in_section("depth", k, v) for k, v in before.items()))(text)
+    edits = [_in_section("depth", k, v) for k, v in before.items()] + [_top("estimator_depth_rate_bias_m_s", None)]
+    return _chain(*edits)(text)
 
 
 def hinf_depth_binding() -> None:
@@ -261,12 +272,11 @@ def hinf_error_limit(law=lambda t: t, label: str = "") -> None:
         )
 
 
-def hinf_depth_rate_bias(law=lambda t: t, label: str = "") -> None:
+def hinf_depth_rate_bias(law=lambda t: t, label: str = "", biases=(0.0, 0.0005, 0.001, 0.005)) -> None:
     """depth_heading_hinf with its filter estimating a constant depth rate (``estimator_depth_rate_bias_m_s``):
     neutral buoyancy's end error and fin limit cycle, and Monte Carlo 1000 (seed 0); ``law`` as in :func:`hinf_error_limit`."""
-    for b in (0.0, 0.0005, 0.001, 0.005):
-        edit = lambda t, b=b: t.replace("\nvehicle = ", f"\nestimator_depth_rate_bias_m_s = {b}\nvehicle = ", 1)  # noqa: E731
-        path = variant("depth_heading_hinf", _chain(law, edit))
+    for b in biases:
+        path = variant("depth_heading_hinf", _chain(law, _top("estimator_depth_rate_bias_m_s", b)))
         d = load_design(path)
         m = _neutral_buoyancy(d).metrics
         mc = run_campaign(path, MonteCarlo(1000, 0), jobs=2)
@@ -667,6 +677,7 @@ def main() -> int:
     before = " (continuous synthesis)"  # the README's figures of the error limit and the bias are of that depth law
     hinf_error_limit(continuous_hinf_depth, before)
     hinf_depth_rate_bias(continuous_hinf_depth, before)
+    hinf_depth_rate_bias(biases=(0.0, 0.0001, 0.0002, 0.0003, 0.0005, 0.001))  # the shipped (sampled) law: its 0.0003
     _verdict_figures("depth_heading_hinf", "(shipped)", ROOT / "designs/depth_heading_hinf.toml", 200)  # its neutral buoyancy
 
     previous = variant("depth_heading_hinf", _chain(continuous_hinf_depth, own_shaping))

@@ -543,32 +543,35 @@ def test_hinf_slow_states_hold_only_while_the_fin_saturates():
 
 
 def test_hinf_depth_error_limit_leaves_its_conditionally_stable_loop_stable_in_the_large(tmp_path):
-    """``depth_heading_hinf``'s depth loop is only conditionally stable (at neutral buoyancy 4.6 dB less loop gain
+    """``depth_heading_hinf``'s depth loop is only conditionally stable (the pitch mode is unstable: less loop gain
     destabilises it), and limiting the depth error is less gain: with the error limited to 0.73 m (the LQR's figure,
-    before) neutral buoyancy's 5 m dive swung the pitch +-50 deg with growing amplitude; limited to 2 m it stays within
-    15 deg and ends 0.13 m off (still beyond the 5 cm its requirement allows, held off by its filter's depth-rate model:
-    the README says so). With the filter estimating a constant depth rate (``estimator_depth_rate_bias_m_s``) it ends
-    within 5 cm: not shipped, it costs Monte Carlo runs (README)."""
+    before) neutral buoyancy's 5 m dive swings the pitch past 45 deg; limited to 2 m it stays within 15 deg. It then
+    ends within the 5 cm its requirement allows because its filter estimates a constant depth rate
+    (``estimator_depth_rate_bias_m_s``): without that the filter's depth-rate model, which assumes the design's
+    buoyancy, holds it more than 10 cm off (README)."""
     from remus_control.campaign import fly_run
     from remus_control.scenarios import scenario_set
 
     path = ROOT / "designs/depth_heading_hinf.toml"
-    before = tmp_path / "depth_heading_hinf.toml"
-    text, n = re.subn(r"(?m)^error_max_m = 2.0$", "error_max_m = 0.73", path.read_text())
-    assert n == 1
-    before.write_text(text)
-    biased = tmp_path / "biased" / "depth_heading_hinf.toml"  # its filter estimating a constant depth rate
-    biased.parent.mkdir()
-    biased.write_text(path.read_text().replace("\nvehicle = ", "\nestimator_depth_rate_bias_m_s = 0.0005\nvehicle = ", 1))
+    variants = {"shipped": path}
+    for label, pattern, new in (
+        ("0.73 m", r"(?m)^error_max_m = 2.0$", "error_max_m = 0.73"),
+        ("no bias", r"(?m)^estimator_depth_rate_bias_m_s = \S+$", "estimator_depth_rate_bias_m_s = 0.0"),
+    ):
+        text, n = re.subn(pattern, new, path.read_text())
+        assert n == 1, label
+        variants[label] = tmp_path / label.replace(" ", "_") / "depth_heading_hinf.toml"
+        variants[label].parent.mkdir()
+        variants[label].write_text(text)
     flown = {}
-    for label, p in (("shipped", path), ("0.73 m", before), ("bias", biased)):
+    for label, p in variants.items():
         d = load_design(p)
         (sc,) = [s for s in scenario_set(d, "default") if s.name == "neutral buoyancy"]
         tr = fly_run(d, d.build_flown(), sc).trajectory
         flown[label] = (float(np.abs(tr.deg("theta")).max()), float(abs(tr.z[-1] - tr.z_ref[-1])))
-    assert flown["shipped"][0] < 15.0 and flown["shipped"][1] < 0.2, flown
+    assert flown["shipped"][0] < 15.0 and flown["shipped"][1] < 0.05, flown
     assert flown["0.73 m"][0] > 45.0 and flown["0.73 m"][1] > 1.0, flown
-    assert flown["shipped"][1] > 0.1 and flown["bias"][1] < 0.05, flown  # the filter, not the law, held it off
+    assert flown["no bias"][1] > 0.1, flown  # the filter, not the law, held it off
 
 
 def test_hinf_heading_reference_model_keeps_the_misaligned_turn_within_its_overshoot(tmp_path):

@@ -38,8 +38,9 @@ buoyancy dive 0.13 m off). ``depth_rate_bias`` adds a constant depth rate to the
 ``z' = w - u0 theta``, a random walk of that standard deviation per sample (m/s), estimated
 with the states (an offset-free estimator in the sense of Pannocchia and Rawlings, 2003); the
 autopilot sees the estimated states only. Measured on ``depth_heading_hinf`` (README): it takes
-the neutral-buoyancy dive from 0.13 to 0.02 m off, and costs Monte Carlo runs (a constant bias
-is not what a dive's slowing does to the depth rate), so no shipped design turns it on.
+the neutral-buoyancy dive from 0.13 to 0.02 m off; with its earlier (continuous) depth law it cost
+Monte Carlo runs (a constant bias is not what a dive's slowing does to the depth rate), with its
+sampled one it gains them, and the design turns it on (0.0003 m/s).
 
 The filter is a casadi Function like the autopilots' steps, so a linear autopilot with
 its filter still runs inside the compiled closed loop; ``linear()`` is the filter and
