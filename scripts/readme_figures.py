@@ -403,13 +403,23 @@ HINF_MARGIN_POINT = {
 }  # fmt: skip
 
 
-def hinf_sampled_search(evaluations: int = 70, start: dict | None = None, sets: tuple = ("steps", "envelope")) -> list:
-    """The README: :func:`flight_search` over depth_heading_hinf's depth weights from the shipped file with ``start``
-    (Design.with_params changes) applied (about 4 s an evaluation; not run by main()). The README's two stages:
-    ``hinf_sampled_search(70, HINF_MARGIN_POINT, ("steps",))``, then from its best with both sets."""
-    keys = {f"depth.{k}": 3 for k in ("synthesis_delay_s", "s_peak", "s_bandwidth_rad_s", "ks_gain", "ks_bandwidth_rad_s")}
-    keys.update({"depth.inner_weight": 3, "depth.integral_gain_per_s": 3})
-    base = load_design(ROOT / "designs/depth_heading_hinf.toml").with_params(start or {})
+def hinf_sampled_search(
+    evaluations: int = 70,
+    start: dict | None = None,
+    sets: tuple = ("steps", "envelope"),
+    loop: str = "depth",
+    bias: float | None = None,
+) -> list:
+    """The README: :func:`flight_search` over depth_heading_hinf's weights of ``loop`` from the shipped file with
+    ``start`` (Design.with_params changes) applied and its filter's depth-rate bias at ``bias`` (None: the file's)
+    (about 4 s an evaluation; not run by main()). The README's two stages, made before the bias:
+    ``hinf_sampled_search(70, HINF_MARGIN_POINT, ("steps",), bias=0.0)``, then from its best with both sets."""
+    names = ("synthesis_delay_s", "s_peak", "s_bandwidth_rad_s", "ks_gain", "ks_bandwidth_rad_s", "inner_weight")
+    keys = {f"{loop}.{k}": 3 for k in (*names, "integral_gain_per_s")}
+    path = ROOT / "designs/depth_heading_hinf.toml"
+    if bias is not None:
+        path = variant("depth_heading_hinf", _top("estimator_depth_rate_bias_m_s", bias))
+    base = load_design(path).with_params(start or {})
     return flight_search(base, keys, evaluations, "hinf sampled search", sets=sets)
 
 
