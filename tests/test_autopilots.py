@@ -574,6 +574,27 @@ def test_hinf_depth_error_limit_leaves_its_conditionally_stable_loop_stable_in_t
     assert flown["no bias"][1] > 0.1, flown  # the filter, not the law, held it off
 
 
+def test_hinf_gentler_depth_reference_keeps_its_conditionally_stable_loop_on_the_unadjusted_coefficients(tmp_path):
+    """``depth_heading_hinf``'s depth loop is conditionally stable: on Prestero's unadjusted coefficients the 5 m dive
+    behind a 0.3 rad/s depth reference model saturates the stern plane and the loop runs away (pitch past 60 deg, metres
+    off at the end); behind the shipped 0.2 rad/s the dive starts gentler and the run ends within its 5 cm (README)."""
+    from remus_control.campaign import fly
+    from remus_control.scenarios import scenario_set
+
+    path = ROOT / "designs/depth_heading_hinf.toml"
+    text, n = re.subn(r"(?m)^depth_bandwidth_rad_s = 0\.2$", "depth_bandwidth_rad_s = 0.3", path.read_text())
+    assert n == 1
+    (tmp_path / "depth_heading_hinf.toml").write_text(text)
+    flown = {}
+    for label, p in (("0.2", path), ("0.3", tmp_path / "depth_heading_hinf.toml")):
+        d = load_design(p)
+        (sc,) = [s for s in scenario_set(d, "default") if s.name == "parameter set prestero2001-unadjusted"]
+        r = fly(d, d.build_flown(), sc)
+        flown[label] = (r["metrics"]["pitch_deg"], r["metrics"]["depth_error_m"], r["passed"])
+    assert flown["0.2"][0] < 30.0 and flown["0.2"][1] < 0.05 and flown["0.2"][2], flown
+    assert flown["0.3"][0] > 60.0 and flown["0.3"][1] > 1.0 and not flown["0.3"][2], flown
+
+
 def test_hinf_heading_reference_model_keeps_the_misaligned_turn_within_its_overshoot(tmp_path):
     """``depth_heading_hinf``'s heading command goes through its reference model with a 6 s time constant: with a
     2.5 deg rudder misalignment the 45 deg turn does not overshoot; with the 3 s it had, 5.2 deg (4.5 allowed)."""

@@ -175,9 +175,9 @@ def test_the_scheduled_hinf_has_no_failing_point_within_20_percent_coefficients(
     LQR's reference model with the dive thrust; with the law's own depth reference model and the level-flight thrust
     (before, its depth error limited to 0.73 m as it was then) the search finds a violating point (-1.5, the depth
     error; with the 2 m limit that design has none either, +0.15). The Monte Carlo guard below it: 200 runs,
-    seed 0, 5 failed (7 before its filter's depth-rate bias, 8 before its depth law's sampled synthesis, 21 with the
-    depth error limited to 0.73 m, 22 before its heading weights were searched on the full model, 67 before its
-    reference model and dive thrust)."""
+    seed 0, 4 failed (5 before its depth reference model's 0.2 rad/s, 7 before its filter's depth-rate bias, 8 before
+    its depth law's sampled synthesis, 21 with the depth error limited to 0.73 m, 22 before its heading weights were
+    searched on the full model, 67 before its reference model and dive thrust)."""
     from remus_control.scenarios import coefficients_only
     from remus_control.worst_case import worst_case
 
