@@ -197,8 +197,29 @@ def run_campaign(design_file: str | Path, scenarios, **kw) -> list[dict]:
 
 
 def process_pool(workers: int):
-    """A process pool of ``workers`` (forked where possible: the workers inherit compiled loops), Ctrl-C left to the parent."""
+    """A process pool of ``workers`` (forked where possible: the workers inherit compiled loops), Ctrl-C left to the parent.
+
+    A Ctrl-C while the pool is being made is held until it is whole, then stops it and is
+    raised. Raised inside ``Pool.__init__``, it left a pool without its finaliser, whose
+    worker-handler thread, as the interpreter exit stopped the first workers, forked
+    replacements that were orphaned holding the caller's pipes: ``verify --jobs 2`` then
+    never ended for whoever ran it (about one Ctrl-C in ten sent as the workers started).
+    """
     import multiprocessing as mp
+    import threading
 
     method = "fork" if "fork" in mp.get_all_start_methods() and os.name == "posix" else "spawn"
-    return mp.get_context(method).Pool(workers, initializer=_ignore_sigint)
+    context = mp.get_context(method)
+    if threading.current_thread() is not threading.main_thread():  # only the main thread sees signals
+        return context.Pool(workers, initializer=_ignore_sigint)
+    held: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
+    try:
+        pool = context.Pool(workers, initializer=_ignore_sigint)
+    finally:
+        signal.signal(signal.SIGINT, previous if previous is not None else signal.default_int_handler)
+    if held:
+        pool.terminate()
+        pool.join()
+        raise KeyboardInterrupt
+    return pool

@@ -164,6 +164,55 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+POOL_INTERRUPTED = """
+import os, signal, sys, time
+import multiprocessing.pool as mpp
+from remus_control.executors import process_pool
+register = mpp.util.Finalize
+def finalize(obj, *args, **kwargs):  # Ctrl-C as the pool's threads have started, before its finaliser exists
+    if isinstance(obj, mpp.Pool):
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)
+    return register(obj, *args, **kwargs)
+mpp.util.Finalize = finalize
+try:
+    process_pool(2)
+    print("not interrupted")
+except KeyboardInterrupt:
+    print("interrupted")
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads processes from /proc")
+def test_ctrl_c_while_the_pool_is_made_stops_it_and_orphans_no_worker(tmp_path):
+    """A Ctrl-C that lands inside ``Pool.__init__`` (its worker threads started, its finaliser not yet made): before,
+    the interpreter's exit stopped the first workers and the pool's worker-handler thread forked replacements, orphaned
+    with the caller's pipes (``verify --jobs 2`` never ended for its caller). Now the interrupt waits for the pool,
+    stops it and is raised, and no process of it is left."""
+    marker = f"pool-interrupted-{os.getpid()}"
+    out = tmp_path / "out.txt"
+    with out.open("w") as f:  # a file, not a pipe: an orphan holding a pipe would hang this test instead of failing it
+        p = subprocess.Popen([sys.executable, "-c", POOL_INTERRUPTED, marker], stdout=f, stderr=subprocess.STDOUT)
+        p.wait(timeout=60)
+    time.sleep(1.0)  # time for a worker handler left running to fork its replacements
+
+    def ours() -> list[int]:
+        found = []
+        for proc in Path("/proc").iterdir():
+            try:
+                if proc.name.isdigit() and marker.encode() in (proc / "cmdline").read_bytes():
+                    found.append(int(proc.name))
+            except OSError:
+                pass
+        return found
+
+    left = ours()
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    assert out.read_text().strip().endswith("interrupted") and "not interrupted" not in out.read_text(), out.read_text()
+    assert not left, f"{len(left)} orphaned pool worker(s) left"
+
+
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads child processes from /proc")
 def test_ctrl_c_during_a_two_job_campaign_stops_at_once_and_leaves_no_worker(tmp_path):
     # an MPC design: each chunk in flight takes many seconds, so only terminating the pool stops it at once
