@@ -125,12 +125,14 @@ def _top(key: str, value) -> callable:
 
 def continuous_hinf_depth(text: str) -> str:
     """depth_heading_hinf's depth law before its sampled synthesis: synthesised for the continuous plant, a 0.15 s Pade
-    delay in front of the fin, and the weights searched for that synthesis; its filter without the depth-rate bias."""
+    delay in front of the fin, and the weights searched for that synthesis; its filter without the depth-rate bias, its
+    depth reference model at 0.3 rad/s."""
     before = {
         "synthesis": None, "synthesis_delay_s": 0.15, "s_peak": 1.5, "s_bandwidth_rad_s": 1.0, "ks_gain": 0.005,
         "ks_bandwidth_rad_s": 3.0, "inner_weight": 0.3, "integral_gain_per_s": 0.1,
     }  # fmt: skip
     edits = [_in_section("depth", k, v) for k, v in before.items()] + [_top("estimator_depth_rate_bias_m_s", None)]
+    edits.append(_in_section("reference", "depth_bandwidth_rad_s", 0.3))  # its depth reference model then
     return _chain(*edits)(text)
 
 
@@ -409,16 +411,21 @@ def hinf_sampled_search(
     sets: tuple = ("steps", "envelope"),
     loop: str = "depth",
     bias: float | None = None,
+    depth_bandwidth: float | None = None,
 ) -> list:
     """The README: :func:`flight_search` over depth_heading_hinf's weights of ``loop`` from the shipped file with
-    ``start`` (Design.with_params changes) applied and its filter's depth-rate bias at ``bias`` (None: the file's)
-    (about 4 s an evaluation; not run by main()). The README's two stages, made before the bias:
-    ``hinf_sampled_search(70, HINF_MARGIN_POINT, ("steps",), bias=0.0)``, then from its best with both sets."""
+    ``start`` (Design.with_params changes) applied, its filter's depth-rate bias at ``bias`` and its depth reference
+    model's bandwidth at ``depth_bandwidth`` (None: the file's) (about 4 s an evaluation; not run by main()). The
+    README's two stages, made before the bias and the 0.2 rad/s reference:
+    ``hinf_sampled_search(70, HINF_MARGIN_POINT, ("steps",), bias=0.0, depth_bandwidth=0.3)``, then from its best with
+    both sets."""
     names = ("synthesis_delay_s", "s_peak", "s_bandwidth_rad_s", "ks_gain", "ks_bandwidth_rad_s", "inner_weight")
     keys = {f"{loop}.{k}": 3 for k in (*names, "integral_gain_per_s")}
     path = ROOT / "designs/depth_heading_hinf.toml"
-    if bias is not None:
-        path = variant("depth_heading_hinf", _top("estimator_depth_rate_bias_m_s", bias))
+    edits = [] if bias is None else [_top("estimator_depth_rate_bias_m_s", bias)]
+    edits += [] if depth_bandwidth is None else [_in_section("reference", "depth_bandwidth_rad_s", depth_bandwidth)]
+    if edits:
+        path = variant("depth_heading_hinf", _chain(*edits))
     base = load_design(path).with_params(start or {})
     return flight_search(base, keys, evaluations, "hinf sampled search", sets=sets)
 
@@ -687,7 +694,8 @@ def main() -> int:
     before = " (continuous synthesis)"  # the README's figures of the error limit and the bias are of that depth law
     hinf_error_limit(continuous_hinf_depth, before)
     hinf_depth_rate_bias(continuous_hinf_depth, before)
-    hinf_depth_rate_bias(biases=(0.0, 0.0001, 0.0002, 0.0003, 0.0005, 0.001))  # the shipped (sampled) law: its 0.0003
+    at_03 = _in_section("reference", "depth_bandwidth_rad_s", 0.3)  # the sampled law as it was when its bias was chosen
+    hinf_depth_rate_bias(at_03, " (sampled, 0.3 rad/s reference)", biases=(0.0, 0.0001, 0.0002, 0.0003, 0.0005, 0.001))
     _verdict_figures("depth_heading_hinf", "(shipped)", ROOT / "designs/depth_heading_hinf.toml", 200)  # its neutral buoyancy
 
     previous = variant("depth_heading_hinf", _chain(continuous_hinf_depth, own_shaping))
