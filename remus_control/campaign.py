@@ -28,7 +28,7 @@ from .errors import RemusControlError, TrimError
 from .fileio import json_ready
 from .formatting import format_value
 from .loops import LOOPS
-from .manoeuvre import RESERVE_METRIC, design_margins, flies_both_loops, run_manoeuvre
+from .manoeuvre import FLOWN_SPEED_METRIC, RESERVE_METRIC, design_margins, flies_both_loops, run_manoeuvre
 from .requirements import check_requirements, margin_requirements, scale_requirements, slack, wilson
 from .scenarios import Scenario
 from .vehicle import load_vehicle
@@ -51,15 +51,18 @@ STATUSES = ("PASS", "FAIL", "INFEASIBLE", "ERROR")
 MARGIN_SETS = ("default", "envelope", "seed")
 
 
-def scenario_requirements(design: Design, sc: Scenario) -> tuple[dict, float]:
+def scenario_requirements(design: Design, sc: Scenario, flown_speed: float | None = None) -> tuple[dict, float]:
     """The design's time-domain requirements scaled to the scenario's steps and speed, and the duration factor.
 
-    The speed is the scenario's (the slowest of a speed profile; the design's when it has none).
+    The speed is the scenario's (the slowest of a speed profile; the design's when it has none),
+    or ``flown_speed`` (m/s) where the run flew faster than that (``flown_speed_m_s``): a run
+    is judged at the speed it flew, whose bounds are never looser.
     """
     design_steps = {loop: LOOPS[loop].step(design.manoeuvre) for loop in LOOPS}
     steps = {"depth": sc.depth_step, "heading": sc.heading_step}
     speeds = [s for _, s in sc.speed_profile] or [sc.speed if sc.speed is not None else design.speed]
-    return scale_requirements(design.requirements, design_steps, steps, design.speed, min(speeds))
+    speed = max(min(speeds), flown_speed) if flown_speed is not None else min(speeds)
+    return scale_requirements(design.requirements, design_steps, steps, design.speed, speed)
 
 
 def fly_run(design: Design, autopilot, sc: Scenario):
@@ -110,8 +113,8 @@ def fly(design: Design, autopilot, sc: Scenario) -> dict:
         "noise_seed": sc.noise_seed,
     }
     try:
-        req, _ = scenario_requirements(design, sc)
         res = fly_run(design, autopilot, sc)
+        req, _ = scenario_requirements(design, sc, res.metrics.get(FLOWN_SPEED_METRIC))
         out["metrics"] = res.metrics
         out["rows"] = check_requirements(req, res.metrics, where=design.path, fin_limit_deg=design.actuator["fin_limit_deg"])
         out["passed"] = all(r["passed"] for r in out["rows"])

@@ -21,14 +21,23 @@ from .formatting import format_value
 from .loops import FIN_NAMES, LOOPS
 from .metrics import loop_metrics
 from .model import INPUT_INDEX, STATE_INDEX
-from .propulsion import thrust_profile
+from .propulsion import reserve_speed, thrust_profile
 from .requirements import Margins, check_requirements
 from .sensors import SensorSuite
 from .simulate import Trajectory
 from .trim import trim
 from .vehicle import Vehicle
 
-__all__ = ["RunResult", "RESERVE_METRIC", "run_manoeuvre", "design_margins", "check_design", "loop_autopilot", "flies_both_loops"]
+__all__ = [
+    "RunResult",
+    "RESERVE_METRIC",
+    "FLOWN_SPEED_METRIC",
+    "run_manoeuvre",
+    "design_margins",
+    "check_design",
+    "loop_autopilot",
+    "flies_both_loops",
+]
 
 
 @dataclass
@@ -63,6 +72,9 @@ class RunResult:
 
 #: The metric of the fin authority left at a run's trim (deg): see :func:`run_manoeuvre`.
 RESERVE_METRIC = "trim_fin_reserve_deg"
+#: The metric of the slowest speed a run's propulsion commanded (m/s): the scenario's, or faster where
+#: ``[reference] fin_reserve_deg`` raised it (:func:`~remus_control.propulsion.reserve_speed`).
+FLOWN_SPEED_METRIC = "flown_speed_m_s"
 
 
 def run_manoeuvre(
@@ -123,6 +135,10 @@ def run_manoeuvre(
         command| (the command is the trim fin less the misalignment). Not a requirement: it says
         how much fin a run had to manoeuvre with (a trim that leaves well under a degree of stern
         plane cannot reject the initial pitch rate of a Monte Carlo draw).
+        And ``flown_speed_m_s``: the slowest speed the propulsion commanded, the scenario's or,
+        where the design keeps fin in hand (``[reference] fin_reserve_deg``) and the start leaves
+        less, the faster one it flies instead (its thrust from t = 0; the start is still the
+        trim at the commanded speed).
     """
     plant = vehicle or design.vehicle()
     ap = autopilot or design.build_flown()
@@ -161,6 +177,9 @@ def run_manoeuvre(
             raise TrimError(
                 f"no admissible steady condition at {fly_speed} m/s: {detail}", f"{fin} beyond fin limit", start, detail=detail
             )
+    floor = reserve_speed(design, fly_speed, math.degrees(reserve), start.x[z])  # fin kept in hand: propulsion.py
+    if floor > fly_speed:
+        speed_profile = tuple((t, max(float(s), floor)) for t, s in speed_profile) if speed_profile else ((0.0, floor),)
     ref = Reference(start.x[z] + dz, psi0 + dpsi)
     traj = simulate_closed_loop(
         plant,
@@ -192,6 +211,7 @@ def run_manoeuvre(
     bands = {name: m[f"settling_band_{spec.unit}"] for name, spec in LOOPS.items()}
     metrics = loop_metrics(traj, design.loops, start.x, act.limit, dz, dpsi, m["settling_band_pct"], bands)
     metrics[RESERVE_METRIC] = math.degrees(reserve)
+    metrics[FLOWN_SPEED_METRIC] = min(float(v) for _, v in speed_profile) if speed_profile else float(fly_speed)
     return RunResult(design, traj, metrics, ap, plant, dz, dpsi, {"trim": start, "actuator": act})
 
 

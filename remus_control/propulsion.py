@@ -22,10 +22,23 @@ as in Monte Carlo, gets the nominal law). A share below 1 lets a fast dive slow 
 ``depth_heading_lqr`` flies 0.75, as at 1 the quicker 10 m dive's levelling-off disturbs the
 held heading past its 30 s bound (the roll the propeller torque holds turns pitch rate into
 heading rate).
+
+With ``[reference] fin_reserve_deg = T`` the propulsion also keeps fin in hand: a run whose
+level-flight fin command at the start leaves less than ``min(T, r_n)`` deg (``r_n``: what the
+design vehicle's trim leaves at the commanded speed; the command is the one the autopilot
+holds level flight with, the trim fin less any misalignment) is flown faster, at
+``u sqrt(|c| / (limit - min(T, r_n)))`` with ``|c|`` its largest fin command (deg): the speed at
+which that command, if it falls with the square of the speed as the fin moments grow, would
+leave as much as the design vehicle has (:func:`reserve_speed`), at most the envelope's top
+speed. Why: a plant heavier on the fins than the design's (more buoyancy, a misaligned stern
+plane) slows in the dive, its stern plane saturates holding the nose up and the dive runs
+away (``depth_heading_lqr``'s Monte Carlo: 15 of the 18 runs with under 1 deg to spare
+failed). The design vehicle itself is never flown faster.
 """
 
 from __future__ import annotations
 
+import math
 from functools import cache
 
 import casadi as ca
@@ -35,11 +48,11 @@ from .autopilots.schedule import Scheduled, interpolation_weights
 from .autopilots.shaper import SHAPER_LAYOUT, SHAPER_STATE, Shaped, shaper_function
 from .codegen import Loop
 from .errors import DesignError, TrimError
-from .loops import LOOPS, REFERENCE_NAMES
+from .loops import FIN_NAMES, LOOPS, REFERENCE_NAMES
 from .model import INPUT_INDEX, STATE_NAMES
 from .trim import trim
 
-__all__ = ["thrust_profile", "reference_rate", "dive_thrust", "dive_share"]
+__all__ = ["thrust_profile", "reference_rate", "dive_thrust", "dive_share", "reserve_speed", "nominal_reserve"]
 
 
 def _speed_thrusts(plant, profile, depth: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -91,6 +104,33 @@ def reference_rate(ap, speed: float) -> tuple[float, float] | None:
 def dive_share(design) -> float:
     """``[reference] dive_thrust``: the share of the buoyancy's pull along a dive made up by thrust (0: none)."""
     return float(design.reference.get("dive_thrust") or 0.0) if design.reference else 0.0
+
+
+def nominal_reserve(design, speed: float, depth: float) -> float:
+    """The fin (deg) the design vehicle's trim at ``speed`` (m/s) and ``depth`` (m) leaves: the smaller over both fins
+    of limit - |trim fin|."""
+    start = trim(design.vehicle(), float(speed), depth=float(depth))
+    limit = float(design.actuator["fin_limit_deg"])
+    return min(limit - abs(float(np.degrees(start.u[INPUT_INDEX[f]]))) for f in FIN_NAMES)
+
+
+def reserve_speed(design, speed: float, reserve_deg: float, depth: float) -> float:
+    """The speed (m/s) the propulsion flies a run commanded at ``speed`` whose start leaves ``reserve_deg`` of fin.
+
+    ``speed`` itself unless ``[reference] fin_reserve_deg = T`` is set and ``reserve_deg`` is below
+    ``min(T, r_n)`` (``r_n``: :func:`nominal_reserve` at ``speed``); then
+    ``speed sqrt((limit - reserve_deg) / (limit - min(T, r_n)))``, at most the envelope's top speed
+    (and never below ``speed``). See the module.
+    """
+    wanted = float(design.reference.get("fin_reserve_deg") or 0.0) if design.reference else 0.0
+    if wanted <= 0.0 or reserve_deg >= wanted:
+        return float(speed)
+    target = min(wanted, nominal_reserve(design, speed, depth))
+    if reserve_deg >= target:
+        return float(speed)
+    limit = float(design.actuator["fin_limit_deg"])
+    faster = float(speed) * math.sqrt((limit - reserve_deg) / (limit - target))
+    return max(float(speed), min(faster, float(design.envelope["speed_max_m_s"])))
 
 
 @cache

@@ -68,6 +68,7 @@ REFERENCE = {
     "heading_rate_deg_s": ("float", 0.0, 180.0, 0.0),  # 0: the heading command passes unchanged
     "heading_bandwidth_rad_s": ("float>", 0.0, 10.0, 0.5),
     "dive_thrust": ("float", 0.0, 1.0, 0.0),  # propulsion.py: share of the buoyancy's pull in a dive made up by thrust
+    "fin_reserve_deg": ("float", 0.0, 10.0, 0.0),  # propulsion.py: a start with less fin left than this flies faster
 }
 ACTUATOR = {
     "fin_limit_deg": ("float", 0.5, None, None),  # high bound: the vehicle's limit

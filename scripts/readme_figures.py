@@ -501,17 +501,64 @@ def monte_carlo() -> None:
     count = collections.Counter(req for r in failed for req in {x["requirement"] for x in r["rows"] if not x["passed"]})
     top = ", ".join(f"{k} {v}" for k, v in count.most_common(3))
     print(f"depth_heading_lqr Monte Carlo 200 (seed 0): {len(failed)} failed; failing each requirement: {top}")
-    for name in ("depth_heading_lqr", "depth_heading_pid", "depth_heading_mpc"):
-        binding(name)
+    for name in ("depth_heading_lqr", "depth_heading_pid", "depth_heading_mpc", "depth_heading_hinf"):
+        binding(name)  # with the fin kept in hand (shipped)
+        binding(name, path=variant(name, no_fin_reserve), label="without the fin kept in hand")
+
+
+def no_fin_reserve(text: str) -> str:
+    """A combined design as it was before it kept fin in hand (``[reference] fin_reserve_deg`` removed)."""
+    return _in_section("reference", "fin_reserve_deg", None)(text)
+
+
+def fin_reserve() -> None:
+    """What keeping fin in hand does: Monte Carlo run 122 of depth_heading_lqr flown with and without it, which runs of
+    the 1000 fly faster and by how much, and which runs of the default set do."""
+    from remus_control.campaign import fly, fly_run
+    from remus_control.manoeuvre import FLOWN_SPEED_METRIC
+    from remus_control.scenarios import sample_scenario
+
+    name = "depth_heading_lqr"
+    for label, path in (("shipped", ROOT / f"designs/{name}.toml"), ("without", variant(name, no_fin_reserve))):
+        d = load_design(path)
+        ap = d.build_flown()
+        sc = sample_scenario(d, 0, 122)
+        r, run = fly(d, ap, sc), fly_run(d, ap, sc)
+        x, t = run.trajectory.signals, run.trajectory.t
+        z_cmd = run.info["trim"].x[STATE_INDEX["z"]] + run.depth_step
+        print(
+            f"{name} Monte Carlo run 122 {label}: {r['status']}, {r['metrics'][RESERVE_METRIC]:.2f} deg of fin at trim, "
+            f"flown at {r['metrics'][FLOWN_SPEED_METRIC]:.3f} m/s (scenario {sc.speed:.3f}), pitch down to "
+            f"{np.degrees(x['theta'].min()):.1f} deg, speed down to {x['u'].min():.2f} m/s, ends {x['z'][-1] - z_cmd:+.2f} m "
+            f"off, settled {r['metrics']['depth_settling_time_s']:.1f} s (run {t[-1]:.1f} s)"
+        )
+    for name in ("depth_heading_lqr", "depth_heading_pid", "depth_heading_mpc", "depth_heading_hinf"):
+        path = ROOT / f"designs/{name}.toml"
+        d = load_design(path)
+        scs = MonteCarlo(1000, 0).draw(d, 0, 1000)
+        runs = run_campaign(path, scs, jobs=2)
+        up = [r["metrics"][FLOWN_SPEED_METRIC] - sc.speed for sc, r in zip(scs, runs) if r["status"] != "INFEASIBLE"]
+        up = [u for u in up if u > 1e-12]
+        judged = [r for r in runs if r["status"] != "INFEASIBLE"]
+        print(
+            f"  {name} Monte Carlo 1000: {sum(r['status'] == 'PASS' for r in judged)} of {len(judged)} passed; "
+            f"{len(up)} runs flown faster, by {min(up):.3f}-{max(up):.3f} m/s"
+        )
+        sset = scenario_set(d, "default")
+        flown = run_campaign(path, sset, jobs=2)
+        for sc, r in zip(sset, flown):
+            base = min([v for _, v in sc.speed_profile] or [sc.speed if sc.speed is not None else d.speed])
+            if r["metrics"].get(FLOWN_SPEED_METRIC, base) > base + 1e-12:
+                print(f"    default set: {sc.name} flown at {r['metrics'][FLOWN_SPEED_METRIC]:.3f} m/s ({r['status']})")
 
 
 #: The draws the README names for the runs whose trim leaves the fin under a degree.
 DRAWN_AT_THE_LIMIT = ("speed_m_s", "net_buoyancy_N", "fin_offset_delta_s_deg")
 
 
-def binding(name: str, n: int = 1000) -> None:
+def binding(name: str, n: int = 1000, path: Path | None = None, label: str = "") -> None:
     """What binds a design's Monte Carlo: failures by the fin its trim leaves and by the lag past the delay margin."""
-    path = ROOT / f"designs/{name}.toml"
+    path = path or ROOT / f"designs/{name}.toml"
     d = load_design(path)
     runs = [r for r in run_campaign(path, MonteCarlo(n, 0), jobs=2) if r["status"] != "INFEASIBLE"]
     lag = next(r["bound"] for r in margin_rows(d, d.build()) if r["metric"] == "delay_margin_s")
@@ -524,7 +571,7 @@ def binding(name: str, n: int = 1000) -> None:
         return r["draws"]["computation_delay_s"] + r["draws"]["servo_lag_s"] >= lag - 0.01
 
     print(
-        f"{name} Monte Carlo {n} (seed 0), judged {rate(runs)}; failed by the fin left at trim: "
+        f"{name}{' ' + label if label else ''} Monte Carlo {n} (seed 0), judged {rate(runs)}; failed by the fin left at trim: "
         + ", ".join(f"{k} deg {b['failed']} of {b['runs']}" for k, b in reserve_bins(runs).items())
     )
     short = [r["draws"] for r in runs if r["metrics"][RESERVE_METRIC] < 1.0]
@@ -712,6 +759,7 @@ def main() -> int:
             print(f"  depth_heading_nmpc{'' if estimated else ' (true state)'} {s:.3g} m/s  {cells}")
     filter_figures()
     monte_carlo()
+    fin_reserve()
     offset_free()
     mpc_pitch_limit()
     this_release()

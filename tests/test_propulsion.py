@@ -1,4 +1,5 @@
-"""Dive thrust: the buoyancy's pull along a commanded dive made up by thrust, and what it buys at 1.25 m/s."""
+"""Dive thrust: the buoyancy's pull along a commanded dive made up by thrust, and what it buys at 1.25 m/s; the fin kept in
+hand: a start short of fin flies faster."""
 
 import re
 from pathlib import Path
@@ -9,9 +10,10 @@ import pytest
 from remus_control.campaign import fly, scenario_requirements
 from remus_control.designs import load_design
 from remus_control.errors import DesignError
-from remus_control.manoeuvre import run_manoeuvre
+from remus_control.manoeuvre import FLOWN_SPEED_METRIC, RESERVE_METRIC, run_manoeuvre
 from remus_control.model import INPUT_INDEX, STATE_INDEX
-from remus_control.scenarios import Scenario
+from remus_control.propulsion import nominal_reserve, reserve_speed
+from remus_control.scenarios import Scenario, sample_scenario
 from remus_control.trim import trim
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -81,3 +83,56 @@ def test_dive_thrust_with_an_autopilot_that_has_no_reference_model_is_refused(tm
     bare = load_design(tmp_path / "bare.toml").build_flown()  # no [reference]
     with pytest.raises(DesignError, match=r"reference\.dive_thrust' needs the autopilot's depth reference model"):
         run_manoeuvre(d, autopilot=bare)
+
+
+def test_the_design_vehicle_is_never_flown_faster():
+    """``[reference] fin_reserve_deg`` restores at most the fin the design vehicle has: on that vehicle, at every envelope
+    speed (1.25 m/s leaves it 1.3 deg, under the 3 deg asked), the run flies the speed it was given."""
+    d = load_design(LQR)
+    assert d.reference["fin_reserve_deg"] == 3.0
+    depth = float(d.build().trim.x[STATE_INDEX["z"]])
+    for u in d.envelope_speeds():
+        assert reserve_speed(d, u, nominal_reserve(d, u, depth), depth) == u
+    assert nominal_reserve(d, 1.25, depth) < 3.0 < nominal_reserve(d, 1.5, depth)
+    run = fly(d, d.build_flown(), Scenario("speed 1.25 m/s", "envelope", speed=1.25))
+    assert run["metrics"][FLOWN_SPEED_METRIC] == 1.25
+
+
+def test_the_rule_is_the_speed_at_which_the_fin_command_would_leave_the_design_vehicles_reserve():
+    d = load_design(LQR)
+    depth, limit = 20.0, d.actuator["fin_limit_deg"]
+    target = min(3.0, nominal_reserve(d, 1.4, depth))  # 3.39 deg at 1.4 m/s: the 3 deg asked bind
+    assert target == 3.0
+    assert reserve_speed(d, 1.4, 0.5, depth) == pytest.approx(1.4 * np.sqrt((limit - 0.5) / (limit - 3.0)), rel=1e-12)
+    assert reserve_speed(d, 2.45, 0.0, depth) == d.envelope["speed_max_m_s"] == 2.5  # never past the envelope's top speed
+    assert reserve_speed(d, 1.4, 3.0, depth) == 1.4
+    off = d.with_params({"reference.fin_reserve_deg": 0.0})
+    assert reserve_speed(off, 1.4, 0.0, depth) == 1.4
+
+
+def test_a_start_short_of_fin_flies_faster_holds_its_dive_and_is_judged_at_the_speed_it_flew():
+    """Monte Carlo run 122 (seed 0) of depth_heading_lqr: 7.4 N buoyant, +0.93 deg of stern-plane misalignment, 1.43 m/s,
+    0.02 deg of fin left. At its speed the dive pitches past -20 deg, slows to 0.6 m/s with the stern plane at its limit and
+    runs away (7 m past the commanded depth); flown at the speed where its command would leave the 3 deg asked, it settles.
+    Its bounds are those of the faster speed (never looser)."""
+    d = load_design(LQR)
+    sc = sample_scenario(d, 0, 122)
+    runs = {T: fly(x, x.build_flown(), sc) for T, x in ((0.0, d.with_params({"reference.fin_reserve_deg": 0.0})), (3.0, d))}
+    short, kept = runs[0.0], runs[3.0]
+    assert short["metrics"][RESERVE_METRIC] < 0.1 and short["metrics"][FLOWN_SPEED_METRIC] == sc.speed
+    assert short["status"] == "FAIL" and short["metrics"]["depth_error_m"] > 1.0
+    limit = d.actuator["fin_limit_deg"]
+    faster = sc.speed * np.sqrt((limit - kept["metrics"][RESERVE_METRIC]) / (limit - 3.0))
+    assert kept["metrics"][FLOWN_SPEED_METRIC] == pytest.approx(faster, rel=1e-12) and faster > sc.speed + 0.15
+    assert kept["status"] == "PASS", [r for r in kept["rows"] if not r["passed"]]
+    bound = {r["requirement"]: r["bound"] for r in kept["rows"]}["depth_settling_time_s_max"]
+    assert bound == scenario_requirements(d, sc, faster)[0]["depth_settling_time_s_max"]
+    assert bound < scenario_requirements(d, sc)[0]["depth_settling_time_s_max"]
+
+
+def test_a_bad_fin_reserve_names_its_key(tmp_path):
+    text = LQR.read_text()
+    assert "fin_reserve_deg = 3.0" in text
+    (tmp_path / "bad.toml").write_text(text.replace("fin_reserve_deg = 3.0", "fin_reserve_deg = 20.0", 1))
+    with pytest.raises(DesignError, match=r"reference\.fin_reserve_deg"):
+        load_design(tmp_path / "bad.toml")

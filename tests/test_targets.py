@@ -28,12 +28,15 @@ def test_the_scheduled_pid_lqr_and_mpc_pass_every_step_size_with_every_margin(na
     assert s["runs"] == 29 and s["passed"] == 29 and s["margins_passed"], [x["scenario"] for x in r.runs if not x["passed"]]
 
 
-@pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid"])
-def test_monte_carlo_pass_rate_holds_what_this_release_reached(name):
-    """Not the target (below): a guard on what the dive thrust, the heading reference model and the retunes reached.
-    100 runs, seed 0: LQR 0.968 (91 of 94 judged), PID 0.979 (92 of 94; 0.968 before its depth integral's band)."""
-    s = monte_carlo(name, 100).summary()
-    assert s["pass_rate"] >= 0.95, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
+@pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid", "depth_heading_hinf"])
+def test_monte_carlo_1000_reaches_99_percent(name):
+    """The issue's target, as ``verify --monte-carlo 1000`` flies it (seed 0, the default uncertainty): >= 99 % of the
+    judged runs pass. Reached since the designs keep fin in hand (``[reference] fin_reserve_deg = 3``: a start whose
+    fin command leaves less than the design vehicle's trim flies faster, propulsion.py): LQR 0.972 -> 0.990, PID
+    0.967 -> 0.991, H-infinity 0.973 -> 0.994, the 66 draws of no admissible trim not judged, as before."""
+    s = monte_carlo(name, 1000).summary()
+    assert s["infeasible"] == 66, s
+    assert s["pass_rate"] >= 0.99, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
 
 
 def test_the_scheduled_mpc_monte_carlo_holds_what_this_release_reached():
@@ -53,21 +56,6 @@ def test_the_nonlinear_mpc_monte_carlo_holds_what_this_release_reached():
     integral of 0.3). Most of what is left: rudder misalignments its heading integral trims out too slowly."""
     s = monte_carlo("depth_heading_nmpc", 100).summary()
     assert s["pass_rate"] >= 0.80, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
-
-
-@pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid", "depth_heading_mpc"])
-@pytest.mark.xfail(
-    strict=True,
-    reason="not met (LQR 0.968 of 100 runs, PID 0.979, MPC 0.979; of 1000: 0.972, 0.967, 0.973): dives that start with "
-    "the stern plane near its limit (high buoyancy, misalignment) and cannot be pulled out of, limit cycles with more "
-    "delay + servo lag than the 0.2 s delay margin; of 1000 runs, away from those corners of the box 0.996 (LQR) and "
-    "0.996 (PID), 0.997 (MPC) pass (README)",
-)
-def test_monte_carlo_pass_rate_reaches_99_percent(name):
-    """100 Monte Carlo runs (seed 0, the default uncertainty; the issue's 1000 are `verify --monte-carlo 1000`):
-    a pass rate of the feasible runs >= 99 %."""
-    s = monte_carlo(name, 100).summary()
-    assert s["pass_rate"] >= 0.99, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
 
 
 def test_the_scheduled_pid_meets_every_margin_across_the_envelope(tmp_path):
@@ -174,10 +162,7 @@ def test_the_scheduled_hinf_has_no_failing_point_within_20_percent_coefficients(
     its heading settling (+0.21 with the depth error limited to 0.73 m), since its depth command goes through the
     LQR's reference model with the dive thrust; with the law's own depth reference model and the level-flight thrust
     (before, its depth error limited to 0.73 m as it was then) the search finds a violating point (-1.5, the depth
-    error; with the 2 m limit that design has none either, +0.15). The Monte Carlo guard below it: 200 runs,
-    seed 0, 4 failed (5 before its depth reference model's 0.2 rad/s, 7 before its filter's depth-rate bias, 8 before
-    its depth law's sampled synthesis, 21 with the depth error limited to 0.73 m, 22 before its heading weights were
-    searched on the full model, 67 before its reference model and dive thrust)."""
+    error; with the 2 m limit that design has none either, +0.15). (Its Monte Carlo: the 1000-run target above.)"""
     from remus_control.scenarios import coefficients_only
     from remus_control.worst_case import worst_case
 
@@ -196,5 +181,3 @@ def test_the_scheduled_hinf_has_no_failing_point_within_20_percent_coefficients(
         tmp_path / "depth_heading_hinf.toml", budget=200, jobs=2, ranges=coefficients_only(d), compare_monte_carlo=False
     )
     assert before.margin < 0.0, before.table()
-    s = monte_carlo("depth_heading_hinf", 200).summary()
-    assert s["failed"] <= 12 and s["infeasible"] == 16, s  # 21 with the 0.73 m error limit, 75 without the dive thrust
