@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import html
 import json
+import math
 from dataclasses import dataclass, field
 
 from .actuators import Actuator, Environment
@@ -182,6 +183,13 @@ def reserve_bins(runs: list[dict]) -> dict[str, dict[str, int]]:
     return out
 
 
+def flown_faster(runs: list[dict]) -> int:
+    """How many of the Monte Carlo ``runs`` flew faster than drawn (``[reference] fin_reserve_deg``: propulsion.py)."""
+    return sum(
+        r.get("metrics", {}).get(FLOWN_SPEED_METRIC, 0.0) > r.get("draws", {}).get("speed_m_s", math.inf) + 1e-12 for r in runs
+    )
+
+
 def failed_requirements(result: dict) -> list[str]:
     """Names of the requirements a run failed."""
     return [r["requirement"] for r in result["rows"] if not r["passed"]]
@@ -242,6 +250,7 @@ class CampaignResult:
             "margins_passed": margins_ok,
             "all_passed": k == judged and margins_ok,
             "fin_reserve_bins": reserve_bins(feasible),
+            "flown_faster": flown_faster(feasible),
             "worst": [
                 {
                     "scenario": r["scenario"],
@@ -306,6 +315,10 @@ class CampaignResult:
         if self.monte_carlo and s["failed"]:
             bins = ", ".join(f"{label} deg {b['failed']} of {b['runs']}" for label, b in s["fin_reserve_bins"].items())
             lines.append(f"failed by the fin left at the run's trim ({RESERVE_METRIC}): {bins}")
+        if self.monte_carlo and s["flown_faster"]:
+            lines.append(
+                f"flown faster than drawn, short of fin at the start ([reference] fin_reserve_deg): {s['flown_faster']} runs"
+            )
         if self.monte_carlo:
             lines.append("worst runs (replay with --replay K --seed S):")
             for w in s["worst"][:5]:

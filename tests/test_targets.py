@@ -35,7 +35,7 @@ def test_monte_carlo_1000_reaches_99_percent(name):
     fin command leaves less than the design vehicle's trim flies faster, propulsion.py): LQR 0.972 -> 0.990, PID
     0.967 -> 0.991, H-infinity 0.973 -> 0.994, the 66 draws of no admissible trim not judged, as before."""
     s = monte_carlo(name, 1000).summary()
-    assert s["infeasible"] == 66, s
+    assert s["infeasible"] == 66 and s["flown_faster"] == 93, s  # the same 93 plants short of fin for every design
     assert s["pass_rate"] >= 0.99, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
 
 
