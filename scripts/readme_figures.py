@@ -388,13 +388,13 @@ def flight_search(base, keys: dict, evaluations: int, label: str, exponents: tup
 
 def nmpc_flight_search(evaluations: int = 70, start: Path | None = None) -> None:
     """docs/nmpc.md: :func:`flight_search` over depth_heading_nmpc's weights (about 15 s an evaluation; not run by
-    main())."""
+    main()), from the design as it was when docs/nmpc.md's search ran (depth reference rate 0.4 m/s; shipped since: 0.25)."""
     keys = {  # Design.with_params key -> digits kept (the exponents: 3 significant)
         "depth.Q[2]": 4, "depth.Q[3]": 4, "depth.R": 4, "depth.S": 4, "depth.disturbance_gain": 4,
         "depth.fin_weight_exponent": 3, "heading.Q[0]": 4, "heading.Q[2]": 4, "heading.Q[3]": 4, "heading.R": 4,
         "heading.fin_weight_exponent": 3,
     }  # fmt: skip
-    base = load_design(start or ROOT / "designs/depth_heading_nmpc.toml")
+    base = load_design(start or ROOT / "designs/depth_heading_nmpc.toml").with_params({"reference.depth_rate_m_s": 0.4})
     flight_search(base, keys, evaluations, "nmpc flight search", ("depth.fin_weight_exponent", "heading.fin_weight_exponent"))
 
 

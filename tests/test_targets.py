@@ -49,8 +49,9 @@ def test_the_scheduled_mpc_monte_carlo_holds_what_this_release_reached():
 
 
 def test_the_nonlinear_mpc_monte_carlo_holds_what_this_release_reached():
-    """A guard, not the target: 100 runs, seed 0: 0.883 (83 of 94 judged) since it keeps fin in hand (0.862 before), since
-    its roll rate is not fed back, its fin
+    """A guard, not the target: 100 runs, seed 0: 0.851 (80 of 94 judged) with its depth reference rate 0.25 m/s (of 1000:
+    0.870 against 0.868 at 0.4 m/s; of 100, 0.883 at 0.4), keeping fin in hand (0.862 before), since its roll rate is
+    not fed back, its fin
     weights follow the speed and its heading integral weight is 0.8 (docs/nmpc.md; 0.745 with 0.3, 0.468 before those,
     0.426 before its dive thrust, 0.03 of 200 before its
     disturbance estimate, its filter's default depth-rate noise, the filter's sway instead of the DVL's and a heading
