@@ -108,8 +108,11 @@ def dive_share(design) -> float:
 
 def nominal_reserve(design, speed: float, depth: float) -> float:
     """The fin (deg) the design vehicle's trim at ``speed`` (m/s) and ``depth`` (m) leaves: the smaller over both fins
-    of limit - |trim fin|."""
-    start = trim(design.vehicle(), float(speed), depth=float(depth))
+    of limit - |trim fin|; 0 where it has no admissible trim (then there is no reserve of its to restore)."""
+    try:
+        start = trim(design.vehicle(), float(speed), depth=float(depth))
+    except TrimError:
+        return 0.0
     limit = float(design.actuator["fin_limit_deg"])
     return min(limit - abs(float(np.degrees(start.u[INPUT_INDEX[f]]))) for f in FIN_NAMES)
 

@@ -106,6 +106,8 @@ def test_the_rule_is_the_speed_at_which_the_fin_command_would_leave_the_design_v
     assert reserve_speed(d, 1.4, 0.5, depth) == pytest.approx(1.4 * np.sqrt((limit - 0.5) / (limit - 3.0)), rel=1e-12)
     assert reserve_speed(d, 2.45, 0.0, depth) == d.envelope["speed_max_m_s"] == 2.5  # never past the envelope's top speed
     assert reserve_speed(d, 1.4, 3.0, depth) == 1.4
+    # at 1.0 m/s the design vehicle has no admissible trim (it needs -16.9 deg): a plant that trims there is flown as given
+    assert nominal_reserve(d, 1.0, depth) == 0.0 and reserve_speed(d, 1.0, 0.5, depth) == 1.0
     off = d.with_params({"reference.fin_reserve_deg": 0.0})
     assert reserve_speed(off, 1.4, 0.0, depth) == 1.4
 
