@@ -43,6 +43,21 @@ def _int_in(low: int, high: int):
     return parse
 
 
+def _seconds_in(low: float, high: float):
+    """A number of seconds in ``(low, high]``."""
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number of seconds in ({low:g}, {high:g}], got {text!r}") from None
+        if not low < v <= high:
+            raise argparse.ArgumentTypeError(f"must be in ({low:g}, {high:g}] s, got {v:g}")
+        return v
+
+    return parse
+
+
 def _finite(text: str) -> float:
     try:
         v = float(text)
@@ -123,6 +138,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--jobs", type=_int_in(1, 256), default=1, help="worker processes")
     s.add_argument("--executor", choices=("process", "dask"), default="process")
     s.add_argument("--scheduler", default=None, help="dask scheduler address (with --executor dask)")
+    s.add_argument(
+        "--scheduler-timeout",
+        type=_seconds_in(0.0, 600.0),
+        default=10.0,
+        metavar="S",
+        help="seconds to wait for the dask scheduler (default 10)",
+    )
     s.add_argument("--json", default=None, metavar="PATH", help="write the results as JSON")
     s.add_argument("--out", default=None, metavar="DIR", help="write histograms (Monte Carlo) or the replayed run")
     s.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -345,7 +345,13 @@ def cmd_verify(args) -> int:
         out.check(*((f"{stem}.csv", f"{stem}.png") if stem else (f"{d.name}_histograms.png", f"{d.name}_verify.html")))
     progress = sys.stderr.isatty() and not args.quiet
     runs = run_campaign(
-        args.design, scenarios, jobs=args.jobs, executor=args.executor, scheduler=args.scheduler, progress=progress
+        args.design,
+        scenarios,
+        jobs=args.jobs,
+        executor=args.executor,
+        scheduler=args.scheduler,
+        scheduler_timeout=args.scheduler_timeout,
+        progress=progress,
     )
     result = CampaignResult(
         design=d,

@@ -112,6 +112,7 @@ def iter_campaign(
     jobs: int = 1,
     executor: str | Executor = "process",
     scheduler: str | None = None,
+    scheduler_timeout: float = 10.0,
     progress: bool = False,
     chunk: int | None = None,
 ) -> Iterator[dict]:
@@ -131,6 +132,8 @@ def iter_campaign(
     executor : ``"process"``, ``"dask"`` or a ``concurrent.futures.Executor``
     scheduler : str
         Address of the dask scheduler (``executor="dask"``).
+    scheduler_timeout : float
+        Seconds to wait for that scheduler before giving up (one clear error).
     progress : bool
         Show a progress bar (tqdm).
 
@@ -153,7 +156,7 @@ def iter_campaign(
         if executor == "dask":
             if not scheduler:
                 raise UsageError("needs --scheduler ADDRESS", where="--executor dask")
-            ex = _DaskExecutor(scheduler)
+            ex = _DaskExecutor(scheduler, scheduler_timeout)
             try:
                 for res in _in_order(ex.submit, tasks, max(window, 16), ex.cancel):
                     bar.update(len(res))

@@ -386,10 +386,17 @@ CASES = [
     ),
     Case(
         "verify-dask-unreachable-scheduler",
-        ["verify", "d.toml", "--scenarios", "nominal", "--executor", "dask", "--scheduler", "tcp://127.0.0.1:1"],
+        ["verify", "d.toml", "--scenarios", "nominal", "--executor", "dask", "--scheduler", "tcp://127.0.0.1:1"]
+        + ["--scheduler-timeout", "1"],
         {"d.toml": HEADING_PID},
         r"\(--scheduler tcp://127\.0\.0\.1:1\): cannot reach a dask scheduler there: Timed out",
         needs=DASK,
+    ),
+    Case(
+        "verify-dask-timeout-negative",
+        ["verify", "d.toml", "--executor", "dask", "--scheduler", "tcp://127.0.0.1:1", "--scheduler-timeout", "-2"],
+        {"d.toml": HEADING_PID},
+        r"--scheduler-timeout: must be in \(0, 600\] s, got -2",
     ),
     Case(
         "tune-evaluations-negative",
