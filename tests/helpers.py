@@ -1,6 +1,8 @@
-"""Helpers shared by the tests (states the thesis used, random states away from the model's kinks)."""
+"""Helpers shared by the tests (states the thesis used, random states away from the model's kinks, edited design copies)."""
 
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 
@@ -27,3 +29,13 @@ def random_states(rng, n):
         x[11] = rng.uniform(-3, 3)
         xs.append(x)
     return xs
+
+
+def edited_copy(path: Path, folder: Path, pattern: str, replacement: str) -> Path:
+    """``path`` written into ``folder`` under its own name with the one line matching ``pattern`` (a multi-line regex)
+    replaced; fails if it does not match exactly once."""
+    text, n = re.subn(pattern, replacement, Path(path).read_text())
+    assert n == 1, (pattern, n)
+    out = Path(folder) / Path(path).name
+    out.write_text(text)
+    return out

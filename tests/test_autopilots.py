@@ -8,6 +8,7 @@ from pathlib import Path
 import control
 import numpy as np
 import pytest
+from helpers import edited_copy
 
 import remus_control as rc
 from remus_control.analysis import closed_loop_linear
@@ -582,11 +583,9 @@ def test_hinf_gentler_depth_reference_keeps_its_conditionally_stable_loop_on_the
     from remus_control.scenarios import scenario_set
 
     path = ROOT / "designs/depth_heading_hinf.toml"
-    text, n = re.subn(r"(?m)^depth_bandwidth_rad_s = 0\.2$", "depth_bandwidth_rad_s = 0.3", path.read_text())
-    assert n == 1
-    (tmp_path / "depth_heading_hinf.toml").write_text(text)
+    gentler = edited_copy(path, tmp_path, r"(?m)^depth_bandwidth_rad_s = 0\.2$", "depth_bandwidth_rad_s = 0.3")
     flown = {}
-    for label, p in (("0.2", path), ("0.3", tmp_path / "depth_heading_hinf.toml")):
+    for label, p in (("0.2", path), ("0.3", gentler)):
         d = load_design(p)
         (sc,) = [s for s in scenario_set(d, "default") if s.name == "parameter set prestero2001-unadjusted"]
         r = fly(d, d.build_flown(), sc)

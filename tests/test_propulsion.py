@@ -21,11 +21,12 @@ LQR = ROOT / "designs" / "depth_heading_lqr.toml"
 SHARE = "dive_thrust = 0.75"
 
 
-def _variant(tmp_path, line: str):
+def _variant(tmp_path, line: str, old: str = SHARE):
+    """depth_heading_lqr with its line ``old`` (default the dive thrust's) replaced by ``line``."""
     text = LQR.read_text()
-    assert SHARE in text
+    assert old in text
     path = tmp_path / "variant.toml"
-    path.write_text(text.replace(SHARE, line, 1))
+    path.write_text(text.replace(old, line, 1))
     return load_design(path)
 
 
@@ -133,8 +134,5 @@ def test_a_start_short_of_fin_flies_faster_holds_its_dive_and_is_judged_at_the_s
 
 
 def test_a_bad_fin_reserve_names_its_key(tmp_path):
-    text = LQR.read_text()
-    assert "fin_reserve_deg = 3.0" in text
-    (tmp_path / "bad.toml").write_text(text.replace("fin_reserve_deg = 3.0", "fin_reserve_deg = 20.0", 1))
     with pytest.raises(DesignError, match=r"reference\.fin_reserve_deg"):
-        load_design(tmp_path / "bad.toml")
+        _variant(tmp_path, "fin_reserve_deg = 20.0", old="fin_reserve_deg = 3.0")

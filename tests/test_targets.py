@@ -9,6 +9,7 @@ import re
 from pathlib import Path
 
 import pytest
+from helpers import edited_copy
 from shipped import monte_carlo, scenario_campaign
 
 from remus_control.campaign import margin_rows
@@ -101,11 +102,9 @@ def test_the_scheduled_pid_holds_its_depth_with_neutral_buoyancy_and_in_the_slow
     from remus_control.campaign import fly_run
 
     path = ROOT / "designs" / "depth_heading_pid.toml"
-    text, n = re.subn(r"(?m)^integral_band_m = .*$", "", path.read_text())
-    assert n == 1
-    (tmp_path / "depth_heading_pid.toml").write_text(text)
+    unbanded = edited_copy(path, tmp_path, r"(?m)^integral_band_m = .*$", "")
     errors = {}
-    for label, p in (("band", path), ("none", tmp_path / "depth_heading_pid.toml")):
+    for label, p in (("band", path), ("none", unbanded)):
         d = load_design(p)
         ap = d.build_flown()
         scenarios = [s for s in scenario_set(d, "default") if s.name == "neutral buoyancy" or s.name.startswith("speed 1.25 ")]
