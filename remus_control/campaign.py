@@ -66,8 +66,12 @@ def scenario_requirements(design: Design, sc: Scenario, flown_speed: float | Non
     return scale_requirements(design.requirements, design_steps, steps, design.speed, speed)
 
 
-def fly_run(design: Design, autopilot, sc: Scenario):
-    """Build the scenario's plant, actuator, sensors and current and fly it (a :class:`RunResult`)."""
+def fly_run(design: Design, autopilot, sc: Scenario, closest_trim: bool = True):
+    """Build the scenario's plant, actuator, sensors and current and fly it (a :class:`RunResult`).
+
+    ``closest_trim=False``: a plant with no admissible trim raises its TrimError without the
+    search for the closest admissible point (:func:`fly` keeps only the error's detail).
+    """
     base = load_vehicle(sc.vehicle) if sc.vehicle else design.vehicle()
     changes = dict(sc.overrides)
     for c, f in sc.scales:
@@ -96,6 +100,7 @@ def fly_run(design: Design, autopilot, sc: Scenario):
         duration=design.manoeuvre["duration_s"] * factor,
         delay=sc.delay,
         speed_profile=sc.speed_profile or None,
+        closest_trim=closest_trim,
     )
 
 
@@ -114,7 +119,7 @@ def fly(design: Design, autopilot, sc: Scenario) -> dict:
         "noise_seed": sc.noise_seed,
     }
     try:
-        res = fly_run(design, autopilot, sc)
+        res = fly_run(design, autopilot, sc, closest_trim=False)
         req, _ = scenario_requirements(design, sc, res.metrics.get(FLOWN_SPEED_METRIC))
         out["metrics"] = res.metrics
         out["rows"] = check_requirements(req, res.metrics, where=design.path, fin_limit_deg=design.actuator["fin_limit_deg"])

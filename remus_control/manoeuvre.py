@@ -94,6 +94,7 @@ def run_manoeuvre(
     environment: Environment | None = None,
     delay: float | None = None,
     speed_profile=None,
+    closest_trim: bool = True,
 ) -> RunResult:
     """Fly the design's step manoeuvre (or a variation) on the full nonlinear model.
 
@@ -126,6 +127,10 @@ def run_manoeuvre(
         Commanded speed from each time on (s, m/s), the first at t = 0: the thrust is the
         trim thrust at the commanded speed (open loop, stepped at each change), the
         vehicle's speed follows with its own dynamics. The run starts at the first speed's trim.
+    closest_trim : bool
+        On a plant with no admissible trim, search the closest admissible point for the
+        :class:`~remus_control.errors.TrimError` (``trim(closest=...)``); a campaign keeps only
+        the error's detail and skips it.
 
     Returns
     -------
@@ -152,7 +157,7 @@ def run_manoeuvre(
         fly_speed = float(speed_profile[0][1])
     z, psi = STATE_INDEX["z"], STATE_INDEX["psi"]
     try:
-        start = trim(plant, fly_speed, depth=ap.trim.x[z])
+        start = trim(plant, fly_speed, depth=ap.trim.x[z], closest=closest_trim)
     except TrimError as exc:
         raise TrimError(
             f"the plant has no trim at {fly_speed} m/s: {exc}", exc.condition, exc.closest, detail=exc.detail

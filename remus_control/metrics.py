@@ -67,9 +67,11 @@ def settling_time(t: np.ndarray, y: np.ndarray, y_final: float, band: float) -> 
 def limit_cycle(signals: np.ndarray, pad: int = 8) -> float:
     """Peak-to-peak amplitude of the strongest sinusoid in each column, the largest of them (same unit).
 
-    Each column has its straight-line trend removed and is zero-padded ``pad`` times (the
-    amplitude of a tone between bins is then found within 1 %); the amplitude of a tone is
-    ``2 |X_k| / N``. A limit cycle is a tone and shows at its amplitude; sensor noise
+    Each column has its straight-line trend removed and is zero-padded to at least ``pad``
+    times its length (the amplitude of a tone between bins is then found within 1 %), to the
+    next length with no prime factor above 5 (``scipy.fft.next_fast_len``: a tail of a prime
+    number of samples took a 15x slower transform); the amplitude of a tone is ``2 |X_k| / N``.
+    A limit cycle is a tone and shows at its amplitude; sensor noise
     spreads over every bin and shows at a small fraction of its own size, so this tells
     an oscillation from noise (that is :func:`loop_metrics`' ``fin_activity_deg``).
     """
@@ -80,7 +82,9 @@ def limit_cycle(signals: np.ndarray, pad: int = 8) -> float:
     k = np.arange(n) - (n - 1) / 2.0  # the least-squares line in closed form, every column at once
     centred = cols - cols.mean(axis=0)
     slope = (k @ centred) / (k @ k)
-    spectrum = np.abs(np.fft.rfft(centred - np.outer(k, slope), pad * n, axis=0))[1:]
+    from scipy.fft import next_fast_len
+
+    spectrum = np.abs(np.fft.rfft(centred - np.outer(k, slope), next_fast_len(pad * n, real=True), axis=0))[1:]
     return 2.0 * 2.0 * float(spectrum.max()) / n
 
 

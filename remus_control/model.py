@@ -219,7 +219,15 @@ def symbolic() -> dict:
 def mass_matrix_from_params(params) -> np.ndarray:
     """Numeric mass matrix from a mapping of parameter values (SI)."""
     vec = np.array([params[k] for k in PARAMETERS], dtype=float)
-    return np.array(symbolic()["mass"](vec))
+    return _mass_matrix_of(vec.tobytes()).copy()
+
+
+@lru_cache(maxsize=256)
+def _mass_matrix_of(values: bytes) -> np.ndarray:
+    """The mass matrix of a parameter vector (its bytes), made once: a vehicle's validation and its model parameters need it."""
+    M = np.array(symbolic()["mass"](np.frombuffer(values)))
+    M.setflags(write=False)
+    return M
 
 
 def mass_matrix_numeric(vehicle: ParameterSet) -> np.ndarray:

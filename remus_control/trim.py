@@ -193,6 +193,7 @@ def trim(
     depth_rate: float = 0.0,
     yaw_rate: float = 0.0,
     depth: float = 20.0,
+    closest: bool = True,
 ) -> TrimPoint:
     """Trim the nonlinear model.
 
@@ -211,6 +212,10 @@ def trim(
         Steady psi' (rad/s) of a turn.
     depth : float
         Depth of the trim state (m); the model has no depth dependence.
+    closest : bool
+        Search the closest admissible point when there is no trim (an IPOPT solve: the
+        error's ``.closest``); False leaves it None, for a caller that keeps only ``.detail``
+        (a campaign's INFEASIBLE run).
 
     Returns
     -------
@@ -272,19 +277,20 @@ def trim(
             return _point(vehicle, prob, z, par, depth_rate, yaw_rate, res)
     else:
         problems.append(("no steady solution", f"Newton's method did not converge (residual {res:.2e})"))
-    closest = _closest(vehicle, mode, z if ok_newton else z0, par, prob, depth_rate, yaw_rate)
     condition = "; ".join(c for c, _ in problems)
     detail = "; ".join(d for _, d in problems)
     what = f"speed {given} m/s" if mode == "speed" else f"thrust {given} N"
-    raise TrimError(
-        f"no trim for {what}, depth rate {depth_rate} m/s, yaw rate {math.degrees(yaw_rate):.2f} deg/s: "
-        f"{condition} ({detail}); closest admissible point has residual {closest.residual:.2e}: "
-        f"u = {closest.speed:.3f} m/s, delta_s = {math.degrees(closest.u[0]):+.2f} deg, "
-        f"delta_r = {math.degrees(closest.u[1]):+.2f} deg, X_prop = {closest.thrust:.2f} N",
-        condition=condition,
-        closest=closest,
-        detail=detail,
+    message = (
+        f"no trim for {what}, depth rate {depth_rate} m/s, yaw rate {math.degrees(yaw_rate):.2f} deg/s: {condition} ({detail})"
     )
+    point = _closest(vehicle, mode, z if ok_newton else z0, par, prob, depth_rate, yaw_rate) if closest else None
+    if point is not None:
+        message += (
+            f"; closest admissible point has residual {point.residual:.2e}: "
+            f"u = {point.speed:.3f} m/s, delta_s = {math.degrees(point.u[0]):+.2f} deg, "
+            f"delta_r = {math.degrees(point.u[1]):+.2f} deg, X_prop = {point.thrust:.2f} N"
+        )
+    raise TrimError(message, condition=condition, closest=point, detail=detail)
 
 
 def _residual(prob, z, par) -> float:

@@ -20,7 +20,7 @@ import math
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
@@ -84,11 +84,22 @@ class Vehicle:
         except KeyError:
             raise AttributeError(f"Vehicle has no parameter {key!r}") from None
 
+    @cached_property
+    def _values(self) -> np.ndarray:
+        """The parameter vector, made once (``params`` is read-only): hashing, comparing and caches keyed on a vehicle read it."""
+        vec = np.array([self.params[k] for k in PARAMETERS], dtype=float)
+        vec.setflags(write=False)
+        return vec
+
+    @cached_property
+    def _key(self) -> tuple:
+        return (self.name, tuple(self._values))  # not its hash: a str's hash differs between processes
+
     def __hash__(self) -> int:
-        return hash((self.name, tuple(self.vector())))
+        return hash(self._key)
 
     def __eq__(self, other) -> bool:
-        return isinstance(other, Vehicle) and np.array_equal(self.vector(), other.vector())
+        return isinstance(other, Vehicle) and np.array_equal(self._values, other._values)
 
     @property
     def mass(self) -> float:
@@ -97,7 +108,7 @@ class Vehicle:
 
     def vector(self) -> np.ndarray:
         """Parameters as a float vector in the order of :data:`PARAMETERS`."""
-        return np.array([self.params[k] for k in PARAMETERS], dtype=float)
+        return self._values.copy()
 
     def digest(self) -> str:
         """SHA-256 of the parameter values (reports use it to identify the set)."""

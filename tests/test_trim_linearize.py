@@ -76,6 +76,11 @@ def test_infeasible_trims_raise(vehicle, kwargs, condition):
     closest = err.value.closest
     assert closest is not None and abs(closest.u[0]) <= vehicle.delta_max + 1e-9
     assert closest.residual > 1e-6  # the closest admissible point is not a trim
+    with pytest.raises(rc.TrimError) as quick:  # a campaign keeps only the detail: no closest-point search
+        trim(vehicle, **kwargs, closest=False)
+    assert quick.value.closest is None
+    assert (quick.value.condition, quick.value.detail) == (err.value.condition, err.value.detail)
+    assert "closest admissible point" in str(err.value) and "closest admissible point" not in str(quick.value)
 
 
 def test_simulation_from_trim_stays_at_trim(vehicle, tp15):

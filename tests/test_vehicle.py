@@ -5,6 +5,7 @@ import math
 import pytest
 
 import remus_control as rc
+from remus_control.parameters import PARAMETERS
 
 
 def test_shipped_sets_load_and_differ():
@@ -24,6 +25,12 @@ def test_vehicle_is_immutable_and_overrides(vehicle):
         vehicle.params["W"] = 1.0
     n = rc.load_vehicle("prestero2001", B=299.0)
     assert n.B == 299.0 and vehicle.B == 306.0
+    # the vector and mass matrix are made once and kept: what a caller gets is its own copy
+    vec, M = vehicle.vector(), vehicle.mass_matrix()
+    vec[:], M[:] = 0.0, 0.0
+    assert vehicle.vector()[list(PARAMETERS).index("W")] == vehicle.W and vehicle.mass_matrix()[0, 0] > 30.0
+    again = rc.load_vehicle("prestero2001")
+    assert again == vehicle and hash(again) == hash(vehicle) and n != vehicle
 
 
 def _write(tmp_path, text, name="v.toml"):

@@ -12,6 +12,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from remus_control.campaign import fly, margin_rows
@@ -20,6 +21,7 @@ from remus_control.designs import load_design
 from remus_control.errors import DesignError
 from remus_control.fileio import json_ready
 from remus_control.loops import LOOPS
+from remus_control.metrics import limit_cycle
 from remus_control.requirements import check_requirements, slack
 from remus_control.scenarios import MonteCarlo, Scenario, sample_scenario, scenario_at, scenario_set
 from remus_control.worst_case import worst_case
@@ -159,6 +161,18 @@ def test_one_sample_of_delay_destabilises_depth_pid_into_a_fin_limit_cycle():
     assert above["metrics"]["depth_settling_time_s"] < d.requirements["depth_settling_time_s_max"]
     assert above["metrics"]["fin_limit_cycle_deg"] > 5.0
     assert [x["requirement"] for x in above["rows"] if not x["passed"]] == ["fin_limit_cycle_deg_max"]
+
+
+@pytest.mark.parametrize("n", [1501, 2003, 2251])  # the 60 s tail, and two prime numbers of samples
+def test_limit_cycle_reads_a_tone_at_its_amplitude_and_noise_far_below(n):
+    """The padded transform finds a tone between bins within 1.2 %, whatever the tail's length; white noise of
+    the same standard deviation reads at under a quarter of it (the trend and the offset are removed first)."""
+    t = np.arange(n) * 0.01
+    for f in (0.37, 0.8, 1.93):  # Hz: 5.5 to 43 periods in the tail
+        tone = np.column_stack([0.02 * np.sin(2 * np.pi * f * t + 0.4) + 0.001 * t + 0.3, 0.005 * np.sin(2 * np.pi * f * t)])
+        assert limit_cycle(tone) == pytest.approx(0.04, rel=0.012)
+    noise = np.random.default_rng(n).standard_normal((n, 2)) * 0.02 / np.sqrt(2)
+    assert limit_cycle(noise) < 0.25 * 0.04
 
 
 def test_computation_delay_zero_flies_exactly_as_before():
