@@ -1,8 +1,11 @@
 """Wall time of a 1000-run Monte Carlo of a 60 s depth step with a linear autopilot (figures, not a test).
 
 Run: python benchmarks/bench_monte_carlo.py [--runs 1000] [--jobs 2] [--design designs/depth_lqr.toml] [--profile]
-Target: under 5 s on a 2-core machine. Prints the campaign alone (in-process, warm) and the
-whole CLI command (process start, imports, design build, margins) for 1 and 2 jobs.
+Targets (issue 14): <= 2 ms per run all-in, the whole ``verify --monte-carlo 1000`` <= 3 s on
+2 cores. Prints the campaign alone (in-process, warm) and the whole CLI command (process
+start, imports, design build, margins) for 1 and 2 jobs, and what the compiled closed loop
+alone costs per run (6000 plant steps with sensors, filter and companion: the floor of a
+run's cost on one core, whatever the Python around it).
 """
 
 import argparse
@@ -61,7 +64,18 @@ def main():
         profile(args.design)
     scenarios = [sample_scenario(d, 0, k) for k in range(args.runs)]
     run_campaign(args.design, scenarios[:4])  # warm: compile / load the closed loop
+    from remus_control import codegen
+
+    spent, original = [0.0], codegen.Loop.run
+
+    def timed(self, *a):
+        t0 = time.perf_counter()
+        out = original(self, *a)
+        spent[0] += time.perf_counter() - t0
+        return out
+
     for jobs in sorted({1, args.jobs}):
+        codegen.Loop.run = timed if jobs == 1 else original  # the loop's own time, in this process
         t0 = time.perf_counter()
         res = run_campaign(args.design, scenarios, jobs=jobs)
         wall = time.perf_counter() - t0
@@ -71,6 +85,8 @@ def main():
             f"({wall / args.runs * 1e3:.2f} ms per run, {wall / steps * 1e6 * jobs:.2f} core-us per plant step); "
             f"{sum(r['passed'] for r in res)} passed"
         )
+        if jobs == 1:
+            print(f"  of which the compiled closed loop: {spent[0] / args.runs * 1e3:.2f} ms per run (target: 2 ms all-in)")
     for jobs in sorted({1, args.jobs}):
         t0 = time.perf_counter()
         subprocess.run(
@@ -89,7 +105,7 @@ def main():
             capture_output=True,
         )
         print(f"whole CLI command, jobs={jobs}: {time.perf_counter() - t0:.2f} s")
-    print("target: < 5 s for 1000 runs on 2 cores")
+    print(f"target: <= 3 s for the whole command, {args.runs} runs on 2 cores")
 
 
 if __name__ == "__main__":
