@@ -171,3 +171,25 @@ def check_reference(where: str, table, loops: tuple) -> dict:
     if "depth" not in loops:
         raise DesignError("table [reference] shapes the depth command; this design has no depth loop", where=where)
     return check_table(where, table, REFERENCE, "reference")
+
+
+def estimator_options(where: str, top: dict, envelope_speeds: list, scheduled: bool, ground_referenced: tuple) -> dict:
+    """The Kalman filter's options from the design's top-level ``estimator_*`` keys (SI).
+
+    ``estimator_follows_speed``: the filter is designed at every envelope speed too and read at the
+    measured one (``Estimated(speeds=...)``); a gain schedule's members have their own filters, so the
+    key is for a law that is not scheduled.
+    """
+    if top["estimator_follows_speed"] and scheduled:
+        raise DesignError(
+            "key 'estimator_follows_speed' is for a law that is not scheduled: each [schedule] member has its own filter",
+            where=where,
+        )
+    out = {
+        "fin_noise": math.radians(top["estimator_fin_noise_deg"]),
+        "ground_referenced": () if top["estimator_uses_dvl"] else ground_referenced,
+    }
+    out |= {k: top[f"estimator_{k}_m_s"] for k in ("depth_rate_noise", "depth_rate_bias")}
+    if top["estimator_follows_speed"]:
+        out["speeds"] = tuple(envelope_speeds)
+    return out

@@ -439,10 +439,10 @@ def _from_dict(data: dict[str, Any], where: str, digest: str) -> Design:
     d.envelope = check_envelope(where, data.get("envelope", {}), d.speed)
     d.sensors = suite_from_table(where, data.get("sensors"), d.sample_time)
     d.estimator = method.estimator if top["estimator"] == "auto" else top["estimator"]
-    dvl = top["estimator_uses_dvl"]
-    d.estimator_options = dict(fin_noise=top["estimator_fin_noise_deg"] * DEG, ground_referenced=() if dvl else GROUND_REFERENCED)
-    d.estimator_options |= {k: top[f"estimator_{k}_m_s"] for k in ("depth_rate_noise", "depth_rate_bias")}
     d.schedule, d.authority_exponent, d.fin_weight_exponent = check_schedule(where, data.get("schedule"), d.speed)
+    from .design_checks import estimator_options
+
+    d.estimator_options = estimator_options(where, top, d.envelope_speeds(), bool(d.schedule), GROUND_REFERENCED)
     d.uncertainty = check_uncertainty(where, data.get("uncertainty", {}), d.envelope, d.sample_time, vehicle.B - vehicle.W)
     d.tune = check_tune(where, data.get("tune", {}), d.params)
     d.reference = check_reference(where, data.get("reference"), d.loops)

@@ -75,7 +75,11 @@ def gain_labels(ap) -> list[str]:
             return head + shared + [f"at_{s:.2f}_m_s.{labels[k]}" for s in ap.speeds for k in ap.varying_index]
         return head + [f"at_{s:.2f}_m_s.{lab}" for s, m in zip(ap.speeds, ap.members) for lab in gain_labels(m)]
     if hasattr(ap, "filter_layout") and ap.casadi_step is not None:  # Kalman filter in front
-        return [f"inner.{lab}" for lab in gain_labels(ap.inner)] + [f"filter.{lab}" for lab in _leaf_labels(ap.filter_layout)]
+        inner, leaves = [f"inner.{lab}" for lab in gain_labels(ap.inner)], _leaf_labels(ap.filter_layout)
+        if getattr(ap, "filter_speeds", ()):  # the filter at every speed, then the speeds: read at the measured one
+            table = [f"filter.at_{s:.2f}_m_s.{lab}" for s in ap.filter_speeds for lab in leaves]
+            return inner + table + [f"filter.speed_m_s[{i}]" for i in range(len(ap.filter_speeds))]
+        return inner + [f"filter.{lab}" for lab in leaves]
     if hasattr(ap, "shaper_gains") and ap.casadi_step is not None:  # depth (or heading) reference model in front
         from .autopilots.shaper import SHAPER_LAYOUT
 
@@ -221,6 +225,8 @@ def _source(design: Design, ap, core: ca.Function, c: str, signals, sizes: dict,
         cells = max(arena_cells(n, na) for n, na in qps)
         casadi_code = casadi_code.replace(include, daqp_c(c, cells), 1)
     labels = gain_labels(ap)
+    if len(labels) != len(ap.gains):  # every number is written, and named: a label short would have dropped numbers
+        raise AssertionError(f"{len(labels)} gain labels for {len(ap.gains)} gains")
     gains = "\n".join(f"    {_num(v)},  /* {k}: {lab} */" for k, (v, lab) in enumerate(zip(ap.gains, labels)))
     xc0 = ", ".join(_num(v) for v in ap.xc0) or "0.0"
     trim = ap.trim_command()

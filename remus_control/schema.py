@@ -59,6 +59,12 @@ TOP = {
     "estimator_depth_rate_noise_m_s": ("float", 0.0, 1.0, 0.05),
     "estimator_uses_dvl": ("bool", None, None, False),
     "estimator_depth_rate_bias_m_s": ("float", 0.0, 1.0, 0.0),  # depth: a constant depth rate estimated (0: none)
+    "estimator_follows_speed": (
+        "bool",
+        None,
+        None,
+        False,
+    ),  # the filter designed at every envelope speed, read at the measured one
     "reference": ("table", None, None, None),
 }
 #: ``[reference]``: the depth command's reference model (autopilots/shaper.py); present = on.

@@ -236,3 +236,47 @@ def test_design_file_sensor_overrides_in_file_units(tmp_path):
     ideal = tmp_path / "i.toml"
     ideal.write_text((DESIGNS / "depth_lqr.toml").read_text() + '\n[sensors]\nsuite = "ideal"\n')
     assert load_design(ideal).sensors.channels == ()
+
+
+def test_a_filter_that_follows_the_speed_reads_the_filter_designed_at_the_measured_speed(tmp_path):
+    """``estimator_follows_speed``: the filter is designed at every envelope speed's trim too (the design speed on the
+    grid); frozen at a grid speed its numbers are that speed's filter, designed directly; the compiled step reads them
+    at the measured surge speed (interpolated between grid speeds) as the filter run with those numbers does; and a
+    law that is scheduled already refuses the key, naming it."""
+    from remus_control.trim import trim
+
+    text = (
+        (DESIGNS / "depth_lqr.toml").read_text().replace("plant_dt = 0.01", "plant_dt = 0.01\nestimator_follows_speed = true", 1)
+    )
+    text += "\n[envelope]\nspeed_min_m_s = 1.25\nspeed_max_m_s = 2.0\n"
+    p = tmp_path / "follows.toml"
+    p.write_text(text)
+    d = load_design(p)
+    ap = d.build()
+    assert ap.filter_speeds == (1.25, 1.5, 1.75, 2.0)
+    depth = ap.trim.x[STATE_INDEX["z"]]
+    at = trim(d.vehicle(), 1.75, depth=depth)
+    direct = kalman_gains(
+        d.vehicle(), at, "depth", d.sample_time, d.sensors, **{k: v for k, v in d.estimator_options.items() if k != "speeds"}
+    )
+    frozen = ap.frozen(1.75)
+    assert frozen is not ap and np.array_equal(frozen.filter_gains, ap.pack_filter({"depth": direct}, at.x, [at.u[0], at.u[1]]))
+    assert not np.allclose(frozen.filter_gains, ap.filter_gains)  # not the 1.5 m/s filter
+    nf = len(ap.filter_x0)
+    for u in (1.75, 1.6, 2.4):  # a grid speed, between two, beyond the grid (clamped)
+        y = at.x.copy()
+        y[STATE_INDEX["u"]] = u
+        y[STATE_INDEX["z"]] += 0.3
+        xc = np.array(ap.xc0, float)
+        compiled = np.array(ap.casadi_step(xc, y, [y[STATE_INDEX["z"]], 0.0], ap.gains)[0]).ravel()[:nf]
+        by_hand = np.array(ap.filter(ap.filter_x0, y, ap.filter_gains_at(u))[0]).ravel()
+        np.testing.assert_allclose(compiled[: len(by_hand)], by_hand, rtol=1e-12, atol=1e-14)
+    sched = (
+        (DESIGNS / "depth_heading_lqr.toml")
+        .read_text()
+        .replace("plant_dt = 0.01", "plant_dt = 0.01\nestimator_follows_speed = true", 1)
+    )
+    q = tmp_path / "sched.toml"
+    q.write_text(sched)
+    with pytest.raises(DesignError, match="estimator_follows_speed"):
+        load_design(q)

@@ -25,13 +25,24 @@ from ..actuators import NO_LIMIT
 from ..errors import SolverError
 from ..layout import Layout
 from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES
-from ..model import STATE_NAMES
+from ..model import STATE_INDEX, STATE_NAMES
 from ..trim import TrimPoint
 
 if TYPE_CHECKING:  # python-control costs ~1 s to import: it is imported where a model is built, not to read a design
     import control
 
-__all__ = ["Autopilot", "Combined", "Wrapper", "wrap", "sat", "step_function", "quiet_c_stdout", "SAT_TOL", "NO_LIMIT"]
+__all__ = [
+    "Autopilot",
+    "Combined",
+    "Wrapper",
+    "wrap",
+    "sat",
+    "step_function",
+    "on_measured_speed",
+    "quiet_c_stdout",
+    "SAT_TOL",
+    "NO_LIMIT",
+]
 
 #: A command counts as unsaturated when within this of its saturated value (rad, or the command's unit).
 SAT_TOL = 1e-12
@@ -70,6 +81,18 @@ def sat(x, lim):
 def step_function(name: str, xc, y, ref, gains, xc_next, cmd) -> ca.Function:
     """An autopilot step as a casadi Function with named ports ``(xc, y, ref, gains) -> (xc_next, cmd)``."""
     return ca.Function(name, [xc, y, ref, gains], [xc_next, cmd], ["xc", "y", "ref", "gains"], ["xc_next", "cmd"])
+
+
+def on_measured_speed(y, grid, rows):
+    """``rows`` (column i: the numbers at ``grid[i]``, m/s) interpolated piecewise-linearly on the measured surge
+    speed ``y[u]``, clamped to the grid: what a gain schedule and a speed-following filter read at run time."""
+    n = grid.numel() if hasattr(grid, "numel") else len(grid)
+    u = ca.fmin(ca.fmax(y[STATE_INDEX["u"]], grid[0]), grid[n - 1])
+    mixed = rows[:, 0]
+    for i in range(n - 1):
+        a = ca.fmin(ca.fmax((u - grid[i]) / (grid[i + 1] - grid[i]), 0), 1)
+        mixed = mixed + a * (rows[:, i + 1] - rows[:, i])
+    return mixed
 
 
 def symbol_kind(*steps) -> type:

@@ -42,6 +42,11 @@ the neutral-buoyancy dive from 0.13 to 0.02 m off; with its earlier (continuous)
 Monte Carlo runs (a constant bias is not what a dive's slowing does to the depth rate), with its
 sampled one it gains them, and the design turns it on (0.0003 m/s).
 
+Speed (``speeds``, a design's ``estimator_follows_speed``): the filter designed at the trim of
+every envelope speed too, its numbers (matrices, trim state and fins) read at the measured surge
+speed, interpolated piecewise-linearly, for a law that is not scheduled but flies the envelope
+(the nonlinear MPC): its decoupled model at 1.5 m/s cost that law 4 deg of phase at 2.5 m/s.
+
 The filter is a casadi Function like the autopilots' steps, so a linear autopilot with
 its filter still runs inside the compiled closed loop; ``linear()`` is the filter and
 the autopilot interconnected (python-control), so margins are those of the loop with
@@ -50,20 +55,20 @@ the estimator.
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
-from scipy.linalg import solve_discrete_are
 
 from ..actuators import NO_LIMIT
 from ..layout import Layout
-from ..linearize import decouple_loop, linearize
 from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES
 from ..model import STATE_INDEX, STATE_NAMES
 from ..sensors import GROUND_REFERENCED
-from .base import Autopilot, Wrapper, sat, step_function, step_symbols, symbol_kind, wrap
+from .base import Autopilot, Wrapper, on_measured_speed, sat, step_function, step_symbols, symbol_kind
+from .kalman import DEPTH_RATE_NOISE, FIN_NOISE_DEG, filter_function, kalman_gains
 
 if TYPE_CHECKING:  # python-control costs ~1 s to import: it is imported where a model is built, not to read a design
     import control
@@ -72,80 +77,6 @@ __all__ = ["Estimated", "kalman_gains", "ESTIMATORS", "FIN_NOISE_DEG", "DEPTH_RA
 
 #: What a design file's ``estimator`` may say.
 ESTIMATORS = ("kalman", "none")
-#: Default standard deviation of the fin-equivalent process disturbance (deg per sample).
-FIN_NOISE_DEG = 1.0
-#: Standard deviation of the depth rate the decoupled model leaves out (m/s): 0.25 m/s of speed x sin(12 deg).
-DEPTH_RATE_NOISE = 0.05
-#: Variance floor of a measurement nobody made noisy (an ideal sensor), rad^2 or m^2.
-R_FLOOR = 1e-10
-
-
-def kalman_gains(
-    vehicle,
-    trim,
-    loop: str,
-    dt: float,
-    sensors,
-    fin_noise: float,
-    depth_rate_noise: float = DEPTH_RATE_NOISE,
-    ground_referenced: tuple = GROUND_REFERENCED,
-    depth_rate_bias: float = 0.0,
-) -> dict:
-    """One loop's filter (SI).
-
-    Parameters
-    ----------
-    depth_rate_noise : float
-        Standard deviation of the depth rate the model leaves out (m/s; depth loop).
-    ground_referenced : tuple of str
-        States whose sensor measures them over the ground: not measurements of the model's.
-    depth_rate_bias : float
-        Depth loop: standard deviation per sample of the random walk of a constant depth rate (m/s)
-        estimated with the states; 0: not estimated.
-
-    Returns
-    -------
-    dict
-        ``Phi``, ``Gamma`` (the ZOH loop model, biases appended to its state), ``C`` (the measured
-        rows of the loop states), the correction gain ``M`` (n + biases, n: zero columns for the
-        states not measured), the a-priori covariance ``P``, ``R`` (of the measured rows), ``Q``,
-        ``states``, ``measured`` and ``biases`` (their names).
-    """
-    import control
-
-    spec = LOOPS[loop]
-    model = decouple_loop(linearize(vehicle, trim), spec)
-    d = control.c2d(model.sys, dt, method="zoh")
-    Phi, Gamma = np.asarray(d.A), np.asarray(d.B)
-    n = Phi.shape[0]
-    measured = tuple(s for s in spec.states if s not in ground_referenced)
-    C = np.eye(n)[[spec.states.index(s) for s in measured]]
-    R = np.diag([max(sensors.std(s) ** 2 * max(1.0, sensors.period(s, dt) / dt), R_FLOOR) for s in measured])
-    Q = Gamma @ Gamma.T * fin_noise**2 + 1e-9 * np.eye(n)
-    if "z" in spec.states:
-        Q[spec.states.index("z"), spec.states.index("z")] += (depth_rate_noise * dt) ** 2
-    biases = ("depth_rate_bias",) if "z" in spec.states and depth_rate_bias > 0 else ()
-    nb = len(biases)
-    if nb:  # b' = b, a random walk; z' += b
-        rate = dt * np.eye(n)[:, [spec.states.index("z")]]
-        Phi = np.block([[Phi, rate], [np.zeros((1, n)), np.eye(1)]])
-        Gamma = np.vstack([Gamma, np.zeros((1, Gamma.shape[1]))])
-        Q = np.block([[Q, np.zeros((n, 1))], [np.zeros((1, n)), np.eye(1) * (depth_rate_bias * dt) ** 2]])
-    Ca = np.hstack([C, np.zeros((C.shape[0], nb))])
-    P = solve_discrete_are(Phi.T, Ca.T, Q, R)
-    M = P @ Ca.T @ np.linalg.inv(Ca @ P @ Ca.T + R) @ C
-    return {
-        "Phi": Phi,
-        "Gamma": Gamma,
-        "C": C,
-        "M": M,
-        "P": P,
-        "R": R,
-        "Q": Q,
-        "states": spec.states,
-        "measured": measured,
-        "biases": biases,
-    }
 
 
 class Estimated(Wrapper):
@@ -166,6 +97,12 @@ class Estimated(Wrapper):
         others' states reach ``inner`` as measured.
     filters : dict, optional
         Loop -> filter matrices (as :func:`kalman_gains` returns) to use instead of designing them.
+    speeds : sequence of float, optional
+        Speeds (m/s) to design the filter at as well, at each one's trim (same depth): its numbers
+        (matrices, trim state and fins) then follow the measured surge speed, interpolated piecewise-linearly
+        (clamped), in front of one law that is not scheduled (the nonlinear MPC's prediction follows the
+        speed; a filter designed at one speed lost it 4 deg of phase margin at 2.5 m/s). The design speed
+        is added to the grid. A scheduled law's members have their own filters already.
     **options
         ``depth_rate_noise``, ``ground_referenced`` and ``depth_rate_bias`` of :func:`kalman_gains`.
     """
@@ -178,6 +115,7 @@ class Estimated(Wrapper):
         fin_noise: float = math.radians(FIN_NOISE_DEG),
         loops=None,
         filters=None,
+        speeds=None,
         **options,
     ):
         super().__init__(inner.trim, inner.dt, inner.fin_limit)
@@ -205,14 +143,7 @@ class Estimated(Wrapper):
             index[lp] = list(range(k, k + n)) + list(range(kb, kb + nb))
             k, kb = k + n, kb + nb
         nx = kb
-        Phi, Gamma, M = np.zeros((nx, nx)), np.zeros((nx, len(FIN_NAMES))), np.zeros((nx, ne))
-        for lp in self.estimated:
-            f, rows = self.filters[lp], index[lp]
-            Phi[np.ix_(rows, rows)] = f["Phi"]
-            M[np.ix_(rows, rows[: len(LOOPS[lp].states)])] = f["M"]
-            Gamma[rows, LOOPS[lp].fin_index] = f["Gamma"][:, 0]
-        x_trim = np.array([inner.trim.x[STATE_INDEX[s]] for s in self.states])
-        u_trim = inner.trim_command()
+        self.filter_index, self.n_filter = index, nx  # each loop's rows of the filter state, and their number
         self.filter_layout = Layout(
             ("Phi", nx * nx),
             ("Gamma", nx * len(FIN_NAMES)),
@@ -221,32 +152,93 @@ class Estimated(Wrapper):
             ("u_trim", len(FIN_NAMES)),
             "fin_limit",
         )
-        self.filter_gains = self.filter_layout.pack(
-            Phi=Phi.ravel(order="F"),
-            Gamma=Gamma.ravel(order="F"),
-            M=M.ravel(order="F"),
-            x_trim=x_trim,
-            u_trim=u_trim,
-            fin_limit=inner.fin_limit,
-        )
-        self.filter = _filter_function(self.states, nx - ne)
+        u_trim = inner.trim_command()
+        self.filter_gains = self.pack_filter(self.filters, inner.trim.x, u_trim)
+        self.filter = filter_function(self.states, nx - ne)
         self.filter_x0 = np.concatenate([np.zeros(nx), u_trim])  # x_hat at trim, no bias, last command the trim fins
+        self.filter_speeds, self.filter_table = (), None
+        if speeds:
+            self._follow_speed(speeds, sensors, fin_noise, options)
         if inner.casadi_step is not None:
             self._compose()
         else:
             self.stepped_from_python()
 
+    def pack_filter(self, filters: dict, x_trim, u_trim) -> np.ndarray:
+        """The filter's numbers as one vector (:attr:`filter_layout`): the loops' matrices, trim state and fins."""
+        ne = len(self.states)
+        nx = self.n_filter
+        Phi, Gamma, M = np.zeros((nx, nx)), np.zeros((nx, len(FIN_NAMES))), np.zeros((nx, ne))
+        for lp in self.estimated:
+            f, rows = filters[lp], self.filter_index[lp]
+            Phi[np.ix_(rows, rows)] = f["Phi"]
+            M[np.ix_(rows, rows[: len(LOOPS[lp].states)])] = f["M"]
+            Gamma[rows, LOOPS[lp].fin_index] = f["Gamma"][:, 0]
+        return self.filter_layout.pack(
+            Phi=Phi.ravel(order="F"),
+            Gamma=Gamma.ravel(order="F"),
+            M=M.ravel(order="F"),
+            x_trim=np.array([x_trim[STATE_INDEX[s]] for s in self.states]),
+            u_trim=u_trim,
+            fin_limit=self.inner.fin_limit,
+        )
+
+    def _follow_speed(self, speeds, sensors, fin_noise, options) -> None:
+        """The filter designed at every speed's trim as well (``speeds``): a table its numbers are read from."""
+        from ..trim import trim
+
+        design = float(self.inner.trim.x[STATE_INDEX["u"]])
+        grid = sorted({float(v) for v in speeds} | {design})
+        depth = float(self.inner.trim.x[STATE_INDEX["z"]])
+        rows = []
+        for v in grid:
+            tp = self.inner.trim if v == design else trim(self.vehicle, v, depth=depth)
+            filters = (
+                self.filters
+                if v == design
+                else {
+                    lp: kalman_gains(self.vehicle, tp, lp, self.inner.dt, sensors, fin_noise, **options) for lp in self.estimated
+                }
+            )
+            rows.append(self.pack_filter(filters, tp.x, np.array([tp.u[LOOPS[n].fin_index] for n in LOOPS], float)))
+        self.filter_speeds, self.filter_table = tuple(grid), np.array(rows)
+
+    def filter_gains_at(self, speed: float) -> np.ndarray:
+        """The filter's numbers at ``speed`` (m/s): its own, or its table's interpolated there (clamped)."""
+        if not self.filter_speeds:
+            return self.filter_gains
+        from .schedule import interpolation_weights
+
+        return interpolation_weights(self.filter_speeds, speed) @ self.filter_table
+
+    def frozen(self, speed: float | None) -> Autopilot:
+        """The law frozen at ``speed`` (:meth:`Autopilot.frozen`) behind the filter as it stands there."""
+        out = super().frozen(speed)
+        if speed is None or not self.filter_speeds:
+            return out
+        out = copy.copy(out) if out is self else out
+        out.filter_gains = self.filter_gains_at(speed)
+        return out
+
     def _compose(self) -> None:
         inner, nf = self.inner, len(self.filter_x0)
-        self.gain_layout = Layout(("inner", len(inner.gains)), ("filter", self.filter_layout.size))
+        table = self.filter_table
+        size = self.filter_layout.size * (len(table) if table is not None else 1) + len(self.filter_speeds)
+        self.gain_layout = Layout(("inner", len(inner.gains)), ("filter", size))
         xc, y, ref, g = step_symbols(nf + inner.n_state, self.gain_layout, symbol_kind(inner.casadi_step))
         gs = self.gain_layout.split(g)
-        x_hat, y_hat = self.filter(xc[:nf], y, gs["filter"])
+        numbers = gs["filter"]
+        if table is not None:  # the table's rows, then its speeds: read at the measured speed
+            n = len(self.filter_speeds)
+            rows = ca.reshape(numbers[: table.size], self.filter_layout.size, n)
+            numbers = on_measured_speed(y, numbers[table.size :], rows)
+        x_hat, y_hat = self.filter(xc[:nf], y, numbers)
         xi, cmd = inner.casadi_step(xc[nf:], y_hat, ref, gs["inner"])
         u_used = sat(cmd, self.filter_layout.split(gs["filter"])["fin_limit"])
         name = f"kf_{inner.casadi_step.name()}"
         self.casadi_step = step_function(name, xc, y, ref, g, ca.vertcat(x_hat, u_used, xi), cmd)
-        self.gains = self.gain_layout.pack(inner=inner.gains, filter=self.filter_gains)
+        numbers = self.filter_gains if table is None else np.concatenate([table.ravel(), self.filter_speeds])
+        self.gains = self.gain_layout.pack(inner=inner.gains, filter=numbers)
         self.xc0 = np.concatenate([self.filter_x0, inner.xc0])
 
     def reset(self) -> None:
@@ -259,7 +251,8 @@ class Estimated(Wrapper):
             return super().step(y, ref)
         if self.xc is None:
             self.reset()
-        x_hat, y_hat = self.filter(self.fx, np.asarray(y, float), self.filter_gains)
+        y = np.asarray(y, float)
+        x_hat, y_hat = self.filter(self.fx, y, self.filter_gains_at(float(y[STATE_INDEX["u"]])))
         cmd = self.inner.step(np.array(y_hat).ravel(), ref)
         self.fx = np.concatenate([np.array(x_hat).ravel(), np.clip(cmd, -self.fin_limit, self.fin_limit)])
         return cmd
@@ -286,7 +279,14 @@ class Estimated(Wrapper):
         if loop not in self.estimated:
             return sub
         return Estimated(
-            sub, self.vehicle, self.sensors, self.fin_noise, loops=(loop,), filters={loop: self.filters[loop]}, **self.options
+            sub,
+            self.vehicle,
+            self.sensors,
+            self.fin_noise,
+            loops=(loop,),
+            filters={loop: self.filters[loop]},
+            speeds=self.filter_speeds or None,
+            **self.options,
         )
 
     def __getattr__(self, name):
@@ -370,22 +370,3 @@ class Estimated(Wrapper):
             outputs=list(FIN_NAMES),
             name=sys.name,
         )
-
-
-def _filter_function(states: tuple, n_bias: int = 0) -> ca.Function:
-    """``(xf, y, gains) -> (xf_next_estimate, y_hat)``: one current-estimator update; ``xf = [x_hat, biases, u_prev]``."""
-    ne, nu = len(states), len(FIN_NAMES)
-    nx = ne + n_bias
-    layout = Layout(("Phi", nx * nx), ("Gamma", nx * nu), ("M", nx * ne), ("x_trim", ne), ("u_trim", nu), "fin_limit")
-    xf, y, g = ca.SX.sym("xf", nx + nu), ca.SX.sym("y", len(STATE_NAMES)), ca.SX.sym("gains", layout.size)
-    k = layout.split(g)
-    Phi, Gamma, M = ca.reshape(k["Phi"], nx, nx), ca.reshape(k["Gamma"], nx, nu), ca.reshape(k["M"], nx, ne)
-    x_hat, u_prev = xf[:nx], xf[nx:]
-    x_pred = Phi @ x_hat + Gamma @ (u_prev - k["u_trim"])
-    meas = ca.vertcat(*[y[STATE_INDEX[s]] for s in states]) - k["x_trim"]
-    innovation = meas - x_pred[:ne]
-    innovation = ca.vertcat(*[wrap(innovation[i]) if s == "psi" else innovation[i] for i, s in enumerate(states)])
-    x_new = x_pred + M @ innovation
-    est = {s: x_new[i] + k["x_trim"][i] for i, s in enumerate(states)}
-    y_hat = ca.vertcat(*[est.get(s, y[STATE_INDEX[s]]) for s in STATE_NAMES])
-    return ca.Function(f"kalman_{'_'.join(states)}", [xf, y, g], [x_new, y_hat], ["xf", "y", "gains"], ["x_hat", "y_hat"])

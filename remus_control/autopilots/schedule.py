@@ -34,7 +34,7 @@ import numpy as np
 
 from ..loops import REFERENCE_NAMES
 from ..model import STATE_INDEX, STATE_NAMES
-from .base import Autopilot, Wrapper, step_function, symbol_kind
+from .base import Autopilot, Wrapper, on_measured_speed, step_function, symbol_kind
 
 __all__ = ["Scheduled", "interpolation_weights", "blend", "REACHABLE_TOL"]
 
@@ -101,11 +101,7 @@ class Scheduled(Autopilot):
             xc, y = kind.sym("xc", base.n_state), kind.sym("y", len(STATE_NAMES))
             ref, g = kind.sym("ref", len(REFERENCE_NAMES)), kind.sym("gains", n + nc + n * nv)
             grid, rows = g[:n], ca.reshape(g[n + nc :], nv, n)  # column i: member i's varying gains
-            u = ca.fmin(ca.fmax(y[STATE_INDEX["u"]], grid[0]), grid[n - 1])
-            mixed = rows[:, 0]
-            for i in range(n - 1):
-                a = ca.fmin(ca.fmax((u - grid[i]) / (grid[i + 1] - grid[i]), 0), 1)
-                mixed = mixed + a * (rows[:, i + 1] - rows[:, i])
+            mixed = on_measured_speed(y, grid, rows)
             gains = kind.zeros(ng)
             if nc:
                 gains[const] = g[n : n + nc]
