@@ -75,11 +75,16 @@ def test_linear_equivalent_is_the_first_iteration_law(tmp_path, qp_solver):
         np.testing.assert_allclose(fd, L.D[:, k], rtol=1e-3, atol=1e-5, err_msg=name)
 
 
-def test_condensed_iteration_solves_the_sparse_qp(tmp_path):
+def test_condensed_iteration_solves_the_sparse_qp(tmp_path, monkeypatch):
     """Away from the trim, with the fin-rate and pitch rows active: the condensed QP on DAQP and the sparse QP on
-    OSQP (the same linearisation) give the same commands along a run, to OSQP's tolerance, and the condensed
-    iteration called from Python is the compiled loop's, to the bit."""
+    OSQP (the same linearisation) give the same commands along a run, to OSQP's tolerance (tightened to 1e-10 here:
+    at its shipped 1e-6 the Riccati terminal cost's scaling leaves 1e-3 rad), and the condensed iteration called
+    from Python is the compiled loop's, to the bit."""
+    from remus_control.autopilots import nmpc
     from remus_control.closedloop import SteppedFromPython
+
+    monkeypatch.setattr(nmpc, "OSQP_EPS", 1e-10)
+    monkeypatch.setattr(nmpc, "OSQP_MAX_ITER", 100000)
 
     sparse = load_design(_variant(tmp_path, 'qp_solver = "daqp"', 'qp_solver = "osqp"'))
     condensed = load_design(NMPC)
@@ -92,7 +97,7 @@ def test_condensed_iteration_solves_the_sparse_qp(tmp_path):
     rate = math.radians(condensed.actuator["fin_rate_limit_deg_s"]) * condensed.sample_time
     moves = np.abs(np.diff(np.array(a.cmd), axis=0))
     assert moves.max() >= rate * (1 - 1e-3)  # the fin-rate limit is active on this manoeuvre
-    assert worst <= 1e-4, worst  # rad: OSQP stops at eps 1e-6 of a QP whose fin entries are ~0.1 rad
+    assert worst <= 1e-6, worst  # rad: OSQP stops at eps 1e-10 of a QP whose fin entries are ~0.1 rad
     b = SteppedFromPython(condensed.build_flown())
     python = run_manoeuvre(condensed, autopilot=b, **kw).trajectory.x
     compiled = run_manoeuvre(condensed, autopilot=condensed.build_flown(), **kw).trajectory.x
@@ -147,7 +152,7 @@ def test_design_manoeuvre_holds_the_hard_limits_and_its_requirements():
     failed = [r["metric"] for r in check_design(d, res.metrics) if not r["passed"]]
     assert not failed, failed
     m = design_margins(d, res.autopilot)
-    assert m.stable and m.worst["gain_margin_db"] >= 6  # its phase and delay margins are short (the xfails below)
+    assert m.stable and m.worst["gain_margin_db"] >= 6
     import re
 
     said = re.search(
@@ -162,46 +167,69 @@ def test_design_manoeuvre_holds_the_hard_limits_and_its_requirements():
         assert round(a.delay_margin_s, places) == dm, loop
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the depth disturbance estimate costs phase: depth PM 42.7 deg at 1.5 m/s (41.4 before the weights of docs/nmpc.md, "
-    "46.0 without the estimate), required 45",
-)
-def test_nmpc_depth_phase_margin_meets_its_requirement_at_the_design_speed():
+def test_nmpc_meets_every_margin_at_every_envelope_speed_behind_its_speed_following_filter(tmp_path):
+    """GM >= 6 dB, PM >= 45 deg and a delay margin of two sample times on both loops at every envelope speed, the law
+    not scheduled (its prediction, thrust and terminal cost follow the measured speed). The same law behind a filter
+    designed at 1.5 m/s alone loses its phase margin at 2.5 m/s (the filter's decoupled model is the 1.5 m/s one)."""
     d = load_design(NMPC)
-    m = design_margins(d, d.build())
-    assert m.loops["depth"].phase_margin_deg >= d.requirements["phase_margin_deg_min"]
+    one = load_design(_variant(tmp_path, "estimator_follows_speed = true", "estimator_follows_speed = false"))
+    req = d.requirements
+    for design, follows in ((d, True), (one, False)):
+        ap = design.build()
+        assert bool(getattr(ap, "filter_speeds", ())) is follows
+        speeds = design.envelope_speeds() if follows else [2.5]
+        for s in speeds:
+            m = design_margins(design, ap, plant_trim=trim(design.vehicle(), s, depth=ap.trim.x[STATE_INDEX["z"]]))
+            for loop, a in m.loops.items():
+                met = (
+                    a.gain_margin_db >= req["gain_margin_db_min"]
+                    and a.phase_margin_deg >= req["phase_margin_deg_min"]
+                    and a.delay_margin_s >= req["delay_margin_s_min"]
+                )
+                if follows:
+                    assert m.stable and met, (s, loop, a)
+            if not follows:
+                assert m.loops["depth"].phase_margin_deg < req["phase_margin_deg_min"] - 2, m.loops["depth"]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="heading PM 43.5 deg at 1.5 m/s, required 45 (delay margin 0.302 s): the weights of docs/nmpc.md trade its phase "
-    "against the delay margin at 2.5 m/s (0.182 s); before them, with the roll rate fed back, 36.2 deg and 0.128 s",
-)
-def test_nmpc_heading_margins_meet_their_requirements_at_the_design_speed():
-    d = load_design(NMPC)
-    a = design_margins(d, d.build()).loops["heading"]
-    assert (
-        a.phase_margin_deg >= d.requirements["phase_margin_deg_min"] and a.delay_margin_s >= d.requirements["delay_margin_s_min"]
-    )
+def test_riccati_terminal_cost_makes_the_law_the_same_for_any_horizon(tmp_path):
+    """``terminal_cost = "riccati"``: the last node costs the tail's cost-to-go, so at the trim (constraints
+    inactive) the first move is the infinite-horizon law whatever the horizon: N = 10 and N = 20 give the same
+    linear law to 1 %, but for its answer to the measured surge speed (the cost-to-go leaves the surge out: the
+    thrust holds it). With the last node's stage cost alone (``none``) the horizon shapes it: its depth gain
+    (the stern plane's answer to the depth reference) is 0.21 at N = 10 and 0.85 at N = 20, 1.43-1.44 with the cost-to-go."""
+    laws = {}
+    for cost in ("riccati", "none"):
+        for n in (10, 20):
+            p = _variant(tmp_path, 'terminal_cost = "riccati"', f'terminal_cost = "{cost}"')
+            text = p.read_text().replace("horizon = 20", f"horizon = {n}", 1)
+            p.write_text(text)
+            laws[cost, n] = load_design(p).build(estimated=False).inner.linear()
+    cols = [k for k in range(len(REFERENCE_NAMES) + len(STATE_NAMES)) if k != len(REFERENCE_NAMES) + STATE_NAMES.index("u")]
+    a, b = laws["riccati", 10].D[:, cols], laws["riccati", 20].D[:, cols]
+    np.testing.assert_allclose(a, b, rtol=1e-2, atol=1e-2 * np.max(np.abs(b)))
+    z_ref = REFERENCE_NAMES.index("z_ref")
+    short, long = laws["none", 10].D[0, z_ref], laws["none", 20].D[0, z_ref]
+    assert abs(short - long) > 0.5 * abs(long) and abs(b[0, z_ref] - long) > 0.3 * abs(long)
 
 
 def test_without_roll_rate_feedback_the_heading_crossover_leaves_the_roll_mode(tmp_path):
     """Started from the AHRS's roll rate, the prediction turns roll into yaw and the heading loop crosses 1 on the barely
-    damped roll mode (4.93 rad/s), its delay margin below the two sample times required; from the trim's roll rate (as
-    shipped) it crosses near 2.5 rad/s with three times the delay margin, the depth loop untouched."""
+    damped roll mode (4.99 rad/s), its delay margin 0.149 s, below the two sample times required; from the trim's roll
+    rate (as shipped) it crosses at 3.05 rad/s with 0.215 s, the depth loop untouched."""
     fed = load_design(_variant(tmp_path, "roll_rate_feedback = false", "roll_rate_feedback = true"))
     shipped = load_design(NMPC)
     a, b = (design_margins(d, d.build()).loops for d in (shipped, fed))
-    assert a["heading"].gain_crossover_rad_s < 3.0 and a["heading"].delay_margin_s > 0.25, a["heading"]
-    assert 4.8 < b["heading"].gain_crossover_rad_s < 5.1 and b["heading"].delay_margin_s < 0.2, b["heading"]
+    assert a["heading"].gain_crossover_rad_s < 3.5 and a["heading"].delay_margin_s > 0.2, a["heading"]
+    assert 4.8 < b["heading"].gain_crossover_rad_s < 5.1 and b["heading"].delay_margin_s < 0.16, b["heading"]
     assert a["depth"].delay_margin_s == pytest.approx(b["depth"].delay_margin_s, rel=0.02)
 
 
 def test_fin_weights_that_follow_the_measured_speed_hold_the_depth_crossover_down_at_speed(tmp_path):
-    """The stern-plane weight times (u / 1.5)^5 on the measured speed (shipped): at 2.5 m/s the law's depth crossover is
-    lower and its delay margin larger than with the fixed weight; at the design speed the law is the same."""
-    fixed = load_design(_variant(tmp_path, "fin_weight_exponent = 5.0", "fin_weight_exponent = 0.0"))
+    """The stern-plane weight times (u / 1.5)^7 on the measured speed (shipped): at 2.5 m/s the law's depth crossover is
+    lower and its delay margin larger than with the fixed weight (3.95 against 6.74 rad/s, 0.207 against 0.119 s);
+    at the design speed the law is the same."""
+    fixed = load_design(_variant(tmp_path, "fin_weight_exponent = 7.0", "fin_weight_exponent = 0.0"))
     shipped = load_design(NMPC)
     out = {}
     for label, d in (("shipped", shipped), ("fixed", fixed)):
@@ -265,7 +293,9 @@ def test_linear_law_carries_the_disturbance_estimate_over_samples(tmp_path):
     """Over several samples (the disturbance estimate and the prediction it compares with at work), the linear law
     and the running condensed iteration answer a small measurement sequence alike: linear() holds the estimate's
     states, not only the first move."""
-    d = load_design(NMPC)
+    d = load_design(
+        _variant(tmp_path, "disturbance_gain = 0.0              # no estimate", "disturbance_gain = 0.05 # no estimate")
+    )  # the depth's (shipped: 0)
     ap = d.build(estimated=False).inner
     assert ap.s.disturbance_gain[0] > 0 and ap.s.disturbance_gain[1] == 0
     L = ap.linear()
@@ -291,25 +321,26 @@ def test_linear_law_carries_the_disturbance_estimate_over_samples(tmp_path):
     np.testing.assert_allclose(moved, lin, rtol=0, atol=2e-3 * np.max(np.abs(lin)))
     # the estimate's path matters: without it (gain 0) the law is the integrals and the last command, and its
     # feedthrough from the measured w and q differs
-    plain = load_design(_variant(tmp_path, "disturbance_gain = 0.05", "disturbance_gain = 0.0")).build(estimated=False)
+    plain = load_design(NMPC).build(estimated=False)
     plain = plain.inner.linear()
     cols = [len(REFERENCE_NAMES) + STATE_NAMES.index(n) for n in ("w", "q")]
     assert plain.nstates == 4 and not np.allclose(plain.D[:, cols], L.D[:, cols], rtol=1e-2)
 
 
 def test_disturbance_estimate_removes_the_offset_of_a_misaligned_stern_plane(tmp_path):
-    """The offset-free action the method promises: a stern plane 2.5 deg off, the REMUS sensors and the filter.
-    With the estimate the depth ends within its requirement; without it (gain 0, the integral alone) it does not."""
+    """The offset-free action the method promises: a stern plane 2.5 deg off, the REMUS sensors and the filter. As
+    shipped (no disturbance estimate, the integral alone: 0.005 m) and with the estimate (0.05: 0.004 m) the depth
+    ends within its requirement. (With the weights before the Riccati terminal cost the integral alone left 0.2 m.)"""
     from remus_control.campaign import fly_run
     from remus_control.scenarios import scenario_set
 
     errors = {}
     for gain in (0.0, 0.05):
-        d = load_design(_variant(tmp_path, "disturbance_gain = 0.05", f"disturbance_gain = {gain}"))
+        d = load_design(_variant(tmp_path, "disturbance_gain = 0.0              # no", f"disturbance_gain = {gain} # no"))
         (sc,) = [s for s in scenario_set(d, "default") if s.name == "stern plane misaligned +2.5 deg"]
         errors[gain] = fly_run(d, d.build_flown(), sc).metrics["depth_error_m"]
     limit = load_design(NMPC).requirements["depth_error_m_max"]
-    assert errors[0.05] <= limit < 0.2 <= errors[0.0], errors
+    assert max(errors.values()) <= limit, errors
 
 
 def test_the_dive_thrust_lets_the_slowest_dive_settle(tmp_path):

@@ -50,15 +50,12 @@ def test_the_scheduled_mpc_monte_carlo_holds_what_this_release_reached():
 
 
 def test_the_nonlinear_mpc_monte_carlo_holds_what_this_release_reached():
-    """A guard, not the target: 100 runs, seed 0: 0.851 (80 of 94 judged) with its depth reference rate 0.25 m/s (of 1000:
-    0.870 against 0.868 at 0.4 m/s; of 100, 0.883 at 0.4), keeping fin in hand (0.862 before), since its roll rate is
-    not fed back, its fin
-    weights follow the speed and its heading integral weight is 0.8 (docs/nmpc.md; 0.745 with 0.3, 0.468 before those,
-    0.426 before its dive thrust, 0.03 of 200 before its
-    disturbance estimate, its filter's default depth-rate noise, the filter's sway instead of the DVL's and a heading
-    integral of 0.3). Most of what is left: rudder misalignments its heading integral trims out too slowly."""
+    """A guard, not the target: 100 runs, seed 0: 0.989 (93 of 94 judged) since its last node costs the tail's
+    cost-to-go, its weights are the LQR's and its filter follows the speed (of 1000: 0.983, 918 of 934; before, 0.851
+    of 100 and 0.870 of 1000, with the weights of docs/nmpc.md's searches; 0.03 of 200 before its disturbance
+    estimate, its dive thrust and its roll rate left out)."""
     s = monte_carlo("depth_heading_nmpc", 100).summary()
-    assert s["pass_rate"] >= 0.80, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
+    assert s["pass_rate"] >= 0.97, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
 
 
 def test_the_scheduled_pid_meets_every_margin_across_the_envelope(tmp_path):

@@ -63,6 +63,7 @@ from .nmpc_model import (
     thrust_table,
 )
 from .nmpc_settings import NMPC_PARAMS, NMPCSettings
+from .nmpc_terminal import TERMINAL_STATES, riccati_table
 
 if TYPE_CHECKING:  # python-control costs ~1 s to import: it is imported where a model is built, not to read a design
     import control
@@ -71,6 +72,8 @@ __all__ = ["NMPCSettings", "NMPCAutopilot", "NMPCMethod", "PREDICTED", "reduced_
 
 #: Largest violation of the linearised constraints (rad, m, ...) of an iterate OSQP did not finish, for it to be used.
 QP_TOLERANCE = 1e-4
+#: OSQP's absolute and relative tolerance and iteration limit in the sparse iteration (its defaults: 1e-3, 4000).
+OSQP_EPS, OSQP_MAX_ITER = 1e-6, 4000
 
 
 class NMPCAutopilot(Autopilot):
@@ -168,6 +171,22 @@ class NMPCAutopilot(Autopilot):
             J += Jk * (s.terminal_weight if k == N - 1 else 1.0)  # the last node stands for the tail beyond the horizon
             J += Rw[0] * (uk[0] - self.u_trim[0]) ** 2 + Rw[1] * (uk[1] - self.u_trim[1]) ** 2 + s.S * ca.sumsqr(du)
             J += s.soft_weight * (slack[k] ** 2 + slack[k])
+        if s.terminal_cost == "riccati":  # the tail's cost-to-go at the measured speed (nmpc_terminal)
+            xN = X[:, N]
+            ref_of = {"z": refs[0], "psi": refs[1]}
+            dev = [
+                wrap(xN[i[n]] - refs[1])
+                if n == "psi"
+                else xN[i[n]] - ref_of.get(n, t[STATE_INDEX[n]] if n in STATE_INDEX else 0.0)
+                for n in TERMINAL_STATES
+            ]
+            xi = ca.vertcat(*dev, U[:, N - 1] - self.u_trim)
+            from ..trim import trim as trim_fn
+
+            grid, table = riccati_table(F, self.vehicle, trim_fn, self.table_u, self.trim, s)
+            for j, P in enumerate(table):  # P(u) interpolated linearly between the table's speeds, clamped
+                share = piecewise_linear(x0[i["u"]], grid, np.eye(len(grid))[j])
+                J += share * ca.bilin(ca.DM(P), xi, xi)
         self.w_sym = ca.vertcat(ca.vec(X), ca.vec(U), slack)
         self.par_sym, self.cost, self.constraints = par, J, ca.vertcat(*g)
         self.n_dyn = nx * (N + 1)
@@ -193,7 +212,7 @@ class NMPCAutopilot(Autopilot):
         self._sample_functions()
         qp_options = {
             "osqp": {
-                "osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "polish": False},
+                "osqp": {"verbose": False, "eps_abs": OSQP_EPS, "eps_rel": OSQP_EPS, "polish": False, "max_iter": OSQP_MAX_ITER},
                 "error_on_fail": False,
             },
             "qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
@@ -409,6 +428,7 @@ class NMPCMethod(Method):
             fin_rate=setup.fin_rate,
             qp_solver=d["qp_solver"],
             terminal_weight=d["terminal_weight"],
+            terminal_cost=d["terminal_cost"],
             steps_per_interval=d["steps_per_interval"],
             disturbance_gain=(d["disturbance_gain"], h["disturbance_gain"]),
             fin_weight_exponent=(d["fin_weight_exponent"], h["fin_weight_exponent"]),

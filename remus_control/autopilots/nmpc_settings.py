@@ -37,6 +37,8 @@ class NMPCSettings:
     steps_per_interval: int = 1
     #: the state cost of the last node, times this (the tail beyond the horizon)
     terminal_weight: float = 1.0
+    #: the last node's cost beyond its stage cost: "none", or "riccati" (the cost-to-go at the trim: nmpc_terminal)
+    terminal_cost: str = "none"
     #: the QP solver of the real-time iteration: osqp or qrqp (sparse, from Python) or daqp (condensed, compiled)
     qp_solver: str = "osqp"
     #: fraction of the prediction's one-sample error in (w, q) and (v, r) taken into the disturbance estimate per
@@ -67,6 +69,14 @@ NMPC_PARAMS = {
         Param("disturbance_gain", "float", 0.0, 1.0, 0.0, doc="share of the prediction's w, q error estimated per sample"),
         Param("fin_weight_exponent", "float", 0.0, 20.0, 0.0, doc="stern-plane weight times (u / trim speed)^this, u measured"),
         Param("terminal_weight", "float", 1.0, 1e4, 1.0, doc="state cost of the last node, times this"),
+        Param(
+            "terminal_cost",
+            "str:none|riccati",
+            None,
+            None,
+            "none",
+            doc="the last node's cost-to-go: none, or riccati (the DARE of the prediction at the trim)",
+        ),
         Param("steps_per_interval", "int", 1, 10, 1, doc="samples per prediction interval (a longer horizon, same size)"),
         Param(
             "qp_solver",
