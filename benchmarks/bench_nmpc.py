@@ -171,8 +171,12 @@ def timed(cls):
     return Timed
 
 
-def shipped(path: str, qp_solver: str) -> dict:
+def shipped(path: str, qp_solver: str, raw_heading: bool = False) -> dict:
     """The shipped method as it flies (Kalman filter, REMUS sensors, the same manoeuvre) with the given QP solver.
+
+    ``raw_heading``: without its heading reference model (``[reference] heading_rate_deg_s = 0``), so the 90 deg
+    step reaches the law at once and the fin angle and rate limits are active (behind the reference model they are
+    not on this manoeuvre): the target's "constraints active" case, the same law.
 
     osqp: the sparse Gauss-Newton iteration stepped from Python (per-sample times of the iteration).
     daqp: the condensed iteration, one casadi function: its per-sample time called from Python, and the
@@ -183,7 +187,8 @@ def shipped(path: str, qp_solver: str) -> dict:
     from remus_control.manoeuvre import run_manoeuvre
 
     Timed = timed(SteppedFromPython)
-    d = load_design(path).with_params({"depth.qp_solver": qp_solver})
+    changes = {"depth.qp_solver": qp_solver} | ({"reference.heading_rate_deg_s": 0.0} if raw_heading else {})
+    d = load_design(path).with_params(changes)
     ap = d.build_flown()
     kw = {"depth_step": 5.0, "heading_step": 90 * DEG}
     stepped = Timed(ap)
@@ -204,8 +209,9 @@ def shipped(path: str, qp_solver: str) -> dict:
     cmd = np.column_stack([res.trajectory.extra["delta_s_cmd"][::n], res.trajectory.extra["delta_r_cmd"][::n]])
     lim = math.radians(d.actuator["fin_limit_deg"])
     theta = np.abs(res.trajectory.x[:, STATE_INDEX["theta"]] - ap.trim.x[STATE_INDEX["theta"]])
+    label = f"shipped {qp_solver}" + (" (heading unshaped)" if raw_heading else "")
     print(
-        f"{'shipped ' + qp_solver:<13} median {np.median(t):7.2f} ms  p99 {np.percentile(t, 99):7.2f} ms  "
+        f"{label:<13} median {np.median(t):7.2f} ms  p99 {np.percentile(t, 99):7.2f} ms  "
         f"max {t.max():7.2f} ms | "
         f"fin peak {math.degrees(np.abs(cmd).max()):.2f}/{math.degrees(lim):.1f} deg "
         f"({int(np.sum(np.abs(cmd).max(axis=1) >= lim - 1e-9))} samples at the limit), "
@@ -261,6 +267,7 @@ def main(argv=None):
     if args.design:
         for qp_solver in args.qp_solvers.split(","):
             shipped(args.design, qp_solver)
+            shipped(args.design, qp_solver, raw_heading=True)
         if args.long_horizon:
             long_horizon(args.design)
     print("target: median <= 5 ms, p99 <= 20 ms")

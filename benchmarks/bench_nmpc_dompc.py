@@ -134,7 +134,9 @@ def main():
         "(same model, discretisation, horizon, cost and constraints; one run, this machine)"
     )
     design = str(Path(__file__).resolve().parents[1] / "designs/depth_heading_nmpc.toml")
-    ship = bench_nmpc.shipped(design, "daqp")  # the shipped scheme: condensed QP on DAQP, step called from Python
+    # the shipped scheme: condensed QP on DAQP, step called from Python, its heading unshaped so that the 90 deg step
+    # takes the fins to their limits as it does do-mpc's (behind its heading reference model it does not)
+    ship = bench_nmpc.shipped(design, "daqp", raw_heading=True)
     print(
         f"do-mpc / the shipped condensed iteration: median {theirs['median_ms'] / ship['median_ms']:.1f}x, "
         f"p99 {theirs['p99_ms'] / ship['p99_ms']:.1f}x (same model, discretisation, horizon and fin limits; the "

@@ -38,10 +38,17 @@ def test_nmpc_is_a_registered_joint_method_of_both_loops(tmp_path):
         load_design(bad)
 
 
+def _law(d):
+    """The law behind the design's reference models (depth and heading: their own linear parts are test_shaper.py's)."""
+    ap = d.build(estimated=False)
+    assert isinstance(ap, Shaped)
+    while isinstance(ap, Shaped):
+        ap = ap.inner
+    return ap
+
+
 def _first_move_law(d):
-    shaped = d.build(estimated=False)
-    assert isinstance(shaped, Shaped)  # the depth reference model in front (its own linear part: test_shaper.py)
-    ap = shaped.inner  # the law: its first move after a reset is the one linear() stands for
+    ap = _law(d)  # the law: its first move after a reset is the one linear() stands for
 
     def first_move(y, r):  # a sample of the running law: the disturbance estimate compares with its prediction
         ap.reset()
@@ -86,8 +93,11 @@ def test_condensed_iteration_solves_the_sparse_qp(tmp_path, monkeypatch):
     monkeypatch.setattr(nmpc, "OSQP_EPS", 1e-10)
     monkeypatch.setattr(nmpc, "OSQP_MAX_ITER", 100000)
 
-    sparse = load_design(_variant(tmp_path, 'qp_solver = "daqp"', 'qp_solver = "osqp"'))
-    condensed = load_design(NMPC)
+    # the heading unshaped (heading_rate_deg_s = 0): the raw 90 deg step takes the fins to their rate limit
+    raw = _variant(tmp_path, "heading_rate_deg_s = 10.0", "heading_rate_deg_s = 0.0")
+    sparse_file = tmp_path / "sparse.toml"
+    sparse_file.write_text(raw.read_text().replace('qp_solver = "daqp"', 'qp_solver = "osqp"'))
+    sparse, condensed = load_design(sparse_file), load_design(raw)
     kw = {"depth_step": 5.0, "heading_step": math.radians(90), "duration": 20.0}
     a = SteppedFromPython(sparse.build_flown())
     run_manoeuvre(sparse, autopilot=a, **kw)
@@ -204,7 +214,7 @@ def test_riccati_terminal_cost_makes_the_law_the_same_for_any_horizon(tmp_path):
             p = _variant(tmp_path, 'terminal_cost = "riccati"', f'terminal_cost = "{cost}"')
             text = p.read_text().replace("horizon = 20", f"horizon = {n}", 1)
             p.write_text(text)
-            laws[cost, n] = load_design(p).build(estimated=False).inner.linear()
+            laws[cost, n] = _law(load_design(p)).linear()
     cols = [k for k in range(len(REFERENCE_NAMES) + len(STATE_NAMES)) if k != len(REFERENCE_NAMES) + STATE_NAMES.index("u")]
     a, b = laws["riccati", 10].D[:, cols], laws["riccati", 20].D[:, cols]
     np.testing.assert_allclose(a, b, rtol=1e-2, atol=1e-2 * np.max(np.abs(b)))
@@ -257,7 +267,7 @@ def test_law_at_another_speed_is_the_iteration_linearised_at_that_trim():
     from remus_control.model import INPUT_INDEX, STATE_INDEX
 
     d = load_design(NMPC)
-    ap = d.build(estimated=False).inner  # the law behind the reference model
+    ap = _law(d)  # the law behind the reference models
     at = ap.frozen(2.1)  # between the thrust table's points (its kinks)
     assert at is not ap and abs(at.trim.x[STATE_INDEX["u"]] - 2.1) < 1e-9
     assert ap.frozen(None) is ap
@@ -296,7 +306,7 @@ def test_linear_law_carries_the_disturbance_estimate_over_samples(tmp_path):
     d = load_design(
         _variant(tmp_path, "disturbance_gain = 0.0              # no estimate", "disturbance_gain = 0.05 # no estimate")
     )  # the depth's (shipped: 0)
-    ap = d.build(estimated=False).inner
+    ap = _law(d)
     assert ap.s.disturbance_gain[0] > 0 and ap.s.disturbance_gain[1] == 0
     L = ap.linear()
     assert L.nstates == 2 + 2 + 2 * 2  # integrals, last command, the estimate and the prediction of w and q
@@ -321,8 +331,7 @@ def test_linear_law_carries_the_disturbance_estimate_over_samples(tmp_path):
     np.testing.assert_allclose(moved, lin, rtol=0, atol=2e-3 * np.max(np.abs(lin)))
     # the estimate's path matters: without it (gain 0) the law is the integrals and the last command, and its
     # feedthrough from the measured w and q differs
-    plain = load_design(NMPC).build(estimated=False)
-    plain = plain.inner.linear()
+    plain = _law(load_design(NMPC)).linear()
     cols = [len(REFERENCE_NAMES) + STATE_NAMES.index(n) for n in ("w", "q")]
     assert plain.nstates == 4 and not np.allclose(plain.D[:, cols], L.D[:, cols], rtol=1e-2)
 

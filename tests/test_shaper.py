@@ -142,12 +142,14 @@ def test_the_shaped_heading_starts_at_the_measured_heading_turns_the_short_way_a
     assert psis[-1] == pytest.approx(190.0, abs=1e-3)  # = -170 deg, the short way
 
 
-def test_without_the_heading_reference_model_the_lqr_spins_up_on_the_unadjusted_coefficients(tmp_path):
+@pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_nmpc"])
+def test_without_the_heading_reference_model_the_law_spins_up_on_the_unadjusted_coefficients(tmp_path, name):
     """The part can fail: with Prestero's unadjusted coefficients (Nrr, Yvv a tenth, Mqq a twentieth) the raw 45 deg step
-    saturates the rudder and the vehicle spins up and circles; turned at 10 deg/s the same law holds depth and heading."""
+    saturates the rudder and the vehicle spins up and circles (the nonlinear MPC: 86 deg in 3 s, down to 0.3 m/s, its
+    prediction the adjusted model); turned at 10 deg/s the same law holds depth and heading."""
     sc = Scenario("parameter set prestero2001-unadjusted", "coefficients", vehicle="prestero2001-unadjusted")
-    shipped = load_design(DESIGNS / "depth_heading_lqr.toml")
-    text = (DESIGNS / "depth_heading_lqr.toml").read_text()
+    shipped = load_design(DESIGNS / f"{name}.toml")
+    text = (DESIGNS / f"{name}.toml").read_text()
     line = re.search(r"^heading_rate_deg_s = .*$", text, flags=re.M).group(0)
     path = tmp_path / "raw_heading.toml"
     path.write_text(text.replace(line, "heading_rate_deg_s = 0.0", 1))

@@ -50,8 +50,9 @@ def test_the_scheduled_mpc_monte_carlo_holds_what_this_release_reached():
 
 
 def test_the_nonlinear_mpc_monte_carlo_holds_what_this_release_reached():
-    """A guard, not the target: 100 runs, seed 0: 0.989 (93 of 94 judged) since its last node costs the tail's
-    cost-to-go, its weights are the LQR's and its filter follows the speed (of 1000: 0.983, 918 of 934; before, 0.851
+    """A guard, not the target: 100 runs, seed 0: 1.000 (94 of 94 judged) since its last node costs the tail's
+    cost-to-go, its weights are the LQR's, its filter follows the speed and its heading is shaped (of 1000: 0.996, 930 of
+    934; 0.989 of 100 and 0.983 of 1000 before the heading reference model; before, 0.851
     of 100 and 0.870 of 1000, with the weights of docs/nmpc.md's searches; 0.03 of 200 before its disturbance
     estimate, its dive thrust and its roll rate left out)."""
     s = monte_carlo("depth_heading_nmpc", 100).summary()
