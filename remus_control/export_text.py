@@ -66,6 +66,13 @@ def readme(design: Design, ap, core: ca.Function, c: str, signals, n_state: int,
             else ""
         )
         + (", behind a steady-state Kalman filter" if design.estimator == "kalman" else "")
+        + (
+            " whose numbers are read at the measured surge speed u from filters designed at "
+            + ", ".join(f"{s:g}" for s in design.estimator_options["speeds"])
+            + " m/s (`estimator_follows_speed`)"
+            if design.estimator == "kalman" and design.estimator_options.get("speeds")
+            else ""
+        )
         + (f", gain-scheduled on the measured surge speed u over {', '.join(f'{s:g}' for s in sched)} m/s" if sched else "")
         + ".",
         "",

@@ -148,6 +148,10 @@ def test_nonlinear_mpc_exports_its_condensed_iteration(tmp_path):
     DAQP) is one casadi function: its C equals the Python autopilot to the bit."""
     e = export_design(load_design(DESIGNS / "depth_heading_nmpc.toml"), tmp_path)
     assert e.qps == ((60, 80),)  # 2 fins x 20 nodes and 20 slacks; 40 fin-rate rows and 2 x 20 soft pitch rows
+    # its Kalman filter follows the speed: the table is in the C, every entry named, and the README says so
+    c = (e.folder / f"{e.c_name}.c").read_text()
+    assert "filter.at_2.50_m_s.M[0]" in c and "filter.speed_m_s[6]" not in c and "filter.speed_m_s[5]" in c
+    assert "estimator_follows_speed" in (e.folder / "README.md").read_text()
     r = check_export(e)
     assert r.passed, r.text()
     assert len(r.runs) == 2  # and through a speed change across the envelope: its thrust and law follow u
