@@ -63,7 +63,7 @@ from .nmpc_model import (
     thrust_table,
 )
 from .nmpc_settings import NMPC_PARAMS, NMPCSettings
-from .nmpc_terminal import TERMINAL_STATES, riccati_table
+from .nmpc_terminal import riccati_cost
 
 if TYPE_CHECKING:  # python-control costs ~1 s to import: it is imported where a model is built, not to read a design
     import control
@@ -172,21 +172,7 @@ class NMPCAutopilot(Autopilot):
             J += Rw[0] * (uk[0] - self.u_trim[0]) ** 2 + Rw[1] * (uk[1] - self.u_trim[1]) ** 2 + s.S * ca.sumsqr(du)
             J += s.soft_weight * (slack[k] ** 2 + slack[k])
         if s.terminal_cost == "riccati":  # the tail's cost-to-go at the measured speed (nmpc_terminal)
-            xN = X[:, N]
-            ref_of = {"z": refs[0], "psi": refs[1]}
-            dev = [
-                wrap(xN[i[n]] - refs[1])
-                if n == "psi"
-                else xN[i[n]] - ref_of.get(n, t[STATE_INDEX[n]] if n in STATE_INDEX else 0.0)
-                for n in TERMINAL_STATES
-            ]
-            xi = ca.vertcat(*dev, U[:, N - 1] - self.u_trim)
-            from ..trim import trim as trim_fn
-
-            grid, table = riccati_table(F, self.vehicle, trim_fn, self.table_u, self.trim, s)
-            for j, P in enumerate(table):  # P(u) interpolated linearly between the table's speeds, clamped
-                share = piecewise_linear(x0[i["u"]], grid, np.eye(len(grid))[j])
-                J += share * ca.bilin(ca.DM(P), xi, xi)
+            J += riccati_cost(F, self.vehicle, self.trim, s, self.table_u, X[:, N], U[:, N - 1], refs, x0[i["u"]])
         self.w_sym = ca.vertcat(ca.vec(X), ca.vec(U), slack)
         self.par_sym, self.cost, self.constraints = par, J, ca.vertcat(*g)
         self.n_dyn = nx * (N + 1)

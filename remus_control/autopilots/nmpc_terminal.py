@@ -17,9 +17,10 @@ import numpy as np
 
 from ..loops import FIN_NAMES
 from ..model import INPUT_INDEX, STATE_INDEX
-from .nmpc_model import DISTURBED, INTEGRALS, PREDICTED
+from .base import wrap
+from .nmpc_model import DISTURBED, INTEGRALS, PREDICTED, piecewise_linear
 
-__all__ = ["TERMINAL_STATES", "riccati_table", "riccati_terminal", "stage_weights"]
+__all__ = ["TERMINAL_STATES", "riccati_cost", "riccati_table", "riccati_terminal", "stage_weights"]
 
 #: The terminal cost's states: the predicted ones but the surge speed (held by the thrust), then the integrals.
 TERMINAL_STATES = tuple(n for n in PREDICTED + INTEGRALS if n != "u")
@@ -97,3 +98,29 @@ def riccati_terminal(F, trim, settings, ratio: float = 1.0) -> np.ndarray:
     Ra = B.T @ Q @ B + R + S
     P = solve_discrete_are(Aa, Ba, Qa, Ra, s=Na)
     return 0.5 * (P + P.T)
+
+
+def riccati_cost(F, vehicle, trim, settings, speeds, x_last, u_last, refs, u_measured):
+    """The horizon's cost-to-go (a casadi expression): ``xi' P(u) xi`` of the last node ``x_last`` and move ``u_last``.
+
+    ``xi`` is the node's deviation over :data:`TERMINAL_STATES` from the references (``refs``: z, psi; the heading
+    wrapped), the design trim's other states and zero integrals, and the move's from the trim fins; ``P(u)`` is
+    :func:`riccati_table`'s at ``speeds`` (m/s), interpolated linearly on the measured speed ``u_measured`` (clamped).
+    """
+    from ..trim import trim as trim_fn
+
+    names = PREDICTED + INTEGRALS
+    ref_of = {"z": refs[0], "psi": refs[1]}
+    dev = [
+        wrap(x_last[names.index(n)] - refs[1])
+        if n == "psi"
+        else x_last[names.index(n)] - ref_of.get(n, trim.x[STATE_INDEX[n]] if n in STATE_INDEX else 0.0)
+        for n in TERMINAL_STATES
+    ]
+    fins = np.array([trim.u[INPUT_INDEX[f]] for f in FIN_NAMES])
+    xi = ca.vertcat(*dev, u_last - fins)
+    grid, table = riccati_table(F, vehicle, trim_fn, speeds, trim, settings)
+    cost = 0
+    for j, P in enumerate(table):  # P(u) interpolated linearly between the table's speeds, clamped
+        cost = cost + piecewise_linear(u_measured, grid, np.eye(len(grid))[j]) * ca.bilin(ca.DM(P), xi, xi)
+    return cost
