@@ -39,6 +39,7 @@ __all__ = [
     "sat",
     "step_function",
     "on_measured_speed",
+    "trim_fins",
     "quiet_c_stdout",
     "SAT_TOL",
     "NO_LIMIT",
@@ -81,6 +82,11 @@ def sat(x, lim):
 def step_function(name: str, xc, y, ref, gains, xc_next, cmd) -> ca.Function:
     """An autopilot step as a casadi Function with named ports ``(xc, y, ref, gains) -> (xc_next, cmd)``."""
     return ca.Function(name, [xc, y, ref, gains], [xc_next, cmd], ["xc", "y", "ref", "gains"], ["xc_next", "cmd"])
+
+
+def trim_fins(trim) -> np.ndarray:
+    """A trim's fins ``[delta_s, delta_r]`` (rad), in the loops' order."""
+    return np.array([trim.u[LOOPS[name].fin_index] for name in LOOPS], float)
 
 
 def on_measured_speed(y, grid, rows):
@@ -238,7 +244,7 @@ class Autopilot:
 
     def trim_command(self) -> np.ndarray:
         """The trim fins ``[delta_s, delta_r]`` (rad): what a loop that is not commanded holds."""
-        return np.array([self.trim.u[LOOPS[name].fin_index] for name in LOOPS], float)
+        return trim_fins(self.trim)
 
 
 class Combined(Autopilot):

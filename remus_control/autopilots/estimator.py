@@ -67,7 +67,7 @@ from ..layout import Layout
 from ..loops import FIN_NAMES, LOOPS, REFERENCE_NAMES
 from ..model import STATE_INDEX, STATE_NAMES
 from ..sensors import GROUND_REFERENCED
-from .base import Autopilot, Wrapper, on_measured_speed, sat, step_function, step_symbols, symbol_kind
+from .base import Autopilot, Wrapper, on_measured_speed, sat, step_function, step_symbols, symbol_kind, trim_fins
 from .kalman import DEPTH_RATE_NOISE, FIN_NOISE_DEG, filter_function, kalman_gains
 
 if TYPE_CHECKING:  # python-control costs ~1 s to import: it is imported where a model is built, not to read a design
@@ -200,7 +200,7 @@ class Estimated(Wrapper):
                     lp: kalman_gains(self.vehicle, tp, lp, self.inner.dt, sensors, fin_noise, **options) for lp in self.estimated
                 }
             )
-            rows.append(self.pack_filter(filters, tp.x, np.array([tp.u[LOOPS[n].fin_index] for n in LOOPS], float)))
+            rows.append(self.pack_filter(filters, tp.x, trim_fins(tp)))
         self.filter_speeds, self.filter_table = tuple(grid), np.array(rows)
 
     def filter_gains_at(self, speed: float) -> np.ndarray:
