@@ -52,6 +52,27 @@ def profile(design: str, runs: int = 200) -> None:
         print(f"  {name:<30} {100 * t / total:5.1f} %")
 
 
+def limit_cycle_lengths() -> None:
+    """The fin limit cycle's cost per run: the shipped transform (padded to a 5-smooth length >= 8n) against the
+    exact 8n one it replaced, for a 60 s run's tail (1501 samples) and tails of runs stretched for a slow speed."""
+    import timeit
+
+    import numpy as np
+
+    from remus_control.metrics import limit_cycle
+
+    def exact(x, pad=8):
+        n = len(x)
+        k = np.arange(n) - (n - 1) / 2.0
+        c = x - x.mean(axis=0)
+        return 4.0 * float(np.abs(np.fft.rfft(c - np.outer(k, (k @ c) / (k @ k)), pad * n, axis=0))[1:].max()) / n
+
+    for n in (1501, 1801, 2251):  # 19 x 79, 1801 and 2251 prime
+        x = np.random.default_rng(n).standard_normal((n, 2))
+        now, before = (min(timeit.repeat(lambda f=f, x=x: f(x), number=20, repeat=5)) / 20 * 1e3 for f in (limit_cycle, exact))
+        print(f"limit cycle of a {n}-sample tail: {now:.3f} ms, exact 8n transform {before:.3f} ms ({before / now:.1f}x)")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=1000)
@@ -60,6 +81,7 @@ def main():
     ap.add_argument("--profile", action="store_true", help="also print where a run's time goes (cProfile, 200 runs)")
     args = ap.parse_args()
     d = load_design(args.design)
+    limit_cycle_lengths()
     if args.profile:
         profile(args.design)
     scenarios = [sample_scenario(d, 0, k) for k in range(args.runs)]

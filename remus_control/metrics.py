@@ -68,9 +68,9 @@ def limit_cycle(signals: np.ndarray, pad: int = 8) -> float:
     """Peak-to-peak amplitude of the strongest sinusoid in each column, the largest of them (same unit).
 
     Each column has its straight-line trend removed and is zero-padded to at least ``pad``
-    times its length (the amplitude of a tone between bins is then found within 1 %), to the
+    times its length (the amplitude of a tone between bins is then found within about 1 %), to the
     next length with no prime factor above 5 (``scipy.fft.next_fast_len``: a tail of a prime
-    number of samples took a 15x slower transform); the amplitude of a tone is ``2 |X_k| / N``.
+    number of samples took a 6.5x slower figure: bench_monte_carlo.py); the amplitude of a tone is ``2 |X_k| / N``.
     A limit cycle is a tone and shows at its amplitude; sensor noise
     spreads over every bin and shows at a small fraction of its own size, so this tells
     an oscillation from noise (that is :func:`loop_metrics`' ``fin_activity_deg``).
