@@ -272,6 +272,7 @@ def test_law_at_another_speed_is_the_iteration_linearised_at_that_trim():
     assert at is not ap and abs(at.trim.x[STATE_INDEX["u"]] - 2.1) < 1e-9
     assert ap.frozen(None) is ap
     L, L0 = at.linear(), ap.linear()
+    assert ap.frozen(2.1).linear() is L  # made once per trim: another copy at that speed reads it
     fins = np.array([at.trim.u[INPUT_INDEX[f]] for f in FIN_NAMES])
     node = np.concatenate([[at.trim.x[STATE_INDEX[n]] for n in PREDICTED], np.zeros(len(INTEGRALS))])
     xc = np.concatenate([ap.held_at(at.trim, started=1.0), np.tile(node, ap.N + 1), np.tile(fins, ap.N), np.zeros(ap.N)])

@@ -365,9 +365,13 @@ class NMPCAutopilot(Autopilot):
     def linear(self) -> control.StateSpace:
         """The first-iteration law linearised at its trim, constraints inactive (:mod:`.nmpc_linear`).
 
-        At the design trim, or at another speed's (:meth:`frozen`).
+        At the design trim, or at another speed's (:meth:`frozen`); made once per trim (in ``cache``, shared by the
+        frozen copies, which differ only in their trim): a report asks for each speed's law once per loop and figure.
         """
-        return linear_law(self)
+        key = ("linear", self.trim.x.tobytes(), self.trim.u.tobytes())
+        if key not in self.cache:
+            self.cache[key] = linear_law(self)
+        return self.cache[key]
 
     def parameters(self) -> dict:
         s = self.s

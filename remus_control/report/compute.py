@@ -50,7 +50,8 @@ def compute_report(design: Design) -> dict:
     tp = ap.trim
     full = linearize(vehicle, tp)
     pitch, yaw = decouple(full)
-    flown = design.build_flown(vehicle)  # as it flies: with its companion holding the other axis
+    # as it flies: with its companion holding the other axis (a design without one flies the autopilot it builds)
+    flown = ap if design.companion_design() is None else design.build_flown(vehicle)
     margins = design_margins(design, flown, vehicle)  # the loops it flies: on the full model, the other loop closed
     unstable = [lp for lp, a in margins.loops.items() if not a.closed_loop_stable]
     if unstable:
