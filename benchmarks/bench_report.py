@@ -1,15 +1,26 @@
 """Wall time of `remus-control report designs/` for the shipped designs (figures, not a test).
 
-Run: python benchmarks/bench_report.py    Target (issue 14): <= 8 s on a 2-core machine.
+Run: python benchmarks/bench_report.py [--before REV [--pairs N]] [--only-before]
+Target (issue 14): <= 8 s on a 2-core machine.
 In one run, on a copy of ``designs/``: a cold build with 1 worker and with one per core
 (the script checks that every metrics.json and PNG is the same bytes whatever the number
 of workers); the same command again with nothing changed (every report reused: its
 inputs are unchanged, ``remus_control.report.freshness``); and after one design file is
 edited (a comment appended to ``depth_lqr.toml``: that report alone is rebuilt).
+
+With ``--before REV`` a cold build with one worker per core also runs on a git worktree of
+revision REV, in turn with this tree's (REV, now, REV, now ... for ``--pairs`` pairs: the
+ratio is taken pair by pair, so a shared machine's drift moves both), and the script says
+whether every PNG, metrics.json and report.md the two trees wrote is the same bytes.
+``--only-before`` runs that comparison alone. CPU is the whole process tree's (its workers
+included), from ``getrusage``.
 """
 
+import argparse
 import os
+import resource
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -19,34 +30,96 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def build(designs: Path, out: str, jobs: int, *extra: str) -> tuple[float, int, str]:
+def build(designs: Path, out: str, jobs: int, *extra: str, src: Path = ROOT) -> tuple[float, float, int, str]:
+    """``(wall s, CPU s of the process and its workers, exit code, last line printed)`` of one ``report`` command,
+    run with the package of the tree ``src``."""
+    env = dict(os.environ, PYTHONPATH=str(src))
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(
         [sys.executable, "-m", "remus_control.cli", "report", str(designs), "--out", out, "--jobs", str(jobs), *extra],
         capture_output=True,
         text=True,
+        env=env,
+        cwd=src,
     )
-    return time.perf_counter() - t0, proc.returncode, proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else ""
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu, proc.returncode, proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else ""
 
 
-def main():
+def report_files(folder: str) -> list[Path]:
+    """The files of a batch whose bytes must not depend on how it was built (the pages carry a timestamp)."""
+    return sorted(
+        p.relative_to(folder) for p in Path(folder).rglob("*") if p.suffix == ".png" or p.name in ("metrics.json", "report.md")
+    )
+
+
+def versus(rev: str, designs: Path, root: Path, cores: int, pairs: int) -> None:
+    """Cold builds of REV and of this tree in turn; per-pair ratios and whether the bytes agree."""
+    tree = Path(tempfile.mkdtemp(prefix="remus-before-"))
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), rev], check=True, capture_output=True)
+    try:
+        runs = {"before": [], "now": []}
+        for k in range(pairs):
+            for label, src in (("before", tree), ("now", ROOT)):
+                out = str(root / f"{label}{k}")
+                runs[label].append((*build(designs, out, cores, src=src), out))
+        for label in runs:
+            bad = [r[2] for r in runs[label] if r[2] not in (0, 1)]
+            if bad:
+                print(f"{label}: report exited {bad[0]}; no comparison")
+                return
+        a, b = runs["before"][-1][-1], runs["now"][-1][-1]
+        files = report_files(b)
+        differ = [f for f in files if not (Path(a) / f).exists() or (Path(a) / f).read_bytes() != (Path(b) / f).read_bytes()]
+        med = {label: (statistics.median(r[0] for r in rs), statistics.median(r[1] for r in rs)) for label, rs in runs.items()}
+        wall = statistics.median(n[0] / o[0] for n, o in zip(runs["now"], runs["before"]))
+        cpu = statistics.median(n[1] / o[1] for n, o in zip(runs["now"], runs["before"]))
+        print(f"cold, {cores} workers, {pairs} pair(s) in turn, median:")
+        print(f"    {rev}: {med['before'][0]:6.1f} s wall, {med['before'][1]:6.1f} s CPU")
+        print(f"    now:     {med['now'][0]:6.1f} s wall, {med['now'][1]:6.1f} s CPU   now/{rev}: {wall:.3f} wall, {cpu:.3f} CPU")
+        print(f"    {len(files)} PNG, metrics.json and report.md files: {len(files) - len(differ)} the same bytes in both trees")
+        for f in differ[:10]:
+            print(f"        differs: {f}")
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], capture_output=True)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--before", default=None, metavar="REV", help="also build cold with a worktree of this git revision")
+    ap.add_argument("--pairs", type=int, default=1, help="REV/now pairs of cold builds (default 1)")
+    ap.add_argument("--only-before", action="store_true", help="run the REV/now comparison alone")
+    args = ap.parse_args(argv)
+    if args.only_before and not args.before:
+        ap.error("--only-before needs --before REV")
     cores = os.cpu_count() or 1
-    with tempfile.TemporaryDirectory() as root:
-        designs = Path(root) / "designs"
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        designs = root / "designs"
         shutil.copytree(ROOT / "designs", designs)
         n = len(list(designs.glob("*.toml")))
-        a, b = str(Path(root) / "one"), str(Path(root) / "many")
-        t1, rc1, _ = build(designs, a, 1)
-        tn, rcn, _ = build(designs, b, cores)
-        files = [p.relative_to(a) for p in Path(a).rglob("*") if p.suffix == ".png" or p.name == "metrics.json"]
+        if args.before:
+            versus(args.before, designs, root, cores, max(1, args.pairs))
+        if args.only_before:
+            return
+        a, b = str(root / "one"), str(root / "many")
+        t1, c1, rc1, _ = build(designs, a, 1)
+        tn, cn, rcn, _ = build(designs, b, cores)
+        files = report_files(a)
         same = all((Path(a) / f).read_bytes() == (Path(b) / f).read_bytes() for f in files)
-        tw, rcw, says_w = build(designs, b, cores)
+        tw, _, rcw, says_w = build(designs, b, cores)
         edited = designs / "depth_lqr.toml"
         edited.write_text(edited.read_text() + "\n# edited: this design's report is rebuilt, the others reused\n")
-        te, rce, says_e = build(designs, b, cores)
-    print(f"report designs/ ({n} designs), cold, 1 worker:        {t1:6.1f} s wall (exit {rc1})")
-    print(f"report designs/ ({n} designs), cold, {cores} workers:       {tn:6.1f} s wall (exit {rcn})   speed-up {t1 / tn:.2f}x")
-    print(f"{len(files)} metrics.json and PNG files identical across worker counts: {same}")
+        te, _, rce, says_e = build(designs, b, cores)
+    print(f"report designs/ ({n} designs), cold, 1 worker:        {t1:6.1f} s wall, {c1:6.1f} s CPU (exit {rc1})")
+    print(
+        f"report designs/ ({n} designs), cold, {cores} workers:       {tn:6.1f} s wall, {cn:6.1f} s CPU (exit {rcn})"
+        f"   speed-up {t1 / tn:.2f}x"
+    )
+    print(f"{len(files)} metrics.json, report.md and PNG files identical across worker counts: {same}")
     print(
         f"again, nothing changed, {cores} workers:               {tw:6.1f} s wall (exit {rcw})   {tn / tw:.1f}x faster than cold"
     )
