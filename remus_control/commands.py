@@ -294,7 +294,7 @@ def _ranges(items) -> dict:
 def cmd_verify(args) -> int:
     from .campaign import MARGIN_SETS, CampaignResult, margin_rows
     from .designs import load_design
-    from .executors import run_campaign
+    from .executors import flown_autopilot, run_campaign
     from .fileio import OutputFolder, atomic_write, output_file
     from .scenarios import MonteCarlo, Scenario, at_speeds, coefficients_only, sample_scenario, scenario_set
 
@@ -357,7 +357,7 @@ def cmd_verify(args) -> int:
         design=d,
         label=label,
         runs=runs,
-        margins=margin_rows(d, d.build(), margin_speeds),
+        margins=margin_rows(d, flown_autopilot(d), margin_speeds),  # the autopilot the runs flew
         monte_carlo=bool(args.monte_carlo),
         seed=args.seed,
         scenario_set=None if args.monte_carlo or args.replay is not None or args.point else args.scenarios,

@@ -24,7 +24,7 @@ from .designs import load_design
 from .errors import ArgumentError, DesignError, UsageError
 from .scenarios import MonteCarlo
 
-__all__ = ["run_campaign", "iter_campaign", "process_pool"]
+__all__ = ["run_campaign", "iter_campaign", "process_pool", "flown_autopilot"]
 
 
 @lru_cache(maxsize=4)
@@ -33,6 +33,17 @@ def _worker_design(path: str, digest: str):
     if d.digest != digest:
         raise DesignError("the design file changed during the campaign", where=path)
     return d, d.build_flown()
+
+
+def flown_autopilot(design):
+    """A loaded design's autopilot as it flies (``Design.build_flown``), built once per process and file content.
+
+    The one this process's campaign runs of that file fly (forked workers inherit it): a
+    campaign's margins are read from it rather than from a second build (an H-infinity
+    schedule's twelve syntheses). A file that changed since ``design`` was read raises
+    :class:`~remus_control.errors.DesignError`, as a campaign's workers do.
+    """
+    return _worker_design(str(Path(design.path).resolve()), design.digest)[1]
 
 
 def _run_chunk(path: str, digest: str, source, start: int, stop: int) -> list[dict]:

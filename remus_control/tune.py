@@ -253,7 +253,7 @@ def tune(
         ap = d.build_flown()  # judged as it flies: with its companion holding the other axis
         judged = MonteCarlo(monte_carlo, seed).draw(d, 0, monte_carlo) if monte_carlo else scenario_set(d, scenarios)
         results = [fly(d, ap, sc) for sc in [*([] if not monte_carlo else scenario_set(d, "nominal")), *judged]]
-        margins = margin_rows(d, d.build(), d.envelope_speeds() if scenarios in MARGIN_SETS and not monte_carlo else None)
+        margins = margin_rows(d, ap, d.envelope_speeds() if scenarios in MARGIN_SETS and not monte_carlo else None)
         nominal = results[0]["metrics"]
         failed = [r["requirement"] for res in results for r in res["rows"] if not r["passed"]]
         failed += [f"{res['scenario']}: {res['error']}" for res in results if res["error"] and res["status"] != "INFEASIBLE"]

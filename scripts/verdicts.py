@@ -22,7 +22,7 @@ from pathlib import Path
 
 from remus_control.campaign import MARGIN_SETS, CampaignResult, margin_rows
 from remus_control.designs import load_design
-from remus_control.executors import run_campaign
+from remus_control.executors import flown_autopilot, run_campaign
 from remus_control.fileio import atomic_write
 from remus_control.scenarios import coefficients_only, scenario_set
 from remus_control.verdicts import FORMAT, read_verdicts
@@ -36,7 +36,8 @@ def campaign(path: Path, name: str, jobs: int) -> CampaignResult:
     d = load_design(path)
     runs = run_campaign(path, scenario_set(d, name), jobs=jobs)
     speeds = d.envelope_speeds() if name in MARGIN_SETS else None
-    return CampaignResult(design=d, label=name, runs=runs, margins=margin_rows(d, d.build(), speeds), scenario_set=name)
+    margins = margin_rows(d, flown_autopilot(d), speeds)  # the autopilot the runs flew, not a second build
+    return CampaignResult(design=d, label=name, runs=runs, margins=margins, scenario_set=name)
 
 
 def cell(result: CampaignResult) -> str:

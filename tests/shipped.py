@@ -12,7 +12,7 @@ from pathlib import Path
 
 from remus_control.campaign import CampaignResult, margin_rows
 from remus_control.designs import load_design
-from remus_control.executors import run_campaign
+from remus_control.executors import flown_autopilot, run_campaign
 from remus_control.scenarios import MonteCarlo
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,7 +45,7 @@ def monte_carlo(name: str, runs: int, seed: int = 0) -> CampaignResult:
         design=d,
         label=f"monte carlo, {runs} runs, seed {seed}",
         runs=flown,
-        margins=margin_rows(d, d.build()),
+        margins=margin_rows(d, flown_autopilot(d)),
         monte_carlo=True,
         seed=seed,
     )

@@ -327,3 +327,27 @@ def test_monte_carlo_summary_counts_failures_by_the_fin_left_at_trim(tmp_path):
 
     page = campaign_page(r, OutputFolder(tmp_path), None).read_text()
     assert "fin authority their trim left" in page and "&lt; 1 deg: 2 of 3; 1-2 deg: 1 of 2; &gt;= 2 deg: 1 of 2." in page
+
+
+def test_a_campaigns_margins_are_read_from_the_autopilot_its_runs_flew(tmp_path):
+    """``flown_autopilot`` is the one build a campaign's runs in this process flew (no second synthesis), still
+    after its file is edited; a design read before an edit and never built is refused in one line rather than
+    analysed as the edited file's design."""
+    from remus_control.errors import DesignError
+    from remus_control.executors import flown_autopilot
+
+    path = tmp_path / "heading_lqr.toml"
+    shutil.copy(HEADING_LQR, path)
+    d = load_design(path)
+    run_campaign(path, scenario_set(d, "nominal"), jobs=1)
+    ap = flown_autopilot(d)
+    assert flown_autopilot(load_design(path)) is ap
+    assert ap.companion_of == "heading"  # as it flies: with the companion holding depth
+    path.write_text(path.read_text() + "\n# edited after the campaign\n")
+    assert flown_autopilot(d) is ap  # the runs flew this one
+    other = tmp_path / "other.toml"
+    shutil.copy(HEADING_LQR, other)
+    unbuilt = load_design(other)
+    other.write_text(other.read_text().replace("[heading]", "# edited\n[heading]", 1))
+    with pytest.raises(DesignError, match="changed during the campaign"):
+        flown_autopilot(unbuilt)
