@@ -1,18 +1,28 @@
 """Wall time of a 1000-run Monte Carlo of a 60 s depth step with a linear autopilot (figures, not a test).
 
 Run: python benchmarks/bench_monte_carlo.py [--runs 1000] [--jobs 2] [--design designs/depth_lqr.toml] [--profile]
+     [--before REV [--pairs N]] [--only-before]
 Targets (issue 14): <= 2 ms per run all-in, the whole ``verify --monte-carlo 1000`` <= 3 s on
 2 cores. Prints the campaign alone (in-process, warm) and the whole CLI command (process
 start, imports, design build, margins) for 1 and 2 jobs, and what the compiled closed loop
 alone costs per run (6000 plant steps with sensors, filter and companion: the floor of a
 run's cost on one core, whatever the Python around it).
+
+With ``--before REV`` the whole command (``--jobs`` workers) and its one-run form (the fixed
+cost: start-up, imports, design build, margins) also run on a git worktree of revision REV,
+in turn with this tree's (``--pairs`` pairs; ratios pair by pair), and the script says
+whether the two trees' ``--json`` results are the same bytes. ``--only-before`` runs that alone.
 """
 
 import argparse
+import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
+
+from _timing import timed_cli, worktree
 
 from remus_control.designs import load_design
 from remus_control.executors import run_campaign
@@ -73,13 +83,45 @@ def limit_cycle_lengths() -> None:
         print(f"limit cycle of a {n}-sample tail: {now:.3f} ms, exact 8n transform {before:.3f} ms ({before / now:.1f}x)")
 
 
+def versus(rev: str, design: str, runs: int, jobs: int, pairs: int) -> None:
+    """The whole command and its one-run form on REV's worktree and this tree, in turn; whether the results agree."""
+    with worktree(rev) as tree, tempfile.TemporaryDirectory() as tmp:
+        for n in (runs, 1):
+            t = {"before": [], "now": []}
+            for k in range(pairs):
+                for label, src in (("before", tree), ("now", ROOT)):
+                    out = Path(tmp) / f"{label}{n}_{k}.json"
+                    cmd = ["verify", design, "--monte-carlo", n, "--jobs", jobs, "--quiet", "--json", out]
+                    wall, cpu, proc = timed_cli(cmd, src)
+                    t[label].append((wall, cpu, proc.returncode, out))
+            a, b = t["before"][-1][3], t["now"][-1][3]
+            same = a.exists() and b.exists() and a.read_bytes() == b.read_bytes()
+            med = {label: [statistics.median(r[i] for r in rs) for i in (0, 1)] for label, rs in t.items()}
+            ratio = [statistics.median(x[i] / y[i] for x, y in zip(t["now"], t["before"])) for i in (0, 1)]
+            print(f"verify --monte-carlo {n} --jobs {jobs}, {pairs} pair(s) in turn, median:")
+            print(f"    {rev}: {med['before'][0]:6.2f} s wall, {med['before'][1]:6.2f} s CPU (exit {t['before'][-1][2]})")
+            print(
+                f"    now:     {med['now'][0]:6.2f} s wall, {med['now'][1]:6.2f} s CPU (exit {t['now'][-1][2]})"
+                f"   now/{rev}: {ratio[0]:.3f} wall, {ratio[1]:.3f} CPU; --json the same bytes: {same}"
+            )
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=1000)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--design", default=str(ROOT / "designs/depth_lqr.toml"))
     ap.add_argument("--profile", action="store_true", help="also print where a run's time goes (cProfile, 200 runs)")
+    ap.add_argument("--before", default=None, metavar="REV", help="also run the whole command on a worktree of this revision")
+    ap.add_argument("--pairs", type=int, default=1, help="REV/now pairs (default 1)")
+    ap.add_argument("--only-before", action="store_true", help="run the REV/now comparison alone")
     args = ap.parse_args()
+    if args.only_before and not args.before:
+        ap.error("--only-before needs --before REV")
+    if args.before:
+        versus(args.before, str(Path(args.design).resolve()), args.runs, args.jobs, max(1, args.pairs))
+    if args.only_before:
+        return
     d = load_design(args.design)
     limit_cycle_lengths()
     if args.profile:

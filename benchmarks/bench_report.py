@@ -18,34 +18,18 @@ included), from ``getrusage``.
 
 import argparse
 import os
-import resource
 import shutil
 import statistics
-import subprocess
-import sys
 import tempfile
-import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from _timing import ROOT, timed_cli, worktree
 
 
 def build(designs: Path, out: str, jobs: int, *extra: str, src: Path = ROOT) -> tuple[float, float, int, str]:
     """``(wall s, CPU s of the process and its workers, exit code, last line printed)`` of one ``report`` command,
     run with the package of the tree ``src``."""
-    env = dict(os.environ, PYTHONPATH=str(src))
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    proc = subprocess.run(
-        [sys.executable, "-m", "remus_control.cli", "report", str(designs), "--out", out, "--jobs", str(jobs), *extra],
-        capture_output=True,
-        text=True,
-        env=env,
-        cwd=src,
-    )
-    wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    wall, cpu, proc = timed_cli(["report", designs, "--out", out, "--jobs", jobs, *extra], src)
     return wall, cpu, proc.returncode, proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else ""
 
 
@@ -58,9 +42,7 @@ def report_files(folder: str) -> list[Path]:
 
 def versus(rev: str, designs: Path, root: Path, cores: int, pairs: int) -> None:
     """Cold builds of REV and of this tree in turn; per-pair ratios and whether the bytes agree."""
-    tree = Path(tempfile.mkdtemp(prefix="remus-before-"))
-    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), rev], check=True, capture_output=True)
-    try:
+    with worktree(rev) as tree:
         runs = {"before": [], "now": []}
         for k in range(pairs):
             for label, src in (("before", tree), ("now", ROOT)):
@@ -83,8 +65,6 @@ def versus(rev: str, designs: Path, root: Path, cores: int, pairs: int) -> None:
         print(f"    {len(files)} PNG, metrics.json and report.md files: {len(files) - len(differ)} the same bytes in both trees")
         for f in differ[:10]:
             print(f"        differs: {f}")
-    finally:
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], capture_output=True)
 
 
 def main(argv=None):
