@@ -11,11 +11,12 @@ import argparse
 import os
 import subprocess
 import sys
-import tempfile
 import time
+from contextlib import nullcontext
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from _timing import ROOT, worktree
+
 COMMANDS = {
     "python -c pass": ["-c", "pass"],
     "import remus_control": ["-c", "import remus_control"],
@@ -38,13 +39,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--before", default=None, metavar="REV", help="also time a worktree of this git revision")
     args = ap.parse_args(argv)
-    trees = {"now": ROOT}
-    tmp = None
-    if args.before:
-        tmp = tempfile.mkdtemp(prefix="remus-before-")
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", tmp, args.before], check=True, capture_output=True)
-        trees = {args.before: Path(tmp), "now": ROOT}
-    try:
+    with worktree(args.before) if args.before else nullcontext(None) as tmp:
+        trees = {args.before: tmp, "now": ROOT} if tmp else {"now": ROOT}
         for name in COMMANDS:  # compile the loops once so the figures are start-up, not code generation
             for src in trees.values():
                 best_wall(COMMANDS[name], src, repeat=1)
@@ -54,9 +50,6 @@ def main(argv=None):
             ratio = f"   {t[args.before] / t['now']:.1f}x" if args.before else ""
             print(f"{name:<34}" + "".join(f"{v:>12.3f} s" for v in t.values()) + ratio)
         print("target: import remus_control and --help <= 0.3 s")
-    finally:
-        if tmp:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", tmp], capture_output=True)
 
 
 if __name__ == "__main__":
