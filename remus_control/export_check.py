@@ -155,12 +155,15 @@ def build_library(export: Export, cc: str, tmp: Path) -> tuple[Path, str, list]:
     )
     obj = tmp / f"{c}.o"
     try:
-        built = subprocess.run([cc, *_CHECK_FLAGS, "-c", str(src), "-o", str(obj)], capture_output=True, text=True, check=False)
+        # compiled once, position-independent: the object is both what nm reads and what the library links
+        built = subprocess.run(
+            [cc, *_CHECK_FLAGS, "-fPIC", "-c", str(src), "-o", str(obj)], capture_output=True, text=True, check=False
+        )
         if built.returncode != 0:
             raise ExportError(f"the export does not compile: {built.stderr.strip().splitlines()[0]}", where=str(src))
         lib = tmp / f"lib{c}.so"
         linked = subprocess.run(
-            [cc, *_CHECK_FLAGS, "-fPIC", "-shared", f"-I{export.folder}", str(src), str(probe), "-o", str(lib), "-lm"],
+            [cc, *_CHECK_FLAGS, "-fPIC", "-shared", f"-I{export.folder}", str(obj), str(probe), "-o", str(lib), "-lm"],
             capture_output=True,
             text=True,
             check=False,
