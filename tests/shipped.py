@@ -10,12 +10,18 @@ import sys
 from functools import cache
 from pathlib import Path
 
+import pytest
+
 from remus_control.campaign import CampaignResult, margin_rows
 from remus_control.designs import load_design
 from remus_control.executors import flown_autopilot, run_campaign
 from remus_control.scenarios import MonteCarlo
 
 ROOT = Path(__file__).resolve().parents[1]
+
+#: Mark on every test that reads these campaigns: the suite's workers (pytest-xdist, ``--dist loadgroup``)
+#: run them all in one process, so each campaign is still flown once per session, not once per worker.
+shares_campaigns = pytest.mark.xdist_group("shipped-campaigns")
 
 
 def design_path(name: str) -> Path:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 from helpers import edited_copy
-from shipped import monte_carlo, scenario_campaign
+from shipped import monte_carlo, scenario_campaign, shares_campaigns
 
 from remus_control.campaign import margin_rows
 from remus_control.designs import load_design
@@ -20,6 +20,7 @@ from remus_control.scenarios import at_speeds, scenario_set
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@shares_campaigns
 @pytest.mark.parametrize("name", ["depth_heading_pid", "depth_heading_lqr", "depth_heading_mpc"])
 def test_the_scheduled_pid_lqr_and_mpc_pass_every_step_size_with_every_margin(name):
     """Depth steps 0.1-10 m and heading steps 2-180 deg both ways, behind the REMUS sensors (and the LQR's Kalman
@@ -29,6 +30,7 @@ def test_the_scheduled_pid_lqr_and_mpc_pass_every_step_size_with_every_margin(na
     assert s["runs"] == 29 and s["passed"] == 29 and s["margins_passed"], [x["scenario"] for x in r.runs if not x["passed"]]
 
 
+@shares_campaigns
 @pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_pid", "depth_heading_hinf"])
 def test_monte_carlo_1000_reaches_99_percent(name):
     """The issue's target, as ``verify --monte-carlo 1000`` flies it (seed 0, the default uncertainty): >= 99 % of the
@@ -40,6 +42,7 @@ def test_monte_carlo_1000_reaches_99_percent(name):
     assert s["pass_rate"] >= 0.99, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
 
 
+@shares_campaigns
 def test_the_scheduled_mpc_monte_carlo_holds_what_this_release_reached():
     """A guard, not the target: 100 runs, seed 0: 0.979 (92 of 94 judged), with the LQR's law inside its fin limits
     as with its own tuned weights before (0.894 before those had their integral band and dive rate; 0.66 of 200 before
@@ -49,6 +52,7 @@ def test_the_scheduled_mpc_monte_carlo_holds_what_this_release_reached():
     assert s["pass_rate"] >= 0.95, f"pass rate {s['pass_rate']:.3f}, 95 % CI {s['pass_rate_ci95']}"
 
 
+@shares_campaigns
 def test_the_nonlinear_mpc_monte_carlo_holds_what_this_release_reached():
     """A guard, not the target: 100 runs, seed 0: 1.000 (94 of 94 judged) since its last node costs the tail's
     cost-to-go, its weights are the LQR's, its filter follows the speed and its heading is shaped (of 1000: 0.996, 930 of
@@ -82,6 +86,7 @@ def test_the_scheduled_pid_meets_every_margin_across_the_envelope(tmp_path):
     assert failed == {("gain_margin_db_min", 2.5), ("delay_margin_s_min", 2.5)}, failed
 
 
+@shares_campaigns
 @pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_mpc"])
 def test_the_scheduled_lqr_and_mpc_pass_the_default_set(name):
     """Steps, envelope, delay, misalignment, initial conditions, the other coefficient sets, current, buoyancy, servo
@@ -112,6 +117,7 @@ def test_the_scheduled_pid_holds_its_depth_with_neutral_buoyancy_and_in_the_slow
     assert max(errors["band"]) <= bound < max(errors["none"]), errors
 
 
+@shares_campaigns
 @pytest.mark.parametrize("name", ["depth_heading_lqr", "depth_heading_mpc", "depth_heading_pid"])
 def test_the_scheduled_lqr_mpc_and_pid_pass_the_whole_envelope(name):
     """Every speed of 1.25-2.5 m/s with every margin: the 1.25 m/s dive settles since the thrust makes up the buoyancy's

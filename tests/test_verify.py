@@ -7,7 +7,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from shipped import scenario_campaign
+from shipped import scenario_campaign, shares_campaigns
 
 from remus_control.cli import main
 from remus_control.designs import load_design
@@ -218,6 +218,7 @@ def test_readme_verdict_table_lists_every_shipped_design():
     assert sorted(_readme_verdicts()) == sorted(p.stem for p in (ROOT / "designs").glob("*.toml"))
 
 
+@shares_campaigns
 @pytest.mark.parametrize("name", [p.stem for p in sorted((ROOT / "designs").glob("*.toml"))])
 def test_shipped_design_verdicts_are_the_readme_table(name, monkeypatch):
     """The README's steps, default and envelope verdicts of each shipped design are what the code gives now."""
