@@ -48,6 +48,7 @@ def runs():
 KNOWN_MISSES: dict = {}
 
 
+@pytest.mark.xdist_group("autopilots-runs")
 @pytest.mark.parametrize(
     "name",
     [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=KNOWN_MISSES[n])) if n in KNOWN_MISSES else n for n in OURS],
@@ -79,6 +80,7 @@ def test_design_holds_trim_with_zero_error(name):
         assert np.max(np.abs(tr.psi - tr.psi[0])) < math.radians(0.01)
 
 
+@pytest.mark.xdist_group("autopilots-runs")
 def test_prestero_baseline_is_reproduced_and_beaten(runs):
     """On the 5 m step the published PD never settles (see the limit-cycle test below);
     our designs beat it on final error and on pitch."""
@@ -90,6 +92,7 @@ def test_prestero_baseline_is_reproduced_and_beaten(runs):
         assert m["pitch_deg"] < base["pitch_deg"]
 
 
+@pytest.mark.xdist_group("autopilots-runs")
 def test_prestero_baseline_small_step_offset_and_large_step_limit_cycle(runs):
     """Reproduce the published law. A 0.1 m step: at neutral buoyancy it settles without
     error; with 7 N of buoyancy it keeps the steady offset the law itself predicts (no
@@ -423,18 +426,23 @@ def test_hinf_synthesis_delay_buys_the_heading_margins_at_every_envelope_speed(t
     )
 
     def heading(path, speeds, full_model=False):
+        """The heading loop's margins at those speeds, per model (``full_model`` True, False or both), one build."""
         d = load_design(path)
         ap = d.build()
-        return [
-            design_margins(d, ap, plant_trim=trim(d.vehicle(), s, depth=ap.trim.x[8]), full_model=full_model).loops["heading"]
-            for s in speeds
-        ]
+        return {
+            full: [
+                design_margins(d, ap, plant_trim=trim(d.vehicle(), s, depth=ap.trim.x[8]), full_model=full).loops["heading"]
+                for s in speeds
+            ]
+            for full in ((True, False) if full_model == "both" else (full_model,))
+        }
 
     speeds = (1.25, 1.5, 1.75, 2.0, 2.25, 2.5)
-    for full in (True, False):
-        for a in heading(ROOT / "designs/depth_heading_hinf.toml", speeds, full_model=full):
+    for full, loops in heading(ROOT / "designs/depth_heading_hinf.toml", speeds, full_model="both").items():
+        assert len(loops) == len(speeds)
+        for a in loops:
             assert a.gain_margin_db >= 6.0 and a.phase_margin_deg >= 45.0 and a.delay_margin_s >= 0.2, (full, a)
-    (a,) = heading(plain, (2.5,))
+    ((a,),) = heading(plain, (2.5,)).values()
     assert a.phase_margin_deg < 30.0 and a.delay_margin_s < 0.1, a
     previous = tmp_path / "hinf_previous.toml"
     old = {"synthesis_delay_s": 0.156, "s_peak": 1.54, "s_bandwidth_rad_s": 0.352, "ks_gain": 0.0402, "inner_weight": 0.142}
@@ -442,7 +450,7 @@ def test_hinf_synthesis_delay_buys_the_heading_margins_at_every_envelope_speed(t
         rest, n = re.subn(rf"(?m)^{key} = [^\n]*", f"{key} = {value}", rest, count=1)
         assert n == 1, key
     previous.write_text(head + "[heading]\n" + rest)
-    (a,) = heading(previous, (2.5,), full_model=True)
+    ((a,),) = heading(previous, (2.5,), full_model=True).values()
     assert a.delay_margin_s < 0.2, a
 
 

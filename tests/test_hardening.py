@@ -53,6 +53,7 @@ def _copy_cache(src: Path, dst: Path) -> Path:
     return dst
 
 
+@pytest.mark.xdist_group("hardening-fresh-cache")
 def test_cache_is_private_and_every_library_has_its_checksum(fresh_cache):
     cache, _ = fresh_cache
     assert cache.stat().st_mode & 0o077 == 0
@@ -61,6 +62,7 @@ def test_cache_is_private_and_every_library_has_its_checksum(fresh_cache):
     assert (cache / (libs[0].name + ".sha256")).read_text().split()[0] == "sha256"
 
 
+@pytest.mark.xdist_group("hardening-fresh-cache")
 @pytest.mark.parametrize("damage", ["truncated", "foreign", "zero-bytes", "no-checksum"])
 def test_damaged_cache_entry_is_rebuilt_with_one_warning_never_loaded(fresh_cache, tmp_path, damage):
     """A truncated file used to kill every run with SIGBUS; now it is detected by its checksum and rebuilt."""
@@ -90,6 +92,7 @@ def test_damaged_cache_entry_is_rebuilt_with_one_warning_never_loaded(fresh_cach
     assert again.returncode == 0 and "Warning" not in again.stderr  # and now trusted again
 
 
+@pytest.mark.xdist_group("hardening-fresh-cache")
 def test_library_without_the_loop_symbols_is_rebuilt(fresh_cache, tmp_path):
     """A library whose checksum matches but that lacks the driver's symbols (a forged entry) is rebuilt."""
     import hashlib

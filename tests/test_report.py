@@ -19,6 +19,8 @@ from remus_control.fileio import MANIFEST
 from remus_control.report import build_report
 
 ROOT = Path(__file__).resolve().parents[1]
+#: the tests share a module fixture (one report build): one worker runs them all, the build made once
+pytestmark = pytest.mark.xdist_group("report-fixture")
 SECTIONS = [
     "1. Design summary",
     "2. Plant",

@@ -12,6 +12,8 @@ from remus_control.cli import main
 from remus_control.report import build_all, build_report, freshness
 
 ROOT = Path(__file__).resolve().parents[1]
+#: the tests share a module fixture (one report build): one worker runs them all, the build made once
+pytestmark = pytest.mark.xdist_group("report-reuse-batch")
 
 
 def _files(folder: Path) -> dict[str, bytes]:
