@@ -478,6 +478,25 @@ def test_inverse_tustin_is_undone_by_tustin_and_maps_the_unit_circle_to_the_imag
     assert Gw.isctime() and unstable_w.sum() == unstable_z.sum() >= 2  # the pitch modes and the shifted depth integral
 
 
+def test_hinf_synthesis_is_made_once_per_process_for_the_same_inputs(monkeypatch):
+    """The same design built again reads the controller its first build synthesised: slycot is not called again and
+    the matrices are the same bits; a weight one part in 1e12 off is another synthesis."""
+    calls = []
+    real = control.mixsyn
+    monkeypatch.setattr(control, "mixsyn", lambda *a: calls.append(1) or real(*a))
+    d = load_design(ROOT / "designs/depth_hinf.toml")
+    k = d.param("depth.ks_gain") * (1 + 2**-41)  # a value no other test synthesises
+    first = d.with_params({"depth.ks_gain": k}).build(estimated=False)
+    n = len(calls)
+    again = d.with_params({"depth.ks_gain": k}).build(estimated=False)
+    assert n >= 1 and len(calls) == n and again.controller is not first.controller
+    for m in ("A", "B", "C", "D"):
+        np.testing.assert_array_equal(getattr(again.controller, m), getattr(first.controller, m))
+    assert again.gamma == first.gamma and again.controller.input_labels == first.controller.input_labels
+    other = d.with_params({"depth.ks_gain": k * (1 + 1e-12)}).build(estimated=False)
+    assert len(calls) > n and not np.array_equal(other.controller.C, first.controller.C)
+
+
 def test_hinf_sampled_synthesis_buys_the_depth_margins_at_every_envelope_speed(tmp_path):
     """``synthesis = "sampled"``: ``depth_heading_hinf``'s depth law is synthesised for the plant sampled with its hold
     (w-plane). It meets GM 6 dB, PM 45 deg and DM 0.2 s at every envelope speed on the full 12-state model (lowest

@@ -46,8 +46,10 @@ deviation from trim.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import warnings
+from collections import OrderedDict
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -66,6 +68,11 @@ __all__ = ["HinfMethod", "inverse_tustin", "mixed_sensitivity", "residualize", "
 INF = math.inf
 #: The inner measurement of each loop's synthesis model.
 INNER = {"depth": "theta", "heading": "r"}
+#: Controllers synthesised in this process, by the digest of everything the synthesis reads (slycot's solution is a
+#: function of its input: the same plant, weights and sample time give the same controller, so a design built again,
+#: or a schedule point another build shares, is not synthesised twice). Each entry is a few matrices.
+_SYNTHESISED: OrderedDict[str, tuple] = OrderedDict()
+_KEEP = 64
 
 
 def weights(M: float, wb: float, A: float, k: float, wu: float, w_inner: float):
@@ -143,12 +150,40 @@ def with_integral_action(Kd: control.StateSpace, ki: float, dt: float) -> contro
     return control.ss(K.A, K.B, K.C, K.D, dt, inputs=Kd.input_labels, outputs=Kd.output_labels)
 
 
+def _synthesis_digest(model, loop: str, settings: dict, dt: float) -> str:
+    """SHA-256 of what :func:`mixed_sensitivity` reads: the loop, the sample time, the settings, the plant's signal
+    names and the bytes of its matrices."""
+    sys = model.sys
+    h = hashlib.sha256(
+        repr((loop, dt, sys.dt, sorted(settings.items()), sys.input_labels, sys.output_labels, sys.A.shape, sys.B.shape)).encode()
+    )
+    for m in (sys.A, sys.B, sys.C, sys.D):
+        h.update(np.ascontiguousarray(m, dtype=float).tobytes())
+    return h.hexdigest()
+
+
 def mixed_sensitivity(model, loop: str, settings: dict, dt: float, where: str = "H-infinity"):
     """The sampled controller of one loop: ``(K discrete with inputs [error, inner], gamma)``.
 
     ``model`` is the loop's decoupled :class:`~remus_control.linearize.LinearModel`;
-    ``settings`` the SI settings of the method's parameters.
+    ``settings`` the SI settings of the method's parameters. Synthesised once per process for the same inputs
+    (the controller is then rebuilt from the same matrices: the same bits); a failed synthesis is not remembered.
     """
+    import control
+
+    key = _synthesis_digest(model, loop, settings, dt)
+    if key in _SYNTHESISED:
+        _SYNTHESISED.move_to_end(key)
+    else:
+        _SYNTHESISED[key] = _synthesise(model, loop, settings, dt, where)
+        while len(_SYNTHESISED) > _KEEP:
+            _SYNTHESISED.popitem(last=False)
+    (A, B, C, D), (inputs, outputs, name), gamma = _SYNTHESISED[key]
+    return control.ss(A.copy(), B.copy(), C.copy(), D.copy(), dt, inputs=list(inputs), outputs=list(outputs), name=name), gamma
+
+
+def _synthesise(model, loop: str, settings: dict, dt: float, where: str) -> tuple:
+    """:func:`mixed_sensitivity`'s controller as its matrices, its signal names and gamma."""
     import control
 
     spec = LOOPS[loop]
@@ -186,8 +221,7 @@ def mixed_sensitivity(model, loop: str, settings: dict, dt: float, where: str = 
     B, D = Kd.B.copy(), Kd.D.copy()
     B[:, 1] *= -1.0
     D[:, 1] *= -1.0
-    controller = control.ss(Kd.A, B, Kd.C, D, dt, inputs=[ERROR, inner], outputs=[spec.fin], name=f"hinf_{loop}")
-    return controller, gamma
+    return (Kd.A.copy(), B, Kd.C.copy(), D), ((ERROR, inner), (spec.fin,), f"hinf_{loop}"), gamma
 
 
 def _params(unit: str, error_max_default: float, factor: float) -> tuple:
