@@ -291,6 +291,21 @@ def test_law_at_another_speed_is_the_iteration_linearised_at_that_trim():
     assert not np.allclose(L.D, L0.D, rtol=1e-2)  # not the 1.5 m/s law
 
 
+def test_the_same_problem_built_again_reuses_its_kkt_functions_and_a_changed_weight_does_not():
+    """The KKT functions of the linear law (seconds of differentiation) are found again by the digest of the
+    problem's expressions: the design built a second time reads the first build's, the same law to the bit; a stern-plane
+    weight one part in 1e15 off is another problem and gets its own."""
+    from remus_control.autopilots.nmpc_linear import kkt_function
+
+    d = load_design(NMPC)
+    first, again = _law(d), _law(d)
+    assert again is not first and kkt_function(again) is kkt_function(first)
+    np.testing.assert_array_equal(again.linear().D, first.linear().D)
+    R = d.param("depth.R")
+    other = _law(d.with_params({"depth.R": R * (1 + 1e-15)}))
+    assert R * (1 + 1e-15) != R and kkt_function(other)[1] is not kkt_function(first)[1]
+
+
 def test_thrust_slope_is_the_piecewise_law_s():
     from remus_control.autopilots.nmpc_model import piecewise_linear_slope
 

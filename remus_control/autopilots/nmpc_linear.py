@@ -11,6 +11,8 @@ function of the measured speed, pull the fins towards the design trim's).
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from typing import TYPE_CHECKING
 
 import casadi as ca
@@ -25,13 +27,37 @@ if TYPE_CHECKING:  # python-control costs ~1 s to import: it is imported where a
 
 __all__ = ["kkt_function", "linear_law"]
 
+#: KKT functions of the problems built in this process, by the digest of the problem's expressions (a few: each
+#: holds the differentiated horizon, megabytes).
+_BUILT: OrderedDict[str, tuple[ca.Function, ca.Function]] = OrderedDict()
+_KEEP = 4
+
+
+def _problem_digest(ap) -> str:
+    """SHA-256 of what :func:`kkt_function` differentiates: the cost and constraints as functions of the variables
+    and parameters (casadi's serialisation of the expression graph, constants included), and the equality rows."""
+    problem = ca.Function("nmpc_problem", [ap.w_sym, ap.par_sym], [ap.cost, ap.constraints])
+    h = hashlib.sha256(problem.serialize().encode())
+    h.update(repr((ap.nu, ap.N, ap.n_dyn, list(ap.eq_rows))).encode())
+    return h.hexdigest()
+
 
 def kkt_function(ap) -> tuple[ca.Function, ca.Function]:
     """The equality-constrained QP about the guess ``w``: ``(w, par) -> (H, G_eq, grad, g_eq)``, and
     ``(w, par, dw, lam) -> (d r1/d par, d r2/d par)`` of its KKT residual ``r1 = H dw + grad + G_eq' lam``,
     ``r2 = G_eq dw + g_eq`` at the step ``dw`` and multipliers ``lam``; built once (in ``ap.cache``, shared by the
-    copies ``NMPCAutopilot.frozen`` makes: they do not depend on the trim)."""
+    copies ``NMPCAutopilot.frozen`` makes: they do not depend on the trim).
+
+    Another autopilot of the same problem (the same design built again, in this process) reuses them: they are
+    found by the digest of the problem's expressions, so they are the functions its own would be, and differentiating
+    the horizon (seconds) is not done twice.
+    """
     if "kkt" not in ap.cache:
+        key = _problem_digest(ap)
+        if key in _BUILT:
+            _BUILT.move_to_end(key)
+            ap.cache["kkt"] = _BUILT[key]
+            return ap.cache["kkt"]
         nu, N, nd = ap.nu, ap.N, ap.n_dyn
         w_full = ap.w_sym
         keep = w_full[: nd + nu * N]  # the slacks sit at their active bound 0; the other bounds are inactive
@@ -47,6 +73,9 @@ def kkt_function(ap) -> tuple[ca.Function, ca.Function]:
             ca.Function("kkt", [keep, ap.par_sym], [H, G, grad, g_eq]),
             ca.Function("kkt_par", [keep, ap.par_sym, dw, lam], [jac(r1, ap.par_sym), jac(r2, ap.par_sym)]),
         )
+        _BUILT[key] = ap.cache["kkt"]
+        while len(_BUILT) > _KEEP:
+            _BUILT.popitem(last=False)
     return ap.cache["kkt"]
 
 
