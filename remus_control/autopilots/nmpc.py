@@ -187,14 +187,11 @@ class NMPCAutopilot(Autopilot):
         # weigh (the initial node): OSQP's factorisation otherwise reports a matrix that is not quasidefinite
         self.cost_hessian = H_reg = ca.hessian(J, w)[0] + REGULARISATION * ca.DM.eye(w.numel())
         self.cost_gradient = ca.gradient(J, w)
+        G = ca.jacobian(self.constraints, w)  # once: the function's output and the QP's sparsity
         self.linearised = ca.Function(
-            "nmpc_qp_data",
-            [w, par],
-            [self.constraints, ca.jacobian(self.constraints, w), self.cost_gradient, H_reg],
-            ["w", "par"],
-            ["g", "G", "grad", "H"],
+            "nmpc_qp_data", [w, par], [self.constraints, G, self.cost_gradient, H_reg], ["w", "par"], ["g", "G", "grad", "H"]
         )
-        H_sp, G_sp = H_reg.sparsity(), ca.jacobian(self.constraints, w).sparsity()
+        H_sp, G_sp = H_reg.sparsity(), G.sparsity()
         self._sample_functions()
         qp_options = {
             "osqp": {
