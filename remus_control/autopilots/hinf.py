@@ -49,7 +49,6 @@ from __future__ import annotations
 import hashlib
 import math
 import warnings
-from collections import OrderedDict
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -57,6 +56,7 @@ import scipy.linalg
 
 from ..errors import DesignError
 from ..loops import LOOPS
+from ..memo import DigestMemo
 from .lti import ERROR, LTIAutopilot
 from .method import DEG, Method, Param
 
@@ -71,8 +71,7 @@ INNER = {"depth": "theta", "heading": "r"}
 #: Controllers synthesised in this process, by the digest of everything the synthesis reads (slycot's solution is a
 #: function of its input: the same plant, weights and sample time give the same controller, so a design built again,
 #: or a schedule point another build shares, is not synthesised twice). Each entry is a few matrices.
-_SYNTHESISED: OrderedDict[str, tuple] = OrderedDict()
-_KEEP = 64
+_SYNTHESISED: DigestMemo[tuple] = DigestMemo(64)
 
 
 def weights(M: float, wb: float, A: float, k: float, wu: float, w_inner: float):
@@ -172,13 +171,7 @@ def mixed_sensitivity(model, loop: str, settings: dict, dt: float, where: str = 
     import control
 
     key = _synthesis_digest(model, loop, settings, dt)
-    if key in _SYNTHESISED:
-        _SYNTHESISED.move_to_end(key)
-    else:
-        _SYNTHESISED[key] = _synthesise(model, loop, settings, dt, where)
-        while len(_SYNTHESISED) > _KEEP:
-            _SYNTHESISED.popitem(last=False)
-    (A, B, C, D), (inputs, outputs, name), gamma = _SYNTHESISED[key]
+    (A, B, C, D), (inputs, outputs, name), gamma = _SYNTHESISED.get(key, lambda: _synthesise(model, loop, settings, dt, where))
     return control.ss(A.copy(), B.copy(), C.copy(), D.copy(), dt, inputs=list(inputs), outputs=list(outputs), name=name), gamma
 
 
@@ -221,7 +214,7 @@ def _synthesise(model, loop: str, settings: dict, dt: float, where: str) -> tupl
     B, D = Kd.B.copy(), Kd.D.copy()
     B[:, 1] *= -1.0
     D[:, 1] *= -1.0
-    return (Kd.A.copy(), B, Kd.C.copy(), D), ((ERROR, inner), (spec.fin,), f"hinf_{loop}"), gamma
+    return (Kd.A, B, Kd.C, D), ((ERROR, inner), (spec.fin,), f"hinf_{loop}"), gamma
 
 
 def _params(unit: str, error_max_default: float, factor: float) -> tuple:

@@ -12,13 +12,13 @@ function of the measured speed, pull the fins towards the design trim's).
 from __future__ import annotations
 
 import hashlib
-from collections import OrderedDict
 from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
 from ..loops import FIN_NAMES, REFERENCE_NAMES
+from ..memo import DigestMemo
 from ..model import INPUT_INDEX, STATE_INDEX, STATE_NAMES
 from .nmpc_model import DISTURBED, INTEGRALS, PREDICTED, piecewise_linear_slope
 
@@ -29,8 +29,7 @@ __all__ = ["kkt_function", "linear_law"]
 
 #: KKT functions of the problems built in this process, by the digest of the problem's expressions (a few: each
 #: holds the differentiated horizon, megabytes).
-_BUILT: OrderedDict[str, tuple[ca.Function, ca.Function]] = OrderedDict()
-_KEEP = 4
+_BUILT: DigestMemo[tuple[ca.Function, ca.Function]] = DigestMemo(4)
 
 
 def _problem_digest(ap) -> str:
@@ -53,30 +52,27 @@ def kkt_function(ap) -> tuple[ca.Function, ca.Function]:
     the horizon (seconds) is not done twice.
     """
     if "kkt" not in ap.cache:
-        key = _problem_digest(ap)
-        if key in _BUILT:
-            _BUILT.move_to_end(key)
-            ap.cache["kkt"] = _BUILT[key]
-            return ap.cache["kkt"]
-        nu, N, nd = ap.nu, ap.N, ap.n_dyn
-        w_full = ap.w_sym
-        keep = w_full[: nd + nu * N]  # the slacks sit at their active bound 0; the other bounds are inactive
-        slack0 = ca.DM.zeros(N)
-        J = ca.substitute(ap.cost, w_full[nd + nu * N :], slack0)
-        g_eq = ca.substitute(ap.constraints, w_full[nd + nu * N :], slack0)[ap.eq_rows]
-        grad = ca.gradient(J, keep)
-        jac = ca.jacobian
-        H, G = ca.hessian(J, keep)[0], jac(g_eq, keep)
-        dw, lam = ca.SX.sym("dw", keep.numel()), ca.SX.sym("lam", g_eq.numel())
-        r1, r2 = ca.mtimes(H, dw) + grad + ca.mtimes(G.T, lam), ca.mtimes(G, dw) + g_eq
-        ap.cache["kkt"] = (
-            ca.Function("kkt", [keep, ap.par_sym], [H, G, grad, g_eq]),
-            ca.Function("kkt_par", [keep, ap.par_sym, dw, lam], [jac(r1, ap.par_sym), jac(r2, ap.par_sym)]),
-        )
-        _BUILT[key] = ap.cache["kkt"]
-        while len(_BUILT) > _KEEP:
-            _BUILT.popitem(last=False)
+        ap.cache["kkt"] = _BUILT.get(_problem_digest(ap), lambda: _differentiated(ap))
     return ap.cache["kkt"]
+
+
+def _differentiated(ap) -> tuple[ca.Function, ca.Function]:
+    """:func:`kkt_function`'s two functions, made from ``ap``'s expressions."""
+    nu, N, nd = ap.nu, ap.N, ap.n_dyn
+    w_full = ap.w_sym
+    keep = w_full[: nd + nu * N]  # the slacks sit at their active bound 0; the other bounds are inactive
+    slack0 = ca.DM.zeros(N)
+    J = ca.substitute(ap.cost, w_full[nd + nu * N :], slack0)
+    g_eq = ca.substitute(ap.constraints, w_full[nd + nu * N :], slack0)[ap.eq_rows]
+    grad = ca.gradient(J, keep)
+    jac = ca.jacobian
+    H, G = ca.hessian(J, keep)[0], jac(g_eq, keep)
+    dw, lam = ca.SX.sym("dw", keep.numel()), ca.SX.sym("lam", g_eq.numel())
+    r1, r2 = ca.mtimes(H, dw) + grad + ca.mtimes(G.T, lam), ca.mtimes(G, dw) + g_eq
+    return (
+        ca.Function("kkt", [keep, ap.par_sym], [H, G, grad, g_eq]),
+        ca.Function("kkt_par", [keep, ap.par_sym, dw, lam], [jac(r1, ap.par_sym), jac(r2, ap.par_sym)]),
+    )
 
 
 def _sample_jacobians(ap, x_pred, fins, thrust):
