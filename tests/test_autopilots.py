@@ -425,8 +425,8 @@ def test_hinf_synthesis_delay_buys_the_heading_margins_at_every_envelope_speed(t
         head + "[heading]\n" + re.sub(r"^synthesis_delay_s = [^\n]*", "synthesis_delay_s = 0.0", rest, count=1, flags=re.M)
     )
 
-    def heading(path, speeds, full_model=False):
-        """The heading loop's margins at those speeds, per model (``full_model`` True, False or both), one build."""
+    def heading(path, speeds, full_models=(False,)):
+        """The heading loop's margins at those speeds, for each model asked (full 12-state: True), from one build."""
         d = load_design(path)
         ap = d.build()
         return {
@@ -434,11 +434,11 @@ def test_hinf_synthesis_delay_buys_the_heading_margins_at_every_envelope_speed(t
                 design_margins(d, ap, plant_trim=trim(d.vehicle(), s, depth=ap.trim.x[8]), full_model=full).loops["heading"]
                 for s in speeds
             ]
-            for full in ((True, False) if full_model == "both" else (full_model,))
+            for full in full_models
         }
 
     speeds = (1.25, 1.5, 1.75, 2.0, 2.25, 2.5)
-    for full, loops in heading(ROOT / "designs/depth_heading_hinf.toml", speeds, full_model="both").items():
+    for full, loops in heading(ROOT / "designs/depth_heading_hinf.toml", speeds, full_models=(True, False)).items():
         assert len(loops) == len(speeds)
         for a in loops:
             assert a.gain_margin_db >= 6.0 and a.phase_margin_deg >= 45.0 and a.delay_margin_s >= 0.2, (full, a)
@@ -450,7 +450,7 @@ def test_hinf_synthesis_delay_buys_the_heading_margins_at_every_envelope_speed(t
         rest, n = re.subn(rf"(?m)^{key} = [^\n]*", f"{key} = {value}", rest, count=1)
         assert n == 1, key
     previous.write_text(head + "[heading]\n" + rest)
-    ((a,),) = heading(previous, (2.5,), full_model=True).values()
+    ((a,),) = heading(previous, (2.5,), full_models=(True,)).values()
     assert a.delay_margin_s < 0.2, a
 
 
