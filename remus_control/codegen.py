@@ -50,7 +50,7 @@ try:
 except ImportError:  # pragma: no cover - Windows: no advisory locks
     fcntl = None
 
-__all__ = ["Loop", "cache_dir", "compiler_available", "generates_c"]
+__all__ = ["OPTIMISE", "Loop", "cache_dir", "compiler_available", "generates_c"]
 
 _DRIVER = r"""
 #include <math.h>
@@ -103,6 +103,13 @@ def compiler_available() -> str | None:
 
 #: Version of the cache entry format (library + checksum file); older entries are ignored, not trusted.
 _FORMAT = "checked-v2"
+
+#: How a loop is compiled unless told otherwise. ``-fno-semantic-interposition`` lets the compiler inline the
+#: helpers casadi generates as exported functions (``casadi_fabs`` and the like): a call through the PLT made
+#: the caller spill every live floating-point register, about a tenth of a linear closed loop's time
+#: (``benchmarks/bench_flags.py``). Inlining changes no arithmetic, so the states are the same bits. A
+#: compiler that rejects a flag after the first compiles with the first alone.
+OPTIMISE = ("-O2", "-fno-semantic-interposition")
 _VM_COST = "simulations run in casadi's virtual machine instead, about 100x slower"
 
 
@@ -176,17 +183,18 @@ def _intact(lib: Path, check: Path) -> bool:
         return False
 
 
-def _compile(source: str, cc: str, target: Path) -> None:
+def _compile(source: str, cc: str, target: Path, optimise: tuple[str, ...]) -> None:
     """Compile ``source`` and move the library into place atomically, its checksum beside it."""
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp) / "loop.c"
         src.write_text(source)
         out = Path(tmp) / "loop.so"
-        subprocess.run(
-            [cc, "-O2", "-fPIC", "-shared", str(src), "-o", str(out), *_solver_flags(source), "-lm"],
-            check=True,
-            capture_output=True,
-        )
+        for flags in dict.fromkeys((optimise, optimise[:1])):
+            command = [cc, *flags, "-fPIC", "-shared", str(src), "-o", str(out), *_solver_flags(source), "-lm"]
+            done = subprocess.run(command, capture_output=True)
+            if done.returncode == 0:
+                break
+        done.check_returncode()
         partial = target.with_name(f".{target.name}.{os.getpid()}.tmp")
         shutil.copyfile(out, partial)
         os.chmod(partial, 0o700)
@@ -244,13 +252,13 @@ def _check_path(lib: Path) -> Path:
     return lib.with_name(lib.name + ".sha256")
 
 
-def _load(source: str, cc: str) -> ctypes.CDLL:
+def _load(source: str, cc: str, optimise: tuple[str, ...]) -> ctypes.CDLL:
     """The compiled library of ``source``: taken from the cache if intact, else (re)built, then loaded.
 
     Everything happens under a lock on the entry, so processes compiling the same
     loop at once wait for one another instead of racing.
     """
-    digest = hashlib.sha256((source + ca.__version__ + _FORMAT).encode()).hexdigest()[:20]
+    digest = hashlib.sha256((source + ca.__version__ + _FORMAT + " ".join(optimise)).encode()).hexdigest()[:20]
     folder = _library_folder()
     target = folder / f"remus_loop_{digest}.so"
     with _locked(folder / f"remus_loop_{digest}.lock"):
@@ -259,7 +267,7 @@ def _load(source: str, cc: str) -> ctypes.CDLL:
                 if target.exists() or target.is_symlink():
                     _warn(f"cache entry {target} is damaged or not ours (checksum mismatch); rebuilding it")
                     target.unlink()
-                _compile(source, cc, target)
+                _compile(source, cc, target, optimise)
             lib = ctypes.CDLL(str(target))
             try:
                 lib.remus_loop, lib.remus_loop_work  # noqa: B018 - the symbols the driver needs
@@ -280,9 +288,12 @@ class Loop:
     body : casadi.Function
         Three inputs (column vectors) and two outputs, as above. Its name is
         replaced by ``remus_loop_body`` in the generated code.
+    optimise : tuple of str, optional
+        The compiler's optimisation flags (default :data:`OPTIMISE`). Part of the
+        cache key: loops compiled with other flags are other libraries.
     """
 
-    def __init__(self, body: ca.Function):
+    def __init__(self, body: ca.Function, optimise: tuple[str, ...] = OPTIMISE):
         if body.n_in() != 3 or body.n_out() != 2:
             raise ValueError("a loop body has inputs (s, seq, fixed) and outputs (s_next, y)")
         self.ns = body.size1_out(0)
@@ -296,7 +307,7 @@ class Loop:
             sym = body.sx_in() if body.is_a("SXFunction") else body.mx_in()
             renamed = ca.Function("remus_loop_body", sym, body.call(sym))
             try:
-                lib = _load(_generate(renamed), cc)
+                lib = _load(_generate(renamed), cc, tuple(optimise))
                 lib.remus_loop.restype = ctypes.c_int
                 szw, sziw = ctypes.c_longlong(0), ctypes.c_longlong(0)
                 lib.remus_loop_work(ctypes.byref(szw), ctypes.byref(sziw))

@@ -137,6 +137,32 @@ def test_no_compiler_says_what_it_costs(tmp_path):
     assert len(warned) == 1 and "no C compiler" in warned[0] and "100x slower" in warned[0]
 
 
+TRAJECTORY = SIMULATE.replace("print(", "import hashlib; print(hashlib.sha256(").replace(".z[-1])", ".x.tobytes()).hexdigest())")
+
+
+def test_a_compiler_without_the_inlining_flag_compiles_the_same_states_without_it(tmp_path):
+    """The loops are compiled with ``-fno-semantic-interposition``; a compiler that rejects it compiles without it.
+
+    Both libraries give the same trajectory bit for bit: inlining casadi's helpers changes no arithmetic.
+    """
+    log = tmp_path / "asked.txt"
+    strict = tmp_path / "strict-cc"
+    strict.write_text(
+        f'#!/bin/sh\necho "$*" >> {log}\n'
+        'for a in "$@"; do [ "$a" = -fno-semantic-interposition ] && { echo "unknown option $a" >&2; exit 1; }; done\n'
+        'exec gcc "$@"\n'
+    )
+    strict.chmod(0o755)
+    shipped = _python(TRAJECTORY, tmp_path / "shipped")
+    without = _python(TRAJECTORY, tmp_path / "without", CC=str(strict))
+    assert shipped.returncode == 0 and without.returncode == 0, (shipped.stderr + without.stderr)[-2000:]
+    assert "SlowFallbackWarning" not in shipped.stderr + without.stderr
+    asked = log.read_text().splitlines()
+    assert len(asked) == 2 and "-fno-semantic-interposition" in asked[0] and "-fno-semantic-interposition" not in asked[1]
+    assert len(_libraries(tmp_path / "without")) == 1
+    assert shipped.stdout == without.stdout and len(shipped.stdout.strip()) == 64
+
+
 def test_two_processes_compiling_the_same_loop_at_once(tmp_path):
     cache = tmp_path / "c"
     env = dict(os.environ, REMUS_CONTROL_CACHE=str(cache), MPLBACKEND="Agg")
