@@ -3,6 +3,10 @@
 Run: python benchmarks/bench_closed_loop.py [--bodies]
 Target: a linear autopilot's closed loop within 2x the open-loop cost per step.
 
+The same figures are then printed by a second process in which glibc's allocator keeps
+its own thresholds (``GLIBC_TUNABLES`` set, so :mod:`remus_control.allocator` leaves them
+alone): what each run cost before the package asked glibc to keep freed memory.
+
 ``--bodies``: the compiled loop of each shipped design's flown autopilot (companion, filter,
 schedule) on its nominal manoeuvre, with the controller run only at the samples (the MX body
 shipped) against the previous release's SX body that evaluated it at every plant step, in
@@ -107,8 +111,25 @@ def dive_thrust_cost(path) -> None:
     print(f"{d.name} dive thrust per 72 s run at 1.25 m/s: {best_of(once, 30) * 1e3:.3f} ms (profile and its evaluation)")
 
 
+def glibc_default() -> None:
+    """The figures of :func:`main` again in a process that leaves glibc's allocator at its defaults."""
+    import os
+    import subprocess
+
+    from remus_control.allocator import freed_memory_kept
+
+    if not freed_memory_kept():
+        return
+    env = dict(os.environ, GLIBC_TUNABLES="glibc.malloc.check=0")
+    out = subprocess.run([sys.executable, __file__, "--alone"], env=env, capture_output=True, text=True, check=True).stdout
+    print("the same with glibc's own allocator thresholds (before remus_control.allocator):")
+    print("".join(f"  {line}\n" for line in out.splitlines() if "closed loop" in line and "us/step" in line), end="")
+
+
 if __name__ == "__main__":
     if "--bodies" in sys.argv:
         bodies(sorted(p.stem for p in (ROOT / "designs").glob("*.toml")))
     else:
         main()
+        if "--alone" not in sys.argv:
+            glibc_default()

@@ -18,6 +18,7 @@ the same model at 0.01 s RK4 (the simulator's step). Every figure is printed, no
 import argparse
 import math
 import time
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -28,6 +29,7 @@ from remus_control.simulate import rk4_step, rk4_step_function
 from remus_control.trim import trim
 from remus_control.vehicle import load_vehicle
 
+ROOT = Path(__file__).resolve().parents[1]
 KEEP = PREDICTED  # x, y do not enter the dynamics
 DEG = math.pi / 180
 #: Fin rate limit of the shipped designs' servo (deg/s in their files), rad/s.
@@ -250,7 +252,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--horizon", type=int, default=20)
     ap.add_argument("--schemes", default="rti-qrqp,rti-osqp,ipopt")
-    ap.add_argument("--design", default="designs/depth_heading_nmpc.toml", help="also time this shipped nmpc design")
+    ap.add_argument("--design", default=str(ROOT / "designs/depth_heading_nmpc.toml"), help="also time this shipped nmpc design")
     ap.add_argument("--qp-solvers", default="osqp,daqp", help="the shipped design with each of these QP solvers")
     ap.add_argument("--long-horizon", action="store_true", help="also the shipped design with 4 s of prediction on DAQP")
     args = ap.parse_args(argv)

@@ -12,10 +12,12 @@ import importlib
 import sys
 import types
 
+from .allocator import keep_freed_memory
 from .reproducibility import pin_blas_kernel
 from .version import __version__
 
 pin_blas_kernel()  # before numpy loads: one BLAS kernel on every x86-64 machine (reproducibility.py)
+keep_freed_memory()  # a run's freed arrays are reused by the next, not faulted in again (allocator.py)
 
 #: Public name -> the module that defines it.
 _WHERE = {

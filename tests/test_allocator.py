@@ -1,0 +1,59 @@
+"""glibc keeps the memory a run frees (remus_control/allocator.py): repeated runs do not fault their arrays in again."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+
+def _glibc() -> bool:
+    try:
+        return os.confstr("CS_GNU_LIBC_VERSION").startswith("glibc")
+    except (AttributeError, OSError, ValueError):
+        return False
+
+
+glibc_only = pytest.mark.skipif(not _glibc(), reason="the thresholds are glibc's")
+
+# Five 60 s closed-loop runs of depth_lqr after one to warm up: the minor page faults per run, and whether the
+# thresholds are in force. Without them each run faulted in about 1,300 pages (its 2-3 MB arrays, freshly mapped).
+FAULTS = """
+import resource
+from pathlib import Path
+import remus_control
+from remus_control.allocator import freed_memory_kept
+from remus_control.closedloop import Reference, simulate_closed_loop
+from remus_control.designs import load_design
+d = load_design(Path({root!r}) / "designs/depth_lqr.toml")
+ap, v = d.build(), d.vehicle()
+ref = Reference(ap.trim.x[8] + 5.0, 0.5)
+simulate_closed_loop(v, ap, ap.trim.x, 60.0, ref)
+f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(5):
+    simulate_closed_loop(v, ap, ap.trim.x, 60.0, ref)
+print(freed_memory_kept(), (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0) / 5)
+"""
+
+
+def _run(**env) -> tuple[str, float]:
+    base = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_") and k != "GLIBC_TUNABLES"}
+    code = FAULTS.format(root=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    out = subprocess.run([sys.executable, "-c", code], env=base | env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    kept, faults = out.stdout.split()
+    return kept, float(faults)
+
+
+@glibc_only
+def test_repeated_runs_reuse_the_memory_the_last_one_freed():
+    kept, faults = _run()
+    assert kept == "True"
+    assert faults < 50, f"{faults} page faults per run: the freed arrays were given back and faulted in again"
+
+
+@glibc_only
+def test_the_users_own_malloc_settings_are_left_alone():
+    kept, faults = _run(MALLOC_TRIM_THRESHOLD_="1048576")
+    assert kept == "False"
+    assert faults > 500  # what the first test's bound guards against: glibc's own thresholds fault every run in
