@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -161,6 +162,16 @@ def test_a_compiler_without_the_inlining_flag_compiles_the_same_states_without_i
     assert len(asked) == 2 and "-fno-semantic-interposition" in asked[0] and "-fno-semantic-interposition" not in asked[1]
     assert len(_libraries(tmp_path / "without")) == 1
     assert shipped.stdout == without.stdout and len(shipped.stdout.strip()) == 64
+
+
+@pytest.mark.xdist_group("hardening-fresh-cache")
+def test_a_compiler_that_fails_with_and_without_the_flag_says_so_once_and_the_loop_still_runs(fresh_cache, tmp_path):
+    _, z_ref = fresh_cache
+    r = _python(SIMULATE, tmp_path / "c", CC=shutil.which("false") or "/bin/false")
+    assert r.returncode == 0, r.stderr[-2000:]
+    warned = [ln for ln in r.stderr.splitlines() if "SlowFallbackWarning" in ln]
+    assert len(warned) == 1 and "failed" in warned[0] and "virtual machine" in warned[0]
+    assert abs(float(r.stdout) - z_ref) <= 1e-9 * max(1.0, abs(z_ref))
 
 
 def test_two_processes_compiling_the_same_loop_at_once(tmp_path):
