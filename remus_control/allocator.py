@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["MMAP_THRESHOLD", "TRIM_THRESHOLD", "keep_freed_memory", "freed_memory_kept"]
+__all__ = ["MMAP_THRESHOLD", "TRIM_THRESHOLD", "glibc_allocator", "keep_freed_memory", "freed_memory_kept"]
 
 #: Blocks this large (bytes) or larger are still given their own ``mmap``.
 MMAP_THRESHOLD = 16 * 2**20
@@ -34,7 +34,8 @@ _USER_CHOICE = ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "MALLOC_TOP_
 _KEPT = False
 
 
-def _glibc() -> bool:
+def glibc_allocator() -> bool:
+    """True when this process allocates with glibc's ``malloc`` (the thresholds are glibc's)."""
     try:
         return os.confstr("CS_GNU_LIBC_VERSION").startswith("glibc")
     except (AttributeError, OSError, ValueError):
@@ -46,7 +47,7 @@ def keep_freed_memory() -> bool:
     global _KEPT
     if _KEPT:
         return True
-    if any(os.environ.get(name) for name in _USER_CHOICE) or not _glibc():
+    if any(os.environ.get(name) for name in _USER_CHOICE) or not glibc_allocator():
         return False
     import ctypes
 

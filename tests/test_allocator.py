@@ -6,15 +6,9 @@ import sys
 
 import pytest
 
+from remus_control.allocator import glibc_allocator
 
-def _glibc() -> bool:
-    try:
-        return os.confstr("CS_GNU_LIBC_VERSION").startswith("glibc")
-    except (AttributeError, OSError, ValueError):
-        return False
-
-
-glibc_only = pytest.mark.skipif(not _glibc(), reason="the thresholds are glibc's")
+glibc_only = pytest.mark.skipif(not glibc_allocator(), reason="the thresholds are glibc's")
 
 # Five 60 s closed-loop runs of depth_lqr after one to warm up: the minor page faults per run, and whether the
 # thresholds are in force. Without them each run faulted in about 1,300 pages (its 2-3 MB arrays, freshly mapped).
