@@ -11,7 +11,7 @@ of this kind; their physics stays in the one casadi model.
 The generated C depends only on the structure of the body, never on a vehicle's or
 controller's numbers (those are inputs), so a library is compiled once per machine
 and cached in ``$REMUS_CONTROL_CACHE`` (default ``~/.cache/remus_control``) under the
-hash of its source. Without a C compiler, or with ``REMUS_CONTROL_NO_COMPILE=1``,
+hash of its source and compiler flags (:data:`OPTIMISE`). Without a C compiler, or with ``REMUS_CONTROL_NO_COMPILE=1``,
 casadi's ``mapaccum`` evaluates the same body in its virtual machine (slower, same
 numbers up to rounding).
 
