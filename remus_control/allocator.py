@@ -4,8 +4,9 @@ A 60 s closed-loop run allocates a few arrays of 2-3 MB (its per-step inputs, th
 of the compiled loop). glibc serves arrays that large from fresh ``mmap`` pages, or trims
 them off the heap when they are freed, so every run touched about 1,300 new pages; on
 the virtual machines this project runs on a page fault costs about 3 us, which was half of
-a run's time (``simulate_closed_loop`` of ``depth_lqr``: 7.4 -> 3.5 ms a call, the faults
-1,300 -> 0 per call). Importing :mod:`remus_control` therefore sets, with ``mallopt``:
+a run's time (``simulate_closed_loop`` of ``depth_lqr``: 7.4 -> 3.2 ms a call, the faults
+1,300 -> 0 per call; ``benchmarks/bench_closed_loop.py`` prints both settings).
+Importing :mod:`remus_control` therefore sets, with ``mallopt``:
 
 - ``M_MMAP_THRESHOLD`` to :data:`MMAP_THRESHOLD` (blocks below it come from the heap), and
 - ``M_TRIM_THRESHOLD`` to :data:`TRIM_THRESHOLD` (free memory at the heap's top is kept up

@@ -50,4 +50,6 @@ def test_repeated_runs_reuse_the_memory_the_last_one_freed():
 def test_the_users_own_malloc_settings_are_left_alone():
     kept, faults = _run(MALLOC_TRIM_THRESHOLD_="1048576")
     assert kept == "False"
-    assert faults > 500  # what the first test's bound guards against: glibc's own thresholds fault every run in
+    assert (
+        faults > 500
+    )  # with the user's 1 MB trim threshold every run is faulted in again: the first test's bound tells the two apart
