@@ -20,7 +20,7 @@ still compiled.
 from __future__ import annotations
 
 import math
-from functools import cache
+from functools import cache, lru_cache
 
 import casadi as ca
 import numpy as np
@@ -32,7 +32,7 @@ from .errors import ArgumentError, SimulationError
 from .layout import Layout
 from .loops import FIN_NAMES, REFERENCE_NAMES
 from .model import INPUT_INDEX, INPUT_NAMES, NPARAM, STATE_NAMES, model_parameters
-from .sensors import IDEAL, SensorSuite
+from .sensors import IDEAL, SensorSuite, capture_flags
 from .simulate import THETA_LIMIT, Trajectory, check_trajectory, rk4_step_function
 from .vehicle import Vehicle
 
@@ -95,6 +95,24 @@ def measure_function() -> ca.Function:
         ["captured", "visible", "x", "capture", "release", "noise"],
         ["captured_next", "visible_next"],
     )
+
+
+@lru_cache(maxsize=4)
+def sequence_template(channels: tuple, n: int, n_sub: int, dt: float, m_delay: int) -> np.ndarray:
+    """What a run's :data:`SEQ` rows share with every run of its shape: sample and apply flags, the sensors' flags.
+
+    ``n`` plant steps of ``dt`` (s), a sample every ``n_sub``, a command applied ``m_delay``
+    steps after its sample (0: at once), sensors ``channels``; the references, noise and
+    thrust are zero. Made once per shape (a campaign's runs share it) and read-only: a run
+    fills a copy.
+    """
+    seq = np.zeros((n, SEQ.size))
+    seq[::n_sub, SEQ.index("sample")] = 1.0
+    if m_delay:
+        seq[m_delay::n_sub, SEQ.index("apply")] = 1.0
+    seq[:, SEQ.slice("capture")], seq[:, SEQ.slice("release")] = capture_flags(channels, n, n_sub, dt)
+    seq.flags.writeable = False
+    return seq
 
 
 def fixed_layout(ng: int) -> Layout:
@@ -279,7 +297,6 @@ def simulate_closed_loop(
         X_prop = np.full(len(t), X_prop)
     fins = np.array([trim.u[INPUT_INDEX[f]] for f in FIN_NAMES]) if fins0 is None else vector(fins0, "fins0", (NFIN,))
     refs = reference(t)
-    plan = sensors.plan(n, n_sub, dt)
     ctrl = loop_step(autopilot)
     loop = prepare(autopilot)
     gains = autopilot.gains if ctrl is not None else np.zeros(0)
@@ -292,14 +309,9 @@ def simulate_closed_loop(
         immediate=1.0 if m_delay == 0 else 0.0,
         gains=gains,
     )
-    seq = np.zeros((n, SEQ.size))
-    seq[::n_sub, SEQ.index("sample")] = 1.0
-    if m_delay:
-        seq[m_delay::n_sub, SEQ.index("apply")] = 1.0
+    seq = sequence_template(sensors.channels, n, n_sub, dt, m_delay).copy()
     seq[:, SEQ.slice("ref")] = refs[:-1]
-    seq[:, SEQ.slice("capture")] = plan.capture
-    seq[:, SEQ.slice("release")] = plan.release
-    seq[:, SEQ.slice("noise")] = plan.noise
+    sensors.noise(n, n_sub, dt, out=seq[:, SEQ.slice("noise")])
     seq[:, SEQ.index("X_prop")] = X_prop[:-1]
     S_layout = state_layout(autopilot.n_state if ctrl is not None else 0)
     xc0 = autopilot.xc0 if ctrl is not None else []

@@ -37,6 +37,7 @@ __all__ = [
     "SUITES",
     "CHANNEL_KEYS",
     "SensorPlan",
+    "capture_flags",
     "suite_from_table",
 ]
 
@@ -134,8 +135,16 @@ class SensorSuite:
         at least one step); its captures start at step 0, so a latency-free channel
         updated every sample is seen exactly at each sample instant.
         """
-        capture, release = _flags(self.channels, n, n_sub, dt)
-        noise = np.zeros((n, len(STATE_NAMES)))
+        capture, release = capture_flags(self.channels, n, n_sub, dt)
+        return SensorPlan(capture, release, self.noise(n, n_sub, dt))
+
+    def noise(self, n: int, n_sub: int, dt: float, out: np.ndarray | None = None) -> np.ndarray:
+        """Each plant step's capture noise plus bias, shape ``(n, 12)``: nonzero only where a channel captures.
+
+        ``out``: an ``(n, 12)`` array (or view) of zeros to write into instead (a closed loop's
+        sequence, which then needs no copy); its other entries are left as they are.
+        """
+        noise = np.zeros((n, len(STATE_NAMES))) if out is None else out
         rng = np.random.default_rng([int(self.seed), 7919])
         for c in self.channels:
             cols = [STATE_INDEX[s] for s in c.states]
@@ -144,7 +153,7 @@ class SensorSuite:
             draws = rng.standard_normal((-(-n // every), len(cols)))
             value = self.noise_scale * draws * np.asarray(c.noise) + np.asarray(c.bias)
             noise[::every, cols] = value
-        return SensorPlan(capture, release, noise)
+        return noise
 
     def describe(self) -> list[dict]:
         """The channels in file units, for reports."""
@@ -182,8 +191,12 @@ def _every(c: Channel, n_sub: int, dt: float) -> int:
 
 
 @lru_cache(maxsize=32)
-def _flags(channels: tuple, n: int, n_sub: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Capture and release flags per plant step (the same for every run of a campaign: made once, read-only)."""
+def capture_flags(channels: tuple, n: int, n_sub: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Capture and release flags of ``channels`` per plant step, each ``(n, 12)`` of 0/1.
+
+    The same for every run of a campaign: made once, read-only. A state no channel
+    measures is captured and released at every step (seen exactly).
+    """
     nx = len(STATE_NAMES)
     capture = np.ones((n, nx))  # unmeasured states: passed through at every step
     release = np.ones((n, nx))
