@@ -45,3 +45,58 @@ def timed_cli(args, src: Path = ROOT) -> tuple[float, float, subprocess.Complete
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), proc
+
+
+def interleaved(trees: dict, setup: str, step: str, rounds: int) -> dict:
+    """CPU seconds of ``step`` in one long-lived process per tree, the processes taking turns, ``rounds`` times.
+
+    ``trees`` maps a label to a source tree (its package first on ``PYTHONPATH``); ``setup``
+    runs once in each process, ``step`` (Python, may read the round number ``k``) once a round
+    in each, the order alternating from round to round. Turns of a fraction of a second put the
+    trees side by side within the same few seconds of a shared machine, where separate
+    commands a minute apart see it at other speeds. Returns a list of seconds per label.
+    """
+    child = (
+        "import sys, time\n"
+        f"{setup}\n"
+        "print('ready', flush=True)\n"
+        "for line in sys.stdin:\n"
+        "    k = int(line)\n"
+        "    t0 = time.process_time()\n"
+        + "".join(f"    {line}\n" for line in step.splitlines())
+        + "    print(time.process_time() - t0, flush=True)\n"
+    )
+    procs = {
+        label: subprocess.Popen(
+            [sys.executable, "-c", child],
+            env=dict(os.environ, PYTHONPATH=str(tree)),
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            cwd=tempfile.gettempdir(),
+        )
+        for label, tree in trees.items()
+    }
+    try:
+        for label, p in procs.items():
+            if p.stdout.readline().strip() != "ready":
+                raise RuntimeError(f"the {label} process failed to start")
+        spent = {label: [] for label in trees}
+        order = list(trees)
+        for k in range(rounds):
+            for label in order if k % 2 == 0 else order[::-1]:
+                procs[label].stdin.write(f"{k}\n")
+                procs[label].stdin.flush()
+                spent[label].append(float(procs[label].stdout.readline()))
+        return spent
+    finally:
+        for p in procs.values():
+            p.stdin.close()
+            p.wait()
+
+
+def ratio_summary(a: list, b: list) -> str:
+    """Median and quartiles of the round-by-round ratios ``a / b``."""
+    r = sorted(x / y for x, y in zip(a, b))
+    q = [r[int(f * (len(r) - 1))] for f in (0.25, 0.5, 0.75)]
+    return f"median {q[1]:.3f} (quartiles {q[0]:.3f}-{q[2]:.3f}, {len(r)} rounds)"

@@ -1,7 +1,7 @@
 """Wall time of a 1000-run Monte Carlo of a 60 s depth step with a linear autopilot (figures, not a test).
 
 Run: python benchmarks/bench_monte_carlo.py [--runs 1000] [--jobs 2] [--design designs/depth_lqr.toml] [--profile]
-     [--before REV [--pairs N]] [--only-before]
+     [--before REV [--pairs N] [--rounds N [--round-runs K]]] [--only-before]
 Targets (issue 14): <= 2 ms per run all-in, the whole ``verify --monte-carlo 1000`` <= 3 s on
 2 cores. Prints the campaign alone (in-process, warm) and the whole CLI command (process
 start, imports, design build, margins) for 1 and 2 jobs, and what the compiled closed loop
@@ -12,6 +12,10 @@ With ``--before REV`` the whole command (``--jobs`` workers) and its one-run for
 cost: start-up, imports, design build, margins) also run on a git worktree of revision REV,
 in turn with this tree's (``--pairs`` pairs; ratios pair by pair), and the script says
 whether the two trees' ``--json`` results are the same bytes. ``--only-before`` runs that alone.
+``--rounds N`` adds an in-process comparison fine enough for a few per cent: a long-lived
+process per tree, taking turns at campaigns of ``--round-runs`` runs N times, with the same
+comparison of this tree against itself beside it (on this machine the quartiles of that A/A
+ratio span about +-5 % and its median is within about 1 % of 1 after 160 rounds).
 """
 
 import argparse
@@ -22,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _timing import timed_cli, worktree
+from _timing import interleaved, ratio_summary, timed_cli, worktree
 
 from remus_control.designs import load_design
 from remus_control.executors import run_campaign
@@ -106,6 +110,27 @@ def versus(rev: str, design: str, runs: int, jobs: int, pairs: int) -> None:
             )
 
 
+def versus_in_process(rev: str, design: str, rounds: int, runs: int) -> None:
+    """A campaign's CPU a run in process, REV's worktree against this tree, a long-lived process each taking turns.
+
+    Also this tree against itself (a second process of the same code, the A/A figure): the
+    spread a ratio has on this machine when nothing differs.
+    """
+    setup = (
+        "from remus_control.executors import run_campaign\n"
+        "from remus_control.scenarios import MonteCarlo\n"
+        f"run_campaign({design!r}, MonteCarlo(8, 0))"
+    )
+    step = f"run_campaign({design!r}, MonteCarlo({runs}, k))"
+    with worktree(rev) as tree:
+        spent = interleaved({"before": tree, "now": ROOT, "now again": ROOT}, setup, step, rounds)
+    ms = {label: statistics.median(v) / runs * 1e3 for label, v in spent.items()}
+    print(f"campaign in process, {rounds} rounds of {runs} runs in turn ({Path(design).name}), CPU a run, median:")
+    print(f"    {rev}: {ms['before']:.3f} ms; now: {ms['now']:.3f} ms")
+    print(f"    now/{rev}: {ratio_summary(spent['now'], spent['before'])}")
+    print(f"    now/now (the same code, the noise): {ratio_summary(spent['now again'], spent['now'])}")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=1000)
@@ -115,11 +140,17 @@ def main():
     ap.add_argument("--before", default=None, metavar="REV", help="also run the whole command on a worktree of this revision")
     ap.add_argument("--pairs", type=int, default=1, help="REV/now pairs (default 1)")
     ap.add_argument("--only-before", action="store_true", help="run the REV/now comparison alone")
+    ap.add_argument(
+        "--rounds", type=int, default=0, help="with --before: also REV/now in process, this many interleaved rounds (e.g. 160)"
+    )
+    ap.add_argument("--round-runs", type=int, default=20, help="runs a round with --rounds (default 20)")
     args = ap.parse_args()
     if args.only_before and not args.before:
         ap.error("--only-before needs --before REV")
     if args.before:
         versus(args.before, str(Path(args.design).resolve()), args.runs, args.jobs, max(1, args.pairs))
+        if args.rounds > 0:
+            versus_in_process(args.before, str(Path(args.design).resolve()), args.rounds, max(1, args.round_runs))
     if args.only_before:
         return
     d = load_design(args.design)
