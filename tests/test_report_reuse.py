@@ -188,3 +188,19 @@ def test_a_record_naming_a_file_outside_its_folder_is_not_opened(batch, name):
     r = build_report(designs / "heading_pid.toml", out)
     assert not r.reused and r.error == ""
     assert name not in json.loads(record.read_text())["files"]
+
+
+def test_the_page_marks_each_row_as_its_curves_are_drawn(batch):
+    """The table's swatch of a design is a line in its colour and dash pattern (solid for the first ten)."""
+    from remus_control.report import palette
+
+    root, designs, out, first = batch
+    page = (out / "index.html").read_text()
+    palette.set_designs(["depth_pid", "heading_pid"])  # as the build fixed them
+    try:
+        for name in ("depth_pid", "heading_pid"):
+            swatch = re.search(rf'<svg class="swatch"[^>]*>(.*?)</svg><a href="{name}/index.html"', page)
+            assert swatch and f'stroke="{palette.hex_colour(name)}"' in swatch.group(1)
+            assert "stroke-dasharray" not in swatch.group(1)  # two designs: both solid
+    finally:
+        palette.set_designs([])

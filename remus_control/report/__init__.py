@@ -167,7 +167,12 @@ def reused_report(design: Design, folder: OutputFolder) -> ReportResult | None:
 
 def _row(res: ReportResult) -> dict:
     if res.error:
-        return {"name": res.name, "error": res.error, "colour": palette.hex_colour(res.name)}
+        return {
+            "name": res.name,
+            "error": res.error,
+            "colour": palette.hex_colour(res.name),
+            "dasharray": palette.dasharray(res.name),
+        }
     m = res.metrics
     freq = m["frequency"]
     loops = list(freq)
@@ -185,6 +190,7 @@ def _row(res: ReportResult) -> dict:
         "name": res.name,
         "error": "",
         "colour": palette.hex_colour(res.name),
+        "dasharray": palette.dasharray(res.name),
         "method": m["design"]["method"],
         "loop": m["design"]["loop"],
         "gm": worst("gain_margin_db"),
@@ -318,7 +324,7 @@ _PAGE_FIGURE = re.compile(r'data-inputs="([0-9a-f]{64})" src="data:image/png;bas
 def _comparison_figures(target: OutputFolder, results: list[ReportResult]) -> list[dict]:
     """The comparison page's figures; one whose inputs are those of a figure on the page this package last wrote is reused.
 
-    Each figure's ``inputs`` is the SHA-256 of the data it is drawn from, the designs' colours,
+    Each figure's ``inputs`` is the SHA-256 of the data it is drawn from, the designs' colours and dashes,
     the package files and the library versions (:func:`~remus_control.report.freshness.figure_digest`);
     the previous page is read only if the folder's manifest says this package wrote it, unchanged.
     """
@@ -335,7 +341,7 @@ def _comparison_figures(target: OutputFolder, results: list[ReportResult]) -> li
     drawn = dict(_PAGE_FIGURE.findall(page.decode("utf-8", "replace"))) if page is not None else {}
     comp = []
     for title, alt, kind, args in wanted:
-        key = freshness.figure_digest(kind, args, [palette.colour(name) for name, _ in args[-1]])
+        key = freshness.figure_digest(kind, args, [(palette.colour(name), palette.dashes(name)) for name, _ in args[-1]])
         b64 = drawn.get(key)
         if b64 is None:
             from . import figures  # matplotlib: only when a figure is drawn

@@ -1,7 +1,8 @@
 """Figures of a design report (matplotlib, Agg backend: runs headless).
 
 Every figure has axis labels with units, angles in degrees, a legend and a grid;
-a design keeps its colour on every page (chosen from its name).
+a design keeps its colour on every page (chosen from its name), and where designs are
+overlaid its dash pattern too (:mod:`~remus_control.report.palette`).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .palette import colour  # noqa: E402
+from .palette import colour, dashes  # noqa: E402
 
 __all__ = [
     "colour",
@@ -384,8 +385,8 @@ def envelope_comparison(entries):
         ("metrics", "depth_overshoot_m", "depth overshoot (m)"),
         ("metrics", "heading_settling_time_s", "heading settling time (s)"),
     )
-    fig, axs = plt.subplots(2, 3, figsize=(13, 7.2))
-    fixed_layout(fig, top=0.65, hspace=0.35, wspace=0.3)
+    fig, axs = plt.subplots(2, 3, figsize=(15, 7.2))
+    fixed_layout(fig, top=0.65, right=2.2, hspace=0.35, wspace=0.3)
     axs = axs.ravel()
     for name, rows in entries:
         s = [r["speed_m_s"] for r in rows]
@@ -393,12 +394,16 @@ def envelope_comparison(entries):
             y = [(r.get(part) or {}).get(key, np.nan) if r["status"] != "INFEASIBLE" else np.nan for r in rows]
             y = [np.nan if isinstance(v, str) or v is None else v for v in y]
             if not np.all(np.isnan(np.asarray(y, float))):
-                ax.plot(s, y, "o-", color=colour(name), label=name, ms=3)
+                ax.plot(s, y, "o-", color=colour(name), dashes=dashes(name), label=name, ms=3)
     for ax, (_, _, label) in zip(axs, keys):
         ax.set_xlabel("speed (m/s)")
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.4)
-    axs[0].legend(fontsize=7, loc="best")
+    handles = {}
+    for ax in axs:  # every design once, whichever figures it has
+        for h, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, h)
+    fig.legend(handles.values(), handles.keys(), loc="center right", fontsize=8, frameon=False)  # beside the axes
     fig.suptitle(
         "at each speed's own trim, every design (its gains, or its schedule frozen there): margins (top), "
         "the design step on the nonlinear model (bottom; a gap: never settles)",
@@ -408,12 +413,12 @@ def envelope_comparison(entries):
 
 
 def comparison(loop, entries):
-    """Overlaid nonlinear design-step responses, normalised by the step, one colour per design."""
+    """Overlaid nonlinear design-step responses, normalised by the step, one colour and dash pattern per design."""
     fig, ax = plt.subplots(figsize=(9, 4.5))
     fixed_layout(fig)
     for name, c in entries:
         y0 = c["nl"][0]
-        ax.plot(c["t"], (c["nl"] - y0) / (c["ref"] - y0), color=colour(name), label=name)
+        ax.plot(c["t"], (c["nl"] - y0) / (c["ref"] - y0), color=colour(name), dashes=dashes(name), label=name)
     ax.axhline(1.0, color="0.5", ls=":")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("response / step (-)")
