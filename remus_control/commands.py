@@ -247,13 +247,14 @@ def cmd_run(args) -> int:
 
 def cmd_report(args) -> int:
     from .report import build_all, build_report
+    from .report.checks import report_verdict
 
     target = Path(args.target)
     if target.is_dir():  # a folder of designs: one report each and the comparison page
         results = build_all(target, args.out, jobs=args.jobs, verdicts=args.verdicts, rebuild=args.rebuild)
         failed = [r for r in results if r.error]
         for r in results:
-            status = "FAILED: " + r.error if r.error else ("PASS" if r.metrics["passed"] else "FAIL (requirements)")
+            status = "FAILED: " + r.error if r.error else report_verdict(r.metrics)[1]
             print(f"  {r.name:<22} {status}{'  (reused: inputs unchanged)' if r.reused else ''}")
         reused = sum(r.reused for r in results)
         print(
@@ -264,11 +265,11 @@ def cmd_report(args) -> int:
     if args.verdicts is not None:
         raise UsageError("is for a folder of designs (the comparison page carries the verdicts)", where="--verdicts")
     r = build_report(target, args.out, rebuild=args.rebuild)
-    verdict = "PASS" if r.metrics["passed"] else "FAIL"
+    verdict = report_verdict(r.metrics)[1]
     if r.reused:
         print(f"{r.path} is current: its inputs are unchanged since it was built ({verdict}; --rebuild builds it again)")
     else:
-        print(f"wrote {r.path} ({verdict} on its requirements)")
+        print(f"wrote {r.path}: {verdict}")
     return 0
 
 

@@ -351,3 +351,47 @@ def test_a_batch_built_by_two_workers_is_the_batch_built_by_one(tmp_path):
         assert (two / f).read_bytes() == (one / f).read_bytes(), f
     rows = lambda p: re.findall(r'href="(\w+)/index\.html"', (p / "index.html").read_text())  # noqa: E731
     assert sorted(rows(one)) == sorted(rows(two)) == ["depth_pid", "heading_pid"]
+
+
+def test_the_headline_passes_only_when_every_check_does(report):
+    """A report's verdict is its three checks together; failing any one makes it FAIL, named with its detail."""
+    import copy
+
+    from remus_control.report.checks import report_verdict
+
+    m = json.loads((report.path / "metrics.json").read_text())
+    assert report_verdict(m) == (True, "PASS")  # depth_heading_lqr passes all three
+    html, md = (report.path / "index.html").read_text(), (report.path / "report.md").read_text()
+    assert re.search(r'<h1>depth_heading_lqr <span class="pass">PASS</span></h1>', html)
+    assert md.splitlines()[0].endswith("— PASS")
+    manoeuvre, steps, envelope = copy.deepcopy(m), copy.deepcopy(m), copy.deepcopy(m)
+    manoeuvre["passed"], manoeuvre["requirements"][0]["passed"] = False, False
+    steps["verification"]["passed"] -= 1
+    envelope["envelope"][0]["status"] = "INFEASIBLE"
+    n, runs, speed = len(m["requirements"]), m["verification"]["runs"], m["envelope"][0]["speed_m_s"]
+    assert report_verdict(manoeuvre) == (False, f"FAIL: design manoeuvre {n - 1}/{n} requirements met")
+    assert report_verdict(steps) == (False, f"FAIL: every step size {runs - 1}/{runs} runs pass")
+    k = len(m["envelope"])
+    assert report_verdict(envelope) == (False, f"FAIL: speed envelope {k - 1}/{k} speeds pass ({speed:g} m/s INFEASIBLE)")
+
+
+def test_a_design_that_passes_its_manoeuvre_but_not_every_step_size_is_headlined_fail(tmp_path, monkeypatch):
+    """The headline follows all three checks, not the design manoeuvre alone (which read PASS for depth_lqr,
+    whose 0.5 m steps overshoot): one step-size run made to fail turns a passing report's headline to FAIL."""
+    from remus_control.report import compute
+
+    real = compute.compute_report
+
+    def one_step_run_fails(design):
+        result = real(design)
+        result["metrics"]["verification"]["passed"] -= 1
+        return result
+
+    monkeypatch.setattr(compute, "compute_report", one_step_run_fails)
+    r = build_report(ROOT / "designs/depth_heading_lqr.toml", tmp_path)
+    assert r.metrics["passed"]  # the design manoeuvre still passes
+    html, md = (r.path / "index.html").read_text(), (r.path / "report.md").read_text()
+    assert re.search(r'<h1>depth_heading_lqr <span class="fail">FAIL</span></h1>', html)
+    assert 'Design manoeuvre: <span class="pass">PASS</span>' in html
+    runs = r.metrics["verification"]["runs"]
+    assert md.splitlines()[0] == f"# depth\\_heading\\_lqr — FAIL: every step size {runs - 1}/{runs} runs pass"

@@ -204,3 +204,22 @@ def test_the_page_marks_each_row_as_its_curves_are_drawn(batch):
             assert "stroke-dasharray" not in swatch.group(1)  # two designs: both solid
     finally:
         palette.set_designs([])
+
+
+def test_the_summary_and_the_headline_name_every_check_a_design_fails(batch, capsys):
+    """depth_pid passes none of its three checks: the command's line, the page's headline and the Markdown say FAIL and why."""
+    from remus_control.report.checks import report_verdict
+    from remus_control.report.environment import md_escape
+
+    root, designs, out, first = batch
+    assert main(["report", str(designs), "--out", str(out)]) == 0  # a FAIL verdict is a report, not an error
+    lines = {ln.split()[0]: ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("  ")}
+    for name in ("depth_pid", "heading_pid"):
+        passed, words = report_verdict(json.loads((out / name / "metrics.json").read_text()))
+        assert lines[name].split(None, 1)[1].startswith(words)
+        h1 = re.search(r"<h1>(.*?)</h1>", (out / name / "index.html").read_text()).group(1)
+        assert h1.endswith("PASS</span>" if passed else "FAIL</span>")
+        assert (out / name / "report.md").read_text().splitlines()[0] == f"# {md_escape(name)} — {words}"
+    depth = lines["depth_pid"]
+    assert "FAIL: design manoeuvre" in depth and "every step size" in depth and "speed envelope" in depth
+    assert lines["heading_pid"].split()[1] == "PASS"

@@ -24,6 +24,7 @@ from ..formatting import format_value
 from ..verdicts import CELLS, read_verdicts, verdict_rows
 from ..version import __version__
 from . import freshness, palette
+from .checks import report_checks, report_verdict
 from .environment import environment, md_escape
 
 __all__ = ["build_report", "build_all", "ReportResult", "md_escape"]
@@ -138,8 +139,9 @@ def build_report(design_file: str | Path, out: str | Path | OutputFolder = "repo
         env = environment()
         generated = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
         params = _flatten(m["summary"]["parameters"])
-        html = env.get_template("report.html.j2").render(m=m, figs=figs, generated=generated, params=params)
-        md = env.get_template("report.md.j2").render(m=m, figs=figs, params=params)
+        verdict = dict(zip(("verdict_passed", "verdict_words"), report_verdict(m)), checks=report_checks(m))
+        html = env.get_template("report.html.j2").render(m=m, figs=figs, generated=generated, params=params, **verdict)
+        md = env.get_template("report.md.j2").render(m=m, figs=figs, params=params, **verdict)
         metrics_text = json.dumps(m, indent=2, sort_keys=True, allow_nan=False) + "\n"
         (tmp / "index.html").write_text(html, encoding="utf-8")
         (tmp / "report.md").write_text(md, encoding="utf-8")
