@@ -395,3 +395,26 @@ def test_a_design_that_passes_its_manoeuvre_but_not_every_step_size_is_headlined
     assert 'Design manoeuvre: <span class="pass">PASS</span>' in html
     runs = r.metrics["verification"]["runs"]
     assert md.splitlines()[0] == f"# depth\\_heading\\_lqr — FAIL: every step size {runs - 1}/{runs} runs pass"
+
+
+def test_a_speed_that_never_settles_is_marked_across_the_axes_not_under_a_requirement_line():
+    """An envelope speed with no point to draw says what it is at mid-height, with a red line at its speed."""
+    from remus_control.report import figures
+
+    rows = [
+        {
+            "speed_m_s": s,
+            "status": "FAIL" if s == 1.25 else "PASS",
+            "margins": {"gain_margin_db": 10.0, "phase_margin_deg": 45.0, "delay_margin_s": "inf" if s == 1.75 else 0.2},
+            "metrics": {"depth_settling_time_s": "nan" if s == 1.25 else 19.0, "depth_overshoot_m": 0.01},
+        }
+        for s in (1.25, 1.5, 1.75)
+    ]
+    fig = figures.envelope("depth_x", rows, {"depth_settling_time_s_max": 40.0, "delay_margin_s_min": 0.1})
+    marks = {t.get_text(): t for ax in fig.axes for t in ax.texts}
+    assert set(marks) == {"never settles", "infinite"}
+    for text, speed in (("never settles", 1.25), ("infinite", 1.75)):
+        assert marks[text].xy == (speed, 0.5) and marks[text].get_rotation() == 90
+        ax = marks[text].axes
+        assert any(line.get_xdata()[0] == speed and line.get_linestyle() == ":" for line in ax.get_lines())
+    figures.png_bytes(fig)

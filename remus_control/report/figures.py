@@ -307,7 +307,8 @@ def envelope(name, rows, requirements):
     """Margins at each speed's own trim (design gains) and the nonlinear manoeuvre's figures vs speed.
 
     A speed with no admissible trim is marked INFEASIBLE on the speed axis and no line is
-    drawn across it (NaN breaks the line).
+    drawn across it (NaN breaks the line); a flown speed whose figure has no point (a step
+    that never settles, an infinite margin) is marked the same way in red, with what it is.
     """
     speeds = np.array([r["speed_m_s"] for r in rows])
     feasible = np.array([r["status"] != "INFEASIBLE" for r in rows])
@@ -342,9 +343,19 @@ def envelope(name, rows, requirements):
     for ax, (key, label, get) in zip(axs[0], panels):
         y = series(get)
         ax.plot(speeds, y, "o-", color=colour(name))
-        never = feasible & ~np.isfinite(y)
-        for s in speeds[never]:
-            ax.annotate("never", (s, 0.95), xycoords=("data", "axes fraction"), ha="center", fontsize=7, color="tab:red")
+        for s, v in zip(speeds[feasible & ~np.isfinite(y)], y[feasible & ~np.isfinite(y)]):
+            # no point to draw: a step that never settles, or an infinite margin; marked across the axes
+            # like an infeasible speed (a label at the top edge sat on a requirement line drawn there)
+            words = (
+                ("never settles" if key.endswith("settling_time_s") else "no value")
+                if np.isnan(v)
+                else ("infinite" if v > 0 else "-infinite")
+            )
+            ax.axvline(s, color="tab:red", lw=0.8, ls=":")
+            ax.annotate(
+                words, (s, 0.5), xycoords=("data", "axes fraction"), rotation=90, ha="center", va="center", fontsize=7,
+                color="tab:red", bbox={"boxstyle": "square,pad=0.15", "fc": "white", "ec": "none"},
+            )  # fmt: skip
         bound = requirements.get(f"{key}_min", requirements.get(f"{key}_max"))
         if bound is not None:
             ax.axhline(bound, color="r", ls="--", lw=0.8, label=f"requirement {bound:g}")
