@@ -350,8 +350,10 @@ def _figures_line(result: dict, loops) -> str:
     for loop in loops:
         unit = LOOPS[loop].unit
         if f"{loop}_settling_time_s" in m:
+            settle = m[f"{loop}_settling_time_s"]  # NaN (or JSON's "nan"): never settles
+            settle = "never settles" if format_value(settle, symbols=True) == "never" else f"settle {format_value(settle)} s"
             parts.append(
-                f"{loop}: settle {format_value(m[f'{loop}_settling_time_s'])} s, "
+                f"{loop}: {settle}, "
                 f"overshoot {format_value(m[f'{loop}_overshoot_pct'])} % ({format_value(m[f'{loop}_overshoot_{unit}'])} {unit}), "
                 f"error {format_value(m[f'{loop}_error_{unit}'])} {unit}"
             )

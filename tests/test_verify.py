@@ -352,3 +352,22 @@ def test_a_campaigns_margins_are_read_from_the_autopilot_its_runs_flew(tmp_path)
     other.write_text(other.read_text().replace("[heading]", "# edited\n[heading]", 1))
     with pytest.raises(DesignError, match="changed during the campaign"):
         flown_autopilot(unbuilt)
+
+
+def test_a_run_that_never_settles_says_so_in_the_table():
+    """A NaN settling time (in process, or read back from JSON as "nan") reads 'never settles', not 'settle never s'."""
+    from remus_control.campaign import CampaignResult
+
+    def run(settle):
+        metrics = {"depth_settling_time_s": settle, "depth_overshoot_pct": 12.0, "depth_overshoot_m": 0.6, "depth_error_m": 0.5}
+        metrics["fin_angle_deg"] = 13.6
+        row = {"requirement": "depth_settling_time_s_max", "passed": False, "margin": -math.inf}
+        return {"scenario": "mc", "group": "mc", "index": 0, "status": "FAIL", "error": "", "metrics": metrics,
+                "rows": [row], "passed": False, "draws": {}}  # fmt: skip
+
+    r = CampaignResult(
+        design=load_design(ROOT / "designs/depth_lqr.toml"), label="mc", runs=[run(math.nan), run("nan"), run(55.4)]
+    )
+    lines = [ln for ln in r.table().splitlines() if ln.startswith("  FAIL")]
+    assert ["depth: never settles, overshoot 12 %" in ln for ln in lines] == [True, True, False]
+    assert "depth: settle 55.4 s, overshoot 12 %" in lines[2] and not any("settle never" in ln for ln in lines)
