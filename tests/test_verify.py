@@ -371,3 +371,24 @@ def test_a_run_that_never_settles_says_so_in_the_table():
     lines = [ln for ln in r.table().splitlines() if ln.startswith("  FAIL")]
     assert ["depth: never settles, overshoot 12 %" in ln for ln in lines] == [True, True, False]
     assert "depth: settle 55.4 s, overshoot 12 %" in lines[2] and not any("settle never" in ln for ln in lines)
+
+
+def test_histogram_axes_name_each_figure_with_its_unit():
+    """The campaign page's axes read 'depth settling time (s)', with the unit the requirement table gives the figure."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from remus_control.report.campaign_page import KEY_FIGURES, axis_label, histograms
+    from remus_control.requirements import REQUIREMENTS
+
+    for key in KEY_FIGURES:
+        label = axis_label(key)
+        assert label.endswith(")") and "_" not in label, label
+        if f"{key}_max" in REQUIREMENTS:
+            assert label.endswith(f" ({REQUIREMENTS[f'{key}_max'][2]})"), label
+    assert axis_label("depth_settling_time_2pct_s") == "depth settling time to 2 % (s)"
+    assert axis_label("fin_rate_deg_s") == "fin rate (deg/s)"
+    runs = [{"metrics": {"depth_settling_time_s": 20.0 + k, "depth_overshoot_pct": 2.0 * k}} for k in range(5)]
+    fig = histograms(load_design(ROOT / "designs/depth_lqr.toml"), runs)
+    shown = [ax.get_xlabel() for ax in fig.axes if ax.get_visible()]
+    assert shown == ["depth settling time (s)", "depth overshoot (%)"]

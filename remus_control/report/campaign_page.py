@@ -23,7 +23,7 @@ from ..version import __version__
 from . import figures
 from .environment import environment
 
-__all__ = ["write_campaign_outputs", "histograms", "campaign_page", "replay_title", "robust_range", "KEY_FIGURES"]
+__all__ = ["write_campaign_outputs", "histograms", "campaign_page", "replay_title", "robust_range", "axis_label", "KEY_FIGURES"]
 
 
 def write_campaign_outputs(result: CampaignResult, scenarios, out: OutputFolder) -> list[Path]:
@@ -74,6 +74,19 @@ KEY_FIGURES = (
     "roll_excursion_deg",
     RESERVE_METRIC,
 )
+
+
+#: A figure's unit from its name's last part (``depth_settling_time_s``: s), the longest first.
+_UNITS = (("_deg_s", "deg/s"), ("_pct", "%"), ("_deg", "deg"), ("_db", "dB"), ("_s", "s"), ("_m", "m"))
+
+
+def axis_label(metric: str) -> str:
+    """A figure's name as an axis reads it: words, and its unit in parentheses (``depth settling time to 2 % (s)``)."""
+    for suffix, unit in _UNITS:
+        if metric.endswith(suffix):
+            words = metric[: -len(suffix)].replace("_", " ")
+            return f"{words.replace(' 2pct', ' to 2 %').replace(' 5pct', ' to 5 %')} ({unit})"
+    return metric.replace("_", " ")
 
 
 def replay_title(name: str, what: str, draws: dict) -> str:
@@ -143,7 +156,7 @@ def histograms(design: Design, results: list[dict]):
             ax.axvline(bound, color="r", ls="--", label=f"requirement {bound:g}")
             ax.legend(fontsize=7, loc="upper right")
         ax.set_title("; ".join(notes), fontsize=7)
-        ax.set_xlabel(k.replace("_", " "))
+        ax.set_xlabel(axis_label(k))
         ax.set_ylabel("runs")
         ax.grid(True, alpha=0.4)
     for ax in list(axs.flat)[len(keys) :]:
