@@ -378,6 +378,8 @@ def test_histogram_axes_name_each_figure_with_its_unit():
     import matplotlib
 
     matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     from remus_control.report.campaign_page import KEY_FIGURES, axis_label, histograms
     from remus_control.requirements import REQUIREMENTS
 
@@ -391,4 +393,5 @@ def test_histogram_axes_name_each_figure_with_its_unit():
     runs = [{"metrics": {"depth_settling_time_s": 20.0 + k, "depth_overshoot_pct": 2.0 * k}} for k in range(5)]
     fig = histograms(load_design(ROOT / "designs/depth_lqr.toml"), runs)
     shown = [ax.get_xlabel() for ax in fig.axes if ax.get_visible()]
+    plt.close(fig)
     assert shown == ["depth settling time (s)", "depth overshoot (%)"]
