@@ -20,7 +20,7 @@ still compiled.
 from __future__ import annotations
 
 import math
-from functools import cache, lru_cache
+from functools import cache
 
 import casadi as ca
 import numpy as np
@@ -97,21 +97,20 @@ def measure_function() -> ca.Function:
     )
 
 
-@lru_cache(maxsize=4)
 def sequence_template(channels: tuple, n: int, n_sub: int, dt: float, m_delay: int) -> np.ndarray:
-    """What a run's :data:`SEQ` rows share with every run of its shape: sample and apply flags, the sensors' flags.
+    """A run's :data:`SEQ` rows before its own entries: sample and apply flags, the sensors' capture and release flags.
 
     ``n`` plant steps of ``dt`` (s), a sample every ``n_sub``, a command applied ``m_delay``
     steps after its sample (0: at once), sensors ``channels``; the references, noise and
-    thrust are zero. Made once per shape (a campaign's runs share it) and read-only: a run
-    fills a copy.
+    thrust are left at zero for the run to fill (the noise drawn straight into its columns).
+    Made afresh for every run: keeping one per shape saved no measurable time in a campaign
+    (0.995 of its CPU without, 160 interleaved rounds) and held 2-4 MB per shape.
     """
     seq = np.zeros((n, SEQ.size))
     seq[::n_sub, SEQ.index("sample")] = 1.0
     if m_delay:
         seq[m_delay::n_sub, SEQ.index("apply")] = 1.0
     seq[:, SEQ.slice("capture")], seq[:, SEQ.slice("release")] = capture_flags(channels, n, n_sub, dt)
-    seq.flags.writeable = False
     return seq
 
 
@@ -309,7 +308,7 @@ def simulate_closed_loop(
         immediate=1.0 if m_delay == 0 else 0.0,
         gains=gains,
     )
-    seq = sequence_template(sensors.channels, n, n_sub, dt, m_delay).copy()
+    seq = sequence_template(sensors.channels, n, n_sub, dt, m_delay)
     seq[:, SEQ.slice("ref")] = refs[:-1]
     sensors.noise(n, n_sub, dt, out=seq[:, SEQ.slice("noise")])
     seq[:, SEQ.index("X_prop")] = X_prop[:-1]

@@ -1,9 +1,9 @@
 """Shortcuts taken for speed give the same bits as the plain computation they stand for.
 
 A campaign's per-run work takes a few shortcuts (``benchmarks/bench_monte_carlo.py``): the
-heading's unwrap skipped when it has no jump, the closed loop's sequence built from a shared
-template with the sensor noise drawn straight into it. Each is checked here against the
-plain computation, on values chosen to break it (Hypothesis) and on a flown run.
+heading's unwrap skipped when it has no jump, the fins' saturated time counted column by column,
+the closed loop's sensor noise drawn straight into its sequence. Each is checked here against the
+plain computation, on values chosen to break it (Hypothesis).
 """
 
 from __future__ import annotations
@@ -73,10 +73,9 @@ def test_the_sequence_template_and_the_noise_drawn_into_it_are_the_plain_sequenc
     if m_delay:
         plain[m_delay::n_sub, SEQ.index("apply")] = 1.0
     plain[:, SEQ.slice("capture")], plain[:, SEQ.slice("release")] = plan.capture, plan.release
-    template = sequence_template(suite.channels, n, n_sub, dt, m_delay)
-    assert not template.flags.writeable
-    assert template.tobytes() == plain.tobytes()  # noise, references and thrust left at zero
-    seq = template.copy()
+    seq = sequence_template(suite.channels, n, n_sub, dt, m_delay)
+    assert seq.tobytes() == plain.tobytes()  # noise, references and thrust left at zero
+    assert sequence_template(suite.channels, n, n_sub, dt, m_delay) is not seq  # each run its own
     suite.noise(n, n_sub, dt, out=seq[:, SEQ.slice("noise")])
     plain[:, SEQ.slice("noise")] = plan.noise
     assert seq.tobytes() == plain.tobytes()

@@ -16,7 +16,7 @@ import pytest
 matplotlib.use("Agg")
 from matplotlib.colors import to_rgb  # noqa: E402
 
-from remus_control.report import figures, palette  # noqa: E402
+from remus_control.report import comparison_figures, figures, palette  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = sorted(p.stem for p in (ROOT / "designs").glob("*.toml"))
@@ -50,7 +50,7 @@ def test_thirty_designs_look_different_and_a_lone_design_is_solid():
 def test_overlaid_steps_draw_each_design_in_its_colour_and_pattern(shipped_page):
     t = np.linspace(0.0, 60.0, 61)
     entries = [(n, {"t": t, "nl": 1.0 - np.exp(-t / (5 + k)), "ref": 1.0}) for k, n in enumerate(shipped_page)]
-    fig = figures.comparison("depth", entries)
+    fig = comparison_figures.comparison("depth", entries)
     lines = {line.get_label(): line for line in fig.axes[0].get_lines()}
     for n in shipped_page:
         assert to_rgb(lines[n].get_color()) == pytest.approx(palette.colour(n))
@@ -63,7 +63,7 @@ def test_the_envelope_legend_sits_beside_the_axes_and_names_every_design(shipped
         {"speed_m_s": s, "status": "PASS", "margins": {"gain_margin_db": 8.0 + k + s}, "metrics": {"depth_overshoot_m": 0.1 * k}}
         for s in (1.0, 1.5)
     ]
-    fig = figures.envelope_comparison([(n, rows(k)) for k, n in enumerate(shipped_page)])
+    fig = comparison_figures.envelope_comparison([(n, rows(k)) for k, n in enumerate(shipped_page)])
     fig.canvas.draw()
     assert all(ax.get_legend() is None for ax in fig.axes)  # no legend over the curves
     (legend,) = fig.legends

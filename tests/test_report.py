@@ -198,8 +198,10 @@ def test_existing_report_survives_a_failed_rebuild(tmp_path, monkeypatch):
         raise RuntimeError("disk full")
 
     monkeypatch.setattr(rep.figures, "png_bytes", broken)
+    open_before = rep.figures.open_figures()
     with pytest.raises(RuntimeError):
         build_report(ROOT / "designs/heading_pid.toml", tmp_path, rebuild=True)
+    assert rep.figures.open_figures() == open_before  # the figures the failed build drew are closed, not leaked
     assert (r.path / "metrics.json").read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == [MANIFEST, "heading_pid"]
     assert math.isfinite(json.loads(before)["frequency"]["heading"]["gain_margin_db"])

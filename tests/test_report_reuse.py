@@ -64,7 +64,7 @@ def test_the_comparison_figures_are_drawn_only_when_their_inputs_changed(batch, 
     whose inputs' digest differs is drawn, and gives the bytes it had."""
     import matplotlib.pyplot as plt
 
-    from remus_control.report import figures, palette
+    from remus_control.report import comparison_figures, palette
 
     assert palette.PALETTE == tuple(plt.get_cmap("tab10").colors)  # the page's colours are the figures' own
     root, designs, out, first = batch
@@ -75,14 +75,14 @@ def test_the_comparison_figures_are_drawn_only_when_their_inputs_changed(batch, 
         raise AssertionError("a comparison figure was drawn again")
 
     with monkeypatch.context() as m:
-        m.setattr(figures, "comparison", never)
-        m.setattr(figures, "envelope_comparison", never)
+        m.setattr(comparison_figures, "comparison", never)
+        m.setattr(comparison_figures, "envelope_comparison", never)
         build_all(designs, out, jobs=1)
     assert _images(out / "index.html") == images
     drawn = []
     for kind in ("comparison", "envelope_comparison"):
-        real = getattr(figures, kind)
-        monkeypatch.setattr(figures, kind, lambda *a, _real=real, _kind=kind: drawn.append(_kind) or _real(*a))
+        real = getattr(comparison_figures, kind)
+        monkeypatch.setattr(comparison_figures, kind, lambda *a, _real=real, _kind=kind: drawn.append(_kind) or _real(*a))
     monkeypatch.setattr(freshness, "figure_digest", lambda *parts: "f" * 64)  # as if the drawing code had changed
     build_all(designs, out, jobs=1)
     assert drawn == ["comparison", "comparison", "envelope_comparison"] and _images(out / "index.html") == images

@@ -57,8 +57,18 @@ class ReportResult:
 
 
 def _figures(result: dict) -> dict[str, list[dict]]:
+    """Every figure of a report, drawn and encoded; a failure closes the figures it had opened (no leak in a notebook)."""
     from . import figures  # matplotlib: only when a report is drawn
 
+    before = figures.open_figures()
+    try:
+        return _drawn(result, figures)
+    except BaseException:
+        figures.close_opened_since(before)
+        raise
+
+
+def _drawn(result: dict, figures) -> dict[str, list[dict]]:
     m, data = result["metrics"], result["data"]
     name = m["design"]["name"]
     figs: dict[str, list] = {"fins": [], "poles": []}
@@ -346,9 +356,9 @@ def _comparison_figures(target: OutputFolder, results: list[ReportResult]) -> li
         key = freshness.figure_digest(kind, args, [(palette.colour(name), palette.dashes(name)) for name, _ in args[-1]])
         b64 = drawn.get(key)
         if b64 is None:
-            from . import figures  # matplotlib: only when a figure is drawn
+            from . import comparison_figures, figures  # matplotlib: only when a figure is drawn
 
-            b64 = base64.b64encode(figures.png_bytes(getattr(figures, kind)(*args))).decode()
+            b64 = base64.b64encode(figures.png_bytes(getattr(comparison_figures, kind)(*args))).decode()
         comp.append({"title": title, "alt": alt, "b64": b64, "inputs": key})
     return comp
 
