@@ -223,3 +223,6 @@ def test_the_summary_and_the_headline_name_every_check_a_design_fails(batch, cap
     depth = lines["depth_pid"]
     assert "FAIL: design manoeuvre" in depth and "every step size" in depth and "speed envelope" in depth
     assert lines["heading_pid"].split()[1] == "PASS"
+    page = (out / "index.html").read_text()  # the comparison table's "report" column: the same verdicts
+    for name, word in (("depth_pid", "FAIL"), ("heading_pid", "PASS")):
+        assert re.search(rf'<a href="{name}/index.html">{name}</a></td><td class="l {word.lower()}">{word}</td>', page)

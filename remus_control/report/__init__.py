@@ -203,6 +203,7 @@ def _row(res: ReportResult) -> dict:
         "error": "",
         "colour": palette.hex_colour(res.name),
         "dasharray": palette.dasharray(res.name),
+        "verdict": report_verdict(m)[0],
         "method": m["design"]["method"],
         "loop": m["design"]["loop"],
         "gm": worst("gain_margin_db"),
