@@ -36,7 +36,7 @@ from .sensors import IDEAL, SensorSuite, capture_flags
 from .simulate import THETA_LIMIT, Trajectory, check_trajectory, rk4_step_function
 from .vehicle import Vehicle
 
-__all__ = ["simulate_closed_loop", "Reference", "SteppedFromPython", "loop_step", "loop_body", "prepare"]
+__all__ = ["simulate_closed_loop", "Reference", "SteppedFromPython", "loop_step", "loop_body", "prepare", "sequence_template"]
 
 
 class Reference:
