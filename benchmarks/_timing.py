@@ -47,14 +47,14 @@ def timed_cli(args, src: Path = ROOT) -> tuple[float, float, subprocess.Complete
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), proc
 
 
-def interleaved(trees: dict, setup: str, step: str, rounds: int) -> dict:
+def interleaved(trees: dict, setup: str, step: str, rounds: int) -> dict[str, list[float]]:
     """CPU seconds of ``step`` in one long-lived process per tree, the processes taking turns, ``rounds`` times.
 
     ``trees`` maps a label to a source tree (its package first on ``PYTHONPATH``); ``setup``
     runs once in each process, ``step`` (Python, may read the round number ``k``) once a round
     in each, the order alternating from round to round. Turns of a fraction of a second put the
     trees side by side within the same few seconds of a shared machine, where separate
-    commands a minute apart see it at other speeds. Returns a list of seconds per label.
+    commands a minute apart see it at other speeds. Returns each round's seconds, by label.
     """
     child = (
         "import sys, time\n"

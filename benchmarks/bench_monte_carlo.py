@@ -15,7 +15,8 @@ whether the two trees' ``--json`` results are the same bytes. ``--only-before`` 
 ``--rounds N`` adds an in-process comparison fine enough for a few per cent: a long-lived
 process per tree, taking turns at campaigns of ``--round-runs`` runs N times, with the same
 comparison of this tree against itself beside it (on this machine the quartiles of that A/A
-ratio span about +-5 % and its median is within about 1 % of 1 after 160 rounds).
+ratio spanned +-2 % in a quiet spell and +-5 % in a busy one, its median within 1 % of 1 after
+160 rounds).
 """
 
 import argparse
