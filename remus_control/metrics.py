@@ -95,9 +95,10 @@ def unwrapped(angle: np.ndarray) -> np.ndarray:
     correction ``numpy.unwrap`` adds is zero, and its result is ``angle[1:] + 0.0`` after
     ``angle[0]``. A 6001-sample heading: 0.012 ms against 0.098 ms (``timeit``, 2026-12-21).
     """
-    if len(angle) > 1 and np.all(np.abs(np.diff(angle)) < np.pi):
+    angle = np.asarray(angle)
+    if angle.ndim == 1 and len(angle) > 1 and np.all(np.abs(np.diff(angle)) < np.pi):
         return np.concatenate((angle[:1], angle[1:] + 0.0))
-    return np.unwrap(angle)
+    return np.unwrap(angle)  # numpy's own: other shapes (along the last axis) and headings that jump
 
 
 def loop_metrics(

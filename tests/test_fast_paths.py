@@ -37,6 +37,12 @@ def test_unwrapped_is_numpys_unwrap_bit_for_bit(angle):
     assert fast.tobytes() == plain.tobytes()
 
 
+def test_unwrapped_of_other_shapes_is_numpys_too():
+    rows = np.cumsum(np.random.default_rng(4).normal(0.0, 0.05, (3, 50)), axis=1)
+    for angle in (rows, rows.T, [0.0, 0.1, 0.2]):
+        assert np.asarray(unwrapped(angle)).tobytes() == np.unwrap(angle).tobytes()
+
+
 def test_unwrapped_of_a_continuous_heading_takes_the_shortcut_and_keeps_signed_zeros():
     heading = np.cumsum(np.random.default_rng(3).normal(0.0, 0.05, 6001))
     heading[[0, 7]] = -0.0  # numpy's unwrap turns a -0.0 after the first sample into +0.0; so must the shortcut
