@@ -88,6 +88,30 @@ def limit_cycle_lengths() -> None:
         print(f"limit cycle of a {n}-sample tail: {now:.3f} ms, exact 8n transform {before:.3f} ms ({before / now:.1f}x)")
 
 
+def shortcut_timings() -> None:
+    """The per-run shortcuts of metrics.py against the plain numpy they stand for, on a 60 s run's 6001 samples."""
+    import timeit
+
+    import numpy as np
+
+    from remus_control.metrics import steps_at_limit, unwrapped
+
+    rng = np.random.default_rng(0)
+    heading = np.cumsum(rng.normal(0.0, 0.01, 6001))
+    servo = rng.normal(0.0, 0.1, (6001, 2))
+    pairs = {
+        "heading unwrap": (lambda: unwrapped(heading), lambda: np.unwrap(heading)),
+        "fin steps at the limit": (
+            lambda: steps_at_limit(servo, 0.2),
+            lambda: int(np.sum(np.any(np.abs(servo) >= 0.2 - 1e-9, axis=1))),
+        ),
+    }
+    for name, (fast, plain) in pairs.items():
+        assert np.array_equal(fast(), plain())
+        now, before = (min(timeit.repeat(f, number=200, repeat=5)) / 200 * 1e3 for f in (fast, plain))
+        print(f"{name}: {now:.3f} ms, plain numpy {before:.3f} ms ({before / now:.1f}x)")
+
+
 def versus(rev: str, design: str, runs: int, jobs: int, pairs: int) -> None:
     """The whole command and its one-run form on REV's worktree and this tree, in turn; whether the results agree."""
     with worktree(rev) as tree, tempfile.TemporaryDirectory() as tmp:
@@ -156,6 +180,7 @@ def main():
         return
     d = load_design(args.design)
     limit_cycle_lengths()
+    shortcut_timings()
     if args.profile:
         profile(args.design)
     scenarios = [sample_scenario(d, 0, k) for k in range(args.runs)]

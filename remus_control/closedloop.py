@@ -104,7 +104,7 @@ def sequence_template(channels: tuple, n: int, n_sub: int, dt: float, m_delay: i
     steps after its sample (0: at once), sensors ``channels``; the references, noise and
     thrust are left at zero for the run to fill (the noise drawn straight into its columns).
     Made afresh for every run: keeping one per shape saved no measurable time in a campaign
-    (0.995 of its CPU without, 160 interleaved rounds) and held 2-4 MB per shape.
+    (0.995 of its CPU without, 160 interleaved rounds, measured once on 2026-12-21) and held 2-4 MB per shape.
     """
     seq = np.zeros((n, SEQ.size))
     seq[::n_sub, SEQ.index("sample")] = 1.0

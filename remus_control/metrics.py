@@ -14,7 +14,7 @@ from .loops import FIN_NAMES, LOOPS
 from .model import STATE_INDEX
 from .simulate import Trajectory
 
-__all__ = ["step_figures", "settling_time", "limit_cycle", "unwrapped", "loop_metrics"]
+__all__ = ["step_figures", "settling_time", "limit_cycle", "unwrapped", "steps_at_limit", "loop_metrics"]
 
 
 def step_figures(
@@ -93,12 +93,22 @@ def unwrapped(angle: np.ndarray) -> np.ndarray:
 
     A flown heading is continuous (the state is integrated, never wrapped): then every
     correction ``numpy.unwrap`` adds is zero, and its result is ``angle[1:] + 0.0`` after
-    ``angle[0]``. A 6001-sample heading: 0.012 ms against 0.098 ms (``timeit``, 2026-12-21).
+    ``angle[0]``. A 6001-sample heading: 0.012 ms against 0.098 ms (``benchmarks/bench_monte_carlo.py``).
     """
     angle = np.asarray(angle)
     if angle.ndim == 1 and len(angle) > 1 and np.all(np.abs(np.diff(angle)) < np.pi):
         return np.concatenate((angle[:1], angle[1:] + 0.0))
     return np.unwrap(angle)  # numpy's own: other shapes (along the last axis) and headings that jump
+
+
+def steps_at_limit(servo: np.ndarray, limit: float) -> int:
+    """Rows of ``servo`` (steps x fins, rad) in which any fin is at ``limit`` (within 1e-9 rad).
+
+    Column by column: ``np.any(..., axis=1)`` over the two fins of a 60 s run costs about 7-8x as much
+    (``benchmarks/bench_monte_carlo.py`` prints both).
+    """
+    at_limit = np.abs(servo) >= limit - 1e-9
+    return int(np.count_nonzero(np.logical_or.reduce(list(at_limit.T))))
 
 
 def loop_metrics(
@@ -149,8 +159,7 @@ def loop_metrics(
     servo = np.column_stack([signals.get(f"{f}_servo", signals[f]) for f in FIN_NAMES])
     dt = t[1] - t[0]
     m["fin_angle_deg"] = float(np.degrees(np.max(np.abs(servo))))
-    at_limit = np.abs(servo) >= fin_limit - 1e-9
-    m["fin_saturated_time_s"] = float(np.count_nonzero(np.logical_or.reduce(list(at_limit.T))) * dt)  # any fin
+    m["fin_saturated_time_s"] = float(steps_at_limit(servo, fin_limit) * dt)
     m["fin_rate_deg_s"] = float(np.degrees(np.max(np.abs(np.diff(servo, axis=0)))) / dt) if len(t) > 1 else 0.0
     tail = servo[t >= t[0] + 0.75 * (t[-1] - t[0])]
     m["fin_limit_cycle_deg"] = float(np.degrees(limit_cycle(tail)))
