@@ -9,7 +9,10 @@ the same step called from Python once per sample (what every MPC loop paid befor
 qpOASES has no C generation, so it always runs this way). The trajectories of (a) and
 (b) are compared (they agree to rounding). Also printed: the autopilot's step called
 from Python on the recorded measurements (median / p95 / p99: the QP solve plus the
-Kalman filter and a few expressions). Figures for this machine, not a test.
+Kalman filter and a few expressions). For DAQP, the compiled loop alone is also run on the
+manoeuvre's inputs with each QP's DAQP set-up kept between solves (as shipped,
+``remus_control.qp_setup``) and set up afresh every solve (casadi's C as it is), in turn, and
+the two loops' states compared bit for bit. Figures for this machine, not a test.
 """
 
 import argparse
@@ -19,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from remus_control.closedloop import SteppedFromPython, loop_step, prepare
+from remus_control.codegen import Loop
 from remus_control.designs import load_design
 from remus_control.manoeuvre import run_manoeuvre
 
@@ -32,6 +36,36 @@ def best(fn, repeat):
         out = fn()
         t.append(time.perf_counter() - t0)
     return out, min(t)
+
+
+def kept_setup_ratio(loop: Loop, autopilot, d, repeat: int) -> str:
+    """The compiled loop alone on one manoeuvre's inputs: DAQP's set-up kept against made every solve, in turn."""
+    seen = []
+    original = loop.run
+
+    def recording(s0, seq, fixed):
+        seen.append((s0, seq.copy(), fixed))
+        return original(s0, seq, fixed)
+
+    loop.run = recording
+    try:
+        run_manoeuvre(d, autopilot=autopilot)
+    finally:
+        del loop.run
+    afresh = Loop(loop.body, keep_qp_setup=False)
+    times = {"kept": [], "afresh": []}
+    outs = {}
+    for _ in range(repeat):
+        for label, lp in (("kept", loop), ("afresh", afresh)):
+            t0 = time.perf_counter()
+            outs[label] = [lp.run(*args)[0] for args in seen]
+            times[label].append(time.perf_counter() - t0)
+    same = all(a.tobytes() == b.tobytes() for a, b in zip(outs["kept"], outs["afresh"]))
+    kept, fresh = min(times["kept"]), min(times["afresh"])
+    return (
+        f"; the compiled loop alone {kept * 1e3:.1f} ms with the QP set-up kept, {fresh * 1e3:.1f} ms set up every solve "
+        f"({fresh / kept:.2f}x), states the same bits: {same}"
+    )
 
 
 def main():
@@ -69,6 +103,7 @@ def main():
                     f"; compiled {t_c / samples * 1e3:.3f} ms per sample all-in ({t_c / plant_steps * 1e6:.1f} us per "
                     f"plant step), {t_py / t_c:.1f}x; largest state difference {diff:.2g}"
                 )
+                line += kept_setup_ratio(prepare(autopilot), autopilot, d, args.repeat)
             else:
                 line += "; not compiled (casadi has no C generation for this solver)"
             print(line, flush=True)

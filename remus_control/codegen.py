@@ -44,6 +44,7 @@ import numpy as np
 
 from .errors import SlowFallbackWarning, SolverError
 from .fileio import sha256_file
+from .qp_setup import keep_setup
 
 try:
     import fcntl
@@ -232,8 +233,9 @@ def generates_c(f: ca.Function) -> bool:
     return all(generates_c(f.get_function(name)) for name in f.get_function())
 
 
-def _generate(body: ca.Function) -> str:
-    """C source of a loop body (casadi's code generator) followed by the driver."""
+def _generate(body: ca.Function, keep_qp_setup: bool = True) -> str:
+    """C source of a loop body (casadi's code generator) followed by the driver; with ``keep_qp_setup``, each
+    DAQP QP keeps its set-up between solves of the same matrices (:func:`~remus_control.qp_setup.keep_setup`)."""
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("remus_loop.c", {"with_header": False, "casadi_int": "long long int"})
         cg.add(body)
@@ -245,7 +247,8 @@ def _generate(body: ca.Function) -> str:
             os.chdir(cwd)
         # a body that calls functions (MX) needs argument and result arrays beyond its own ports
         sizes = f"#define REMUS_LOOP_SZ_ARG {max(body.sz_arg(), 3)}\n#define REMUS_LOOP_SZ_RES {max(body.sz_res(), 2)}\n"
-        return (Path(tmp) / "remus_loop.c").read_text() + sizes + _DRIVER
+        source = (Path(tmp) / "remus_loop.c").read_text()
+        return (keep_setup(source) if keep_qp_setup else source) + sizes + _DRIVER
 
 
 def _check_path(lib: Path) -> Path:
@@ -291,9 +294,12 @@ class Loop:
     optimise : tuple of str, optional
         The compiler's optimisation flags (default :data:`OPTIMISE`). Part of the
         cache key: loops compiled with other flags are other libraries.
+    keep_qp_setup : bool
+        Keep each DAQP QP's set-up between solves of the same matrices (the same
+        solutions, bit for bit; :mod:`remus_control.qp_setup`). False compiles casadi's C as it is.
     """
 
-    def __init__(self, body: ca.Function, optimise: tuple[str, ...] = OPTIMISE):
+    def __init__(self, body: ca.Function, optimise: tuple[str, ...] = OPTIMISE, keep_qp_setup: bool = True):
         if body.n_in() != 3 or body.n_out() != 2:
             raise ValueError("a loop body has inputs (s, seq, fixed) and outputs (s_next, y)")
         self.ns = body.size1_out(0)
@@ -307,7 +313,7 @@ class Loop:
             sym = body.sx_in() if body.is_a("SXFunction") else body.mx_in()
             renamed = ca.Function("remus_loop_body", sym, body.call(sym))
             try:
-                lib = _load(_generate(renamed), cc, tuple(optimise))
+                lib = _load(_generate(renamed, keep_qp_setup), cc, tuple(optimise))
                 lib.remus_loop.restype = ctypes.c_int
                 szw, sziw = ctypes.c_longlong(0), ctypes.c_longlong(0)
                 lib.remus_loop_work(ctypes.byref(szw), ctypes.byref(sziw))
