@@ -40,18 +40,8 @@ def best(fn, repeat):
 
 def kept_setup_ratio(loop: Loop, autopilot, d, repeat: int) -> str:
     """The compiled loop alone on one manoeuvre's inputs: DAQP's set-up kept against made every solve, in turn."""
-    seen = []
-    original = loop.run
-
-    def recording(s0, seq, fixed):
-        seen.append((s0, seq.copy(), fixed))
-        return original(s0, seq, fixed)
-
-    loop.run = recording
-    try:
+    with loop.recorded() as seen:
         run_manoeuvre(d, autopilot=autopilot)
-    finally:
-        del loop.run
     afresh = Loop(loop.body, keep_qp_setup=False)
     times = {"kept": [], "afresh": []}
     outs = {}

@@ -330,6 +330,23 @@ class Loop:
         elif not os.environ.get("REMUS_CONTROL_NO_COMPILE"):
             _warn_no_compiler()
 
+    @contextlib.contextmanager
+    def recorded(self):
+        """Within the block, every :meth:`run` also appends copies of its inputs ``(s0, seq, fixed)`` to the list
+        yielded (to replay a closed loop's runs on another build of the same body)."""
+        calls: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        run = self.run
+
+        def recording(s0, seq, fixed):
+            calls.append((np.array(s0, float), np.array(seq, float), np.array(fixed, float)))
+            return run(s0, seq, fixed)
+
+        self.run = recording
+        try:
+            yield calls
+        finally:
+            del self.run
+
     @property
     def is_compiled(self) -> bool:
         """True when the loop runs in native code."""

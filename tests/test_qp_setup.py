@@ -124,18 +124,8 @@ def test_the_shipped_scheduled_mpc_flies_the_same_bits():
     d = load_design(ROOT / "designs" / "depth_heading_mpc.toml")
     autopilot = d.build_flown()
     loop = prepare(autopilot)
-    seen = []
-    original = loop.run
-
-    def recording(s0, seq, fixed):
-        seen.append((s0, seq.copy(), fixed))
-        return original(s0, seq, fixed)
-
-    loop.run = recording
-    try:
+    with loop.recorded() as seen:
         run_manoeuvre(d, autopilot=autopilot, duration=30.0)
-    finally:
-        del loop.run
     afresh = Loop(loop.body, keep_qp_setup=False)
     assert seen
     for args in seen:
