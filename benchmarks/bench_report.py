@@ -1,6 +1,6 @@
 """Wall time of `remus-control report designs/` for the shipped designs (figures, not a test).
 
-Run: python benchmarks/bench_report.py [--before REV [--pairs N]] [--only-before]
+Run: python benchmarks/bench_report.py [--before REV [--pairs N]] [--only-before] [--phases]
 Target (issue 14): <= 8 s on a 2-core machine.
 In one run, on a copy of ``designs/``: a cold build with 1 worker and with one per core
 (the script checks that every metrics.json and PNG is the same bytes whatever the number
@@ -12,7 +12,8 @@ With ``--before REV`` a cold build with one worker per core also runs on a git w
 revision REV, in turn with this tree's (REV, now, REV, now ... for ``--pairs`` pairs: the
 ratio is taken pair by pair, so a shared machine's drift moves both), and the script says
 whether every PNG, metrics.json and report.md the two trees wrote is the same bytes.
-``--only-before`` runs that comparison alone. CPU is the whole process tree's (its workers
+``--only-before`` runs that comparison alone. ``--phases`` alone prints where each design's cold
+report spends its time (flights, margins, figures), built in this process. CPU is the whole process tree's (its workers
 included), from ``getrusage``.
 """
 
@@ -67,11 +68,86 @@ def versus(rev: str, designs: Path, root: Path, cores: int, pairs: int) -> None:
             print(f"        differs: {f}")
 
 
+def phases(designs: Path, root: Path, cores: int) -> None:
+    """Where each design's cold report spends its time, built one after another in this process (one worker).
+
+    The flights are every ``run_manoeuvre`` (the design manoeuvre, its large and small-signal
+    steps, the steps set, the envelope: the compiled closed loops with their trims and metrics),
+    the margins every ``design_margins`` (the linear analysis at the design trim and at each
+    envelope speed), the figures and pages what ``build_report`` spends outside
+    ``compute_report``. The wall time of a cold build on ``cores`` workers cannot be below the
+    longest design nor below the sum over the workers.
+    """
+    import functools
+    import time
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from remus_control import campaign, manoeuvre
+    from remus_control.report import build_report, compute
+
+    spent: dict[str, float] = {}
+    calls: dict[str, int] = {}
+
+    def timed(f, key):
+        @functools.wraps(f)
+        def g(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return f(*a, **k)
+            finally:
+                spent[key] = spent.get(key, 0.0) + time.perf_counter() - t0
+                calls[key] = calls.get(key, 0) + 1
+
+        return g
+
+    # patched where each is looked up: a report calls run_manoeuvre itself and through campaign.fly
+    flights = timed(manoeuvre.run_manoeuvre, "flights")
+    saved = [(mod, name, getattr(mod, name)) for mod, name in ((compute, "run_manoeuvre"), (campaign, "run_manoeuvre"))]
+    saved += [(compute, "design_margins", compute.design_margins), (compute, "compute_report", compute.compute_report)]
+    compute.run_manoeuvre = campaign.run_manoeuvre = flights
+    compute.design_margins = timed(compute.design_margins, "margins")
+    compute.compute_report = timed(compute.compute_report, "compute")
+    files = sorted(designs.glob("*.toml"))
+    rows = []
+    try:
+        build_report(files[0], root / "phases-warm")  # the compiled loops loaded, the NMPC's KKT functions not yet
+        for f in files:
+            spent.clear()
+            calls.clear()
+            t0 = time.perf_counter()
+            build_report(f, root / f"phases-{f.stem}")
+            total = time.perf_counter() - t0
+            if not calls.get("flights") or not calls.get("compute"):
+                print(f"{f.stem}: no flights or no compute_report timed; the phase split is not measured")
+                return
+            rows.append((f.stem, total, spent["flights"], spent.get("margins", 0.0), total - spent["compute"]))
+    finally:
+        for mod, name, value in saved:
+            setattr(mod, name, value)
+    print("where a cold report's time goes, each design in this process one after another (s):")
+    print(f"    {'design':<22} {'total':>6} {'flights':>8} {'margins':>8} {'figures':>8} {'other':>6}")
+    for name, total, fl, mg, fig in rows:
+        print(f"    {name:<22} {total:6.2f} {fl:8.2f} {mg:8.2f} {fig:8.2f} {total - fl - mg - fig:6.2f}")
+    sums = [sum(r[k] for r in rows) for k in range(1, 5)]
+    rest = sums[0] - sum(sums[1:])
+    print(f"    {'all ' + str(len(rows)):<22} {sums[0]:6.2f} {sums[1]:8.2f} {sums[2]:8.2f} {sums[3]:8.2f} {rest:6.2f}")
+    shares = ", ".join(f"{k} {100 * v / sums[0]:.0f} %" for k, v in zip(("flights", "margins", "figures and pages"), sums[1:]))
+    print(f"    shares: {shares}")
+    longest = max(rows, key=lambda r: r[1])
+    print(
+        f"    a cold build on {cores} workers takes at least {max(longest[1], sums[0] / cores):.1f} s: the longest design "
+        f"({longest[0]}) {longest[1]:.1f} s, the sum over {cores} workers {sums[0] / cores:.1f} s"
+    )
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--before", default=None, metavar="REV", help="also build cold with a worktree of this git revision")
     ap.add_argument("--pairs", type=int, default=1, help="REV/now pairs of cold builds (default 1)")
     ap.add_argument("--only-before", action="store_true", help="run the REV/now comparison alone")
+    ap.add_argument("--phases", action="store_true", help="only where each design's cold report spends its time, in process")
     args = ap.parse_args(argv)
     if args.only_before and not args.before:
         ap.error("--only-before needs --before REV")
@@ -81,6 +157,9 @@ def main(argv=None):
         designs = root / "designs"
         shutil.copytree(ROOT / "designs", designs)
         n = len(list(designs.glob("*.toml")))
+        if args.phases:
+            phases(designs, root, cores)
+            return
         if args.before:
             versus(args.before, designs, root, cores, max(1, args.pairs))
         if args.only_before:
