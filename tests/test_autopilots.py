@@ -298,6 +298,16 @@ def test_mpc_respects_fin_angle_and_rate(name, solver):
     assert np.max(np.abs(cmd)) > lim - 1e-3  # and so is the angle limit
 
 
+def test_a_qpoases_mpc_prints_no_licence_banner(capfd):
+    """qpOASES prints its licence banner on file descriptor 1 when its first QP object is made (at the first solve,
+    past the quiet block around the solver's creation): a run's output showed it once per QP."""
+    d = load_design(ROOT / "designs/depth_mpc.toml").with_params({"depth.solver": "qpoases"})
+    capfd.readouterr()
+    fly_ideal(d, duration=2.0)
+    out = capfd.readouterr().out
+    assert "qpOASES" not in out and "Lesser General Public License" not in out
+
+
 def test_mpc_infeasible_problem_is_reported():
     """A hard pitch limit violated at the start makes the QP infeasible: SolverError, not a silent command."""
     d = load_design(ROOT / "designs/depth_mpc.toml").with_params({"depth.pitch_limit": "hard", "depth.theta_max_deg": 2.0})

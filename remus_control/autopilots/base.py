@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import ctypes
+import io
 import os
 import sys
 from typing import TYPE_CHECKING
@@ -49,9 +51,17 @@ __all__ = [
 SAT_TOL = 1e-12
 
 
+def _flush_c_stdio() -> None:
+    """Flush the C library's stdio buffers (``fflush(NULL)``); nothing where there is no C library to ask."""
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError, TypeError):
+        pass
+
+
 @contextlib.contextmanager
 def quiet_c_stdout(active: bool):
-    """Silence what C code writes to file descriptor 1 (not Python's sys.stdout) inside the block."""
+    """Silence what C code writes to file descriptor 1 inside the block, and what casadi passes on to ``sys.stdout``."""
     if not active:
         yield
         return
@@ -60,8 +70,10 @@ def quiet_c_stdout(active: bool):
     devnull = os.open(os.devnull, os.O_WRONLY)
     try:
         os.dup2(devnull, 1)
-        yield
+        with contextlib.redirect_stdout(io.StringIO()):  # casadi may route a plugin's printing through sys.stdout
+            yield
     finally:
+        _flush_c_stdio()  # what C buffered in the block goes to /dev/null, not to whatever fd 1 is when it is flushed
         os.dup2(saved, 1)
         os.close(devnull)
         os.close(saved)

@@ -170,6 +170,9 @@ class LinearMPC:
             self.solver = ca.conic(
                 "mpc", settings.solver, {"h": ca.DM(self.qp.H).sparsity(), "a": ca.DM(self.qp.Acon).sparsity()}, opts
             )
+            # and when its QP object is made, at the first solve: made here (a memory checked out and put back, so
+            # the first solve still starts cold) while its banner goes nowhere
+            self.solver.release(self.solver.checkout())
         self.first_move = self._first_move()
         self.solve_times: list[float] = []
 
