@@ -100,3 +100,30 @@ def ratio_summary(a: list, b: list) -> str:
     r = sorted(x / y for x, y in zip(a, b))
     q = [r[int(f * (len(r) - 1))] for f in (0.25, 0.5, 0.75)]
     return f"median {q[1]:.3f} (quartiles {q[0]:.3f}-{q[2]:.3f}, {len(r)} rounds)"
+
+
+def replay_in_turn(loops: dict, calls: list, rounds: int) -> tuple[dict[str, list[float]], bool]:
+    """Each compiled loop runs the recorded ``calls`` (``Loop.recorded``), the loops taking turns, ``rounds`` times.
+
+    The order alternates from round to round. Returns each round's CPU seconds by label, and
+    whether every loop's states and outputs were the same bytes as the first loop's.
+    """
+    times: dict[str, list[float]] = {label: [] for label in loops}
+    outs: dict[str, list[bytes]] = {}
+    for k in range(rounds):
+        for label in list(loops) if k % 2 == 0 else list(loops)[::-1]:
+            t0 = time.process_time()
+            runs = [loops[label].run(*args) for args in calls]
+            times[label].append(time.process_time() - t0)
+            outs[label] = [S.tobytes() + Y.tobytes() + str(done).encode() for S, Y, done in runs]
+    first = next(iter(outs.values()))
+    return times, all(o == first for o in outs.values())
+
+
+def round_ratio(times: dict[str, list[float]], slower: str, faster: str) -> str:
+    """``slower / faster``, round by round: the median and quartiles, as text."""
+    import numpy as np
+
+    r = np.array(times[slower]) / np.array(times[faster])
+    q1, med, q3 = np.percentile(r, [25, 50, 75])
+    return f"{med:.2f}x (quartiles {q1:.2f}-{q3:.2f})"

@@ -16,15 +16,18 @@ the two loops' states compared bit for bit. Figures for this machine, not a test
 """
 
 import argparse
+import statistics
 import time
 from pathlib import Path
 
 import numpy as np
+from _timing import replay_in_turn, round_ratio
 
 from remus_control.closedloop import SteppedFromPython, loop_step, prepare
 from remus_control.codegen import Loop
 from remus_control.designs import load_design
 from remus_control.manoeuvre import run_manoeuvre
+from remus_control.sparse_products import contiguous_columns
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -42,19 +45,11 @@ def kept_setup_ratio(loop: Loop, autopilot, d, repeat: int) -> str:
     """The compiled loop alone on one manoeuvre's inputs: DAQP's set-up kept against made every solve, in turn."""
     with loop.recorded() as seen:
         run_manoeuvre(d, autopilot=autopilot)
-    afresh = Loop(loop.body, keep_qp_setup=False)
-    times = {"kept": [], "afresh": []}
-    outs = {}
-    for _ in range(repeat):
-        for label, lp in (("kept", loop), ("afresh", afresh)):
-            t0 = time.perf_counter()
-            outs[label] = [lp.run(*args)[0] for args in seen]
-            times[label].append(time.perf_counter() - t0)
-    same = all(a.tobytes() == b.tobytes() for a, b in zip(outs["kept"], outs["afresh"]))
-    kept, fresh = min(times["kept"]), min(times["afresh"])
+    times, same = replay_in_turn({"kept": loop, "afresh": Loop(loop.body, rewrites=(contiguous_columns,))}, seen, 2 * repeat + 1)
+    kept, fresh = (statistics.median(times[k]) for k in ("kept", "afresh"))
     return (
-        f"; the compiled loop alone {kept * 1e3:.1f} ms with the QP set-up kept, {fresh * 1e3:.1f} ms set up every solve "
-        f"({fresh / kept:.2f}x), states the same bits: {same}"
+        f"; the compiled loop alone {kept * 1e3:.1f} ms CPU with the QP set-up kept, {fresh * 1e3:.1f} ms set up every "
+        f"solve (medians; {round_ratio(times, 'afresh', 'kept')}), states the same bits: {same}"
     )
 
 

@@ -206,7 +206,7 @@ def shipped(path: str, qp_solver: str, raw_heading: bool = False) -> dict:
         compiled = (
             f"; compiled closed loop {wall / len(t) * 1e3:.3f} ms per sample all-in "
             f"(state difference to the Python-stepped run {diff:.2g})"
-        )
+        ) + rewrites_ratio(prepare(ap), lambda: run_manoeuvre(d, autopilot=ap, **kw), len(t))
     n = int(round(d.sample_time / d.plant_dt))
     cmd = np.column_stack([res.trajectory.extra["delta_s_cmd"][::n], res.trajectory.extra["delta_r_cmd"][::n]])
     lim = math.radians(d.actuator["fin_limit_deg"])
@@ -222,6 +222,28 @@ def shipped(path: str, qp_solver: str, raw_heading: bool = False) -> dict:
         f"final errors {res.metrics['depth_error_m']:.3f} m / {res.metrics['heading_error_deg']:.2f} deg{compiled}"
     )
     return {"median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)), "max_ms": float(t.max())}
+
+
+def rewrites_ratio(loop, fly, samples: int, rounds: int = 15) -> str:
+    """The compiled loop alone on one flight's inputs (``fly()``), as shipped against casadi's sparse product as it
+    wrote it and against casadi's C as it is, in turn (``codegen.REWRITES``): ms a sample, and whether the bits agree."""
+    import statistics
+
+    from _timing import replay_in_turn, round_ratio
+
+    from remus_control.codegen import Loop
+    from remus_control.qp_setup import keep_setup
+
+    with loop.recorded() as seen:
+        fly()
+    loops = {"shipped": loop, "product as is": Loop(loop.body, rewrites=(keep_setup,)), "as is": Loop(loop.body, rewrites=())}
+    times, same = replay_in_turn(loops, seen, rounds)
+    per = {k: statistics.median(v) / samples * 1e3 for k, v in times.items()}
+    return (
+        f"; the loop alone {per['shipped']:.3f} ms CPU a sample (median of {rounds} rounds in turn), "
+        f"{per['product as is']:.3f} with casadi's sparse product ({round_ratio(times, 'product as is', 'shipped')}), "
+        f"{per['as is']:.3f} with casadi's C as it is ({round_ratio(times, 'as is', 'shipped')}); the same bits: {same}"
+    )
 
 
 def long_horizon(path: str) -> None:

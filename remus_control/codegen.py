@@ -45,13 +45,14 @@ import numpy as np
 from .errors import SlowFallbackWarning, SolverError
 from .fileio import sha256_file
 from .qp_setup import keep_setup
+from .sparse_products import contiguous_columns
 
 try:
     import fcntl
 except ImportError:  # pragma: no cover - Windows: no advisory locks
     fcntl = None
 
-__all__ = ["OPTIMISE", "Loop", "cache_dir", "compiler_available", "generates_c"]
+__all__ = ["OPTIMISE", "REWRITES", "Loop", "cache_dir", "compiler_available", "generates_c"]
 
 _DRIVER = r"""
 #include <math.h>
@@ -111,6 +112,11 @@ _FORMAT = "checked-v2"
 #: (``benchmarks/bench_flags.py``). Inlining changes no arithmetic, so the states are the same bits. A
 #: compiler that rejects a flag after the first compiles with the first alone.
 OPTIMISE = ("-O2", "-fno-semantic-interposition")
+#: Rewrites of casadi's generated C a loop is compiled with unless told otherwise; each gives the same bits as casadi's
+#: C, faster: a DAQP QP keeps its set-up between solves of the same matrices (:func:`~remus_control.qp_setup.keep_setup`),
+#: a sparse product's contiguous columns are updated without their row index
+#: (:func:`~remus_control.sparse_products.contiguous_columns`).
+REWRITES = (keep_setup, contiguous_columns)
 _VM_COST = "simulations run in casadi's virtual machine instead, about 100x slower"
 
 
@@ -233,9 +239,8 @@ def generates_c(f: ca.Function) -> bool:
     return all(generates_c(f.get_function(name)) for name in f.get_function())
 
 
-def _generate(body: ca.Function, keep_qp_setup: bool = True) -> str:
-    """C source of a loop body (casadi's code generator) followed by the driver; with ``keep_qp_setup``, each
-    DAQP QP keeps its set-up between solves of the same matrices (:func:`~remus_control.qp_setup.keep_setup`)."""
+def _generate(body: ca.Function, rewrites: tuple = ()) -> str:
+    """C source of a loop body (casadi's code generator), each of ``rewrites`` applied to it, followed by the driver."""
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("remus_loop.c", {"with_header": False, "casadi_int": "long long int"})
         cg.add(body)
@@ -248,7 +253,9 @@ def _generate(body: ca.Function, keep_qp_setup: bool = True) -> str:
         # a body that calls functions (MX) needs argument and result arrays beyond its own ports
         sizes = f"#define REMUS_LOOP_SZ_ARG {max(body.sz_arg(), 3)}\n#define REMUS_LOOP_SZ_RES {max(body.sz_res(), 2)}\n"
         source = (Path(tmp) / "remus_loop.c").read_text()
-        return (keep_setup(source) if keep_qp_setup else source) + sizes + _DRIVER
+        for rewrite in rewrites:
+            source = rewrite(source)
+        return source + sizes + _DRIVER
 
 
 def _check_path(lib: Path) -> Path:
@@ -294,12 +301,12 @@ class Loop:
     optimise : tuple of str, optional
         The compiler's optimisation flags (default :data:`OPTIMISE`). Part of the
         cache key: loops compiled with other flags are other libraries.
-    keep_qp_setup : bool
-        Keep each DAQP QP's set-up between solves of the same matrices (the same
-        solutions, bit for bit; :mod:`remus_control.qp_setup`). False compiles casadi's C as it is.
+    rewrites : tuple of callable, optional
+        Rewrites of casadi's generated C, source to source, applied in turn (default
+        :data:`REWRITES`; ``()`` compiles casadi's C as it is). Part of the cache key.
     """
 
-    def __init__(self, body: ca.Function, optimise: tuple[str, ...] = OPTIMISE, keep_qp_setup: bool = True):
+    def __init__(self, body: ca.Function, optimise: tuple[str, ...] = OPTIMISE, rewrites: tuple | None = None):
         if body.n_in() != 3 or body.n_out() != 2:
             raise ValueError("a loop body has inputs (s, seq, fixed) and outputs (s_next, y)")
         self.ns = body.size1_out(0)
@@ -313,7 +320,7 @@ class Loop:
             sym = body.sx_in() if body.is_a("SXFunction") else body.mx_in()
             renamed = ca.Function("remus_loop_body", sym, body.call(sym))
             try:
-                lib = _load(_generate(renamed, keep_qp_setup), cc, tuple(optimise))
+                lib = _load(_generate(renamed, REWRITES if rewrites is None else tuple(rewrites)), cc, tuple(optimise))
                 lib.remus_loop.restype = ctypes.c_int
                 szw, sziw = ctypes.c_longlong(0), ctypes.c_longlong(0)
                 lib.remus_loop_work(ctypes.byref(szw), ctypes.byref(sziw))

@@ -39,3 +39,23 @@ def edited_copy(path: Path, folder: Path, pattern: str, replacement: str) -> Pat
     out = Path(folder) / Path(path).name
     out.write_text(text)
     return out
+
+
+def assert_same_flight(design_file, rewrites, **manoeuvre):
+    """The shipped design's manoeuvre in its compiled loop (all of ``codegen.REWRITES``), every run replayed on a loop of
+    the same body compiled with ``rewrites`` alone: the same states, outputs and iterations, byte for byte."""
+    from remus_control.closedloop import prepare
+    from remus_control.codegen import Loop
+    from remus_control.designs import load_design
+    from remus_control.manoeuvre import run_manoeuvre
+
+    d = load_design(design_file)
+    autopilot = d.build_flown()
+    loop = prepare(autopilot)
+    with loop.recorded() as seen:
+        run_manoeuvre(d, autopilot=autopilot, **manoeuvre)
+    other = Loop(loop.body, rewrites=rewrites)
+    assert seen and loop.is_compiled and other.is_compiled
+    for args in seen:
+        a, b = loop.run(*args), other.run(*args)
+        assert a[2] == b[2] and a[0].tobytes() == b[0].tobytes() and a[1].tobytes() == b[1].tobytes()

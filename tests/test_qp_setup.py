@@ -3,16 +3,15 @@
 import casadi as ca
 import numpy as np
 import pytest
+from helpers import assert_same_flight
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from shipped import ROOT
 
-from remus_control.closedloop import prepare
 from remus_control.codegen import Loop, compiler_available
-from remus_control.designs import load_design
 from remus_control.errors import SolverError
-from remus_control.manoeuvre import run_manoeuvre
 from remus_control.qp_setup import keep_setup, verified_daqp
+from remus_control.sparse_products import contiguous_columns
 
 pytestmark = [
     pytest.mark.skipif(compiler_available() is None, reason="no C compiler: no compiled loops"),
@@ -49,7 +48,7 @@ def qp_body() -> ca.Function:
 @pytest.fixture(scope="module")
 def loops():
     body = qp_body()
-    kept, afresh = Loop(body), Loop(body, keep_qp_setup=False)
+    kept, afresh = Loop(body), Loop(body, rewrites=(contiguous_columns,))
     assert kept.is_compiled and afresh.is_compiled
     return kept, afresh
 
@@ -121,13 +120,4 @@ def test_an_infeasible_qp_fails_at_the_same_iteration_either_way(loops):
 @pytest.mark.xdist_group("mpc")
 def test_the_shipped_scheduled_mpc_flies_the_same_bits():
     """depth_heading_mpc: 12 QPs a sample (every scheduled speed's depth and heading MPC)."""
-    d = load_design(ROOT / "designs" / "depth_heading_mpc.toml")
-    autopilot = d.build_flown()
-    loop = prepare(autopilot)
-    with loop.recorded() as seen:
-        run_manoeuvre(d, autopilot=autopilot, duration=30.0)
-    afresh = Loop(loop.body, keep_qp_setup=False)
-    assert seen
-    for args in seen:
-        a, b = loop.run(*args), afresh.run(*args)
-        assert a[2] == b[2] and a[0].tobytes() == b[0].tobytes() and a[1].tobytes() == b[1].tobytes()
+    assert_same_flight(ROOT / "designs" / "depth_heading_mpc.toml", (contiguous_columns,), duration=30.0)
