@@ -1,12 +1,14 @@
 """Wall time of a 1000-run Monte Carlo of a 60 s depth step with a linear autopilot (figures, not a test).
 
 Run: python benchmarks/bench_monte_carlo.py [--runs 1000] [--jobs 2] [--design designs/depth_lqr.toml] [--profile]
-     [--before REV [--pairs N] [--rounds N [--round-runs K]]] [--only-before]
+     [--lane-rounds N] [--before REV [--pairs N] [--rounds N [--round-runs K]]] [--only-before]
 Targets (issue 14): <= 2 ms per run all-in, the whole ``verify --monte-carlo 1000`` <= 3 s on
 2 cores. Prints the campaign alone (in-process, warm) and the whole CLI command (process
 start, imports, design build, margins) for 1 and 2 jobs, and what the compiled closed loop
 alone costs per run (6000 plant steps with sensors, filter and companion: the floor of a
-run's cost on one core, whatever the Python around it).
+run's cost on one core, whatever the Python around it). Before those, the in-process
+campaign with its runs side by side in SIMD lanes against one at a time
+(``REMUS_CONTROL_NO_LANES=1``), ``--lane-rounds`` rounds in turn, and whether the results agree.
 
 With ``--before REV`` the whole command (``--jobs`` workers) and its one-run form (the fixed
 cost: start-up, imports, design build, margins) also run on a git worktree of revision REV,
@@ -50,20 +52,35 @@ def profile(design: str, runs: int = 200) -> None:
     pr.disable()
     st = pstats.Stats(pr).stats
     total = max(v[3] for v in st.values())
+
+    def cum(file: str, func: str, caller: tuple[str, str] | None = None) -> float:
+        """Cumulative seconds in ``file:func`` (only its calls from ``caller``'s function if given)."""
+        out = 0.0
+        for (f, _, fn), v in st.items():
+            if f.endswith(file) and fn == func:
+                if caller is None:
+                    out += v[3]
+                else:
+                    out += sum(c[3] for (cf, _, cfn), c in v[4].items() if cf.endswith(caller[0]) and cfn == caller[1])
+        return out
+
+    # a lane call's longer runs finish on their own loop (codegen's run called from lanes' run): counted once
+    loop = cum("codegen.py", "run") + cum("lanes.py", "run") - cum("codegen.py", "run", ("lanes.py", "run"))
+    noise = cum("sensors.py", "noise")
     parts = {
-        "compiled closed loop": ("codegen.py", "run"),
-        "metrics": ("metrics.py", "loop_metrics"),
-        "sensor noise plan": ("sensors.py", "plan"),
-        "trim of the run's plant": ("trim.py", "trim"),
-        "closed-loop set-up (Python)": ("closedloop.py", "simulate_closed_loop"),
+        "compiled closed loop": loop,
+        "metrics": cum("metrics.py", "loop_metrics"),
+        "sensor noise": noise,
+        "trim of the run's plant": cum("trim.py", "trim"),
+        # the flight generator's own time: its loop call runs outside it (lanes.drive_many)
+        "closed-loop set-up (Python)": cum("closedloop.py", "closed_loop_flight") - noise,
     }
-    cum = {
-        name: sum(v[3] for (f, _, fn), v in st.items() if f.endswith(file) and fn == func) for name, (file, func) in parts.items()
-    }
-    own_setup = cum["closed-loop set-up (Python)"] - cum["compiled closed loop"] - cum["sensor noise plan"]
+    missing = [name for name, t in parts.items() if t <= 0.0]
+    if missing:
+        print(f"where the time goes: not measured (no time found in {', '.join(missing)}: renamed?)")
+        return
     print(f"where {runs} runs' {total:.2f} s go (cProfile, in process):")
-    for name, t in cum.items():
-        t = own_setup if name.startswith("closed-loop set-up") else t
+    for name, t in parts.items():
         print(f"  {name:<30} {100 * t / total:5.1f} %")
 
 
@@ -156,6 +173,33 @@ def versus_in_process(rev: str, design: str, rounds: int, runs: int) -> None:
     print(f"    now/now (the same code, the noise): {ratio_summary(spent['now again'], spent['now'])}")
 
 
+def lanes_in_turn(design: str, rounds: int, runs: int = 100) -> None:
+    """The in-process campaign with its runs side by side in SIMD lanes against one at a time, in turn (CPU, same results)."""
+    import os
+
+    from remus_control.lanes import lane_width
+    from remus_control.scenarios import MonteCarlo
+
+    if rounds <= 0:
+        return
+    times: dict[str, list[float]] = {"lanes": [], "alone": []}
+    same = True
+    for k in range(rounds):
+        out = {}
+        for label in ("lanes", "alone") if k % 2 == 0 else ("alone", "lanes"):
+            os.environ["REMUS_CONTROL_NO_LANES"] = "1" if label == "alone" else "0"
+            t0 = time.process_time()
+            out[label] = repr(run_campaign(design, MonteCarlo(runs, 0)))
+            times[label].append(time.process_time() - t0)
+        same &= out["lanes"] == out["alone"]
+    os.environ.pop("REMUS_CONTROL_NO_LANES", None)
+    print(
+        f"campaign of {runs} runs in process, one at a time against {lane_width()} side by side in SIMD lanes (CPU): "
+        f"{ratio_summary(times['alone'], times['lanes'])}; lanes {statistics.median(times['lanes']) / runs * 1e3:.2f} ms a run, "
+        f"alone {statistics.median(times['alone']) / runs * 1e3:.2f}; results the same: {same}"
+    )
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=1000)
@@ -169,6 +213,7 @@ def main():
         "--rounds", type=int, default=0, help="with --before: also REV/now in process, this many interleaved rounds (e.g. 160)"
     )
     ap.add_argument("--round-runs", type=int, default=20, help="runs a round with --rounds (default 20)")
+    ap.add_argument("--lane-rounds", type=int, default=9, help="rounds of the lanes / one-at-a-time comparison (0: none)")
     args = ap.parse_args()
     if args.only_before and not args.before:
         ap.error("--only-before needs --before REV")
@@ -184,19 +229,29 @@ def main():
     if args.profile:
         profile(args.design)
     scenarios = [sample_scenario(d, 0, k) for k in range(args.runs)]
-    run_campaign(args.design, scenarios[:4])  # warm: compile / load the closed loop
-    from remus_control import codegen
+    run_campaign(args.design, scenarios[:8])  # warm: compile / load the closed loop and its lanes
+    lanes_in_turn(args.design, args.lane_rounds)
+    from remus_control import codegen, lanes
 
-    spent, original = [0.0], codegen.Loop.run
+    spent, depth = [0.0], [0]
+    originals = {codegen.Loop: codegen.Loop.run, lanes.LaneLoop: lanes.LaneLoop.run}
 
-    def timed(self, *a):
-        t0 = time.perf_counter()
-        out = original(self, *a)
-        spent[0] += time.perf_counter() - t0
-        return out
+    def timing(original):
+        def timed(self, *a):  # outermost calls only: a lane call finishes its longer runs on their own loop
+            depth[0] += 1
+            t0 = time.perf_counter()
+            try:
+                return original(self, *a)
+            finally:
+                depth[0] -= 1
+                if depth[0] == 0:
+                    spent[0] += time.perf_counter() - t0
+
+        return timed
 
     for jobs in sorted({1, args.jobs}):
-        codegen.Loop.run = timed if jobs == 1 else original  # the loop's own time, in this process
+        for cls, original in originals.items():  # the loops' own time, in this process
+            cls.run = timing(original) if jobs == 1 else original
         t0 = time.perf_counter()
         res = run_campaign(args.design, scenarios, jobs=jobs)
         wall = time.perf_counter() - t0

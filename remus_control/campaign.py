@@ -28,8 +28,9 @@ from .designs import Design
 from .errors import RemusControlError, TrimError
 from .fileio import json_ready
 from .formatting import format_value
+from .lanes import drive, drive_many
 from .loops import LOOPS
-from .manoeuvre import FLOWN_SPEED_METRIC, RESERVE_METRIC, design_margins, flies_both_loops, run_manoeuvre
+from .manoeuvre import FLOWN_SPEED_METRIC, RESERVE_METRIC, design_margins, flies_both_loops, manoeuvre_flight
 from .requirements import check_requirements, margin_requirements, scale_requirements, slack, wilson
 from .scenarios import Scenario
 from .vehicle import load_vehicle
@@ -39,6 +40,7 @@ __all__ = [
     "reserve_bins",
     "scenario_requirements",
     "fly_run",
+    "fly_many",
     "fly",
     "margin_rows",
     "failed_requirements",
@@ -72,6 +74,11 @@ def fly_run(design: Design, autopilot, sc: Scenario, closest_trim: bool = True):
     ``closest_trim=False``: a plant with no admissible trim raises its TrimError without the
     search for the closest admissible point (:func:`fly` keeps only the error's detail).
     """
+    return drive(run_flight(design, autopilot, sc, closest_trim))
+
+
+def run_flight(design: Design, autopilot, sc: Scenario, closest_trim: bool = True):
+    """:func:`fly_run` as a flight generator (:func:`~remus_control.manoeuvre.manoeuvre_flight`)."""
     base = load_vehicle(sc.vehicle) if sc.vehicle else design.vehicle()
     changes = dict(sc.overrides)
     for c, f in sc.scales:
@@ -85,27 +92,42 @@ def fly_run(design: Design, autopilot, sc: Scenario, closest_trim: bool = True):
         tuple(sc.fin_offset),
     )
     _, factor = scenario_requirements(design, sc)
-    return run_manoeuvre(
-        design,
-        autopilot=autopilot,
-        vehicle=plant,
-        depth_step=sc.depth_step,
-        heading_step=sc.heading_step,
-        initial_heading=sc.initial_heading,
-        speed=sc.speed,
-        x0_offset=sc.x0_offset,
-        actuator=act,
-        sensors=design.sensors.with_seed(sc.noise_seed, sc.sensor_scale),
-        environment=Environment(tuple(sc.current)),
-        duration=design.manoeuvre["duration_s"] * factor,
-        delay=sc.delay,
-        speed_profile=sc.speed_profile or None,
-        closest_trim=closest_trim,
+    return (
+        yield from manoeuvre_flight(
+            design,
+            autopilot=autopilot,
+            vehicle=plant,
+            depth_step=sc.depth_step,
+            heading_step=sc.heading_step,
+            initial_heading=sc.initial_heading,
+            speed=sc.speed,
+            x0_offset=sc.x0_offset,
+            actuator=act,
+            sensors=design.sensors.with_seed(sc.noise_seed, sc.sensor_scale),
+            environment=Environment(tuple(sc.current)),
+            duration=design.manoeuvre["duration_s"] * factor,
+            delay=sc.delay,
+            speed_profile=sc.speed_profile or None,
+            closest_trim=closest_trim,
+        )
     )
 
 
 def fly(design: Design, autopilot, sc: Scenario) -> dict:
     """Fly one scenario: its status, figures and requirement rows (``error`` says why it did not run through)."""
+    return drive(fly_flight(design, autopilot, sc))
+
+
+def fly_many(design: Design, autopilot, scenarios) -> list[dict]:
+    """:func:`fly` of each scenario, in order, their compiled loops run side by side (:func:`~remus_control.lanes.drive_many`).
+
+    The same results, bit for bit, as flying them one after another.
+    """
+    return drive_many(fly_flight(design, autopilot, sc) for sc in scenarios)
+
+
+def fly_flight(design: Design, autopilot, sc: Scenario):
+    """:func:`fly` as a flight generator (:func:`run_flight`)."""
     out = {
         "scenario": sc.name,
         "group": sc.group,
@@ -119,7 +141,7 @@ def fly(design: Design, autopilot, sc: Scenario) -> dict:
         "noise_seed": sc.noise_seed,
     }
     try:
-        res = fly_run(design, autopilot, sc, closest_trim=False)
+        res = yield from run_flight(design, autopilot, sc, closest_trim=False)
         req, _ = scenario_requirements(design, sc, res.metrics.get(FLOWN_SPEED_METRIC))
         out["metrics"] = res.metrics
         out["rows"] = check_requirements(req, res.metrics, where=design.path, fin_limit_deg=design.actuator["fin_limit_deg"])

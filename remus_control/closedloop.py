@@ -29,6 +29,7 @@ from .actuators import ACTUATOR, Actuator, Environment, fin_servo
 from .arguments import number, vector
 from .codegen import Loop, generates_c
 from .errors import ArgumentError, SimulationError
+from .lanes import LaneLoop, LoopCall, drive
 from .layout import Layout
 from .loops import FIN_NAMES, REFERENCE_NAMES
 from .model import INPUT_INDEX, INPUT_NAMES, NPARAM, STATE_NAMES, model_parameters
@@ -36,7 +37,17 @@ from .sensors import IDEAL, SensorSuite, capture_flags
 from .simulate import THETA_LIMIT, Trajectory, check_trajectory, rk4_step_function
 from .vehicle import Vehicle
 
-__all__ = ["simulate_closed_loop", "Reference", "SteppedFromPython", "loop_step", "loop_body", "prepare", "sequence_template"]
+__all__ = [
+    "simulate_closed_loop",
+    "closed_loop_flight",
+    "lane_loop",
+    "Reference",
+    "SteppedFromPython",
+    "loop_step",
+    "loop_body",
+    "prepare",
+    "sequence_template",
+]
 
 
 class Reference:
@@ -124,14 +135,16 @@ def plant_inputs(fins, offset, f: dict):
     return ca.vertcat(*[fins[FIN_NAMES.index(n)] + offset[FIN_NAMES.index(n)] if n in FIN_NAMES else f[n] for n in INPUT_NAMES])
 
 
-def loop_body(ctrl: ca.Function | None, nc: int, ng: int, every_step: bool = False) -> ca.Function:
+def loop_body(ctrl: ca.Function | None, nc: int, ng: int, every_step: bool = False, split: bool = False) -> ca.Function:
     """Loop body of one plant step; ``ctrl=None``: the command comes in from outside.
 
     With a controller the body is an MX graph and the controller runs only at a sample
     instant (a short-circuiting ``if_else``). ``every_step=True`` builds the SX body of the
     previous release instead, which evaluated an SX controller at every plant step and kept
     the sample's (same trajectories bit for bit; ``benchmarks/bench_closed_loop.py --bodies``
-    times the two).
+    times the two). ``split=True``: the body without its plant step, ``(s, seq, fixed) -> (u0, u1,
+    rest)``: the plant's inputs at the step's start and end and the carried state after the
+    plant's (``s_next = [x_next; rest]``).
     """
     S, F = state_layout(nc), fixed_layout(ng)
     kind = ca.SX if ctrl is None or (every_step and ctrl.is_a("SXFunction")) else ca.MX
@@ -159,15 +172,36 @@ def loop_body(ctrl: ca.Function | None, nc: int, ng: int, every_step: bool = Fal
     prop = {"X_prop": q["X_prop"], "K_prop": f["K_prop"]}  # thrust held over the step (a speed change steps it)
     u0 = plant_inputs(fins, off, prop)
     u1 = plant_inputs(fins_next, off, prop)
-    x_next = rk4_step_function()(x, u0, u1, f["p"], f["current"], f["dt"])
-    s_next = ca.vertcat(x_next, fins_next, captured, visible, xc_next, cmd_next, pending_next)
+    rest = ca.vertcat(fins_next, captured, visible, xc_next, cmd_next, pending_next)
     name = f"remus_cl{'_sx' if every_step else ''}_{ctrl.name() if ctrl is not None else 'external'}"
+    if split:  # the body up to the plant step, for runs side by side (remus_control.lanes)
+        return ca.Function(f"{name}_pre", [s, seq, fixed], [u0, u1, rest], ["s", "seq", "fixed"], ["u0", "u1", "rest"])
+    x_next = rk4_step_function()(x, u0, u1, f["p"], f["current"], f["dt"])
+    s_next = ca.vertcat(x_next, rest)
     return ca.Function(name, [s, seq, fixed], [s_next, kind(0, 1)], ["s", "seq", "fixed"], ["s_next", "y"])
 
 
 @cache
 def _loop(ctrl: ca.Function | None, nc: int, ng: int) -> Loop:
     return Loop(loop_body(ctrl, nc, ng))
+
+
+def _expressions_only(f: ca.Function) -> bool:
+    """Whether ``f`` and every function it calls are expressions (no solver: its runs can go side by side)."""
+    return f.class_name() in ("SXFunction", "MXFunction") and all(_expressions_only(f.get_function(n)) for n in f.get_function())
+
+
+@cache
+def lane_loop(ctrl: ca.Function, nc: int, ng: int) -> LaneLoop | None:
+    """The closed loop of a compiled autopilot step as a :class:`~remus_control.lanes.LaneLoop` (built on first use).
+
+    None when the step calls a solver (its runs go one at a time).
+    """
+    if not _expressions_only(ctrl):
+        return None
+    F = fixed_layout(ng)
+    offsets = (F.slice("p").start, F.slice("current").start, F.slice("dt").start)
+    return LaneLoop(lambda: (loop_body(ctrl, nc, ng, split=True), rk4_step_function(), offsets))
 
 
 class SteppedFromPython:
@@ -210,9 +244,14 @@ def loop_step(autopilot) -> ca.Function | None:
     return ctrl if ctrl is not None and generates_c(ctrl) else None
 
 
-def prepare(autopilot) -> Loop:
-    """Build (or load) the compiled closed loop of an autopilot now; forked workers then inherit it."""
+def prepare(autopilot, lanes: bool = False) -> Loop:
+    """Build (or load) the compiled closed loop of an autopilot now; forked workers then inherit it.
+
+    ``lanes=True``: its :func:`lane_loop` too (a campaign's runs go side by side).
+    """
     ctrl = loop_step(autopilot)
+    if lanes and ctrl is not None and (lane := lane_loop(ctrl, autopilot.n_state, len(autopilot.gains))) is not None:
+        lane.is_compiled  # noqa: B018 - builds it
     return _loop(ctrl, autopilot.n_state if ctrl is not None else 0, len(autopilot.gains) if ctrl is not None else 0)
 
 
@@ -270,6 +309,46 @@ def simulate_closed_loop(
     Trajectory
         With ``extra`` signals ``delta_s_cmd, delta_r_cmd, z_ref, psi_ref``.
     """
+    return drive(
+        closed_loop_flight(
+            vehicle,
+            autopilot,
+            x0,
+            t_final,
+            reference,
+            dt=dt,
+            actuator=actuator,
+            sensors=sensors,
+            environment=environment,
+            thrust=thrust,
+            fins0=fins0,
+            theta_limit=theta_limit,
+            delay=delay,
+        )
+    )
+
+
+def closed_loop_flight(
+    vehicle: Vehicle,
+    autopilot,
+    x0,
+    t_final: float,
+    reference: Reference,
+    *,
+    dt: float = 0.01,
+    actuator: Actuator | None = None,
+    sensors: SensorSuite | None = None,
+    environment: Environment | None = None,
+    thrust: tuple | None = None,
+    fins0=None,
+    theta_limit: float = THETA_LIMIT,
+    delay: float = 0.0,
+):
+    """:func:`simulate_closed_loop` as a flight: a generator that yields its compiled loop's
+    :class:`~remus_control.lanes.LoopCall` (none when the autopilot is stepped from Python),
+    is sent the call's result, and returns the :class:`Trajectory`
+    (:func:`~remus_control.lanes.drive`, :func:`~remus_control.lanes.drive_many`).
+    """
     x0 = vector(x0, "x0", (NX,))
     t_final = number(t_final, "t_final", 0.0, 1e6, open_low=True)
     dt = number(dt, "dt", 0.0, 1.0, open_low=True)
@@ -316,7 +395,7 @@ def simulate_closed_loop(
     xc0 = autopilot.xc0 if ctrl is not None else []
     s0 = S_layout.pack(x=x0, fins=fins, captured=x0, visible=x0, xc=xc0, cmd=fins, pending=fins)
     if ctrl is not None:
-        S, _, done = loop.run(s0, seq, fixed)
+        S, _, done = yield LoopCall(loop, lane_loop(ctrl, autopilot.n_state, len(gains)), s0, seq, fixed)
     else:
         S = np.zeros((n, len(s0)))
         s = s0

@@ -52,7 +52,7 @@ try:
 except ImportError:  # pragma: no cover - Windows: no advisory locks
     fcntl = None
 
-__all__ = ["OPTIMISE", "REWRITES", "Loop", "cache_dir", "compiler_available", "generates_c"]
+__all__ = ["OPTIMISE", "REWRITES", "Loop", "cache_dir", "compiler_available", "generates_c", "generate_c", "load_library"]
 
 _DRIVER = r"""
 #include <math.h>
@@ -239,34 +239,41 @@ def generates_c(f: ca.Function) -> bool:
     return all(generates_c(f.get_function(name)) for name in f.get_function())
 
 
-def _generate(body: ca.Function, rewrites: tuple = ()) -> str:
-    """C source of a loop body (casadi's code generator), each of ``rewrites`` applied to it, followed by the driver."""
+def generate_c(functions, rewrites: tuple = ()) -> str:
+    """C source of casadi functions (one code generator, named as they are), each of ``rewrites`` applied to it."""
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("remus_loop.c", {"with_header": False, "casadi_int": "long long int"})
-        cg.add(body)
+        for f in functions:
+            cg.add(f)
         cwd = os.getcwd()
         try:
             os.chdir(tmp)
             cg.generate()
         finally:
             os.chdir(cwd)
-        # a body that calls functions (MX) needs argument and result arrays beyond its own ports
-        sizes = f"#define REMUS_LOOP_SZ_ARG {max(body.sz_arg(), 3)}\n#define REMUS_LOOP_SZ_RES {max(body.sz_res(), 2)}\n"
         source = (Path(tmp) / "remus_loop.c").read_text()
-        for rewrite in rewrites:
-            source = rewrite(source)
-        return source + sizes + _DRIVER
+    for rewrite in rewrites:
+        source = rewrite(source)
+    return source
+
+
+def _generate(body: ca.Function, rewrites: tuple = ()) -> str:
+    """C source of a loop body (casadi's code generator), each of ``rewrites`` applied to it, followed by the driver."""
+    # a body that calls functions (MX) needs argument and result arrays beyond its own ports
+    sizes = f"#define REMUS_LOOP_SZ_ARG {max(body.sz_arg(), 3)}\n#define REMUS_LOOP_SZ_RES {max(body.sz_res(), 2)}\n"
+    return generate_c([body], rewrites) + sizes + _DRIVER
 
 
 def _check_path(lib: Path) -> Path:
     return lib.with_name(lib.name + ".sha256")
 
 
-def _load(source: str, cc: str, optimise: tuple[str, ...]) -> ctypes.CDLL:
+def load_library(source: str, cc: str, optimise: tuple[str, ...], symbols: tuple[str, ...] = ("remus_loop", "remus_loop_work")):
     """The compiled library of ``source``: taken from the cache if intact, else (re)built, then loaded.
 
     Everything happens under a lock on the entry, so processes compiling the same
-    loop at once wait for one another instead of racing.
+    loop at once wait for one another instead of racing. A library that lacks one of
+    ``symbols`` is rebuilt once.
     """
     digest = hashlib.sha256((source + ca.__version__ + _FORMAT + " ".join(optimise)).encode()).hexdigest()[:20]
     folder = _library_folder()
@@ -280,7 +287,8 @@ def _load(source: str, cc: str, optimise: tuple[str, ...]) -> ctypes.CDLL:
                 _compile(source, cc, target, optimise)
             lib = ctypes.CDLL(str(target))
             try:
-                lib.remus_loop, lib.remus_loop_work  # noqa: B018 - the symbols the driver needs
+                for name in symbols:
+                    getattr(lib, name)  # the symbols the driver needs
                 return lib
             except AttributeError:
                 if attempt == 2:
@@ -320,7 +328,7 @@ class Loop:
             sym = body.sx_in() if body.is_a("SXFunction") else body.mx_in()
             renamed = ca.Function("remus_loop_body", sym, body.call(sym))
             try:
-                lib = _load(_generate(renamed, REWRITES if rewrites is None else tuple(rewrites)), cc, tuple(optimise))
+                lib = load_library(_generate(renamed, REWRITES if rewrites is None else tuple(rewrites)), cc, tuple(optimise))
                 lib.remus_loop.restype = ctypes.c_int
                 szw, sziw = ctypes.c_longlong(0), ctypes.c_longlong(0)
                 lib.remus_loop_work(ctypes.byref(szw), ctypes.byref(sziw))

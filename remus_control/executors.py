@@ -19,9 +19,10 @@ from concurrent.futures import Executor
 from functools import lru_cache
 from pathlib import Path
 
-from .campaign import fly
+from .campaign import fly_many
 from .designs import load_design
 from .errors import ArgumentError, DesignError, UsageError
+from .lanes import lane_width
 from .scenarios import MonteCarlo
 
 __all__ = ["run_campaign", "iter_campaign", "process_pool", "flown_autopilot"]
@@ -50,7 +51,7 @@ def _run_chunk(path: str, digest: str, source, start: int, stop: int) -> list[di
     """Fly runs ``start..stop-1`` of ``source`` (a :class:`MonteCarlo` or the chunk's own scenarios)."""
     design, ap = _worker_design(path, digest)
     scenarios = source.draw(design, start, stop) if isinstance(source, MonteCarlo) else source
-    return [fly(design, ap, sc) for sc in scenarios]
+    return fly_many(design, ap, scenarios)
 
 
 def _tasks(path: str, digest: str, source, size: int):
@@ -160,6 +161,8 @@ def iter_campaign(
     n = len(scenarios)
     workers = jobs
     size = chunk or max(1, min(64, math.ceil(n / (workers * 4))))
+    if chunk is None and (width := lane_width()) > 1:
+        size = math.ceil(size / width) * width  # whole lane calls (remus_control.lanes)
     tasks = _tasks(path, digest, scenarios, size)
     window = 2 * workers + 2
     bar = tqdm(total=n, desc=f"verify {design.name}", unit="run", disable=not progress)
@@ -185,7 +188,7 @@ def iter_campaign(
         elif workers > 1:
             from .closedloop import prepare
 
-            prepare(_worker_design(path, digest)[1])  # forked workers inherit the compiled loop
+            prepare(_worker_design(path, digest)[1], lanes=True)  # forked workers inherit the compiled loops
             pool = process_pool(workers)
             try:
                 submit = lambda task: pool.apply_async(_run_chunk, task)  # noqa: E731

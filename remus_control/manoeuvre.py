@@ -14,10 +14,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .actuators import Actuator, Environment
-from .closedloop import Reference, simulate_closed_loop
+from .closedloop import Reference, closed_loop_flight
 from .designs import Design
 from .errors import TrimError
 from .formatting import format_value
+from .lanes import drive
 from .loops import FIN_NAMES, LOOPS
 from .metrics import loop_metrics
 from .model import INPUT_INDEX, STATE_INDEX
@@ -33,6 +34,7 @@ __all__ = [
     "RESERVE_METRIC",
     "FLOWN_SPEED_METRIC",
     "run_manoeuvre",
+    "manoeuvre_flight",
     "design_margins",
     "check_design",
     "loop_autopilot",
@@ -145,6 +147,49 @@ def run_manoeuvre(
         less, the faster one it flies instead (its thrust from t = 0; the start is still the
         trim at the commanded speed).
     """
+    return drive(
+        manoeuvre_flight(
+            design,
+            autopilot=autopilot,
+            vehicle=vehicle,
+            depth_step=depth_step,
+            heading_step=heading_step,
+            initial_heading=initial_heading,
+            duration=duration,
+            speed=speed,
+            x0_offset=x0_offset,
+            fin_offset=fin_offset,
+            actuator=actuator,
+            sensors=sensors,
+            environment=environment,
+            delay=delay,
+            speed_profile=speed_profile,
+            closest_trim=closest_trim,
+        )
+    )
+
+
+def manoeuvre_flight(
+    design: Design,
+    *,
+    autopilot=None,
+    vehicle: Vehicle | None = None,
+    depth_step: float | None = None,
+    heading_step: float | None = None,
+    initial_heading: float | None = None,
+    duration: float | None = None,
+    speed: float | None = None,
+    x0_offset=None,
+    fin_offset=(0.0, 0.0),
+    actuator: Actuator | None = None,
+    sensors: SensorSuite | None = None,
+    environment: Environment | None = None,
+    delay: float | None = None,
+    speed_profile=None,
+    closest_trim: bool = True,
+):
+    """:func:`run_manoeuvre` as a flight generator (:func:`~remus_control.closedloop.closed_loop_flight`): it yields
+    its compiled loop's call, is sent the result and returns the :class:`RunResult`."""
     plant = vehicle or design.vehicle()
     ap = autopilot or design.build_flown()
     m = design.manoeuvre
@@ -186,7 +231,7 @@ def run_manoeuvre(
     if floor > fly_speed:
         speed_profile = tuple((t, max(float(s), floor)) for t, s in speed_profile) if speed_profile else ((0.0, floor),)
     ref = Reference(start.x[z] + dz, psi0 + dpsi)
-    traj = simulate_closed_loop(
+    traj = yield from closed_loop_flight(
         plant,
         ap,
         x0,

@@ -180,7 +180,7 @@ def tune(
     refine : int
         Nonlinear evaluations of the Nelder-Mead refinement from the best of them.
     """
-    from .campaign import MARGIN_SETS, fly, margin_rows
+    from .campaign import MARGIN_SETS, fly_many, margin_rows
     from .scenarios import MonteCarlo, scenario_set
 
     design = load_design(design_file)
@@ -252,7 +252,7 @@ def tune(
         """Nominal figures, failed requirements, and a cost: objective + weighted violations."""
         ap = d.build_flown()  # judged as it flies: with its companion holding the other axis
         judged = MonteCarlo(monte_carlo, seed).draw(d, 0, monte_carlo) if monte_carlo else scenario_set(d, scenarios)
-        results = [fly(d, ap, sc) for sc in [*([] if not monte_carlo else scenario_set(d, "nominal")), *judged]]
+        results = fly_many(d, ap, [*([] if not monte_carlo else scenario_set(d, "nominal")), *judged])
         margins = margin_rows(d, ap, d.envelope_speeds() if scenarios in MARGIN_SETS and not monte_carlo else None)
         nominal = results[0]["metrics"]
         failed = [r["requirement"] for res in results for r in res["rows"] if not r["passed"]]

@@ -190,7 +190,7 @@ def worst_case(
     if pool is not None:
         from .closedloop import prepare
 
-        prepare(ap)  # forked workers inherit the compiled loop
+        prepare(ap, lanes=True)  # forked workers inherit the compiled loops
     try:
         res = differential_evolution(
             _objective,

@@ -74,12 +74,18 @@ def test_monte_carlo_same_seed_same_results_and_jobs_agree():
 def test_campaign_results_stream_without_flying_ahead(monkeypatch):
     """iter_campaign yields runs as they finish: taking 3 results of a 100,000-run campaign flies one chunk,
     not the campaign (what keeps a million-run campaign's memory flat)."""
+    import remus_control.campaign as campaign
     import remus_control.executors as ex
     from remus_control.scenarios import MonteCarlo
 
     flown = []
-    real = ex.fly
-    monkeypatch.setattr(ex, "fly", lambda d, ap, sc: flown.append(1) or real(d, ap, sc))
+    real = campaign.fly_flight
+
+    def counted(d, ap, sc):
+        flown.append(1)
+        return (yield from real(d, ap, sc))
+
+    monkeypatch.setattr(campaign, "fly_flight", counted)
     it = ex.iter_campaign(HEADING_LQR, MonteCarlo(100_000, 0), jobs=1)
     first = [next(it) for _ in range(3)]
     it.close()

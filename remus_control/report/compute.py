@@ -8,7 +8,7 @@ import numpy as np
 import scipy
 
 from ..analysis import closed_loop_linear, frequency_response, margins_from_response, minimal_poles, transmission_zeros
-from ..campaign import fly
+from ..campaign import fly_many
 from ..designs import Design
 from ..errors import DesignError, TrimError
 from ..fileio import json_ready
@@ -258,38 +258,38 @@ def envelope_figures(design: Design, vehicle, ap, flown) -> list[dict]:
     and the nonlinear manoeuvre's figures, or INFEASIBLE with the fin that trim would need."""
     own = flown if len(design.loops) == 1 else ap  # the loops it flies: a single-loop design's with its companion
     z = own.trim.x[LOOPS["depth"].tracked_index]
-    out = []
-    for speed in design.envelope_speeds():
+    speeds = design.envelope_speeds()
+    out, trims = [None] * len(speeds), {}
+    for i, speed in enumerate(speeds):
         try:
-            tp = trim(vehicle, speed, depth=z)
+            trims[i] = trim(vehicle, speed, depth=z)
         except TrimError as exc:
-            out.append({"speed_m_s": speed, "status": "INFEASIBLE", "error": f"no admissible trim: {exc.detail}"})
-            continue
+            out[i] = {"speed_m_s": speed, "status": "INFEASIBLE", "error": f"no admissible trim: {exc.detail}"}
+    runs = fly_many(design, flown, [Scenario(f"speed {speeds[i]:g} m/s", "envelope", speed=speeds[i]) for i in trims])
+    for (i, tp), run in zip(trims.items(), runs):
+        speed = speeds[i]
         margins = design_margins(design, own, plant_trim=tp).worst
-        run = fly(design, flown, Scenario(f"speed {speed:g} m/s", "envelope", speed=speed))
         margin_failed = [
             r["requirement"] for r in check_requirements(margin_requirements(design.requirements), margins) if not r["passed"]
         ]
         status = "FAIL" if margin_failed and run["status"] == "PASS" else run["status"]
-        out.append(
-            {
-                "speed_m_s": speed,
-                "status": status,
-                "error": run["error"],
-                "delta_s_trim_deg": float(np.degrees(tp.u[0])),
-                "margins": {k: margins[k] for k in ("gain_margin_db", "phase_margin_deg", "delay_margin_s") if k in margins},
-                "metrics": run["metrics"],
-                "failed": [r["requirement"] for r in run["rows"] if not r["passed"]] + margin_failed,
-            }
-        )
+        out[i] = {
+            "speed_m_s": speed,
+            "status": status,
+            "error": run["error"],
+            "delta_s_trim_deg": float(np.degrees(tp.u[0])),
+            "margins": {k: margins[k] for k in ("gain_margin_db", "phase_margin_deg", "delay_margin_s") if k in margins},
+            "metrics": run["metrics"],
+            "failed": [r["requirement"] for r in run["rows"] if not r["passed"]] + margin_failed,
+        }
     return out
 
 
 def steps_verdict(design: Design, flown) -> dict:
     """The ``steps`` scenario set flown as ``verify`` flies it: per step, its status and what failed."""
     rows = []
-    for sc in scenario_set(design, "steps"):
-        r = fly(design, flown, sc)
+    scenarios = scenario_set(design, "steps")
+    for sc, r in zip(scenarios, fly_many(design, flown, scenarios)):
         rows.append(
             {"scenario": sc.name, "status": r["status"], "failed": [x["requirement"] for x in r["rows"] if not x["passed"]]}
         )
