@@ -46,7 +46,7 @@ import numpy as np
 
 from .codegen import OPTIMISE, Loop, compiler_available, generate_c, load_library
 
-__all__ = ["lane_width", "LaneLoop", "LoopCall", "drive", "drive_many", "lanes_enabled", "vector_lanes"]
+__all__ = ["lane_width", "step_library", "LaneLoop", "LoopCall", "drive", "drive_many", "lanes_enabled", "vector_lanes"]
 
 
 @lru_cache(maxsize=1)
@@ -74,7 +74,7 @@ _ASSIGNMENT = re.compile(r"(a\d+)=(.+);")
 
 
 def vector_lanes(source: str, name: str, width: int) -> str | None:
-    """``source`` with ``{name}_lanes(arg, res)`` appended: SX function ``name`` over ``width`` runs at once.
+    """``source`` with ``void {name}_lanes(arg, res)`` appended: SX function ``name`` over ``width`` runs at once.
 
     ``arg[i * width + j]`` and ``res[i * width + j]`` are input and output ``i`` of run ``j``
     (never null). None when ``name`` is not a straight-line SX function of casadi's code
@@ -119,7 +119,7 @@ def vector_lanes(source: str, name: str, width: int) -> str | None:
         source
         + f"\ntypedef double {vec} __attribute__((vector_size({8 * width})));\n"
         + ('__attribute__((target("avx2"))) ' if width == 4 else "")  # AVX2's 4 doubles; no FMA
-        + f"static void {name}_lanes(const casadi_real** arg, casadi_real** res) {{\n"
+        + f"void {name}_lanes(const casadi_real** arg, casadi_real** res) {{\n"
         + "\n".join(out)
         + "\n}\n"
     )
@@ -130,11 +130,14 @@ _DRIVER = r"""
 #include <stddef.h>
 #include <string.h>
 
-/* n plant steps of REMUS_WIDTH runs side by side: run j's state s0[j], its per-step inputs
-   seq[j] (n rows), its fixed inputs fixed[j], its states after each step s_out[j] (n rows).
-   done[j]: steps completed (n, or k < n when its state became non-finite at step k; its
-   rows after k are zeroed). Returns 0, or -1 - k when a pre-step failed at step k. */
-int remus_lanes(int n, const double** s0, const double** seq, const double** fixed, double** s_out,
+/* n plant steps of REMUS_WIDTH runs side by side, the plant steps by step() (a vectorised
+   step's library): run j's state s0[j], its per-step inputs seq[j] (n rows), its fixed
+   inputs fixed[j], its states after each step s_out[j] (n rows). done[j]: steps completed
+   (n, or k < n when its state became non-finite at step k; its rows after k are zeroed).
+   Returns 0, or -1 - k when a pre-step failed at step k. */
+typedef void (*remus_lane_step_t)(const double** arg, double** res);
+
+int remus_lanes(remus_lane_step_t step, int n, const double** s0, const double** seq, const double** fixed, double** s_out,
                 double* w, casadi_int* iw, int* done) {
   const double* arg[REMUS_PRE_SZ_ARG];
   double* res[REMUS_PRE_SZ_RES];
@@ -158,7 +161,7 @@ int remus_lanes(int n, const double** s0, const double** seq, const double** fix
       sarg[5 * REMUS_WIDTH + j] = fixed[j] + REMUS_DT;
       sres[j] = row;
     }
-    remus_lane_step_lanes(sarg, sres);
+    step(sarg, sres);
     for (int j = 0; j < REMUS_WIDTH; ++j) {
       double* row = s_out[j] + (size_t)k * REMUS_NS;
       if (done[j] == n)
@@ -183,6 +186,28 @@ int remus_lanes_work(casadi_int* sz_w, casadi_int* sz_iw) {
 def lanes_enabled() -> bool:
     """False when ``REMUS_CONTROL_NO_LANES`` is set to anything but ``0`` or empty: every run then goes on its own."""
     return os.environ.get("REMUS_CONTROL_NO_LANES", "") in ("", "0")
+
+
+_STEPS: dict = {}
+
+
+def step_library(step: ca.Function, width: int, optimise: tuple[str, ...]) -> ctypes.CDLL | None:
+    """The compiled library of SX function ``step`` vectorised over ``width`` runs (``remus_lane_step_lanes``).
+
+    One per step, width and flags, shared by every body that steps the same plant: the RK4
+    step is compiled once per machine, not once per autopilot. None when it cannot be
+    vectorised or compiled.
+    """
+    key = (step, width, optimise)
+    if key not in _STEPS:
+        cc = compiler_available()
+        named = ca.Function("remus_lane_step", step.sx_in(), step.call(step.sx_in()))
+        source = vector_lanes(generate_c([named]), "remus_lane_step", width) if cc is not None else None
+        try:
+            _STEPS[key] = None if source is None else load_library(source, cc, optimise, symbols=("remus_lane_step_lanes",))
+        except (OSError, subprocess.CalledProcessError):
+            _STEPS[key] = None
+    return _STEPS[key]
 
 
 class LaneLoop:
@@ -223,12 +248,12 @@ class LaneLoop:
         self.nx, self.nu = step.size1_out(0), step.size1_in(1)
         self.ns = self.nx + pre.size1_out(2)
         self.nq, self.nf = pre.size1_in(1), pre.size1_in(2)
+        self._step = step_library(step, self.width, self._optimise)
+        if self._step is None:
+            return
         sym = pre.mx_in() if pre.is_a("MXFunction") else pre.sx_in()
         pre = ca.Function("remus_lane_pre", sym, pre.call(sym))
-        step = ca.Function("remus_lane_step", step.sx_in(), step.call(step.sx_in()))
-        source = vector_lanes(generate_c([pre, step]), "remus_lane_step", self.width)
-        if source is None:
-            return
+        source = generate_c([pre])
         defines = {
             "REMUS_WIDTH": self.width,
             "REMUS_NX": self.nx,
@@ -251,6 +276,7 @@ class LaneLoop:
         lib.remus_lanes_work(ctypes.byref(szw), ctypes.byref(sziw))
         self._w = np.zeros(max(int(szw.value), 1))
         self._iw = np.zeros(max(int(sziw.value), 1), dtype=np.int64)
+        self._step_address = ctypes.c_void_p(ctypes.cast(self._step.remus_lane_step_lanes, ctypes.c_void_p).value)
         self._lib = lib
 
     @property
@@ -279,6 +305,7 @@ class LaneLoop:
         pointers = ctypes.c_void_p * self.width
         done = (ctypes.c_int * self.width)()
         status = self._lib.remus_lanes(
+            self._step_address,
             ctypes.c_int(n),
             pointers(*(a.ctypes.data for a in s0)),
             pointers(*(a.ctypes.data for a in seq)),
@@ -345,7 +372,7 @@ def drive(flight: Generator):
 def drive_many(flights: Iterable[Generator]) -> list:
     """The return values of ``flights``, in order; their loop calls of one lane loop run ``width`` at a time.
 
-    A few flights are in progress at once (at most 8 wait for partners; then the
+    A few flights are in progress at once (at most 12 wait for partners; then the
     oldest runs on its own), so memory does not grow with the number of flights. An exception
     from a flight goes on at once, as from a loop over them.
     """
@@ -367,7 +394,8 @@ def drive_many(flights: Iterable[Generator]) -> list:
         lanes = call.lanes if use_lanes and call.lanes is not None and call.lanes.is_compiled else None
         group = [w for w in waiting if lanes is not None and w[2].lanes is lanes]
         if lanes is not None and (len(group) >= lanes.width or (force and len(group) >= 2)):
-            group = group[: lanes.width]
+            # the oldest with the runs closest to it in length: the shortest sets the steps flown side by side
+            group = [group[0], *sorted(group[1:], key=lambda w: abs(len(w[2].seq) - len(call.seq)))[: lanes.width - 1]]
             outs = [(out, None) for out in lanes.run([w[2] for w in group])]
         elif lanes is not None and not force:
             return False
@@ -383,7 +411,7 @@ def drive_many(flights: Iterable[Generator]) -> list:
     for i, flight in enumerate(flights):
         count += 1
         advance(i, flight, None)
-        while waiting and run_first(force=len(waiting) > 8):
+        while waiting and run_first(force=len(waiting) > 12):
             pass
     while waiting:
         run_first(force=True)
