@@ -190,7 +190,7 @@ def worst_case(
     if pool is not None:
         from .closedloop import prepare
 
-        prepare(ap, lanes=True)  # forked workers inherit the compiled loops
+        prepare(ap)  # forked workers inherit the compiled loop (each flies one candidate at a time: no lanes)
     try:
         res = differential_evolution(
             _objective,
