@@ -29,7 +29,7 @@ from .actuators import ACTUATOR, Actuator, Environment, fin_servo
 from .arguments import number, vector
 from .codegen import Loop, generates_c
 from .errors import ArgumentError, SimulationError
-from .lanes import LaneLoop, LoopCall, drive
+from .lanes import LaneLoop, LoopCall, driven
 from .layout import Layout
 from .loops import FIN_NAMES, REFERENCE_NAMES
 from .model import INPUT_INDEX, INPUT_NAMES, NPARAM, STATE_NAMES, model_parameters
@@ -255,7 +255,7 @@ def prepare(autopilot, lanes: bool = False) -> Loop:
     return _loop(ctrl, autopilot.n_state if ctrl is not None else 0, len(autopilot.gains) if ctrl is not None else 0)
 
 
-def simulate_closed_loop(
+def closed_loop_flight(
     vehicle: Vehicle,
     autopilot,
     x0,
@@ -270,8 +270,13 @@ def simulate_closed_loop(
     fins0=None,
     theta_limit: float = THETA_LIMIT,
     delay: float = 0.0,
-) -> Trajectory:
-    """Fly the nonlinear 6-DOF model under an autopilot.
+):
+    """Fly the nonlinear 6-DOF model under an autopilot, as a flight generator.
+
+    It yields its compiled loop's :class:`~remus_control.lanes.LoopCall` (none when the
+    autopilot is stepped from Python), is sent the call's result and returns the
+    :class:`Trajectory` (:func:`~remus_control.lanes.drive`; :func:`~remus_control.lanes.drive_many`
+    flies many, their loops side by side). :func:`simulate_closed_loop` flies it to its end.
 
     Parameters
     ----------
@@ -307,47 +312,7 @@ def simulate_closed_loop(
     Returns
     -------
     Trajectory
-        With ``extra`` signals ``delta_s_cmd, delta_r_cmd, z_ref, psi_ref``.
-    """
-    return drive(
-        closed_loop_flight(
-            vehicle,
-            autopilot,
-            x0,
-            t_final,
-            reference,
-            dt=dt,
-            actuator=actuator,
-            sensors=sensors,
-            environment=environment,
-            thrust=thrust,
-            fins0=fins0,
-            theta_limit=theta_limit,
-            delay=delay,
-        )
-    )
-
-
-def closed_loop_flight(
-    vehicle: Vehicle,
-    autopilot,
-    x0,
-    t_final: float,
-    reference: Reference,
-    *,
-    dt: float = 0.01,
-    actuator: Actuator | None = None,
-    sensors: SensorSuite | None = None,
-    environment: Environment | None = None,
-    thrust: tuple | None = None,
-    fins0=None,
-    theta_limit: float = THETA_LIMIT,
-    delay: float = 0.0,
-):
-    """:func:`simulate_closed_loop` as a flight: a generator that yields its compiled loop's
-    :class:`~remus_control.lanes.LoopCall` (none when the autopilot is stepped from Python),
-    is sent the call's result, and returns the :class:`Trajectory`
-    (:func:`~remus_control.lanes.drive`, :func:`~remus_control.lanes.drive_many`).
+        (The flight's return value.) With ``extra`` signals ``delta_s_cmd, delta_r_cmd, z_ref, psi_ref``.
     """
     x0 = vector(x0, "x0", (NX,))
     t_final = number(t_final, "t_final", 0.0, 1e6, open_low=True)
@@ -430,3 +395,6 @@ def closed_loop_flight(
     extra.update({f"{f}_servo": fin_hist[:, k] for k, f in enumerate(FIN_NAMES)})
     check_trajectory(t, x, theta_limit)
     return Trajectory(t=t, x=x, u=u, vehicle=vehicle.name, extra=extra)
+
+
+simulate_closed_loop = driven(closed_loop_flight, "simulate_closed_loop", "Fly the nonlinear 6-DOF model under an autopilot.")

@@ -33,6 +33,7 @@ flight, before and after its loop, is the same either way.
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 import platform
 import re
@@ -46,7 +47,7 @@ import numpy as np
 
 from .codegen import OPTIMISE, Loop, compiler_available, generate_c, load_library
 
-__all__ = ["lane_width", "step_library", "LaneLoop", "LoopCall", "drive", "drive_many", "lanes_enabled", "vector_lanes"]
+__all__ = ["driven", "lane_width", "step_library", "LaneLoop", "LoopCall", "drive", "drive_many", "lanes_enabled", "vector_lanes"]
 
 
 @lru_cache(maxsize=1)
@@ -357,6 +358,25 @@ def _run_alone(call: LoopCall):
         return call.run(), None
     except Exception as exc:  # noqa: BLE001 - handed to the flight, which raises or handles it
         return None, exc
+
+
+def driven(flight, name: str, summary: str):
+    """The function that flies ``flight(*args, **kwargs)`` to its end (:func:`drive`) and returns its value.
+
+    Its signature is ``flight``'s; its docstring is ``summary`` followed by ``flight``'s from its
+    ``Parameters`` section on, so the two never drift apart.
+    """
+
+    @functools.wraps(flight)
+    def run(*args, **kwargs):
+        return drive(flight(*args, **kwargs))
+
+    run.__name__ = run.__qualname__ = name
+    doc = flight.__doc__ or ""
+    at = doc.find("Parameters\n")
+    start = doc.rfind("\n", 0, at) + 1 if at >= 0 else len(doc)
+    run.__doc__ = summary + ("\n\n" + doc[start:] if at >= 0 else "")
+    return run
 
 
 def drive(flight: Generator):

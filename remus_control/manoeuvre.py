@@ -18,7 +18,7 @@ from .closedloop import Reference, closed_loop_flight
 from .designs import Design
 from .errors import TrimError
 from .formatting import format_value
-from .lanes import drive
+from .lanes import driven
 from .loops import FIN_NAMES, LOOPS
 from .metrics import loop_metrics
 from .model import INPUT_INDEX, STATE_INDEX
@@ -79,7 +79,7 @@ RESERVE_METRIC = "trim_fin_reserve_deg"
 FLOWN_SPEED_METRIC = "flown_speed_m_s"
 
 
-def run_manoeuvre(
+def manoeuvre_flight(
     design: Design,
     *,
     autopilot=None,
@@ -97,8 +97,11 @@ def run_manoeuvre(
     delay: float | None = None,
     speed_profile=None,
     closest_trim: bool = True,
-) -> RunResult:
-    """Fly the design's step manoeuvre (or a variation) on the full nonlinear model.
+):
+    """Fly the design's step manoeuvre (or a variation) on the full nonlinear model, as a flight generator.
+
+    It yields its compiled loop's call (:func:`~remus_control.closedloop.closed_loop_flight`), is
+    sent the result and returns the :class:`RunResult`; :func:`run_manoeuvre` flies it to its end.
 
     Parameters
     ----------
@@ -147,49 +150,6 @@ def run_manoeuvre(
         less, the faster one it flies instead (its thrust from t = 0; the start is still the
         trim at the commanded speed).
     """
-    return drive(
-        manoeuvre_flight(
-            design,
-            autopilot=autopilot,
-            vehicle=vehicle,
-            depth_step=depth_step,
-            heading_step=heading_step,
-            initial_heading=initial_heading,
-            duration=duration,
-            speed=speed,
-            x0_offset=x0_offset,
-            fin_offset=fin_offset,
-            actuator=actuator,
-            sensors=sensors,
-            environment=environment,
-            delay=delay,
-            speed_profile=speed_profile,
-            closest_trim=closest_trim,
-        )
-    )
-
-
-def manoeuvre_flight(
-    design: Design,
-    *,
-    autopilot=None,
-    vehicle: Vehicle | None = None,
-    depth_step: float | None = None,
-    heading_step: float | None = None,
-    initial_heading: float | None = None,
-    duration: float | None = None,
-    speed: float | None = None,
-    x0_offset=None,
-    fin_offset=(0.0, 0.0),
-    actuator: Actuator | None = None,
-    sensors: SensorSuite | None = None,
-    environment: Environment | None = None,
-    delay: float | None = None,
-    speed_profile=None,
-    closest_trim: bool = True,
-):
-    """:func:`run_manoeuvre` as a flight generator (:func:`~remus_control.closedloop.closed_loop_flight`): it yields
-    its compiled loop's call, is sent the result and returns the :class:`RunResult`."""
     plant = vehicle or design.vehicle()
     ap = autopilot or design.build_flown()
     m = design.manoeuvre
@@ -263,6 +223,11 @@ def manoeuvre_flight(
     metrics[RESERVE_METRIC] = math.degrees(reserve)
     metrics[FLOWN_SPEED_METRIC] = min(float(v) for _, v in speed_profile) if speed_profile else float(fly_speed)
     return RunResult(design, traj, metrics, ap, plant, dz, dpsi, {"trim": start, "actuator": act})
+
+
+run_manoeuvre = driven(
+    manoeuvre_flight, "run_manoeuvre", "Fly the design's step manoeuvre (or a variation) on the full nonlinear model."
+)
 
 
 def design_margins(
