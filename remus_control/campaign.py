@@ -27,8 +27,8 @@ from .actuators import Actuator, Environment
 from .designs import Design
 from .errors import RemusControlError, TrimError
 from .fileio import json_ready
+from .flights import drive, drive_many
 from .formatting import format_value
-from .lanes import drive, drive_many
 from .loops import LOOPS
 from .manoeuvre import FLOWN_SPEED_METRIC, RESERVE_METRIC, design_margins, flies_both_loops, manoeuvre_flight
 from .requirements import check_requirements, margin_requirements, scale_requirements, slack, wilson

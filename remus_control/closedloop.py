@@ -29,7 +29,8 @@ from .actuators import ACTUATOR, Actuator, Environment, fin_servo
 from .arguments import number, vector
 from .codegen import Loop, generates_c
 from .errors import ArgumentError, SimulationError
-from .lanes import LaneLoop, LoopCall, driven
+from .flights import LoopCall, driven
+from .lanes import LaneLoop, LaneParts
 from .layout import Layout
 from .loops import FIN_NAMES, REFERENCE_NAMES
 from .model import INPUT_INDEX, INPUT_NAMES, NPARAM, STATE_NAMES, model_parameters
@@ -135,32 +136,10 @@ def plant_inputs(fins, offset, f: dict):
     return ca.vertcat(*[fins[FIN_NAMES.index(n)] + offset[FIN_NAMES.index(n)] if n in FIN_NAMES else f[n] for n in INPUT_NAMES])
 
 
-def loop_body(ctrl: ca.Function | None, nc: int, ng: int, every_step: bool = False, split: bool = False) -> ca.Function:
-    """Loop body of one plant step; ``ctrl=None``: the command comes in from outside.
-
-    With a controller the body is an MX graph and the controller runs only at a sample
-    instant (a short-circuiting ``if_else``). ``every_step=True`` builds the SX body of the
-    previous release instead, which evaluated an SX controller at every plant step and kept
-    the sample's (same trajectories bit for bit; ``benchmarks/bench_closed_loop.py --bodies``
-    times the two). ``split=True``: the body without its plant step, ``(s, seq, fixed) -> (u0, u1,
-    rest)``: the plant's inputs at the step's start and end and the carried state after the
-    plant's (``s_next = [x_next; rest]``).
-    """
-    S, F = state_layout(nc), fixed_layout(ng)
-    kind = ca.SX if ctrl is None or (every_step and ctrl.is_a("SXFunction")) else ca.MX
-    s, seq, fixed = kind.sym("s", S.size), kind.sym("seq", SEQ.size), kind.sym("fixed", F.size)
-    st, q, f = S.split(s), SEQ.split(seq), F.split(fixed)
-    x, fins, xc, cmd, pending = st["x"], st["fins"], st["xc"], st["cmd"], st["pending"]
-    captured, visible = measure_function()(st["captured"], st["visible"], x, q["capture"], q["release"], q["noise"])
-    sample = q["sample"] > SAMPLE_THRESHOLD
-    if ctrl is not None and kind is ca.MX:
-        stepped = ca.if_else(sample, ca.vertcat(*ctrl(xc, visible, q["ref"], f["gains"])), ca.vertcat(xc, cmd), True)
-        xc_next, cmd_new = stepped[:nc], stepped[nc:]
-    elif ctrl is not None:
-        xc_new, cmd_new = ctrl(xc, visible, q["ref"], f["gains"])
-        xc_next = ca.if_else(sample, xc_new, xc)
-    else:
-        xc_next, cmd_new = xc, q["command"]
+def _after_control(st: dict, q: dict, f: dict, sample, xc_next, cmd_new, captured, visible):
+    """The body after the autopilot's sample: the command in effect, the servos, the plant's inputs and the rest of
+    the carried state (``(u0, u1, rest)``, ``s_next = [x_next; rest]``), in SX or MX alike."""
+    fins, cmd, pending = st["fins"], st["cmd"], st["pending"]
     # no computation delay: a sample's command takes effect at once; with one, it waits in
     # ``pending`` until the apply instant (which reads the previous sample's command first)
     immediate = ca.if_else(sample, cmd_new, cmd)
@@ -172,13 +151,72 @@ def loop_body(ctrl: ca.Function | None, nc: int, ng: int, every_step: bool = Fal
     prop = {"X_prop": q["X_prop"], "K_prop": f["K_prop"]}  # thrust held over the step (a speed change steps it)
     u0 = plant_inputs(fins, off, prop)
     u1 = plant_inputs(fins_next, off, prop)
-    rest = ca.vertcat(fins_next, captured, visible, xc_next, cmd_next, pending_next)
-    name = f"remus_cl{'_sx' if every_step else ''}_{ctrl.name() if ctrl is not None else 'external'}"
-    if split:  # the body up to the plant step, for runs side by side (remus_control.lanes)
-        return ca.Function(f"{name}_pre", [s, seq, fixed], [u0, u1, rest], ["s", "seq", "fixed"], ["u0", "u1", "rest"])
+    return u0, u1, ca.vertcat(fins_next, captured, visible, xc_next, cmd_next, pending_next)
+
+
+def loop_body(ctrl: ca.Function | None, nc: int, ng: int, every_step: bool = False) -> ca.Function:
+    """Loop body of one plant step; ``ctrl=None``: the command comes in from outside.
+
+    With a controller the body is an MX graph and the controller runs only at a sample
+    instant (a short-circuiting ``if_else``). ``every_step=True`` builds the SX body of the
+    previous release instead, which evaluated an SX controller at every plant step and kept
+    the sample's (same trajectories bit for bit; ``benchmarks/bench_closed_loop.py --bodies``
+    times the two).
+    """
+    S, F = state_layout(nc), fixed_layout(ng)
+    kind = ca.SX if ctrl is None or (every_step and ctrl.is_a("SXFunction")) else ca.MX
+    s, seq, fixed = kind.sym("s", S.size), kind.sym("seq", SEQ.size), kind.sym("fixed", F.size)
+    st, q, f = S.split(s), SEQ.split(seq), F.split(fixed)
+    x, xc, cmd = st["x"], st["xc"], st["cmd"]
+    captured, visible = measure_function()(st["captured"], st["visible"], x, q["capture"], q["release"], q["noise"])
+    sample = q["sample"] > SAMPLE_THRESHOLD
+    if ctrl is not None and kind is ca.MX:
+        stepped = ca.if_else(sample, ca.vertcat(*ctrl(xc, visible, q["ref"], f["gains"])), ca.vertcat(xc, cmd), True)
+        xc_next, cmd_new = stepped[:nc], stepped[nc:]
+    elif ctrl is not None:
+        xc_new, cmd_new = ctrl(xc, visible, q["ref"], f["gains"])
+        xc_next = ca.if_else(sample, xc_new, xc)
+    else:
+        xc_next, cmd_new = xc, q["command"]
+    u0, u1, rest = _after_control(st, q, f, sample, xc_next, cmd_new, captured, visible)
     x_next = rk4_step_function()(x, u0, u1, f["p"], f["current"], f["dt"])
     s_next = ca.vertcat(x_next, rest)
+    name = f"remus_cl{'_sx' if every_step else ''}_{ctrl.name() if ctrl is not None else 'external'}"
     return ca.Function(name, [s, seq, fixed], [s_next, kind(0, 1)], ["s", "seq", "fixed"], ["s_next", "y"])
+
+
+def lane_parts(ctrl: ca.Function, nc: int, ng: int) -> LaneParts:
+    """The closed-loop body of :func:`loop_body` in the parts :class:`~remus_control.lanes.LaneLoop` flies side by side.
+
+    The sensors (``sense``) and what follows the autopilot (``act``) are SX, vectorised over the
+    runs; the autopilot's step runs on its own for each run at its sample instants (its input
+    there is the body's: the state's ``xc``, the sensed ``visible``, the references, the
+    gains), and between them its state and command pass through, as the body's short-circuit
+    ``if_else`` does; the plant step is :func:`~remus_control.simulate.rk4_step_function`.
+    """
+    S, F = state_layout(nc), fixed_layout(ng)
+    s, seq, fixed = ca.SX.sym("s", S.size), ca.SX.sym("seq", SEQ.size), ca.SX.sym("fixed", F.size)
+    st, q, f = S.split(s), SEQ.split(seq), F.split(fixed)
+    captured, visible = measure_function()(st["captured"], st["visible"], st["x"], q["capture"], q["release"], q["noise"])
+    sense = ca.Function("remus_lane_sense", [s, seq, fixed], [ca.vertcat(captured, visible)])
+    cv, stepped = ca.SX.sym("cv", 2 * NX), ca.SX.sym("stepped", nc + NFIN)
+    sample = q["sample"] > SAMPLE_THRESHOLD
+    u0, u1, rest = _after_control(st, q, f, sample, stepped[:nc], stepped[nc:], cv[:NX], cv[NX:])
+    act = ca.Function("remus_lane_act", [s, seq, fixed, cv, stepped], [u0, u1, rest])
+    offsets = {
+        "REMUS_P": F.slice("p").start,
+        "REMUS_VC": F.slice("current").start,
+        "REMUS_DT": F.slice("dt").start,
+        "REMUS_GAINS": F.slice("gains").start,
+        "REMUS_XC": S.slice("xc").start,
+        "REMUS_CMD": S.slice("cmd").start,
+        "REMUS_SAMPLE": SEQ.index("sample"),
+        "REMUS_REF": SEQ.slice("ref").start,
+        "REMUS_NC": nc,
+        "REMUS_NCMD": NFIN,
+        "REMUS_SAMPLE_THRESHOLD": SAMPLE_THRESHOLD,
+    }
+    return LaneParts(sense, ctrl, act, rk4_step_function(), offsets)
 
 
 @cache
@@ -199,9 +237,7 @@ def lane_loop(ctrl: ca.Function, nc: int, ng: int) -> LaneLoop | None:
     """
     if not _expressions_only(ctrl):
         return None
-    F = fixed_layout(ng)
-    offsets = (F.slice("p").start, F.slice("current").start, F.slice("dt").start)
-    return LaneLoop(lambda: (loop_body(ctrl, nc, ng, split=True), rk4_step_function(), offsets))
+    return LaneLoop(lambda: lane_parts(ctrl, nc, ng))
 
 
 class SteppedFromPython:

@@ -1,53 +1,59 @@
-"""Several closed-loop runs in one compiled call, their plant steps side by side in SIMD lanes.
+"""Several closed-loop runs in one compiled call, side by side in SIMD lanes.
 
 A Monte Carlo campaign flies hundreds of runs of one loop body, and most of a compiled
 run is the RK4 plant step: straight-line casadi SX code, about 1,700 additions and
 multiplications in dependency chains, which one run at a time leaves the processor's
 vector units idle. A :class:`LaneLoop` advances ``width`` runs of the same body in
-lockstep:
+lockstep, each plant step in four parts (:class:`LaneParts`):
 
-- each run's *pre-step* (sensors, the sampled autopilot, the fin servos: the loop body
-  up to the plant's inputs) is casadi's generated C, called once per run;
-- the plant steps of all runs are one call of the RK4 step rewritten by
-  :func:`vector_lanes`: every work variable a GCC vector of ``width`` doubles, one per
-  run. Additions, subtractions, multiplications and divisions are made on the vectors:
-  IEEE 754 rounds each lane exactly as the scalar operation, so every lane holds the
-  same bits as the run flown alone. Every other operation (``sin``, ``cos``, ``tan``,
-  ``fabs``, comparisons, ``if_else``) is made lane by lane with the scalar code's own
-  call.
+- the sensors of all runs, vectorised;
+- each run's autopilot step at its sample instants, casadi's scalar C called once per run
+  (between samples its state and command pass through, as the loop body's short-circuit
+  ``if_else`` has them);
+- what follows the autopilot (the command in effect, the servos, the plant's inputs),
+  vectorised;
+- the RK4 plant steps of all runs, vectorised: one library shared by every autopilot.
+
+:func:`vector_lanes` rewrites casadi's generated C of an SX function so that every work
+variable is a GCC vector of ``width`` doubles, one run per lane. Additions, subtractions,
+multiplications and divisions are made on the vectors: IEEE 754 rounds each lane exactly
+as the scalar operation. Every other operation (``sin``, ``cos``, ``tan``, ``fabs``,
+``fmin``, ``fmax``, comparisons, ``if_else``) is made lane by lane with the scalar code's
+own call. So each run's states are the numbers of the run flown alone, and its bits but for
+two things no compiled loop fixes: which NaN an operation on two NaNs returns, and the sign
+of ``fmin``/``fmax`` of -0.0 and 0.0 (gcc takes both operations as commutative and glibc
+returns a tie's second operand, so that sign depends on how each library was compiled).
+Neither occurs in the shipped runs, which are compared bit for bit.
 
 The lanes are used on x86-64 only, where neither they nor the loop of one run can fuse a
 multiply and an add (no FMA without ``-mfma``, which neither is compiled with; other
 processors fuse, and might fuse differently in vector and scalar code). A lane is 4
-doubles where the processor has AVX2 (the vectorised step alone is compiled for it),
+doubles where the processor has AVX2 (the vectorised functions alone are compiled for it),
 otherwise SSE2's 2, the x86-64 baseline. A run whose state stops being finite is left
 to finish with the others and its rows after that step are zeroed, as
 :meth:`~remus_control.codegen.Loop.run` leaves them.
 
-Runs reach a lane loop as :class:`LoopCall` requests: a flight is a generator that yields
-its compiled loop's call and receives the result (:func:`drive` runs one,
-:func:`drive_many` runs many with their calls grouped into lanes). The Python of a
-flight, before and after its loop, is the same either way.
+Runs reach a lane loop as :class:`~remus_control.flights.LoopCall` requests of flights
+(:mod:`remus_control.flights`).
 """
 
 from __future__ import annotations
 
 import ctypes
-import functools
 import os
 import platform
 import re
 import subprocess
-from collections.abc import Generator, Iterable
 from dataclasses import dataclass
 from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 
-from .codegen import OPTIMISE, Loop, compiler_available, generate_c, load_library
+from .codegen import OPTIMISE, compiler_available, generate_c, load_library
+from .errors import SolverError
 
-__all__ = ["driven", "lane_width", "step_library", "LaneLoop", "LoopCall", "drive", "drive_many", "lanes_enabled", "vector_lanes"]
+__all__ = ["lane_width", "step_library", "LaneLoop", "LaneParts", "lanes_enabled", "vector_lanes"]
 
 
 @lru_cache(maxsize=1)
@@ -118,7 +124,8 @@ def vector_lanes(source: str, name: str, width: int) -> str | None:
             return None
     return (
         source
-        + f"\ntypedef double {vec} __attribute__((vector_size({8 * width})));\n"
+        + "\n#ifndef REMUS_LANE_T\n#define REMUS_LANE_T\n"
+        + f"typedef double {vec} __attribute__((vector_size({8 * width})));\n#endif\n"
         + ('__attribute__((target("avx2"))) ' if width == 4 else "")  # AVX2's 4 doubles; no FMA
         + f"void {name}_lanes(const casadi_real** arg, casadi_real** res) {{\n"
         + "\n".join(out)
@@ -131,39 +138,58 @@ _DRIVER = r"""
 #include <stddef.h>
 #include <string.h>
 
-/* n plant steps of REMUS_WIDTH runs side by side, the plant steps by step() (a vectorised
-   step's library): run j's state s0[j], its per-step inputs seq[j] (n rows), its fixed
-   inputs fixed[j], its states after each step s_out[j] (n rows). done[j]: steps completed
-   (n, or k < n when its state became non-finite at step k; its rows after k are zeroed).
-   Returns 0, or -1 - k when a pre-step failed at step k. */
+/* n plant steps of REMUS_WIDTH runs side by side: run j's state s0[j], its per-step inputs
+   seq[j] (n rows), its fixed inputs fixed[j], its states after each step s_out[j] (n rows).
+   Each step: the sensors of all runs (remus_lane_sense_lanes), each run's autopilot at its
+   sample instants (remus_lane_ctrl; between them its state and command pass through), what
+   follows for all runs (remus_lane_act_lanes), the plant steps of all runs (step(), a
+   vectorised step's library). done[j]: steps completed (n, or k < n when its state became
+   non-finite at step k; its rows after k are zeroed). Returns 0, or -1 - k when an
+   autopilot's step failed at step k. */
 typedef void (*remus_lane_step_t)(const double** arg, double** res);
 
-int remus_lanes(remus_lane_step_t step, int n, const double** s0, const double** seq, const double** fixed, double** s_out,
-                double* w, casadi_int* iw, int* done) {
-  const double* arg[REMUS_PRE_SZ_ARG];
-  double* res[REMUS_PRE_SZ_RES];
-  const double* sarg[6 * REMUS_WIDTH];
-  double* sres[REMUS_WIDTH];
-  double u[REMUS_WIDTH][2 * REMUS_NU];
-  const double* s[REMUS_WIDTH];
-  int alive = REMUS_WIDTH;
-  for (int j = 0; j < REMUS_WIDTH; ++j) { s[j] = s0[j]; done[j] = n; }
+int remus_lanes(remus_lane_step_t step, int n, const double** s0, const double** seq, const double** fixed,
+                double** s_out, double* w, casadi_int* iw, int* done) {
+  enum { W = REMUS_WIDTH };
+  const double* carg[REMUS_CTRL_SZ_ARG];
+  double* cres[REMUS_CTRL_SZ_RES];
+  const double* aarg[5 * W];
+  double* ares[3 * W];
+  const double* sarg[6 * W];
+  double* sres[W];
+  double cv[W][2 * REMUS_NX], stepped[W][REMUS_NC + REMUS_NCMD + 1], u[W][2 * REMUS_NU];
+  const double* s[W];
+  int alive = W;
+  for (int j = 0; j < W; ++j) { s[j] = s0[j]; done[j] = n; }
   for (int k = 0; k < n && alive; ++k) {
-    for (int j = 0; j < REMUS_WIDTH; ++j) {
+    for (int j = 0; j < W; ++j) {
+      const double* q = seq[j] + (size_t)k * REMUS_NQ;
       double* row = s_out[j] + (size_t)k * REMUS_NS;
-      arg[0] = s[j]; arg[1] = seq[j] + (size_t)k * REMUS_NQ; arg[2] = fixed[j];
-      res[0] = u[j]; res[1] = u[j] + REMUS_NU; res[2] = row + REMUS_NX;
-      if (remus_lane_pre(arg, res, iw, w, 0)) return -1 - k;
-      sarg[0 * REMUS_WIDTH + j] = s[j];
-      sarg[1 * REMUS_WIDTH + j] = u[j];
-      sarg[2 * REMUS_WIDTH + j] = u[j] + REMUS_NU;
-      sarg[3 * REMUS_WIDTH + j] = fixed[j] + REMUS_P;
-      sarg[4 * REMUS_WIDTH + j] = fixed[j] + REMUS_VC;
-      sarg[5 * REMUS_WIDTH + j] = fixed[j] + REMUS_DT;
-      sres[j] = row;
+      aarg[0 * W + j] = s[j]; aarg[1 * W + j] = q; aarg[2 * W + j] = fixed[j];
+      aarg[3 * W + j] = cv[j]; aarg[4 * W + j] = stepped[j];
+      ares[0 * W + j] = u[j]; ares[1 * W + j] = u[j] + REMUS_NU; ares[2 * W + j] = row + REMUS_NX;
+      sres[j] = cv[j];
+    }
+    remus_lane_sense_lanes(aarg, sres);
+    for (int j = 0; j < W; ++j) {
+      const double* q = seq[j] + (size_t)k * REMUS_NQ;
+      if (q[REMUS_SAMPLE] > REMUS_SAMPLE_THRESHOLD) {
+        carg[0] = s[j] + REMUS_XC; carg[1] = cv[j] + REMUS_NX; carg[2] = q + REMUS_REF; carg[3] = fixed[j] + REMUS_GAINS;
+        cres[0] = stepped[j]; cres[1] = stepped[j] + REMUS_NC;
+        if (remus_lane_ctrl(carg, cres, iw, w, 0)) return -1 - k;
+      } else {
+        memcpy(stepped[j], s[j] + REMUS_XC, sizeof(double) * REMUS_NC);
+        memcpy(stepped[j] + REMUS_NC, s[j] + REMUS_CMD, sizeof(double) * REMUS_NCMD);
+      }
+    }
+    remus_lane_act_lanes(aarg, ares);
+    for (int j = 0; j < W; ++j) {
+      sarg[0 * W + j] = s[j]; sarg[1 * W + j] = u[j]; sarg[2 * W + j] = u[j] + REMUS_NU;
+      sarg[3 * W + j] = fixed[j] + REMUS_P; sarg[4 * W + j] = fixed[j] + REMUS_VC; sarg[5 * W + j] = fixed[j] + REMUS_DT;
+      sres[j] = s_out[j] + (size_t)k * REMUS_NS;
     }
     step(sarg, sres);
-    for (int j = 0; j < REMUS_WIDTH; ++j) {
+    for (int j = 0; j < W; ++j) {
       double* row = s_out[j] + (size_t)k * REMUS_NS;
       if (done[j] == n)
         for (int i = 0; i < REMUS_NS; ++i)
@@ -171,7 +197,7 @@ int remus_lanes(remus_lane_step_t step, int n, const double** s0, const double**
       s[j] = row;
     }
   }
-  for (int j = 0; j < REMUS_WIDTH; ++j)
+  for (int j = 0; j < W; ++j)
     if (done[j] < n - 1)
       memset(s_out[j] + (size_t)(done[j] + 1) * REMUS_NS, 0, sizeof(double) * (size_t)(n - 1 - done[j]) * REMUS_NS);
   return 0;
@@ -179,7 +205,7 @@ int remus_lanes(remus_lane_step_t step, int n, const double** s0, const double**
 
 int remus_lanes_work(casadi_int* sz_w, casadi_int* sz_iw) {
   casadi_int a, r;
-  return remus_lane_pre_work(&a, &r, sz_iw, sz_w);
+  return remus_lane_ctrl_work(&a, &r, sz_iw, sz_w);
 }
 """
 
@@ -187,6 +213,24 @@ int remus_lanes_work(casadi_int* sz_w, casadi_int* sz_iw) {
 def lanes_enabled() -> bool:
     """False when ``REMUS_CONTROL_NO_LANES`` is set to anything but ``0`` or empty: every run then goes on its own."""
     return os.environ.get("REMUS_CONTROL_NO_LANES", "") in ("", "0")
+
+
+@dataclass(frozen=True)
+class LaneParts:
+    """A closed-loop body in the parts a :class:`LaneLoop` flies (:func:`~remus_control.closedloop.lane_parts`).
+
+    ``sense(s, seq, fixed) -> [captured; visible]`` and ``act(s, seq, fixed, cv, stepped) -> (u0,
+    u1, rest)`` are SX (vectorised over the runs); ``control(xc, visible, ref, gains) -> (xc, cmd)``
+    is the autopilot's step, run for each run at its sample instants; ``step`` the SX plant step
+    ``(x, u0, u1, p, vc, dt) -> x_next``; ``offsets`` the driver's constants (where things lie in
+    the state, sequence and fixed inputs).
+    """
+
+    sense: ca.Function
+    control: ca.Function
+    act: ca.Function
+    step: ca.Function
+    offsets: dict
 
 
 _STEPS: dict = {}
@@ -212,19 +256,13 @@ def step_library(step: ca.Function, width: int, optimise: tuple[str, ...]) -> ct
 
 
 class LaneLoop:
-    """``width`` runs of one closed-loop body at once: per-run pre-steps, one vectorised plant step.
+    """``width`` runs of one closed-loop body at once: vectorised sensors, servos and plant step, per-run autopilot steps.
 
     Parameters
     ----------
     parts : callable
-        ``parts() -> (pre, step, fixed_offsets)``, called when the lanes are first needed
-        (so a body whose runs never go side by side costs no compilation):
-
-        - ``pre(s, seq, fixed) -> (u0, u1, rest)``: the plant's inputs at the step's start
-          and end, and the carried state after the plant's (``s_next = [x_next; rest]``); no solver;
-        - ``step``: the SX plant step ``(x, u0, u1, p, vc, dt) -> x_next``; ``x`` is the
-          first ``step.size1_out(0)`` entries of the carried state;
-        - ``fixed_offsets``: where ``p``, ``vc`` and ``dt`` start in the fixed inputs.
+        ``parts()`` gives the body's :class:`LaneParts`; called when the lanes are first needed
+        (so a body whose runs never go side by side costs no compilation).
     width : int, optional
         Runs side by side (default :func:`lane_width`).
 
@@ -243,29 +281,36 @@ class LaneLoop:
         cc = compiler_available()
         if cc is None or self.width < 2:
             return
-        pre, step, (p, vc, dt) = self._parts()
-        if not step.is_a("SXFunction"):
+        parts: LaneParts = self._parts()
+        step = parts.step
+        if not (step.is_a("SXFunction") and parts.sense.is_a("SXFunction") and parts.act.is_a("SXFunction")):
             return
         self.nx, self.nu = step.size1_out(0), step.size1_in(1)
-        self.ns = self.nx + pre.size1_out(2)
-        self.nq, self.nf = pre.size1_in(1), pre.size1_in(2)
+        self.ns = self.nx + parts.act.size1_out(2)
+        self.nq, self.nf = parts.act.size1_in(1), parts.act.size1_in(2)
         self._step = step_library(step, self.width, self._optimise)
         if self._step is None:
             return
-        sym = pre.mx_in() if pre.is_a("MXFunction") else pre.sx_in()
-        pre = ca.Function("remus_lane_pre", sym, pre.call(sym))
-        source = generate_c([pre])
+
+        def named(name: str, f: ca.Function) -> ca.Function:
+            sym = f.mx_in() if f.is_a("MXFunction") else f.sx_in()
+            return ca.Function(name, sym, f.call(sym))
+
+        control = named("remus_lane_ctrl", parts.control)
+        source = generate_c([named("remus_lane_sense", parts.sense), named("remus_lane_act", parts.act), control])
+        for name in ("remus_lane_sense", "remus_lane_act"):
+            source = vector_lanes(source, name, self.width)
+            if source is None:
+                return
         defines = {
+            **parts.offsets,
             "REMUS_WIDTH": self.width,
             "REMUS_NX": self.nx,
             "REMUS_NU": self.nu,
             "REMUS_NS": self.ns,
             "REMUS_NQ": self.nq,
-            "REMUS_P": p,
-            "REMUS_VC": vc,
-            "REMUS_DT": dt,
-            "REMUS_PRE_SZ_ARG": max(pre.sz_arg(), 3),
-            "REMUS_PRE_SZ_RES": max(pre.sz_res(), 3),
+            "REMUS_CTRL_SZ_ARG": max(control.sz_arg(), 4),
+            "REMUS_CTRL_SZ_RES": max(control.sz_res(), 2),
         }
         source += "".join(f"#define {k} {v}\n" for k, v in defines.items()) + _DRIVER
         try:
@@ -287,8 +332,8 @@ class LaneLoop:
             self._build()
         return self._lib is not None
 
-    def run(self, calls: list[LoopCall]) -> list[tuple[np.ndarray, np.ndarray, int]]:
-        """Run up to ``width`` calls of this body; each result as its own ``call.run()``'s.
+    def run(self, calls: list) -> list[tuple[np.ndarray, np.ndarray, int]]:
+        """Run up to ``width`` :class:`~remus_control.flights.LoopCall` of this body; each result as its ``call.run()``'s.
 
         The runs go side by side for as many steps as the shortest has; the rest of a longer
         one goes on its own loop from the state it reached (the loop carries nothing else,
@@ -317,7 +362,7 @@ class LaneLoop:
             done,
         )
         if status < 0:
-            raise ValueError(f"a lane loop's pre-step failed at iteration {-1 - status}")
+            raise SolverError(f"an autopilot step failed at iteration {-1 - status}", where="compiled lane loop")
         out = []
         for call, q, f, states, d in zip(calls[:real], seq, fixed, S, done):
             if d == n and len(q) > n:  # the longer run's remaining steps, on its own
@@ -326,113 +371,3 @@ class LaneLoop:
                 d = n + dt
             out.append((states, np.zeros((len(q), 0)), int(d)))
         return out
-
-
-@dataclass(frozen=True)
-class LoopCall:
-    """A flight's request to run its compiled loop: ``loop.run(s0, seq, fixed)``, or in lanes with others of ``lanes``."""
-
-    loop: Loop
-    lanes: LaneLoop | None
-    s0: np.ndarray
-    seq: np.ndarray
-    fixed: np.ndarray
-
-    def run(self):
-        """The loop's result for this call alone."""
-        return self.loop.run(self.s0, self.seq, self.fixed)
-
-
-def _resume(flight: Generator, call: LoopCall | None, result=None, error: BaseException | None = None):
-    """The flight's next call (or StopIteration): started (``call`` None), sent ``result``, or ``error`` raised at its yield."""
-    if call is None:
-        return next(flight)
-    if error is not None:
-        return flight.throw(error)
-    return flight.send(result)
-
-
-def _run_alone(call: LoopCall):
-    """``(result, None)`` of the call on its own loop, or ``(None, error)``: the flight's to raise where it yields."""
-    try:
-        return call.run(), None
-    except Exception as exc:  # noqa: BLE001 - handed to the flight, which raises or handles it
-        return None, exc
-
-
-def driven(flight, name: str, summary: str):
-    """The function that flies ``flight(*args, **kwargs)`` to its end (:func:`drive`) and returns its value.
-
-    Its signature is ``flight``'s; its docstring is ``summary`` followed by ``flight``'s from its
-    ``Parameters`` section on, so the two never drift apart.
-    """
-
-    @functools.wraps(flight)
-    def run(*args, **kwargs):
-        return drive(flight(*args, **kwargs))
-
-    run.__name__ = run.__qualname__ = name
-    doc = flight.__doc__ or ""
-    at = doc.find("Parameters\n")
-    start = doc.rfind("\n", 0, at) + 1 if at >= 0 else len(doc)
-    run.__doc__ = summary + ("\n\n" + doc[start:] if at >= 0 else "")
-    return run
-
-
-def drive(flight: Generator):
-    """Run one flight generator to its end, each :class:`LoopCall` it yields on its own loop; its return value."""
-    try:
-        call = _resume(flight, None)
-        while True:
-            call = _resume(flight, call, *_run_alone(call))
-    except StopIteration as stop:
-        return stop.value
-
-
-def drive_many(flights: Iterable[Generator]) -> list:
-    """The return values of ``flights``, in order; their loop calls of one lane loop run ``width`` at a time.
-
-    A few flights are in progress at once (at most 12 wait for partners; then the
-    oldest runs on its own), so memory does not grow with the number of flights. An exception
-    from a flight goes on at once, as from a loop over them.
-    """
-    results: dict[int, object] = {}
-    waiting: list[tuple[int, Generator, LoopCall]] = []
-    use_lanes = lanes_enabled()
-
-    def advance(i: int, flight: Generator, call: LoopCall | None, result=None, error=None) -> None:
-        try:
-            nxt = _resume(flight, call, result, error)
-        except StopIteration as stop:
-            results[i] = stop.value
-            return
-        waiting.append((i, flight, nxt))
-
-    def run_first(force: bool) -> bool:
-        """Run the oldest waiting call, in lanes with partners if it has them; False if it waits for one instead."""
-        call = waiting[0][2]
-        lanes = call.lanes if use_lanes and call.lanes is not None and call.lanes.is_compiled else None
-        group = [w for w in waiting if lanes is not None and w[2].lanes is lanes]
-        if lanes is not None and (len(group) >= lanes.width or (force and len(group) >= 2)):
-            # the oldest with the runs closest to it in length: the shortest sets the steps flown side by side
-            group = [group[0], *sorted(group[1:], key=lambda w: abs(len(w[2].seq) - len(call.seq)))[: lanes.width - 1]]
-            outs = [(out, None) for out in lanes.run([w[2] for w in group])]
-        elif lanes is not None and not force:
-            return False
-        else:
-            group, outs = [waiting[0]], [_run_alone(call)]
-        for w in group:
-            waiting.remove(w)
-        for (j, flight, c), out in zip(group, outs):
-            advance(j, flight, c, *out)
-        return True
-
-    count = 0
-    for i, flight in enumerate(flights):
-        count += 1
-        advance(i, flight, None)
-        while waiting and run_first(force=len(waiting) > 12):
-            pass
-    while waiting:
-        run_first(force=True)
-    return [results[i] for i in range(count)]

@@ -17,8 +17,8 @@ from .actuators import Actuator, Environment
 from .closedloop import Reference, closed_loop_flight
 from .designs import Design
 from .errors import TrimError
+from .flights import driven
 from .formatting import format_value
-from .lanes import driven
 from .loops import FIN_NAMES, LOOPS
 from .metrics import loop_metrics
 from .model import INPUT_INDEX, STATE_INDEX
