@@ -119,7 +119,7 @@ def fly(design: Design, autopilot, sc: Scenario) -> dict:
 
 
 def fly_many(design: Design, autopilot, scenarios) -> list[dict]:
-    """:func:`fly` of each scenario, in order, their compiled loops run side by side (:func:`~remus_control.lanes.drive_many`).
+    """:func:`fly` of each scenario, in order, their compiled loops run side by side (:func:`~remus_control.flights.drive_many`).
 
     The same results, bit for bit, as flying them one after another.
     """

@@ -42,6 +42,7 @@ __all__ = [
     "simulate_closed_loop",
     "closed_loop_flight",
     "lane_loop",
+    "lane_parts",
     "Reference",
     "SteppedFromPython",
     "loop_step",
@@ -309,9 +310,9 @@ def closed_loop_flight(
 ):
     """Fly the nonlinear 6-DOF model under an autopilot, as a flight generator.
 
-    It yields its compiled loop's :class:`~remus_control.lanes.LoopCall` (none when the
+    It yields its compiled loop's :class:`~remus_control.flights.LoopCall` (none when the
     autopilot is stepped from Python), is sent the call's result and returns the
-    :class:`Trajectory` (:func:`~remus_control.lanes.drive`; :func:`~remus_control.lanes.drive_many`
+    :class:`Trajectory` (:func:`~remus_control.flights.drive`; :func:`~remus_control.flights.drive_many`
     flies many, their loops side by side). :func:`simulate_closed_loop` flies it to its end.
 
     Parameters

@@ -348,7 +348,9 @@ class Loop:
     @contextlib.contextmanager
     def recorded(self):
         """Within the block, every :meth:`run` also appends copies of its inputs ``(s0, seq, fixed)`` to the list
-        yielded (to replay a closed loop's runs on another build of the same body)."""
+        yielded (to replay a closed loop's runs on another build of the same body). Runs flown side by side in
+        lanes (:func:`~remus_control.flights.drive_many`) do not go through :meth:`run`: record a campaign
+        with ``REMUS_CONTROL_NO_LANES=1``."""
         calls: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         run = self.run
 

@@ -86,7 +86,7 @@ def drive(flight: Generator):
 def drive_many(flights: Iterable[Generator]) -> list:
     """The return values of ``flights``, in order; their loop calls of one lane loop run ``width`` at a time.
 
-    A few flights are in progress at once (at most 12 wait for partners; then the
+    A few flights are in progress at once (when more than 12 wait for partners, the
     oldest runs on its own), so memory does not grow with the number of flights. An exception
     from a flight goes on at once, as from a loop over them.
     """

@@ -233,9 +233,7 @@ class LaneParts:
     offsets: dict
 
 
-_STEPS: dict = {}
-
-
+@lru_cache(maxsize=8)
 def step_library(step: ca.Function, width: int, optimise: tuple[str, ...]) -> ctypes.CDLL | None:
     """The compiled library of SX function ``step`` vectorised over ``width`` runs (``remus_lane_step_lanes``).
 
@@ -243,16 +241,13 @@ def step_library(step: ca.Function, width: int, optimise: tuple[str, ...]) -> ct
     step is compiled once per machine, not once per autopilot. None when it cannot be
     vectorised or compiled.
     """
-    key = (step, width, optimise)
-    if key not in _STEPS:
-        cc = compiler_available()
-        named = ca.Function("remus_lane_step", step.sx_in(), step.call(step.sx_in()))
-        source = vector_lanes(generate_c([named]), "remus_lane_step", width) if cc is not None else None
-        try:
-            _STEPS[key] = None if source is None else load_library(source, cc, optimise, symbols=("remus_lane_step_lanes",))
-        except (OSError, subprocess.CalledProcessError):
-            _STEPS[key] = None
-    return _STEPS[key]
+    cc = compiler_available()
+    named = ca.Function("remus_lane_step", step.sx_in(), step.call(step.sx_in()))
+    source = vector_lanes(generate_c([named]), "remus_lane_step", width) if cc is not None else None
+    try:
+        return None if source is None else load_library(source, cc, optimise, symbols=("remus_lane_step_lanes",))
+    except (OSError, subprocess.CalledProcessError):
+        return None
 
 
 class LaneLoop:
@@ -364,9 +359,9 @@ class LaneLoop:
         if status < 0:
             raise SolverError(f"an autopilot step failed at iteration {-1 - status}", where="compiled lane loop")
         out = []
-        for call, q, f, states, d in zip(calls[:real], seq, fixed, S, done):
+        for call, start, q, f, states, d in zip(calls[:real], s0, seq, fixed, S, done):
             if d == n and len(q) > n:  # the longer run's remaining steps, on its own
-                tail, _, dt = call.loop.run(states[n - 1] if n else s0[0], q[n:], f)
+                tail, _, dt = call.loop.run(states[n - 1] if n else start, q[n:], f)
                 states[n:] = tail
                 d = n + dt
             out.append((states, np.zeros((len(q), 0)), int(d)))
