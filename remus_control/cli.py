@@ -19,6 +19,7 @@ import warnings
 from .commands import cmd_linearize, cmd_report, cmd_run, cmd_simulate, cmd_sweep, cmd_trim, cmd_verify
 from .commands_design import cmd_export, cmd_tune
 from .errors import RemusControlError, UsageError
+from .reproducibility import one_blas_thread
 
 EXIT_OK, EXIT_FAILED, EXIT_ERROR, EXIT_BUG, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
@@ -222,6 +223,7 @@ def main(argv: list[str] | None = None) -> int:
     warnings.showwarning = _show_warning
     try:
         args = build_parser().parse_args(argv)
+        one_blas_thread()  # this process is the command's: no BLAS threads spinning beside its workers
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("remus-control: interrupted", file=sys.stderr)

@@ -25,12 +25,17 @@ import os
 import platform
 import sys
 
-__all__ = ["BLAS_KERNEL", "pin_blas_kernel", "blas_kernel_pinned"]
+__all__ = ["BLAS_KERNEL", "pin_blas_kernel", "blas_kernel_pinned", "one_blas_thread", "blas_threads_limited"]
 
 #: The OpenBLAS kernel asked for on x86-64 CPUs with AVX2 and FMA.
 BLAS_KERNEL = "Haswell"
 
 _PINNED = False
+
+#: The variables OpenBLAS reads its thread count from when it loads (the first set wins); any set is the user's choice.
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")
+
+_ONE_THREAD = False
 
 
 def _cpu_has_avx2_fma() -> bool:
@@ -63,3 +68,38 @@ def pin_blas_kernel() -> bool:
 def blas_kernel_pinned() -> bool:
     """True when this process runs OpenBLAS's :data:`BLAS_KERNEL` kernel by :func:`pin_blas_kernel` (or the user's choice)."""
     return _PINNED
+
+
+def one_blas_thread() -> bool:
+    """One BLAS thread in this process, unless the user chose a count (:data:`BLAS_THREAD_VARIABLES`); True if in force.
+
+    For the command line's process and the workers of a campaign or a report batch, not for
+    a user's own process (its large products may want the threads). The libraries loaded from
+    now on read ``OPENBLAS_NUM_THREADS=1`` (forked and spawned workers inherit it), those
+    loaded already are told at run time by threadpoolctl.
+
+    Why: every matrix here is small (at most a few thousand by a dozen), so OpenBLAS's threads
+    buy nothing, but a product big enough to wake them (a run's limit-cycle fit, 1501 x 12)
+    leaves them spinning on the other core, where a second worker should be running; the
+    cold report of four designs on 2 cores took 22.3 s of CPU with them and 17.4 s without
+    (13.2 against 11.1 s wall), every PNG and metrics.json the same bytes. And a threaded
+    reduction (OpenBLAS splits a long dot product among its threads) rounds by the number of
+    threads, that is by the machine's cores: one thread takes that out of the results.
+    """
+    global _ONE_THREAD
+    if _ONE_THREAD:
+        return True
+    if any(os.environ.get(v) for v in BLAS_THREAD_VARIABLES):
+        return False
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"
+    if "numpy" in sys.modules:  # its OpenBLAS (and scipy's, if loaded) read the variable already
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1, user_api="blas")
+    _ONE_THREAD = True
+    return True
+
+
+def blas_threads_limited() -> bool:
+    """True when :func:`one_blas_thread` is in force in this process."""
+    return _ONE_THREAD

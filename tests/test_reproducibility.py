@@ -36,3 +36,49 @@ def test_the_kernel_is_not_claimed_when_numpy_was_loaded_first():
         "print(blas_kernel_pinned(), os.environ.get('OPENBLAS_CORETYPE'))"
     )
     assert out == "False None"
+
+
+THREADS = (
+    "import threadpoolctl; "
+    "print(sorted({i['num_threads'] for i in threadpoolctl.threadpool_info() if i.get('internal_api') == 'openblas'}))"
+)
+
+
+def _no_thread_choice() -> dict:
+    return {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")}
+
+
+def _python_clean(code: str, **env) -> str:
+    out = subprocess.run([sys.executable, "-c", code], env=_no_thread_choice() | env, capture_output=True, text=True, check=True)
+    return out.stdout.strip()
+
+
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="OpenBLAS runs one thread on one core whatever is asked")
+def test_the_command_line_runs_one_blas_thread_and_a_users_count_stands():
+    # numpy's OpenBLAS is loaded before the command runs (told at run time), scipy's after (reads the variable)
+    code = (
+        "import contextlib, io, remus_control.cli as cli\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    assert cli.main(['trim', '--speed', '1.5']) == 0\n"
+        f"import scipy.linalg; {THREADS}"
+    )
+    assert _python_clean(code) == "[1]"
+    assert _python_clean(code, OPENBLAS_NUM_THREADS="2") == "[2]"
+    # a user's own process keeps its threads: only the command line and the pools' workers are limited
+    assert _python_clean(f"import remus_control.campaign, scipy.linalg; {THREADS}") != "[1]"
+
+
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="OpenBLAS runs one thread on one core whatever is asked")
+def test_pool_workers_run_one_blas_thread_and_leave_the_callers_alone():
+    code = (
+        "import threadpoolctl, scipy.linalg\n"
+        "from remus_control.executors import process_pool\n"
+        "def count(info):\n"
+        "    return sorted({i['num_threads'] for i in info if i.get('internal_api') == 'openblas'})\n"
+        "with process_pool(2) as pool:\n"
+        "    print(count(pool.apply(threadpoolctl.threadpool_info, ())))\n"
+        "print(count(threadpoolctl.threadpool_info()))\n"
+    )
+    worker, caller = _python_clean(code).splitlines()
+    assert worker == "[1]"
+    assert caller != "[1]"
