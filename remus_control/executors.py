@@ -23,7 +23,6 @@ from .campaign import fly_many
 from .designs import load_design
 from .errors import ArgumentError, DesignError, UsageError
 from .lanes import lane_width
-from .reproducibility import one_blas_thread
 from .scenarios import MonteCarlo
 
 __all__ = ["run_campaign", "iter_campaign", "process_pool", "flown_autopilot"]
@@ -63,10 +62,9 @@ def _tasks(path: str, digest: str, source, size: int):
         yield (path, digest, source if isinstance(source, MonteCarlo) else list(source[a:b]), a, b)
 
 
-def _worker_start() -> None:
-    """A worker leaves Ctrl-C to the parent, which stops it, and runs one BLAS thread (``one_blas_thread``)."""
+def _ignore_sigint() -> None:
+    """Workers leave Ctrl-C to the parent, which stops them."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    one_blas_thread()
 
 
 def _in_order(submit, tasks, window: int, cancel):
@@ -218,8 +216,9 @@ def run_campaign(design_file: str | Path, scenarios, **kw) -> list[dict]:
 def process_pool(workers: int):
     """A process pool of ``workers`` (forked where possible: the workers inherit compiled loops), Ctrl-C left to the parent.
 
-    Each worker runs one BLAS thread (:func:`~remus_control.reproducibility.one_blas_thread`),
-    unless the user chose a count: the workers share the cores already.
+    The workers run the caller's BLAS thread count (forked, they inherit it; spawned, they
+    inherit the environment's), so a batch computes the same bytes with any number of them:
+    the command line runs one thread (:func:`~remus_control.reproducibility.one_blas_thread`).
 
     A Ctrl-C while the pool is being made is held until it is whole, then stops it and is
     raised. Raised inside ``Pool.__init__``, it left a pool without its finaliser, whose
@@ -234,11 +233,11 @@ def process_pool(workers: int):
     method = "fork" if "fork" in mp.get_all_start_methods() and os.name == "posix" else "spawn"
     context = mp.get_context(method)
     if threading.current_thread() is not threading.main_thread():  # only the main thread sees signals
-        return context.Pool(workers, initializer=_worker_start)
+        return context.Pool(workers, initializer=_ignore_sigint)
     held: list[int] = []
     previous = signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
     try:
-        pool = context.Pool(workers, initializer=_worker_start)
+        pool = context.Pool(workers, initializer=_ignore_sigint)
     finally:
         signal.signal(signal.SIGINT, previous if previous is not None else signal.default_int_handler)
     if held:

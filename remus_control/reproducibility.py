@@ -73,18 +73,21 @@ def blas_kernel_pinned() -> bool:
 def one_blas_thread() -> bool:
     """One BLAS thread in this process, unless the user chose a count (:data:`BLAS_THREAD_VARIABLES`); True if in force.
 
-    For the command line's process and the workers of a campaign or a report batch, not for
-    a user's own process (its large products may want the threads). The libraries loaded from
-    now on read ``OPENBLAS_NUM_THREADS=1`` (forked and spawned workers inherit it), those
-    loaded already are told at run time by threadpoolctl.
+    Called by the command line (``remus-control``), whose workers inherit it, not on import: a
+    user's own process keeps its threads (its large products may want them); ``with
+    threadpoolctl.threadpool_limits(1)`` or ``OPENBLAS_NUM_THREADS=1`` gives it the command
+    line's bytes. The libraries loaded from now on read ``OPENBLAS_NUM_THREADS=1`` (forked
+    and spawned workers inherit it), those loaded already are told at run time by threadpoolctl.
 
     Why: every matrix here is small (at most a few thousand by a dozen), so OpenBLAS's threads
     buy nothing, but a product big enough to wake them (a run's limit-cycle fit, 1501 x 12)
     leaves them spinning on the other core, where a second worker should be running; the
     cold report of four designs on 2 cores took 22.3 s of CPU with them and 17.4 s without
     (13.2 against 11.1 s wall), every PNG and metrics.json the same bytes. And a threaded
-    reduction (OpenBLAS splits a long dot product among its threads) rounds by the number of
-    threads, that is by the machine's cores: one thread takes that out of the results.
+    reduction rounds by the number of threads, that is by the machine's cores: with one thread
+    and with two, ``depth_heading_nmpc``'s report differs in 4 files (closed-loop zeros of a
+    multiple zero near 0 and a steady-state error in the 12th digit); one thread takes the
+    core count out of the results.
     """
     global _ONE_THREAD
     if _ONE_THREAD:

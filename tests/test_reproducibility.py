@@ -69,16 +69,20 @@ def test_the_command_line_runs_one_blas_thread_and_a_users_count_stands():
 
 
 @pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="OpenBLAS runs one thread on one core whatever is asked")
-def test_pool_workers_run_one_blas_thread_and_leave_the_callers_alone():
+def test_pool_workers_run_their_callers_blas_thread_count():
+    # so a batch is the same bytes with one worker (in process) or many: a Python caller's threads, then the command line's one
     code = (
         "import threadpoolctl, scipy.linalg\n"
         "from remus_control.executors import process_pool\n"
+        "from remus_control.reproducibility import one_blas_thread\n"
         "def count(info):\n"
         "    return sorted({i['num_threads'] for i in info if i.get('internal_api') == 'openblas'})\n"
-        "with process_pool(2) as pool:\n"
-        "    print(count(pool.apply(threadpoolctl.threadpool_info, ())))\n"
-        "print(count(threadpoolctl.threadpool_info()))\n"
+        "for limit in (False, True):\n"
+        "    if limit:\n"
+        "        one_blas_thread()\n"
+        "    with process_pool(2) as pool:\n"
+        "        print(count(threadpoolctl.threadpool_info()), count(pool.apply(threadpoolctl.threadpool_info, ())), sep='|')\n"
     )
-    worker, caller = _python_clean(code).splitlines()
-    assert worker == "[1]"
-    assert caller != "[1]"
+    (caller, worker), (caller_limited, worker_limited) = (line.split("|") for line in _python_clean(code).splitlines())
+    assert caller != "[1]" and worker == caller
+    assert caller_limited == worker_limited == "[1]"
