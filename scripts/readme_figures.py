@@ -32,6 +32,7 @@ from remus_control.executors import run_campaign
 from remus_control.linearize import decouple_loop, linearize
 from remus_control.manoeuvre import RESERVE_METRIC, design_margins
 from remus_control.model import STATE_INDEX
+from remus_control.reproducibility import one_blas_thread
 from remus_control.scenarios import MonteCarlo, Scenario, at_speeds, scenario_set
 from remus_control.trim import trim
 
@@ -722,6 +723,7 @@ def full_model_margins() -> None:
 
 
 def main() -> int:
+    one_blas_thread()  # the command line's BLAS thread count, so its figures are the command line's
     half_metre_step()
     dive_thrust()
     heading_reference()

@@ -24,6 +24,7 @@ from remus_control.campaign import MARGIN_SETS, CampaignResult, margin_rows
 from remus_control.designs import load_design
 from remus_control.executors import flown_autopilot, run_campaign
 from remus_control.fileio import atomic_write
+from remus_control.reproducibility import one_blas_thread
 from remus_control.scenarios import coefficients_only, scenario_set
 from remus_control.verdicts import FORMAT, read_verdicts
 from remus_control.version import __version__
@@ -71,6 +72,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None, help="also write the records here (merged into an existing verdicts file)")
     ap.add_argument("designs", nargs="*", help="design names (default: every file in designs/)")
     args = ap.parse_args(argv)
+    one_blas_thread()  # the command line's BLAS thread count, so its figures are the command line's
     records = read_verdicts(args.json) if args.json and Path(args.json).exists() else {}
     head = (
         "| design | steps | default | envelope | failed most (default) "
