@@ -84,8 +84,8 @@ def phases(designs: Path, root: Path, cores: int) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
-    from remus_control import campaign, manoeuvre
     from remus_control.report import build_report, compute
+    from remus_control.reproducibility import one_blas_thread
 
     spent: dict[str, float] = {}
     calls: dict[str, int] = {}
@@ -102,11 +102,13 @@ def phases(designs: Path, root: Path, cores: int) -> None:
 
         return g
 
-    # patched where each is looked up: a report calls run_manoeuvre itself and through campaign.fly
-    flights = timed(manoeuvre.run_manoeuvre, "flights")
-    saved = [(mod, name, getattr(mod, name)) for mod, name in ((compute, "run_manoeuvre"), (campaign, "run_manoeuvre"))]
-    saved += [(compute, "design_margins", compute.design_margins), (compute, "compute_report", compute.compute_report)]
-    compute.run_manoeuvre = campaign.run_manoeuvre = flights
+    one_blas_thread()  # as the command line runs
+    # patched where the report looks them up: its own manoeuvres (run_manoeuvre) and its steps set and envelope (fly_many)
+    saved = [
+        (compute, name, getattr(compute, name)) for name in ("run_manoeuvre", "fly_many", "design_margins", "compute_report")
+    ]
+    compute.run_manoeuvre = timed(compute.run_manoeuvre, "flights")
+    compute.fly_many = timed(compute.fly_many, "flights")
     compute.design_margins = timed(compute.design_margins, "margins")
     compute.compute_report = timed(compute.compute_report, "compute")
     files = sorted(designs.glob("*.toml"))
