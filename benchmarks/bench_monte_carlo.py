@@ -33,6 +33,7 @@ from _timing import interleaved, ratio_summary, timed_cli, worktree
 
 from remus_control.designs import load_design
 from remus_control.executors import run_campaign
+from remus_control.reproducibility import one_blas_thread
 from remus_control.scenarios import sample_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -215,6 +216,7 @@ def main():
     ap.add_argument("--round-runs", type=int, default=20, help="runs a round with --rounds (default 20)")
     ap.add_argument("--lane-rounds", type=int, default=9, help="rounds of the lanes / one-at-a-time comparison (0: none)")
     args = ap.parse_args()
+    one_blas_thread()  # as the command line runs (its workers inherit it)
     if args.only_before and not args.before:
         ap.error("--only-before needs --before REV")
     if args.before:

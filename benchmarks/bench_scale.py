@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from remus_control.executors import iter_campaign
+from remus_control.reproducibility import one_blas_thread
 from remus_control.scenarios import MonteCarlo
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -46,6 +47,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--design", default=str(ROOT / "designs/depth_lqr.toml"))
     args = ap.parse_args(argv)
+    one_blas_thread()  # as the command line runs (its workers inherit it; Dask's set it themselves)
     from dask.distributed import LocalCluster
 
     with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
