@@ -190,13 +190,21 @@ def _every(c: Channel, n_sub: int, dt: float) -> int:
     return n_sub if c.period_s is None else max(1, int(round(c.period_s / dt)))
 
 
-@lru_cache(maxsize=32)
 def capture_flags(channels: tuple, n: int, n_sub: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Capture and release flags of ``channels`` per plant step, each ``(n, 12)`` of 0/1.
+    """Capture and release flags of ``channels`` per plant step, each ``(n, 12)`` of 0/1, read-only.
 
-    The same for every run of a campaign: made once, read-only. A state no channel
-    measures is captured and released at every step (seen exactly).
+    A state no channel measures is captured and released at every step (seen exactly).
+    Step k's flags depend on k alone (every channel's captures start at step 0), so these
+    are the first ``n`` rows of flags made once for a power-of-two number of steps at least
+    ``n``: a Monte Carlo campaign's runs, whose lengths differ with their steps, share
+    one or two of them (one per length had missed the cache at a third of the runs).
     """
+    capture, release = _flags(channels, 1 << max(0, n - 1).bit_length(), n_sub, dt)
+    return capture[:n], release[:n]
+
+
+@lru_cache(maxsize=32)
+def _flags(channels: tuple, n: int, n_sub: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
     nx = len(STATE_NAMES)
     capture = np.ones((n, nx))  # unmeasured states: passed through at every step
     release = np.ones((n, nx))

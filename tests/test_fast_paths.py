@@ -16,6 +16,7 @@ from hypothesis.extra.numpy import arrays
 
 from remus_control.closedloop import SEQ, sequence_template
 from remus_control.metrics import loop_metrics, unwrapped
+from remus_control.model import STATE_NAMES
 from remus_control.sensors import IDEAL, REMUS_SUITE, capture_flags
 
 angles = arrays(
@@ -85,4 +86,22 @@ def test_the_sequence_template_and_the_noise_drawn_into_it_are_the_plain_sequenc
     suite.noise(n, n_sub, dt, out=seq[:, SEQ.slice("noise")])
     plain[:, SEQ.slice("noise")] = plan.noise
     assert seq.tobytes() == plain.tobytes()
-    assert capture_flags(suite.channels, n, n_sub, dt)[0] is plan.capture  # made once, shared by the runs
+    assert np.shares_memory(capture_flags(suite.channels, n, n_sub, dt)[0], plan.capture)  # made once, shared by the runs
+
+
+@pytest.mark.parametrize("n", [1, 7, 599, 600, 601, 1024, 1025, 6001])
+def test_capture_flags_of_any_length_are_each_steps_own(n):
+    # the flags are sliced from a longer array made once: each row must still be its own step's
+    n_sub, dt = 10, 0.01
+    channels = REMUS_SUITE.channels
+    capture, release = capture_flags(channels, n, n_sub, dt)
+    want_c, want_r = np.ones((n, 12)), np.ones((n, 12))
+    for c in channels:
+        every = n_sub if c.period_s is None else max(1, round(c.period_s / dt))
+        lag = min(every, round(c.latency_s / dt))
+        cols = [STATE_NAMES.index(s) for s in c.states]
+        want_c[:, cols] = (np.arange(n) % every == 0)[:, None]
+        want_r[:, cols] = ((np.arange(n) >= lag) & ((np.arange(n) - lag) % every == 0))[:, None]
+    assert capture.shape == release.shape == (n, 12)
+    assert capture.tobytes() == want_c.tobytes() and release.tobytes() == want_r.tobytes()
+    assert not capture.flags.writeable and not release.flags.writeable
