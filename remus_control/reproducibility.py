@@ -17,6 +17,9 @@ choice) before numpy loads, unless the user set ``OPENBLAS_CORETYPE`` already. E
 
 The figures this changes are rounding-level only; what it buys is that a verdict
 printed on one machine is the verdict printed on another.
+
+The command line also runs OpenBLAS on one thread (:func:`one_blas_thread`): its default
+count is the machine's cores, and a product split among threads can round by their number.
 """
 
 from __future__ import annotations
@@ -79,14 +82,14 @@ def one_blas_thread() -> bool:
     line's bytes. The libraries loaded from now on read ``OPENBLAS_NUM_THREADS=1`` (forked
     and spawned workers inherit it), those loaded already are told at run time by threadpoolctl.
 
-    Why: every matrix here is small (at most a few thousand by a dozen), so OpenBLAS's threads
-    buy nothing, but a product big enough to wake them (a run's limit-cycle fit, 1501 x 12)
-    leaves them spinning on the other core, where a second worker should be running; the
-    cold report of four designs on 2 cores took 22.3 s of CPU with them and 17.4 s without
-    (13.2 against 11.1 s wall), every PNG and metrics.json the same bytes. And a threaded
-    reduction rounds by the number of threads, that is by the machine's cores: with one thread
-    and with two, ``depth_heading_nmpc``'s report differs in 4 files (closed-loop zeros of a
-    multiple zero near 0 and a steady-state error in the 12th digit); one thread takes the
+    Why: the matrices here are small, so OpenBLAS's threads buy nothing, but a product big
+    enough to wake them (a run's limit-cycle fit, 1501 x 12) leaves them spinning on the
+    other core, where a second worker should be running: the cold report of four designs on
+    2 cores took 22.3 s of CPU with them and 17.4 s without (13.2 against 11.1 s wall), every
+    PNG and metrics.json the same bytes. And a product OpenBLAS splits among its threads can
+    round by their number, that is by the machine's cores (the default count): with one
+    thread and with two, ``depth_heading_nmpc``'s report differs in 4 files (closed-loop zeros
+    of a multiple zero near 0, a steady-state error in the 12th digit). One thread takes the
     core count out of the results.
     """
     global _ONE_THREAD
