@@ -9,8 +9,9 @@ import pytest
 from remus_control.reproducibility import BLAS_KERNEL, _cpu_has_avx2_fma
 
 
-def _python(code: str, **env) -> str:
-    base = {k: v for k, v in os.environ.items() if k != "OPENBLAS_CORETYPE"}
+def _python(code: str, drop: tuple = ("OPENBLAS_CORETYPE",), **env) -> str:
+    """The output of ``python -c code`` in this environment without the variables ``drop``, plus ``env``."""
+    base = {k: v for k, v in os.environ.items() if k not in drop}
     out = subprocess.run([sys.executable, "-c", code], env=base | env, capture_output=True, text=True, check=True)
     return out.stdout.strip()
 
@@ -44,16 +45,11 @@ THREADS = (
 )
 
 
-def _no_thread_choice() -> dict:
-    return {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")}
+NO_THREAD_CHOICE = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")
+multi_core = pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="OpenBLAS runs one thread on one core whatever is asked")
 
 
-def _python_clean(code: str, **env) -> str:
-    out = subprocess.run([sys.executable, "-c", code], env=_no_thread_choice() | env, capture_output=True, text=True, check=True)
-    return out.stdout.strip()
-
-
-@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="OpenBLAS runs one thread on one core whatever is asked")
+@multi_core
 def test_the_command_line_runs_one_blas_thread_and_a_users_count_stands():
     # numpy's OpenBLAS is loaded before the command runs (told at run time), scipy's after (reads the variable)
     code = (
@@ -62,13 +58,13 @@ def test_the_command_line_runs_one_blas_thread_and_a_users_count_stands():
         "    assert cli.main(['trim', '--speed', '1.5']) == 0\n"
         f"import scipy.linalg; {THREADS}"
     )
-    assert _python_clean(code) == "[1]"
-    assert _python_clean(code, OPENBLAS_NUM_THREADS="2") == "[2]"
-    # a user's own process keeps its threads: only the command line and the pools' workers are limited
-    assert _python_clean(f"import remus_control.campaign, scipy.linalg; {THREADS}") != "[1]"
+    assert _python(code, NO_THREAD_CHOICE) == "[1]"
+    assert _python(code, NO_THREAD_CHOICE, OPENBLAS_NUM_THREADS="2") == "[2]"
+    # a user's own process keeps its threads: only the command line's (and the workers it starts) are limited
+    assert _python(f"import remus_control.campaign, scipy.linalg; {THREADS}", NO_THREAD_CHOICE) != "[1]"
 
 
-@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="OpenBLAS runs one thread on one core whatever is asked")
+@multi_core
 def test_pool_workers_run_their_callers_blas_thread_count():
     # so a batch is the same bytes with one worker (in process) or many: a Python caller's threads, then the command line's one
     code = (
@@ -83,6 +79,8 @@ def test_pool_workers_run_their_callers_blas_thread_count():
         "    with process_pool(2) as pool:\n"
         "        print(count(threadpoolctl.threadpool_info()), count(pool.apply(threadpoolctl.threadpool_info, ())), sep='|')\n"
     )
-    (caller, worker), (caller_limited, worker_limited) = (line.split("|") for line in _python_clean(code).splitlines())
+    (caller, worker), (caller_limited, worker_limited) = (
+        line.split("|") for line in _python(code, NO_THREAD_CHOICE).splitlines()
+    )
     assert caller != "[1]" and worker == caller
     assert caller_limited == worker_limited == "[1]"
