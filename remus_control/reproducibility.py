@@ -28,7 +28,14 @@ import os
 import platform
 import sys
 
-__all__ = ["BLAS_KERNEL", "pin_blas_kernel", "blas_kernel_pinned", "one_blas_thread", "blas_threads_limited"]
+__all__ = [
+    "BLAS_KERNEL",
+    "BLAS_THREAD_VARIABLES",
+    "pin_blas_kernel",
+    "blas_kernel_pinned",
+    "one_blas_thread",
+    "blas_threads_limited",
+]
 
 #: The OpenBLAS kernel asked for on x86-64 CPUs with AVX2 and FMA.
 BLAS_KERNEL = "Haswell"

@@ -56,12 +56,15 @@ def test_the_command_line_runs_one_blas_thread_and_a_users_count_stands():
         "import contextlib, io, remus_control.cli as cli\n"
         "with contextlib.redirect_stdout(io.StringIO()):\n"
         "    assert cli.main(['trim', '--speed', '1.5']) == 0\n"
+        "from remus_control.reproducibility import blas_threads_limited; print(blas_threads_limited())\n"
         f"import scipy.linalg; {THREADS}"
     )
-    assert _python(code, NO_THREAD_CHOICE) == "[1]"
-    assert _python(code, NO_THREAD_CHOICE, OPENBLAS_NUM_THREADS="2") == "[2]"
+    assert _python(code, NO_THREAD_CHOICE).splitlines() == ["True", "[1]"]
+    assert _python(code, NO_THREAD_CHOICE, OPENBLAS_NUM_THREADS="2").splitlines() == ["False", "[2]"]
     # a user's own process keeps its threads: only the command line's (and the workers it starts) are limited
-    assert _python(f"import remus_control.campaign, scipy.linalg; {THREADS}", NO_THREAD_CHOICE) != "[1]"
+    user = "import remus_control.campaign, scipy.linalg; from remus_control.reproducibility import blas_threads_limited; "
+    assert _python(f"{user}print(blas_threads_limited()); {THREADS}", NO_THREAD_CHOICE).splitlines()[0] == "False"
+    assert _python(f"{user}{THREADS}", NO_THREAD_CHOICE) != "[1]"
 
 
 @multi_core
