@@ -218,7 +218,11 @@ def error_line(exc: BaseException) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``remus-control`` script; returns the exit code (see the module docstring)."""
+    """Entry point of the ``remus-control`` script; returns the exit code (see the module docstring).
+
+    A command (not ``--help``) leaves this process on one BLAS thread from then on, unless a count was chosen
+    (:func:`~remus_control.reproducibility.one_blas_thread`): called from Python, it does so to the caller's process.
+    """
     previous = warnings.showwarning
     warnings.showwarning = _show_warning
     try:
