@@ -10,8 +10,11 @@ from remus_control.allocator import glibc_allocator
 
 glibc_only = pytest.mark.skipif(not glibc_allocator(), reason="the thresholds are glibc's")
 
-# Five 60 s closed-loop runs of depth_lqr after one to warm up: the minor page faults per run, and whether the
-# thresholds are in force. Without them each run faulted in about 1,300 pages (its 2-3 MB arrays, freshly mapped).
+# Five 60 s closed-loop runs of depth_lqr after one to warm up: the median of their minor page faults, and whether
+# the thresholds are in force. Without them each run faulted in about 1,300 pages (its 2-3 MB arrays, freshly mapped).
+# The median, not the mean: once, in a full clean-clone CI run, the five averaged 54 faults where they take 0.2-4
+# (not reproduced alone, under a campaign's load, or with the CI's environment variables: a one-off in some run);
+# the regression this guards against faults in every run, about 1,200 times.
 FAULTS = """
 import resource
 from pathlib import Path
@@ -23,10 +26,12 @@ d = load_design(Path({root!r}) / "designs/depth_lqr.toml")
 ap, v = d.build(), d.vehicle()
 ref = Reference(ap.trim.x[8] + 5.0, 0.5)
 simulate_closed_loop(v, ap, ap.trim.x, 60.0, ref)
-f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+faults = []
 for _ in range(5):
+    f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     simulate_closed_loop(v, ap, ap.trim.x, 60.0, ref)
-print(freed_memory_kept(), (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0) / 5)
+    faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0)
+print(freed_memory_kept(), sorted(faults)[2])
 """
 
 
