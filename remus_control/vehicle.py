@@ -184,7 +184,16 @@ def validate(params: Mapping[str, float], where: str) -> None:
     from .model import mass_matrix_from_params
 
     M = mass_matrix_from_params(params)
-    eig = np.linalg.eigvalsh(0.5 * (M + M.T))
+    with np.errstate(over="ignore", invalid="ignore"):
+        sym = 0.5 * (M + M.T)
+    if not np.all(np.isfinite(sym)):  # finite parameters whose products overflow (eigvalsh would not converge)
+        big = max(params, key=lambda k: abs(params[k]) if math.isfinite(params[k]) else 0.0)
+        raise ParameterError(
+            f"the mass matrix overflows (an entry beyond {np.finfo(float).max:.3g}); the largest parameter is "
+            f"{big!r} = {params[big]:g}: check units and digits",
+            where=where,
+        )
+    eig = np.linalg.eigvalsh(sym)
     if eig.min() <= 0:
         raise ParameterError(
             f"mass matrix is not positive definite (smallest eigenvalue {eig.min():.4g}); "

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 import tomli_w
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from remus_control.designs import load_design
@@ -143,6 +143,7 @@ def test_fuzzed_scenario_files_load_or_raise_a_package_error(doc, tmp_path_facto
 
 @FUZZ
 @given(overrides=st.dictionaries(st.sampled_from(["B", "W", "Zuuds", "Mqq", "xg", "zg", "g", "Foo"]), values, max_size=3))
+@example(overrides={"xg": 2.949058470401224e306})  # found by this test: the mass matrix overflowed, eigvalsh raised
 def test_fuzzed_overrides_give_a_vehicle_or_a_parameter_error(overrides):
     try:
         v = load_vehicle("prestero2001", **overrides)
