@@ -27,7 +27,7 @@ import numpy as np
 
 from .actuators import ACTUATOR, Actuator, Environment, fin_servo
 from .arguments import number, vector
-from .codegen import Loop, generates_c
+from .codegen import EXPRESSIONS, Loop, generates_c, made_of
 from .errors import ArgumentError, SimulationError
 from .flights import LoopCall, driven
 from .lanes import LaneLoop, LaneParts
@@ -225,18 +225,13 @@ def _loop(ctrl: ca.Function | None, nc: int, ng: int) -> Loop:
     return Loop(loop_body(ctrl, nc, ng))
 
 
-def _expressions_only(f: ca.Function) -> bool:
-    """Whether ``f`` and every function it calls are expressions (no solver: its runs can go side by side)."""
-    return f.class_name() in ("SXFunction", "MXFunction") and all(_expressions_only(f.get_function(n)) for n in f.get_function())
-
-
 @cache
 def lane_loop(ctrl: ca.Function, nc: int, ng: int) -> LaneLoop | None:
     """The closed loop of a compiled autopilot step as a :class:`~remus_control.lanes.LaneLoop` (built on first use).
 
     None when the step calls a solver (its runs go one at a time).
     """
-    if not _expressions_only(ctrl):
+    if not made_of(ctrl, EXPRESSIONS):  # a solver inside: its runs go one at a time
         return None
     return LaneLoop(lambda: lane_parts(ctrl, nc, ng))
 

@@ -52,7 +52,18 @@ try:
 except ImportError:  # pragma: no cover - Windows: no advisory locks
     fcntl = None
 
-__all__ = ["OPTIMISE", "REWRITES", "Loop", "cache_dir", "compiler_available", "generates_c", "generate_c", "load_library"]
+__all__ = [
+    "OPTIMISE",
+    "REWRITES",
+    "EXPRESSIONS",
+    "Loop",
+    "cache_dir",
+    "compiler_available",
+    "generates_c",
+    "made_of",
+    "generate_c",
+    "load_library",
+]
 
 _DRIVER = r"""
 #include <math.h>
@@ -227,16 +238,21 @@ def _solver_flags(source: str) -> list[str]:
     return [f"-I{root / 'include'}", str(lib)]
 
 
+#: casadi function classes of expressions (no solver, no map)
+EXPRESSIONS = frozenset({"SXFunction", "MXFunction"})
 #: casadi function classes whose generated C compiles here: expressions, maps of them, and DAQP (linked from casadi's copy)
-_GENERATES_C = {"SXFunction", "MXFunction", "Map", "DaqpInterface"}
+_GENERATES_C = EXPRESSIONS | {"Map", "DaqpInterface"}
 
 
 @lru_cache(maxsize=256)
+def made_of(f: ca.Function, classes: frozenset) -> bool:
+    """Whether ``f`` and every function it calls, all the way down, are of casadi ``classes``."""
+    return f.class_name() in classes and all(made_of(f.get_function(name), classes) for name in f.get_function())
+
+
 def generates_c(f: ca.Function) -> bool:
     """Whether the loop can compile ``f``: every function it calls is an expression, a map or DAQP (not qpOASES, OSQP)."""
-    if f.class_name() not in _GENERATES_C:
-        return False
-    return all(generates_c(f.get_function(name)) for name in f.get_function())
+    return made_of(f, _GENERATES_C)
 
 
 def generate_c(functions, rewrites: tuple = ()) -> str:
