@@ -61,6 +61,7 @@ __all__ = [
     "compiler_available",
     "generates_c",
     "made_of",
+    "named",
     "generate_c",
     "load_library",
 ]
@@ -255,6 +256,12 @@ def generates_c(f: ca.Function) -> bool:
     return made_of(f, _GENERATES_C)
 
 
+def named(f: ca.Function, name: str) -> ca.Function:
+    """``f`` under the C symbol ``name`` (the same expression graph, SX or MX), for the code generator."""
+    sym = f.sx_in() if f.is_a("SXFunction") else f.mx_in()
+    return ca.Function(name, sym, f.call(sym))
+
+
 def generate_c(functions, rewrites: tuple = ()) -> str:
     """C source of casadi functions (one code generator, named as they are), each of ``rewrites`` applied to it."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -341,8 +348,7 @@ class Loop:
         self._lib = None
         cc = compiler_available()
         if cc is not None:
-            sym = body.sx_in() if body.is_a("SXFunction") else body.mx_in()
-            renamed = ca.Function("remus_loop_body", sym, body.call(sym))
+            renamed = named(body, "remus_loop_body")
             try:
                 lib = load_library(_generate(renamed, REWRITES if rewrites is None else tuple(rewrites)), cc, tuple(optimise))
                 lib.remus_loop.restype = ctypes.c_int

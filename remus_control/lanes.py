@@ -50,7 +50,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from .codegen import OPTIMISE, compiler_available, generate_c, load_library
+from .codegen import OPTIMISE, compiler_available, generate_c, load_library, named
 from .errors import SolverError
 
 __all__ = ["lane_width", "step_library", "LaneLoop", "LaneParts", "lanes_enabled", "vector_lanes"]
@@ -242,8 +242,7 @@ def step_library(step: ca.Function, width: int, optimise: tuple[str, ...]) -> ct
     vectorised or compiled.
     """
     cc = compiler_available()
-    named = ca.Function("remus_lane_step", step.sx_in(), step.call(step.sx_in()))
-    source = vector_lanes(generate_c([named]), "remus_lane_step", width) if cc is not None else None
+    source = vector_lanes(generate_c([named(step, "remus_lane_step")]), "remus_lane_step", width) if cc is not None else None
     try:
         return None if source is None else load_library(source, cc, optimise, symbols=("remus_lane_step_lanes",))
     except (OSError, subprocess.CalledProcessError):
@@ -287,12 +286,8 @@ class LaneLoop:
         if self._step is None:
             return
 
-        def named(name: str, f: ca.Function) -> ca.Function:
-            sym = f.mx_in() if f.is_a("MXFunction") else f.sx_in()
-            return ca.Function(name, sym, f.call(sym))
-
-        control = named("remus_lane_ctrl", parts.control)
-        source = generate_c([named("remus_lane_sense", parts.sense), named("remus_lane_act", parts.act), control])
+        control = named(parts.control, "remus_lane_ctrl")
+        source = generate_c([named(parts.sense, "remus_lane_sense"), named(parts.act, "remus_lane_act"), control])
         for name in ("remus_lane_sense", "remus_lane_act"):
             source = vector_lanes(source, name, self.width)
             if source is None:
