@@ -1,6 +1,7 @@
-"""Start-up: `import remus_control`, `remus-control --help` and `trim`, against `python -c pass` (figures, not a test).
+"""Start-up: `import remus_control`, `remus-control --help`, `trim` and `sweep`, against `python -c pass` (figures, not a test).
 
-Run: python benchmarks/bench_startup.py [--before REV]    Target: import and --help <= 0.3 s.
+Run: python benchmarks/bench_startup.py [--before REV]    Target: import and --help <= 0.3 s; trim and sweep
+(which need no python-control) stay light.
 
 With ``--before REV`` the same commands also run on a git worktree of revision REV (for
 example the commit before the lazy imports, e9ce2d8), so before and after print in one run.
@@ -22,6 +23,7 @@ COMMANDS = {
     "import remus_control": ["-c", "import remus_control"],
     "remus-control --help": ["-m", "remus_control.cli", "--help"],
     "remus-control trim --speed 1.5": ["-m", "remus_control.cli", "trim", "--speed", "1.5"],
+    "remus-control sweep --speeds 0.5:2:0.25": ["-m", "remus_control.cli", "sweep", "--speeds", "0.5:2:0.25"],
 }
 
 
@@ -44,12 +46,12 @@ def main(argv=None):
         for name in COMMANDS:  # compile the loops once so the figures are start-up, not code generation
             for src in trees.values():
                 best_wall(COMMANDS[name], src, repeat=1)
-        print(f"{'command':<34}" + "".join(f"{k:>14}" for k in trees) + ("   before/now" if args.before else ""))
+        print(f"{'command':<42}" + "".join(f"{k:>14}" for k in trees) + ("   before/now" if args.before else ""))
         for name, cmd in COMMANDS.items():
             t = {k: best_wall(cmd, src) for k, src in trees.items()}
             ratio = f"   {t[args.before] / t['now']:.1f}x" if args.before else ""
-            print(f"{name:<34}" + "".join(f"{v:>12.3f} s" for v in t.values()) + ratio)
-        print("target: import remus_control and --help <= 0.3 s")
+            print(f"{name:<42}" + "".join(f"{v:>12.3f} s" for v in t.values()) + ratio)
+        print("target: import remus_control and --help <= 0.3 s; trim and sweep stay light (no python-control)")
 
 
 if __name__ == "__main__":

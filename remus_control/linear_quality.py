@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-import control
 import numpy as np
 
 from .errors import RemusControlError
@@ -69,6 +68,8 @@ def coupling_report(
     -------
     CouplingReport
     """
+    import control
+
     pitch, yaw = decouple(model, pitch_states, yaw_states)
     sys = model.sys
     names = list(sys.state_labels)
@@ -109,6 +110,8 @@ def complex_list(eigs) -> list:
 
 
 def _step_pair(vehicle, tp, sys, fin: str, step: float, duration: float, dt: float):
+    import control
+
     from .simulate import simulate
 
     t = np.arange(int(round(duration / dt)) + 1) * dt

@@ -2,7 +2,10 @@
 
 The Jacobians come from casadi's algorithmic differentiation of the one model
 (:mod:`remus_control.model`), not from finite differences. A linear model travels
-with the trim point it was taken at, as a :class:`LinearModel`.
+with the trim point it was taken at, as a :class:`LinearModel`. python-control (about
+1.5 s to import, with the ``scipy.signal`` and ``matplotlib.pyplot`` it pulls) is imported
+where a model is made; :func:`linear_matrices` and :func:`loop_poles` need only casadi
+and numpy (``remus-control sweep`` stays light).
 """
 
 from __future__ import annotations
@@ -10,9 +13,9 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass
 from functools import cache
+from typing import TYPE_CHECKING
 
 import casadi as ca
-import control
 import numpy as np
 
 from .errors import NotEquilibriumWarning
@@ -21,7 +24,20 @@ from .model import INPUT_NAMES, STATE_INDEX, STATE_NAMES, model_parameters, stat
 from .trim import TrimPoint
 from .vehicle import Vehicle
 
-__all__ = ["LinearModel", "linearize", "decouple", "decouple_loop", "subsystem", "jacobians", "equilibrium_residual"]
+if TYPE_CHECKING:
+    import control
+
+__all__ = [
+    "LinearModel",
+    "linearize",
+    "linear_matrices",
+    "loop_poles",
+    "decouple",
+    "decouple_loop",
+    "subsystem",
+    "jacobians",
+    "equilibrium_residual",
+]
 
 #: Largest residual (SI) of the trim derivatives at which a point counts as an equilibrium.
 EQUILIBRIUM_TOL = 1e-6
@@ -88,6 +104,34 @@ def equilibrium_residual(vehicle: Vehicle, trim_point: TrimPoint) -> float:
     return float(np.linalg.norm(r))
 
 
+def linear_matrices(vehicle: Vehicle, trim_point: TrimPoint, stacklevel: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """``(A, B)`` of :func:`linearize`'s model as arrays: 12 x 12 and 12 x 4, SI units and radians.
+
+    The same numbers as ``linearize(vehicle, trim_point).sys.A`` and ``.B``, without
+    python-control. Warns as :func:`linearize` does; ``stacklevel`` 1 points the warning at the
+    line that called this function, 2 at that line's caller (what :func:`linearize` passes).
+    """
+    res = equilibrium_residual(vehicle, trim_point)
+    if res > EQUILIBRIUM_TOL:
+        warnings.warn(
+            f"linearising {vehicle.name} about a point that is not its equilibrium (residual {res:.3g} > "
+            f"{EQUILIBRIUM_TOL:g}); trim this vehicle first",
+            NotEquilibriumWarning,
+            stacklevel=stacklevel + 1,
+        )
+    return jacobians(vehicle, trim_point.x, trim_point.u)
+
+
+def loop_poles(A: np.ndarray, loop: str | LoopSpec) -> np.ndarray:
+    """Eigenvalues (1/s) of one loop's decoupled model, from the full 12-state ``A``.
+
+    The poles of ``decouple_loop(model, loop)``, bit for bit: the same rows and columns
+    of ``A`` (the loop's states, in its order) given to the same eigenvalue routine.
+    """
+    idx = [STATE_INDEX[s] for s in loop_spec(loop).states]
+    return np.linalg.eigvals(np.asarray(A, float)[np.ix_(idx, idx)])
+
+
 def linearize(vehicle: Vehicle, trim_point: TrimPoint) -> LinearModel:
     """Full 12-state, 4-input linear model about a trim point.
 
@@ -110,15 +154,9 @@ def linearize(vehicle: Vehicle, trim_point: TrimPoint) -> LinearModel:
         derivatives that must vanish above :data:`EQUILIBRIUM_TOL`), e.g. a trim of
         another parameter set: the linear model is then not a deviation model.
     """
-    res = equilibrium_residual(vehicle, trim_point)
-    if res > EQUILIBRIUM_TOL:
-        warnings.warn(
-            f"linearising {vehicle.name} about a point that is not its equilibrium (residual {res:.3g} > "
-            f"{EQUILIBRIUM_TOL:g}); trim this vehicle first",
-            NotEquilibriumWarning,
-            stacklevel=2,
-        )
-    A, B = jacobians(vehicle, trim_point.x, trim_point.u)
+    import control
+
+    A, B = linear_matrices(vehicle, trim_point, stacklevel=2)
     sys = control.ss(
         A,
         B,
@@ -134,6 +172,8 @@ def linearize(vehicle: Vehicle, trim_point: TrimPoint) -> LinearModel:
 
 def subsystem(model: LinearModel, states, inputs, name: str) -> LinearModel:
     """The rows and columns of ``states`` and ``inputs`` (by name) of a linear model; outputs equal the states."""
+    import control
+
     sys = model.sys
     idx = [sys.find_state(s) for s in states]
     jdx = [sys.find_input(i) for i in inputs]

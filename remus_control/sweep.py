@@ -17,7 +17,7 @@ from .arguments import vector
 from .errors import ArgumentError, TrimError
 from .formatting import format_value
 from .linear_quality import complex_list
-from .linearize import decouple, linearize
+from .linearize import linear_matrices, loop_poles
 from .trim import trim
 from .vehicle import Vehicle
 
@@ -118,6 +118,9 @@ def _fmt(v):
 def sweep(vehicle: Vehicle, speeds, **trim_kwargs) -> SweepTable:
     """Trim and linearise over ``speeds`` (m/s); a speed with no trim gets a row with ``error``.
 
+    The poles are those of the decoupled pitch and yaw models (:func:`~remus_control.linearize.decouple`),
+    computed from the Jacobians without python-control, so a sweep does not pay its import.
+
     Raises
     ------
     ArgumentError
@@ -136,8 +139,8 @@ def sweep(vehicle: Vehicle, speeds, **trim_kwargs) -> SweepTable:
         except TrimError as exc:
             rows.append({"speed_m_s": s, "error": exc.condition or str(exc)})
             continue
-        pitch, yaw = decouple(linearize(vehicle, tp))
-        pp, yp = pitch.poles(), yaw.poles()
+        A, _ = linear_matrices(vehicle, tp)  # the decoupled models' poles need no python-control
+        pp, yp = loop_poles(A, "depth"), loop_poles(A, "heading")
         d = tp.to_dict()
         rows.append(
             {

@@ -78,9 +78,13 @@ HEAVY = ("control", "scipy.signal", "scipy.stats", "matplotlib", "matplotlib.pyp
             (f"from remus_control.designs import load_design; load_design({str(f)!r})", ("casadi",))
             for f in sorted((Path(__file__).resolve().parents[1] / "designs").glob("*.toml"))
         ],
+        # a sweep trims and reads the decoupled models' poles from the Jacobians: no python-control (issue 14)
+        ("from remus_control import load_vehicle, sweep; sweep(load_vehicle(), [0.5, 1.0, 1.5])", ("casadi",)),
+        ("from remus_control.cli import main; assert main(['sweep', '--speeds', '0.5:2:0.5']) == 0", ("casadi",)),
         # python-control imports matplotlib.pyplot itself: whatever needs a StateSpace pays for it
         (
-            "from remus_control.sweep import sweep",
+            "from remus_control import load_vehicle, trim; from remus_control.linearize import linearize; "
+            "v = load_vehicle(); linearize(v, trim(v, 1.5))",
             ("casadi", "control", "scipy.signal", "scipy.stats", "matplotlib", "matplotlib.pyplot"),
         ),
     ],
@@ -93,5 +97,5 @@ def test_imports_load_only_what_they_use(statement, allowed):
 
     code = f"import sys; {statement}; print(','.join(m for m in {HEAVY!r} if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
-    loaded = set(filter(None, out.split(",")))
+    loaded = set(filter(None, out.splitlines()[-1].split(",") if out else ()))  # the last line: a command prints before it
     assert loaded <= set(allowed), (statement, loaded - set(allowed))

@@ -10,7 +10,7 @@ from helpers import random_states
 
 import remus_control as rc
 from remus_control.cli import main
-from remus_control.linear_quality import coupling_report, validate_linear
+from remus_control.linear_quality import complex_list, coupling_report, validate_linear
 from remus_control.linearize import decouple, jacobians, linearize
 from remus_control.sweep import sweep
 from remus_control.trim import trim
@@ -176,6 +176,19 @@ def test_sweep_table(vehicle, tmp_path):
     assert ok[0]["delta_s_deg"] < ok[1]["delta_s_deg"] < ok[2]["delta_s_deg"] < 0  # faster: less stern plane
     path = table.to_csv(tmp_path / "s.csv")
     assert path.read_text().count("\n") == 5
+
+
+@pytest.mark.parametrize("speed", [0.5, 1.25, 1.5, 2.0, 2.5])
+def test_sweep_poles_are_the_decoupled_models_bit_for_bit(vehicle, speed):
+    """The sweep reads its poles from the Jacobians without python-control (so it does not pay its
+    import); they must be the poles of the python-control models ``decouple`` makes, to the bit."""
+    (row,) = sweep(vehicle, [speed]).rows
+    pitch, yaw = decouple(linearize(vehicle, trim(vehicle, speed)))
+    for key, model in (("pitch_poles", pitch), ("yaw_poles", yaw)):
+        expected = complex_list(model.poles())
+        assert row[key] == expected, (key, speed)
+    assert row["max_pitch_pole_real"] == max(p[0] for p in complex_list(pitch.poles()))
+    assert row["yaw_unstable_poles"] == int(np.sum(yaw.poles().real > 1e-9))
 
 
 def test_linear_and_nonlinear_agree_for_small_steps(vehicle, tp15):
