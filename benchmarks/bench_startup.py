@@ -1,7 +1,7 @@
-"""Start-up: `import remus_control`, `remus-control --help`, `trim` and `sweep`, against `python -c pass` (figures, not a test).
+"""Start-up of `import remus_control` and of the light commands, against `python -c pass` (figures, not a test).
 
-Run: python benchmarks/bench_startup.py [--before REV]    Target: import and --help <= 0.3 s; trim and sweep
-(which need no python-control) stay light.
+Run: python benchmarks/bench_startup.py [--before REV]    Target: import and --help <= 0.3 s; trim, sweep and
+linearize (which need no python-control) stay light.
 
 With ``--before REV`` the same commands also run on a git worktree of revision REV (for
 example the commit before the lazy imports, e9ce2d8), so before and after print in one run.
@@ -24,6 +24,7 @@ COMMANDS = {
     "remus-control --help": ["-m", "remus_control.cli", "--help"],
     "remus-control trim --speed 1.5": ["-m", "remus_control.cli", "trim", "--speed", "1.5"],
     "remus-control sweep --speeds 0.5:2:0.25": ["-m", "remus_control.cli", "sweep", "--speeds", "0.5:2:0.25"],
+    "remus-control linearize --speed 1.5": ["-m", "remus_control.cli", "linearize", "--speed", "1.5"],
 }
 
 
@@ -51,7 +52,7 @@ def main(argv=None):
             t = {k: best_wall(cmd, src) for k, src in trees.items()}
             ratio = f"   {t[args.before] / t['now']:.1f}x" if args.before else ""
             print(f"{name:<42}" + "".join(f"{v:>12.3f} s" for v in t.values()) + ratio)
-        print("target: import remus_control and --help <= 0.3 s; trim and sweep stay light (no python-control)")
+        print("target: import remus_control and --help <= 0.3 s; trim, sweep and linearize stay light (no python-control)")
 
 
 if __name__ == "__main__":

@@ -17,12 +17,12 @@ from dataclasses import dataclass, field
 
 import control
 import numpy as np
-import scipy.linalg
 
 from .frd_margins import disk_margins_frd, stability_margins_frd
 from .linearize import decouple_loop, linearize
 from .loops import FIN_NAMES, LoopSpec, loop_spec
 from .model import STATE_NAMES
+from .zeros import transmission_zeros
 
 __all__ = [
     "LoopAnalysis",
@@ -339,23 +339,6 @@ _CHECKS = 24
 
 #: Frequencies per stacked solve in :func:`frequency_response` (a 60-state loop: 256 x 60 x 60 complex, 15 MB).
 _BLOCK = 256
-
-
-def transmission_zeros(sys) -> np.ndarray:
-    """Zeros of a square system by the QZ algorithm on ``[A B; C D] - lambda [I 0; 0 0]`` (scipy).
-
-    python-control's ``zeros`` switches to slycot's routine when slycot is installed,
-    which orders (and rounds) the zeros differently; reports use this one so that
-    their numbers do not depend on which optional library is present.
-    """
-    A, B, C, D = sys.A, sys.B, sys.C, sys.D
-    n = A.shape[0]
-    if n == 0:
-        return np.zeros(0, complex)
-    L = np.block([[A, B], [C, D]])
-    M = np.pad(np.eye(n), ((0, C.shape[0]), (0, B.shape[1])))
-    z = scipy.linalg.eigvals(L, M)
-    return np.array([x for x in z if np.isfinite(x)], dtype=complex)
 
 
 def _unobservable(sys, lam: complex) -> bool:

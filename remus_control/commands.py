@@ -112,23 +112,25 @@ def cmd_trim(args) -> int:
     return 0
 
 
-def _system_dict(sys) -> dict:
-    from .analysis import transmission_zeros
+def _system_dict(A, B, C, D, states, inputs, outputs) -> dict:
+    """A linear model as the JSON ``remus-control linearize`` prints: matrices, poles, and the zeros to z, theta, psi, r."""
+    from .zeros import matrix_zeros
 
     zeros = {}
-    for j, i in enumerate(sys.input_labels):
-        for k, o in enumerate(sys.output_labels):
+    for j, i in enumerate(inputs):
+        for k, o in enumerate(outputs):
             if o in ("z", "theta", "psi", "r"):
-                zeros[f"{i}->{o}"] = [[float(z.real), float(z.imag)] for z in transmission_zeros(sys[k, j])]
-    poles = np.linalg.eigvals(sys.A)
+                siso = matrix_zeros(A, B[:, [j]], C[[k], :], D[[k], :][:, [j]])
+                zeros[f"{i}->{o}"] = [[float(z.real), float(z.imag)] for z in siso]
+    poles = np.linalg.eigvals(A)
     return {
-        "states": list(sys.state_labels),
-        "inputs": list(sys.input_labels),
-        "outputs": list(sys.output_labels),
-        "A": sys.A.tolist(),
-        "B": sys.B.tolist(),
-        "C": sys.C.tolist(),
-        "D": sys.D.tolist(),
+        "states": list(states),
+        "inputs": list(inputs),
+        "outputs": list(outputs),
+        "A": A.tolist(),
+        "B": B.tolist(),
+        "C": C.tolist(),
+        "D": D.tolist(),
         "poles": [[float(p.real), float(p.imag)] for p in sorted(poles, key=lambda p: (p.real, p.imag))],
         "zeros": zeros,
     }
@@ -144,19 +146,24 @@ def _matrix_text(name, M, rows, cols) -> str:
 
 def cmd_linearize(args) -> int:
     from .fileio import atomic_write, output_file
-    from .linearize import decouple, linearize
+    from .linearize import linear_matrices, loop_matrices
+    from .loops import LOOPS
+    from .model import INPUT_NAMES, STATE_NAMES
     from .trim import trim
 
     v = _vehicle(args.vehicle)
     if args.out:
         output_file(args.out, "--out")
     tp = trim(v, args.speed)
-    model = linearize(v, tp)
+    # the matrices of linearize() and decouple(), without python-control's import (about 1.5 s)
+    A, B = linear_matrices(v, tp)
+    states, inputs = list(STATE_NAMES), list(INPUT_NAMES)
     if args.subsystem != "full":
-        pitch, yaw = decouple(model)
-        model = pitch if args.subsystem == "pitch" else yaw
-    sys = model.sys
-    d = _system_dict(sys)
+        spec = LOOPS["depth" if args.subsystem == "pitch" else "heading"]
+        A, B = loop_matrices(A, B, spec)
+        states, inputs = list(spec.states), [spec.fin]
+    C, D = np.eye(len(states)), np.zeros((len(states), len(inputs)))
+    d = _system_dict(A, B, C, D, states, inputs, states)
     d["trim"] = tp.to_dict()
     if args.format == "json":
         text = json.dumps(d, indent=2, sort_keys=True)
@@ -171,10 +178,10 @@ def cmd_linearize(args) -> int:
         def write(fh):
             np.savez(
                 fh,
-                A=sys.A,
-                B=sys.B,
-                C=sys.C,
-                D=sys.D,
+                A=A,
+                B=B,
+                C=C,
+                D=D,
                 states=np.array(d["states"]),
                 inputs=np.array(d["inputs"]),
                 outputs=np.array(d["outputs"]),
@@ -187,10 +194,10 @@ def cmd_linearize(args) -> int:
     else:
         print(tp.summary())
         print(f"\n{args.subsystem} linear model about the trim (deviation variables, SI units and radians)")
-        print(_matrix_text("A", sys.A, d["states"], d["states"]))
-        print(_matrix_text("B", sys.B, d["states"], d["inputs"]))
-        print(_matrix_text("C", sys.C, d["outputs"], d["states"]))
-        print(_matrix_text("D", sys.D, d["outputs"], d["inputs"]))
+        print(_matrix_text("A", A, d["states"], d["states"]))
+        print(_matrix_text("B", B, d["states"], d["inputs"]))
+        print(_matrix_text("C", C, d["outputs"], d["states"]))
+        print(_matrix_text("D", D, d["outputs"], d["inputs"]))
         print("poles: " + ", ".join(f"{p[0]:+.4f}{p[1]:+.4f}j" for p in d["poles"]))
         for k, zs in d["zeros"].items():
             print(f"zeros {k}: " + (", ".join(f"{z[0]:+.4f}{z[1]:+.4f}j" for z in zs) or "none"))

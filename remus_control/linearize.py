@@ -4,8 +4,8 @@ The Jacobians come from casadi's algorithmic differentiation of the one model
 (:mod:`remus_control.model`), not from finite differences. A linear model travels
 with the trim point it was taken at, as a :class:`LinearModel`. python-control (about
 1.5 s to import, with the ``scipy.signal`` and ``matplotlib.pyplot`` it pulls) is imported
-where a model is made; :func:`linear_matrices` and :func:`loop_poles` need only casadi
-and numpy (``remus-control sweep`` stays light).
+where a model is made; :func:`linear_matrices`, :func:`loop_matrices` and :func:`submatrices` need only casadi
+and numpy (``remus-control sweep`` and ``linearize`` stay light).
 """
 
 from __future__ import annotations
@@ -31,7 +31,8 @@ __all__ = [
     "LinearModel",
     "linearize",
     "linear_matrices",
-    "loop_poles",
+    "loop_matrices",
+    "submatrices",
     "decouple",
     "decouple_loop",
     "subsystem",
@@ -122,14 +123,29 @@ def linear_matrices(vehicle: Vehicle, trim_point: TrimPoint, stacklevel: int = 1
     return jacobians(vehicle, trim_point.x, trim_point.u)
 
 
-def loop_poles(A: np.ndarray, loop: str | LoopSpec) -> np.ndarray:
-    """Eigenvalues (1/s) of one loop's decoupled model, from the full 12-state ``A``.
+def submatrices(A, B, state_names, input_names, states, inputs, name: str = "model") -> tuple[np.ndarray, np.ndarray]:
+    """``A`` and ``B`` restricted to ``states`` and ``inputs``, picked by name from ``state_names`` and ``input_names``.
 
-    The poles of ``decouple_loop(model, loop)``, bit for bit: the same rows and columns
-    of ``A`` (the loop's states, in its order) given to the same eigenvalue routine.
+    Raises
+    ------
+    KeyError
+        A state or input that is not among the names (the message starts with ``name``).
     """
-    idx = [STATE_INDEX[s] for s in loop_spec(loop).states]
-    return np.linalg.eigvals(np.asarray(A, float)[np.ix_(idx, idx)])
+    names, ins = list(state_names), list(input_names)
+    if any(s not in names for s in states) or any(i not in ins for i in inputs):
+        raise KeyError(f"{name}: unknown state or input among {list(states)} / {list(inputs)}")
+    idx = [names.index(s) for s in states]
+    jdx = [ins.index(i) for i in inputs]
+    return np.asarray(A, float)[np.ix_(idx, idx)], np.asarray(B, float)[np.ix_(idx, jdx)]
+
+
+def loop_matrices(A: np.ndarray, B: np.ndarray, loop: str | LoopSpec) -> tuple[np.ndarray, np.ndarray]:
+    """One loop's decoupled ``(A, B)`` (its states, in its order, and its fin) from the full 12-state model's.
+
+    The matrices of ``decouple_loop(model, loop)``, bit for bit, without python-control.
+    """
+    spec = loop_spec(loop)
+    return submatrices(A, B, STATE_NAMES, INPUT_NAMES, spec.states, [spec.fin], "pitch" if spec.name == "depth" else "yaw")
 
 
 def linearize(vehicle: Vehicle, trim_point: TrimPoint) -> LinearModel:
@@ -175,15 +191,12 @@ def subsystem(model: LinearModel, states, inputs, name: str) -> LinearModel:
     import control
 
     sys = model.sys
-    idx = [sys.find_state(s) for s in states]
-    jdx = [sys.find_input(i) for i in inputs]
-    if None in idx or None in jdx:
-        raise KeyError(f"{name}: unknown state or input among {list(states)} / {list(inputs)}")
+    a, b = submatrices(sys.A, sys.B, sys.state_labels, sys.input_labels, states, inputs, name)
     sub = control.ss(
-        sys.A[np.ix_(idx, idx)],
-        sys.B[np.ix_(idx, jdx)],
-        np.eye(len(idx)),
-        np.zeros((len(idx), len(jdx))),
+        a,
+        b,
+        np.eye(len(states)),
+        np.zeros((len(states), len(inputs))),
         states=list(states),
         inputs=list(inputs),
         outputs=list(states),

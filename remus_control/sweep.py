@@ -17,7 +17,7 @@ from .arguments import vector
 from .errors import ArgumentError, TrimError
 from .formatting import format_value
 from .linear_quality import complex_list
-from .linearize import linear_matrices, loop_poles
+from .linearize import linear_matrices, loop_matrices
 from .trim import trim
 from .vehicle import Vehicle
 
@@ -139,8 +139,8 @@ def sweep(vehicle: Vehicle, speeds, **trim_kwargs) -> SweepTable:
         except TrimError as exc:
             rows.append({"speed_m_s": s, "error": exc.condition or str(exc)})
             continue
-        A, _ = linear_matrices(vehicle, tp)  # the decoupled models' poles need no python-control
-        pp, yp = loop_poles(A, "depth"), loop_poles(A, "heading")
+        A, B = linear_matrices(vehicle, tp)  # the decoupled models' poles need no python-control
+        pp, yp = (np.linalg.eigvals(loop_matrices(A, B, loop)[0]) for loop in ("depth", "heading"))
         d = tp.to_dict()
         rows.append(
             {

@@ -81,6 +81,11 @@ HEAVY = ("control", "scipy.signal", "scipy.stats", "matplotlib", "matplotlib.pyp
         # a sweep trims and reads the decoupled models' poles from the Jacobians: no python-control (issue 14)
         ("from remus_control import load_vehicle, sweep; sweep(load_vehicle(), [0.5, 1.0, 1.5])", ("casadi",)),
         ("from remus_control.cli import main; assert main(['sweep', '--speeds', '0.5:2:0.5']) == 0", ("casadi",)),
+        # the linearize command prints the matrices and zeros of linearize() and decouple() without python-control
+        *[
+            (f"from remus_control.cli import main; assert main(['linearize', '--speed', '1.5', {f}]) == 0", ("casadi",))
+            for f in ("'--subsystem', 'full'", "'--subsystem', 'pitch', '--format', 'json'")
+        ],
         # python-control imports matplotlib.pyplot itself: whatever needs a StateSpace pays for it
         (
             "from remus_control import load_vehicle, trim; from remus_control.linearize import linearize; "

@@ -227,6 +227,32 @@ def test_cli_trim_json_and_linearize(capsys, tmp_path):
     assert "thrust beyond the propeller" in err and len(err.strip().splitlines()) == 1
 
 
+@pytest.mark.parametrize("subsystem", ["full", "pitch", "yaw"])
+def test_cli_linearize_prints_the_python_control_models_to_the_bit(capsys, vehicle, subsystem):
+    """The command builds its matrices without python-control (start-up); they, the poles and the zeros
+    must be those of ``linearize``/``decouple``'s StateSpace and of the reports' ``transmission_zeros``."""
+    from remus_control.analysis import transmission_zeros
+
+    assert main(["linearize", "--speed", "1.5", "--subsystem", subsystem, "--format", "json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    model = linearize(vehicle, trim(vehicle, 1.5))
+    if subsystem != "full":
+        model = dict(zip(("pitch", "yaw"), decouple(model)))[subsystem]
+    sys = model.sys
+    assert d["states"] == list(sys.state_labels) and d["inputs"] == list(sys.input_labels)
+    for key in "ABCD":
+        assert d[key] == getattr(sys, key).tolist(), key
+    poles = sorted(np.linalg.eigvals(sys.A), key=lambda p: (p.real, p.imag))
+    assert d["poles"] == [[float(p.real), float(p.imag)] for p in poles]
+    expected = {
+        f"{i}->{o}": [[float(z.real), float(z.imag)] for z in transmission_zeros(sys[k, j])]
+        for j, i in enumerate(sys.input_labels)
+        for k, o in enumerate(sys.output_labels)
+        if o in ("z", "theta", "psi", "r")
+    }
+    assert d["zeros"] == expected and expected
+
+
 def test_cli_sweep(capsys, tmp_path):
     assert main(["sweep", "--speeds", "1.25:2.0:0.25", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "sweep.csv").exists() and (tmp_path / "sweep.png").exists()
