@@ -136,7 +136,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--replay", type=_int_in(0, MAX_MONTE_CARLO - 1), default=None, metavar="K", help="fly Monte Carlo run K again"
     )
-    s.add_argument("--jobs", type=_int_in(1, 256), default=1, help="worker processes")
+    s.add_argument(
+        "--jobs",
+        type=_int_in(1, 256),
+        default=None,
+        help="worker processes (default: one per core; --worst-case: 1, since its search's order depends on it)",
+    )
     s.add_argument("--executor", choices=("process", "dask"), default="process")
     s.add_argument("--scheduler", default=None, help="dask scheduler address (with --executor dask)")
     s.add_argument(

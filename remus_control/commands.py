@@ -302,7 +302,7 @@ def _ranges(items) -> dict:
 def cmd_verify(args) -> int:
     from .campaign import MARGIN_SETS, CampaignResult, margin_rows
     from .designs import load_design
-    from .executors import flown_autopilot, run_campaign
+    from .executors import available_cores, flown_autopilot, run_campaign
     from .fileio import OutputFolder, atomic_write, output_file
     from .scenarios import MonteCarlo, Scenario, at_speeds, coefficients_only, sample_scenario, scenario_set
 
@@ -355,7 +355,7 @@ def cmd_verify(args) -> int:
     runs = run_campaign(
         args.design,
         scenarios,
-        jobs=args.jobs,
+        jobs=args.jobs if args.jobs is not None else available_cores(),  # the same results with any number
         executor=args.executor,
         scheduler=args.scheduler,
         scheduler_timeout=args.scheduler_timeout,
@@ -415,7 +415,7 @@ def _worst_case(args, d, ranges: dict) -> int:
     out = OutputFolder(args.out) if args.out else None
     if out is not None:
         out.check(f"{d.name}_worst_case.csv", f"{d.name}_worst_case.png")
-    w = worst_case(args.design, budget=args.budget, seed=args.seed, jobs=args.jobs, ranges=ranges)
+    w = worst_case(args.design, budget=args.budget, seed=args.seed, jobs=args.jobs or 1, ranges=ranges)
     print(w.table())
     if json_path is not None:
         text = json.dumps(json_ready({"design": d.name, "design_sha256": d.digest, **w.to_dict()}), indent=2, sort_keys=True)

@@ -25,7 +25,7 @@ from .errors import ArgumentError, DesignError, UsageError
 from .lanes import lane_width
 from .scenarios import MonteCarlo
 
-__all__ = ["run_campaign", "iter_campaign", "process_pool", "flown_autopilot"]
+__all__ = ["run_campaign", "iter_campaign", "process_pool", "flown_autopilot", "available_cores"]
 
 
 @lru_cache(maxsize=4)
@@ -34,6 +34,17 @@ def _worker_design(path: str, digest: str):
     if d.digest != digest:
         raise DesignError("the design file changed during the campaign", where=path)
     return d, d.build_flown()
+
+
+def available_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the system tells it, else the machine's count).
+
+    The command line's default number of workers for a report batch and a verification campaign.
+    """
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # no sched_getaffinity (macOS, Windows)
+        return max(1, os.cpu_count() or 1)
 
 
 def flown_autopilot(design):
@@ -163,6 +174,8 @@ def iter_campaign(
     size = chunk or max(1, min(64, math.ceil(n / (workers * 4))))
     if chunk is None and (width := lane_width()) > 1:
         size = math.ceil(size / width) * width  # whole lane calls (remus_control.lanes)
+    if executor == "process":
+        workers = min(workers, math.ceil(n / size)) if n else 1  # no idle workers: a few chunks fly in fewer processes
     tasks = _tasks(path, digest, scenarios, size)
     window = 2 * workers + 2
     bar = tqdm(total=n, desc=f"verify {design.name}", unit="run", disable=not progress)

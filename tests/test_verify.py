@@ -52,10 +52,10 @@ def test_verify_exit_2_for_a_malformed_file(tmp_path, capsys):
     assert "sample_time" in err and "Traceback" not in err
 
 
-def _mc(n, seed, jobs=1, executor="process", scheduler=None):
+def _mc(n, seed, jobs=1, executor="process", scheduler=None, **kw):
     d = load_design(HEADING_LQR)
     return run_campaign(
-        HEADING_LQR, [sample_scenario(d, seed, k) for k in range(n)], jobs=jobs, executor=executor, scheduler=scheduler
+        HEADING_LQR, [sample_scenario(d, seed, k) for k in range(n)], jobs=jobs, executor=executor, scheduler=scheduler, **kw
     )
 
 
@@ -91,6 +91,47 @@ def test_campaign_results_stream_without_flying_ahead(monkeypatch):
     it.close()
     assert len(first) == 3 and all("passed" in r for r in first)
     assert 3 <= len(flown) <= 64  # one chunk at most
+
+
+def test_a_campaign_of_one_chunk_flies_in_this_process(monkeypatch):
+    """Workers beyond the campaign's chunks would only be forked to idle: a run or two flies here."""
+    import remus_control.executors as ex
+
+    def no_pool(workers):
+        raise AssertionError(f"a pool of {workers} was made for one chunk")
+
+    monkeypatch.setattr(ex, "process_pool", no_pool)
+    d = load_design(HEADING_LQR)
+    (only,) = run_campaign(HEADING_LQR, [sample_scenario(d, 5, 0)], jobs=4)
+    assert only == _mc(1, seed=5)[0]
+    with pytest.raises(AssertionError, match="a pool of 2"):
+        _mc(4, seed=5, jobs=4, chunk=2)  # two chunks: two workers, no more
+
+
+def test_verify_campaigns_default_to_one_worker_per_core_and_the_worst_case_to_one(monkeypatch, tmp_path):
+    """The command line's default: a campaign's results are the same with any number of workers, so it uses the
+    cores; the worst-case search's are not (its updating depends on it), so it keeps one unless asked."""
+    import remus_control.executors as ex
+    import remus_control.worst_case as wc
+
+    asked = []
+    real = ex.run_campaign
+    monkeypatch.setattr(ex, "available_cores", lambda: 3)
+    monkeypatch.setattr(ex, "run_campaign", lambda *a, **kw: asked.append(kw["jobs"]) or real(*a, **{**kw, "jobs": 1}))
+    assert main(["verify", HEADING_LQR, "--scenarios", "nominal", "--quiet"]) == 0
+    assert main(["verify", HEADING_LQR, "--scenarios", "nominal", "--quiet", "--jobs", "2"]) == 0
+    assert asked == [3, 2]
+
+    searched = []
+
+    def search(*a, **kw):  # the jobs it was asked for; then stop, as a Ctrl-C would (exit 130)
+        searched.append(kw["jobs"])
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(wc, "worst_case", search)
+    for extra in ([], ["--jobs", "2"]):
+        assert main(["verify", HEADING_LQR, "--worst-case", "--quiet", *extra]) == 130
+    assert searched == [1, 2]
 
 
 def test_sample_is_reproducible_and_covers_the_uncertainty_box():
@@ -145,7 +186,7 @@ def test_dask_local_cluster_equals_process_pool():
     distributed = pytest.importorskip("dask.distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         dask_res = _mc(4, seed=11, executor="dask", scheduler=cluster.scheduler_address)
-    pool_res = _mc(4, seed=11, jobs=2)
+    pool_res = _mc(4, seed=11, jobs=2, chunk=2)  # two chunks: the pool's two workers (one chunk flies in process)
     assert _key(dask_res) == _key(pool_res)
 
 

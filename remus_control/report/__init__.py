@@ -11,7 +11,6 @@ import base64
 import datetime
 import json
 import math
-import os
 import re
 import sys
 from dataclasses import dataclass
@@ -256,7 +255,7 @@ def build_all(
     """
     from tqdm import tqdm
 
-    from ..executors import process_pool
+    from ..executors import available_cores, process_pool
 
     source = Path(folder)
     if not source.is_dir():
@@ -288,7 +287,7 @@ def build_all(
     if progress is None:
         progress = sys.stderr.isatty()
     if jobs is None:
-        jobs = min(len(files), os.cpu_count() or 1)
+        jobs = min(len(files), available_cores())
     if not (isinstance(jobs, int) and jobs >= 1):
         raise ArgumentError(f"must be an integer >= 1, got {jobs!r}", where="jobs")
     done: dict[Path, ReportResult] = {}
