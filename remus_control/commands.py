@@ -302,7 +302,7 @@ def _ranges(items) -> dict:
 def cmd_verify(args) -> int:
     from .campaign import MARGIN_SETS, CampaignResult, margin_rows
     from .designs import load_design
-    from .executors import available_cores, flown_autopilot, run_campaign
+    from .executors import available_cores, flown_autopilot, iter_campaign
     from .fileio import OutputFolder, atomic_write, output_file
     from .scenarios import MonteCarlo, Scenario, at_speeds, coefficients_only, sample_scenario, scenario_set
 
@@ -352,7 +352,7 @@ def cmd_verify(args) -> int:
         stem = f"{d.name}_run{args.replay}" if args.replay is not None else f"{d.name}_point" if args.point else None
         out.check(*((f"{stem}.csv", f"{stem}.png") if stem else (f"{d.name}_histograms.png", f"{d.name}_verify.html")))
     progress = sys.stderr.isatty() and not args.quiet
-    runs = run_campaign(
+    flights = iter_campaign(
         args.design,
         scenarios,
         jobs=args.jobs if args.jobs is not None else available_cores(),  # the same results with any number
@@ -361,11 +361,18 @@ def cmd_verify(args) -> int:
         scheduler_timeout=args.scheduler_timeout,
         progress=progress,
     )
+    try:
+        # the first result sets the workers going on the first chunks; the linear margins are computed meanwhile
+        runs = [first] if (first := next(flights, None)) is not None else []
+        margins = margin_rows(d, flown_autopilot(d), margin_speeds)  # the autopilot the runs flew
+        runs.extend(flights)
+    finally:
+        flights.close()
     result = CampaignResult(
         design=d,
         label=label,
         runs=runs,
-        margins=margin_rows(d, flown_autopilot(d), margin_speeds),  # the autopilot the runs flew
+        margins=margins,
         monte_carlo=bool(args.monte_carlo),
         seed=args.seed,
         scenario_set=None if args.monte_carlo or args.replay is not None or args.point else args.scenarios,

@@ -134,6 +134,31 @@ def test_verify_campaigns_default_to_one_worker_per_core_and_the_worst_case_to_o
     assert searched == [1, 2]
 
 
+def test_verify_computes_the_margins_while_the_campaign_flies(monkeypatch):
+    """The linear margins are computed once the first chunk is under way, not after the last run: with workers
+    they overlap the flights (the results and the table are unchanged, other tests hold those)."""
+    import remus_control.campaign as campaign
+    import remus_control.executors as ex
+
+    flown, seen = [], []
+    real_fly, real_margins = campaign.fly_flight, campaign.margin_rows
+
+    def counted(d, ap, sc):
+        flown.append(1)
+        return (yield from real_fly(d, ap, sc))
+
+    def margins(*a, **kw):
+        seen.append(len(flown))
+        return real_margins(*a, **kw)
+
+    monkeypatch.setattr(ex, "available_cores", lambda: 1)  # in this process, so the flights are counted here
+    monkeypatch.setattr(campaign, "fly_flight", counted)
+    monkeypatch.setattr(campaign, "margin_rows", margins)
+    assert main(["verify", HEADING_LQR, "--scenarios", "steps", "--quiet"]) == 0
+    total = len(scenario_set(load_design(HEADING_LQR), "steps"))
+    assert len(flown) == total and len(seen) == 1 and 0 < seen[0] < total, (seen, total)
+
+
 def test_sample_is_reproducible_and_covers_the_uncertainty_box():
     """Monte Carlo draws fill the design's [uncertainty] box, which contains the nominal point,
     and every run carries its draws."""
