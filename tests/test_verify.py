@@ -115,9 +115,9 @@ def test_verify_campaigns_default_to_one_worker_per_core_and_the_worst_case_to_o
     import remus_control.worst_case as wc
 
     asked = []
-    real = ex.run_campaign
+    real = ex.iter_campaign
     monkeypatch.setattr(ex, "available_cores", lambda: 3)
-    monkeypatch.setattr(ex, "run_campaign", lambda *a, **kw: asked.append(kw["jobs"]) or real(*a, **{**kw, "jobs": 1}))
+    monkeypatch.setattr(ex, "iter_campaign", lambda *a, **kw: asked.append(kw["jobs"]) or real(*a, **{**kw, "jobs": 1}))
     assert main(["verify", HEADING_LQR, "--scenarios", "nominal", "--quiet"]) == 0
     assert main(["verify", HEADING_LQR, "--scenarios", "nominal", "--quiet", "--jobs", "2"]) == 0
     assert asked == [3, 2]
