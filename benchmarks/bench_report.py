@@ -103,12 +103,13 @@ def phases(designs: Path, root: Path, cores: int) -> None:
         return g
 
     one_blas_thread()  # as the command line runs
-    # patched where the report looks them up: its own manoeuvres (run_manoeuvre) and its steps set and envelope (fly_many)
+    # patched where the report looks them up: its own manoeuvres (run_manoeuvre), its steps set and envelope (fly_many_across)
     saved = [
-        (compute, name, getattr(compute, name)) for name in ("run_manoeuvre", "fly_many", "design_margins", "compute_report")
+        (compute, name, getattr(compute, name))
+        for name in ("run_manoeuvre", "fly_many_across", "design_margins", "compute_report")
     ]
     compute.run_manoeuvre = timed(compute.run_manoeuvre, "flights")
-    compute.fly_many = timed(compute.fly_many, "flights")
+    compute.fly_many_across = timed(compute.fly_many_across, "flights")
     compute.design_margins = timed(compute.design_margins, "margins")
     compute.compute_report = timed(compute.compute_report, "compute")
     files = sorted(designs.glob("*.toml"))

@@ -113,7 +113,12 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("report", help="design report(s): HTML, Markdown, metrics.json")
     s.add_argument("target", help="a design file, or a folder of designs (adds the comparison page)")
     s.add_argument("--out", default="reports", help="output folder (default: reports/)")
-    s.add_argument("--jobs", type=_int_in(1, 256), default=None, help="worker processes for a folder (default: one per core)")
+    s.add_argument(
+        "--jobs",
+        type=_int_in(1, 256),
+        default=None,
+        help="worker processes (default: one per core): a folder's reports side by side, or one report's sets of flights",
+    )
     s.add_argument("--verdicts", default=None, help="verdicts file of scripts/verdicts.py --json: the comparison page shows them")
     s.add_argument(
         "--rebuild",

@@ -43,6 +43,7 @@ __all__ = [
     "closed_loop_flight",
     "lane_loop",
     "lane_parts",
+    "solver_in_loop",
     "Reference",
     "SteppedFromPython",
     "loop_step",
@@ -234,6 +235,12 @@ def lane_loop(ctrl: ca.Function, nc: int, ng: int) -> LaneLoop | None:
     if not made_of(ctrl, EXPRESSIONS):  # a solver inside: its runs go one at a time
         return None
     return LaneLoop(lambda: lane_parts(ctrl, nc, ng))
+
+
+def solver_in_loop(autopilot) -> bool:
+    """True when an autopilot's compiled step calls a solver (an MPC's QP): its runs go one at a time, each costly."""
+    ctrl = loop_step(autopilot)
+    return ctrl is not None and not made_of(ctrl, EXPRESSIONS)
 
 
 class SteppedFromPython:

@@ -271,7 +271,9 @@ def cmd_report(args) -> int:
         return 1 if failed else 0
     if args.verdicts is not None:
         raise UsageError("is for a folder of designs (the comparison page carries the verdicts)", where="--verdicts")
-    r = build_report(target, args.out, rebuild=args.rebuild)
+    from .executors import available_cores
+
+    r = build_report(target, args.out, rebuild=args.rebuild, jobs=args.jobs if args.jobs is not None else available_cores())
     verdict = report_verdict(r.metrics)[1]
     if r.reused:
         print(f"{r.path} is current: its inputs are unchanged since it was built ({verdict}; --rebuild builds it again)")

@@ -25,7 +25,7 @@ from .errors import ArgumentError, DesignError, UsageError
 from .lanes import lane_width
 from .scenarios import MonteCarlo
 
-__all__ = ["run_campaign", "iter_campaign", "process_pool", "flown_autopilot", "available_cores"]
+__all__ = ["run_campaign", "iter_campaign", "process_pool", "flown_autopilot", "available_cores", "fly_many_across"]
 
 
 @lru_cache(maxsize=4)
@@ -224,6 +224,55 @@ def iter_campaign(
 def run_campaign(design_file: str | Path, scenarios, **kw) -> list[dict]:
     """Every run's result of :func:`iter_campaign`, in scenario order, as a list (same arguments)."""
     return list(iter_campaign(design_file, scenarios, **kw))
+
+
+#: What :func:`fly_many_across`'s workers fly, set just before their pool forks (they inherit it) and cleared after.
+_ACROSS: tuple | None = None
+
+
+def _fly_across(bounds: tuple[int, int]) -> list[dict]:
+    design, autopilot, scenarios = _ACROSS
+    return fly_many(design, autopilot, scenarios[bounds[0] : bounds[1]])
+
+
+def fly_many_across(design, autopilot, scenarios, jobs: int = 1) -> list[dict]:
+    """:func:`~remus_control.campaign.fly_many` on up to ``jobs`` forked workers: the same results, in order.
+
+    For an autopilot this process built (a report's), which a campaign's workers could not
+    rebuild from a file: the workers inherit it through ``fork`` and take the scenarios one
+    at a time, so a long run does not hold up the rest. A run's result does not depend on
+    where it flies, so the results are those of :func:`~remus_control.campaign.fly_many`
+    here, bit for bit. Only an autopilot whose step calls a solver (an MPC's or NMPC's QP,
+    each run seconds) goes to workers; the others' runs go side by side in SIMD lanes
+    (:mod:`~remus_control.lanes`), and a report's whole steps set of them costs a few tenths
+    of a second, about what forking would. Flown in this process also when ``jobs`` is 1,
+    for one scenario, inside a pool's worker (which may not fork its own) and where ``fork``
+    is not available.
+    """
+    import multiprocessing as mp
+
+    from .closedloop import prepare, solver_in_loop
+
+    global _ACROSS
+    scenarios = list(scenarios)
+    forks = "fork" in mp.get_all_start_methods() and not mp.current_process().daemon
+    if jobs <= 1 or len(scenarios) <= 1 or not forks or not solver_in_loop(autopilot):
+        return fly_many(design, autopilot, scenarios)
+    chunks = [(k, k + 1) for k in range(len(scenarios))]
+
+    prepare(autopilot)  # compiled (or loaded) once, here: the workers inherit the loop
+    _ACROSS = (design, autopilot, scenarios)
+    try:
+        pool = process_pool(min(jobs, len(chunks)))
+        try:
+            out = [r for part in pool.imap(_fly_across, chunks) for r in part]
+            pool.close()
+        finally:
+            pool.terminate()
+            pool.join()
+    finally:
+        _ACROSS = None
+    return out
 
 
 def process_pool(workers: int):

@@ -384,8 +384,8 @@ def test_a_design_that_passes_its_manoeuvre_but_not_every_step_size_is_headlined
 
     real = compute.compute_report
 
-    def one_step_run_fails(design):
-        result = real(design)
+    def one_step_run_fails(design, jobs=1):
+        result = real(design, jobs)
         result["metrics"]["verification"]["passed"] -= 1
         return result
 

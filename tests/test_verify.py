@@ -159,6 +159,29 @@ def test_verify_computes_the_margins_while_the_campaign_flies(monkeypatch):
     assert len(flown) == total and len(seen) == 1 and 0 < seen[0] < total, (seen, total)
 
 
+def test_a_reports_costly_flights_go_to_workers_with_the_same_results(monkeypatch):
+    """fly_many_across: an autopilot with a QP in its step flies on forked workers, bit for bit what it flies here;
+    one without a solver (its runs in SIMD lanes, cheap) stays in this process."""
+    import remus_control.executors as ex
+    from remus_control.campaign import fly_many
+
+    mpc = load_design(ROOT / "designs/depth_mpc.toml")
+    ap = ex.flown_autopilot(mpc)
+    scenarios = scenario_set(mpc, "steps")[:5]
+    made = []
+    real_pool = ex.process_pool
+    monkeypatch.setattr(ex, "process_pool", lambda workers: made.append(workers) or real_pool(workers))
+    across = ex.fly_many_across(mpc, ap, scenarios, jobs=2)
+    assert made == [2]
+    assert _key(across) == _key(fly_many(mpc, ap, scenarios))
+
+    lqr = load_design(HEADING_LQR)
+    lqr_ap = ex.flown_autopilot(lqr)
+    lqr_runs = scenario_set(lqr, "steps")[:5]
+    assert _key(ex.fly_many_across(lqr, lqr_ap, lqr_runs, jobs=2)) == _key(fly_many(lqr, lqr_ap, lqr_runs))
+    assert made == [2]  # no pool for the lanes' cheap runs
+
+
 def test_sample_is_reproducible_and_covers_the_uncertainty_box():
     """Monte Carlo draws fill the design's [uncertainty] box, which contains the nominal point,
     and every run carries its draws."""

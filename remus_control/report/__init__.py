@@ -117,14 +117,17 @@ def _num(v):
     return {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}.get(v, v) if isinstance(v, str) else v
 
 
-def build_report(design_file: str | Path, out: str | Path | OutputFolder = "reports", rebuild: bool = False) -> ReportResult:
+def build_report(
+    design_file: str | Path, out: str | Path | OutputFolder = "reports", rebuild: bool = False, jobs: int = 1
+) -> ReportResult:
     """Compute and write the report of one design into ``out/<design name>/`` (atomically).
 
     The report folder is built beside its target and swapped in when complete; an
     existing folder of that name is replaced only if remus-control made it. An existing
     report whose inputs are unchanged (:mod:`~remus_control.report.freshness`: design,
     vehicle, companion, package source, library versions, compiler) and whose files are
-    the bytes it wrote is reused as it is, unless ``rebuild``.
+    the bytes it wrote is reused as it is, unless ``rebuild``. ``jobs``: worker processes
+    for the report's sets of flights (the same bytes with any number).
 
     Raises
     ------
@@ -142,7 +145,7 @@ def build_report(design_file: str | Path, out: str | Path | OutputFolder = "repo
     from .compute import compute_report  # python-control and the models: not needed to reuse a report
 
     with folder.replace_dir(design.name, "report") as tmp:
-        result = compute_report(design)
+        result = compute_report(design, jobs)
         m = result["metrics"]
         figs = _figures(result)
         env = environment()
@@ -246,7 +249,9 @@ def build_all(
     comparison page is still rewritten to say which designs were not rebuilt.
     Progress is shown on a terminal only. ``jobs`` worker processes build the reports
     side by side (default: one per core, at most one per design); the pages are the
-    same bytes whatever the number (each report is computed and drawn whole in one process).
+    same bytes whatever the number (each report is computed and drawn whole in one process;
+    a report built in this process, when one is stale, flies its sets of flights on that
+    many workers, default one per core).
     ``verdicts``: a file of ``scripts/verdicts.py --json``; the comparison page then carries
     each design's verification verdicts (steps, default, envelope, worst case, Monte Carlo),
     marked stale where the design file changed since they were computed.
@@ -286,6 +291,7 @@ def build_all(
     palette.set_designs(f.stem for f in files)  # before the workers fork: every page colours a design alike
     if progress is None:
         progress = sys.stderr.isatty()
+    flight_jobs = jobs if jobs is not None else available_cores()  # a report built here: its flights' workers
     if jobs is None:
         jobs = min(len(files), available_cores())
     if not (isinstance(jobs, int) and jobs >= 1):
@@ -299,7 +305,7 @@ def build_all(
     stale = [f for f in files if f not in done]
     pool = process_pool(min(jobs, len(stale))) if jobs > 1 and len(stale) > 1 else None
     try:
-        tasks = [(str(f), str(target.path), target.flag) for f in stale]
+        tasks = [(str(f), str(target.path), target.flag, flight_jobs if pool is None else 1) for f in stale]
         built = pool.imap(_build_one, tasks) if pool is not None else map(_build_one, tasks)
         for f, res in zip(stale, tqdm(built, total=len(stale), desc="reports", unit="design", disable=not progress)):
             done[f] = res
@@ -322,9 +328,9 @@ def build_all(
 
 def _build_one(task) -> ReportResult:
     """One design's report, rebuilt (in a worker process or here); an expected failure is a row of the comparison page."""
-    path, out, flag = task
+    path, out, flag, jobs = task
     try:
-        return build_report(path, OutputFolder(out, flag), rebuild=True)
+        return build_report(path, OutputFolder(out, flag), rebuild=True, jobs=jobs)
     except RemusControlError as exc:
         return ReportResult(Path(path).stem, None, error=f"{type(exc).__name__}: {exc}")
 

@@ -8,9 +8,9 @@ import numpy as np
 import scipy
 
 from ..analysis import closed_loop_linear, frequency_response, margins_from_response, minimal_poles, transmission_zeros
-from ..campaign import fly_many
 from ..designs import Design
 from ..errors import DesignError, TrimError
+from ..executors import fly_many_across
 from ..fileio import json_ready
 from ..linear_quality import coupling_report
 from ..linearize import decouple, linearize
@@ -43,8 +43,12 @@ def output_loop(L_parts: dict, out: str, w: np.ndarray, h: float) -> dict:
     return {**{k: m[k] for k in keys}, "response": Lo}
 
 
-def compute_report(design: Design) -> dict:
-    """Run everything a report shows; returns ``{"metrics": JSON-ready numbers, "data": arrays for figures}``."""
+def compute_report(design: Design, jobs: int = 1) -> dict:
+    """Run everything a report shows; returns ``{"metrics": JSON-ready numbers, "data": arrays for figures}``.
+
+    ``jobs``: worker processes for its sets of flights (the steps set and the envelope:
+    :func:`~remus_control.executors.fly_many_across`, the same results with any number).
+    """
     vehicle = design.vehicle()
     ap = design.build(vehicle)
     tp = ap.trim
@@ -174,8 +178,8 @@ def compute_report(design: Design) -> dict:
         time_dom[loop] = entry
         data["loops"][loop] = {"analysis": a, "outer": outer, "curves": curves, "cl": cl}
 
-    envelope = envelope_figures(design, vehicle, ap, flown)
-    verification = steps_verdict(design, flown)
+    envelope = envelope_figures(design, vehicle, ap, flown, jobs)
+    verification = steps_verdict(design, flown, jobs)
     tr = run.trajectory
     fins = {
         "fin_limit_deg": design.actuator["fin_limit_deg"],
@@ -253,7 +257,7 @@ def small_signal_step(cl, spec, step: float, h: float, trim_fin: float, limit: f
     return float(np.copysign(shown / spec.scale, step if step else 1.0)), demand
 
 
-def envelope_figures(design: Design, vehicle, ap, flown) -> list[dict]:
+def envelope_figures(design: Design, vehicle, ap, flown, jobs: int = 1) -> list[dict]:
     """Per speed of the design's envelope: the linear margins at that speed's own trim (design gains)
     and the nonlinear manoeuvre's figures, or INFEASIBLE with the fin that trim would need."""
     own = flown if len(design.loops) == 1 else ap  # the loops it flies: a single-loop design's with its companion
@@ -265,7 +269,9 @@ def envelope_figures(design: Design, vehicle, ap, flown) -> list[dict]:
             trims[i] = trim(vehicle, speed, depth=z)
         except TrimError as exc:
             out[i] = {"speed_m_s": speed, "status": "INFEASIBLE", "error": f"no admissible trim: {exc.detail}"}
-    runs = fly_many(design, flown, [Scenario(f"speed {speeds[i]:g} m/s", "envelope", speed=speeds[i]) for i in trims])
+    runs = fly_many_across(
+        design, flown, [Scenario(f"speed {speeds[i]:g} m/s", "envelope", speed=speeds[i]) for i in trims], jobs
+    )
     for (i, tp), run in zip(trims.items(), runs):
         speed = speeds[i]
         margins = design_margins(design, own, plant_trim=tp).worst
@@ -285,11 +291,11 @@ def envelope_figures(design: Design, vehicle, ap, flown) -> list[dict]:
     return out
 
 
-def steps_verdict(design: Design, flown) -> dict:
+def steps_verdict(design: Design, flown, jobs: int = 1) -> dict:
     """The ``steps`` scenario set flown as ``verify`` flies it: per step, its status and what failed."""
     rows = []
     scenarios = scenario_set(design, "steps")
-    for sc, r in zip(scenarios, fly_many(design, flown, scenarios)):
+    for sc, r in zip(scenarios, fly_many_across(design, flown, scenarios, jobs)):
         rows.append(
             {"scenario": sc.name, "status": r["status"], "failed": [x["requirement"] for x in r["rows"] if not x["passed"]]}
         )
