@@ -242,10 +242,10 @@ def fly_many_across(design, autopilot, scenarios, jobs: int = 1) -> list[dict]:
     rebuild from a file: the workers inherit it through ``fork`` and take the scenarios one
     at a time, so a long run does not hold up the rest. A run's result does not depend on
     where it flies, so the results are those of :func:`~remus_control.campaign.fly_many`
-    here, bit for bit. Only an autopilot whose step calls a solver (an MPC's or NMPC's QP,
-    each run seconds) goes to workers; the others' runs go side by side in SIMD lanes
-    (:mod:`~remus_control.lanes`), and a report's whole steps set of them costs a few tenths
-    of a second, about what forking would. Flown in this process also when ``jobs`` is 1,
+    here, bit for bit. Only an autopilot whose step calls a solver (an MPC's or NMPC's QP:
+    up to half a second a run, the NMPC's) goes to workers; the others' runs go side by side in
+    SIMD lanes (:mod:`~remus_control.lanes`), and a report's whole steps set of them costs a
+    few tenths of a second, about what forking would (measured: no gain). Flown in this process also when ``jobs`` is 1,
     for one scenario, inside a pool's worker (which may not fork its own) and where ``fork``
     is not available.
     """
