@@ -43,6 +43,7 @@ __all__ = [
     "closed_loop_flight",
     "lane_loop",
     "lane_parts",
+    "calls_solver",
     "solver_in_loop",
     "Reference",
     "SteppedFromPython",
@@ -232,15 +233,20 @@ def lane_loop(ctrl: ca.Function, nc: int, ng: int) -> LaneLoop | None:
 
     None when the step calls a solver (its runs go one at a time).
     """
-    if not made_of(ctrl, EXPRESSIONS):  # a solver inside: its runs go one at a time
+    if calls_solver(ctrl):  # its runs go one at a time
         return None
     return LaneLoop(lambda: lane_parts(ctrl, nc, ng))
 
 
+def calls_solver(ctrl: ca.Function) -> bool:
+    """True when a compiled autopilot step, or a function it calls, is not an expression (an MPC's QP solver)."""
+    return not made_of(ctrl, EXPRESSIONS)
+
+
 def solver_in_loop(autopilot) -> bool:
-    """True when an autopilot's compiled step calls a solver (an MPC's QP): its runs go one at a time, each costly."""
+    """True when an autopilot's compiled step calls a solver (:func:`calls_solver`): its runs go one at a time, each costly."""
     ctrl = loop_step(autopilot)
-    return ctrl is not None and not made_of(ctrl, EXPRESSIONS)
+    return ctrl is not None and calls_solver(ctrl)
 
 
 class SteppedFromPython:

@@ -146,7 +146,7 @@ def _matrix_text(name, M, rows, cols) -> str:
 
 def cmd_linearize(args) -> int:
     from .fileio import atomic_write, output_file
-    from .linearize import linear_matrices, loop_matrices
+    from .linearize import MODEL_NAMES, linear_matrices, loop_matrices
     from .loops import LOOPS
     from .model import INPUT_NAMES, STATE_NAMES
     from .trim import trim
@@ -159,7 +159,7 @@ def cmd_linearize(args) -> int:
     A, B = linear_matrices(v, tp)
     states, inputs = list(STATE_NAMES), list(INPUT_NAMES)
     if args.subsystem != "full":
-        spec = LOOPS["depth" if args.subsystem == "pitch" else "heading"]
+        spec = LOOPS[next(loop for loop, model in MODEL_NAMES.items() if model == args.subsystem)]
         A, B = loop_matrices(A, B, spec)
         states, inputs = list(spec.states), [spec.fin]
     C, D = np.eye(len(states)), np.zeros((len(states), len(inputs)))

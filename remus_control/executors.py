@@ -19,7 +19,7 @@ from concurrent.futures import Executor
 from functools import lru_cache
 from pathlib import Path
 
-from .campaign import fly_many
+from .campaign import fly, fly_many
 from .designs import load_design
 from .errors import ArgumentError, DesignError, UsageError
 from .lanes import lane_width
@@ -230,9 +230,9 @@ def run_campaign(design_file: str | Path, scenarios, **kw) -> list[dict]:
 _ACROSS: tuple | None = None
 
 
-def _fly_across(bounds: tuple[int, int]) -> list[dict]:
+def _fly_across(k: int) -> dict:
     design, autopilot, scenarios = _ACROSS
-    return fly_many(design, autopilot, scenarios[bounds[0] : bounds[1]])
+    return fly(design, autopilot, scenarios[k])
 
 
 def fly_many_across(design, autopilot, scenarios, jobs: int = 1) -> list[dict]:
@@ -245,9 +245,9 @@ def fly_many_across(design, autopilot, scenarios, jobs: int = 1) -> list[dict]:
     here, bit for bit. Only an autopilot whose step calls a solver (an MPC's or NMPC's QP:
     up to half a second a run, the NMPC's) goes to workers; the others' runs go side by side in
     SIMD lanes (:mod:`~remus_control.lanes`), and a report's whole steps set of them costs a
-    few tenths of a second, about what forking would (measured: no gain). Flown in this process also when ``jobs`` is 1,
-    for one scenario, inside a pool's worker (which may not fork its own) and where ``fork``
-    is not available.
+    few tenths of a second, about what forking would (measured: no gain). Flown in this
+    process also when ``jobs`` is 1, for one scenario, inside a pool's worker (which may not
+    fork its own) and where ``fork`` is not available.
     """
     import multiprocessing as mp
 
@@ -258,14 +258,12 @@ def fly_many_across(design, autopilot, scenarios, jobs: int = 1) -> list[dict]:
     forks = "fork" in mp.get_all_start_methods() and not mp.current_process().daemon
     if jobs <= 1 or len(scenarios) <= 1 or not forks or not solver_in_loop(autopilot):
         return fly_many(design, autopilot, scenarios)
-    chunks = [(k, k + 1) for k in range(len(scenarios))]
-
     prepare(autopilot)  # compiled (or loaded) once, here: the workers inherit the loop
     _ACROSS = (design, autopilot, scenarios)
     try:
-        pool = process_pool(min(jobs, len(chunks)))
+        pool = process_pool(min(jobs, len(scenarios)))
         try:
-            out = [r for part in pool.imap(_fly_across, chunks) for r in part]
+            out = list(pool.imap(_fly_across, range(len(scenarios))))
             pool.close()
         finally:
             pool.terminate()

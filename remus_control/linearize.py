@@ -29,6 +29,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "LinearModel",
+    "MODEL_NAMES",
     "linearize",
     "linear_matrices",
     "loop_matrices",
@@ -39,6 +40,9 @@ __all__ = [
     "jacobians",
     "equilibrium_residual",
 ]
+
+#: The name of each loop's decoupled model (the pitch/depth model, the yaw model).
+MODEL_NAMES = {"depth": "pitch", "heading": "yaw"}
 
 #: Largest residual (SI) of the trim derivatives at which a point counts as an equilibrium.
 EQUILIBRIUM_TOL = 1e-6
@@ -145,7 +149,7 @@ def loop_matrices(A: np.ndarray, B: np.ndarray, loop: str | LoopSpec) -> tuple[n
     The matrices of ``decouple_loop(model, loop)``, bit for bit, without python-control.
     """
     spec = loop_spec(loop)
-    return submatrices(A, B, STATE_NAMES, INPUT_NAMES, spec.states, [spec.fin], "pitch" if spec.name == "depth" else "yaw")
+    return submatrices(A, B, STATE_NAMES, INPUT_NAMES, spec.states, [spec.fin], MODEL_NAMES[spec.name])
 
 
 def linearize(vehicle: Vehicle, trim_point: TrimPoint) -> LinearModel:
@@ -208,7 +212,7 @@ def subsystem(model: LinearModel, states, inputs, name: str) -> LinearModel:
 def decouple_loop(model: LinearModel, loop: str | LoopSpec, states=None) -> LinearModel:
     """The decoupled model of one loop: its states (default the loop's) and its fin."""
     spec = loop_spec(loop)
-    return subsystem(model, states or spec.states, [spec.fin], "pitch" if spec.name == "depth" else "yaw")
+    return subsystem(model, states or spec.states, [spec.fin], MODEL_NAMES[spec.name])
 
 
 def decouple(model: LinearModel, pitch_states=None, yaw_states=None) -> tuple[LinearModel, LinearModel]:
