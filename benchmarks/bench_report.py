@@ -13,8 +13,8 @@ revision REV, in turn with this tree's (REV, now, REV, now ... for ``--pairs`` p
 ratio is taken pair by pair, so a shared machine's drift moves both), and the script says
 whether every PNG, metrics.json and report.md the two trees wrote is the same bytes.
 ``--only-before`` runs that comparison alone. ``--phases`` alone prints where each design's cold
-report spends its time (flights, margins, figures), built in this process. CPU is the whole process tree's (its workers
-included), from ``getrusage``.
+report spends its time (flights, margins, figures), built in this process.
+CPU is the whole process tree's (its workers included), from ``getrusage``.
 """
 
 import argparse
@@ -78,6 +78,7 @@ def phases(designs: Path, root: Path, cores: int) -> None:
     ``compute_report``. The wall time of a cold build on ``cores`` workers cannot be below the
     longest design nor below the sum over the workers.
     """
+    import contextlib
     import functools
     import time
 
@@ -103,13 +104,21 @@ def phases(designs: Path, root: Path, cores: int) -> None:
         return g
 
     one_blas_thread()  # as the command line runs
-    # patched where the report looks them up: its own manoeuvres (run_manoeuvre), its steps set and envelope (fly_many_across)
+    # patched where the report looks them up: its own manoeuvres (run_manoeuvre), its steps set and envelope
+    # (flights_across: flown when its results are asked for, in this one process)
     saved = [
         (compute, name, getattr(compute, name))
-        for name in ("run_manoeuvre", "fly_many_across", "design_margins", "compute_report")
+        for name in ("run_manoeuvre", "flights_across", "design_margins", "compute_report")
     ]
+    real_across = compute.flights_across
+
+    @contextlib.contextmanager
+    def across(*a, **k):
+        with real_across(*a, **k) as results:
+            yield timed(results, "flights")
+
     compute.run_manoeuvre = timed(compute.run_manoeuvre, "flights")
-    compute.fly_many_across = timed(compute.fly_many_across, "flights")
+    compute.flights_across = across
     compute.design_margins = timed(compute.design_margins, "margins")
     compute.compute_report = timed(compute.compute_report, "compute")
     files = sorted(designs.glob("*.toml"))

@@ -10,12 +10,14 @@ dask and user-given executors have their pending work cancelled.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import signal
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import Executor
+from contextlib import contextmanager
 from functools import lru_cache
 from pathlib import Path
 
@@ -25,7 +27,15 @@ from .errors import ArgumentError, DesignError, UsageError
 from .lanes import lane_width
 from .scenarios import MonteCarlo
 
-__all__ = ["run_campaign", "iter_campaign", "process_pool", "flown_autopilot", "available_cores", "fly_many_across"]
+__all__ = [
+    "run_campaign",
+    "iter_campaign",
+    "process_pool",
+    "flown_autopilot",
+    "available_cores",
+    "fly_many_across",
+    "flights_across",
+]
 
 
 @lru_cache(maxsize=4)
@@ -226,13 +236,78 @@ def run_campaign(design_file: str | Path, scenarios, **kw) -> list[dict]:
     return list(iter_campaign(design_file, scenarios, **kw))
 
 
-#: What :func:`fly_many_across`'s workers fly, set just before their pool forks (they inherit it) and cleared after.
-_ACROSS: tuple | None = None
+#: What :func:`forked_map`'s workers call, by token: set just before their pool forks (they inherit it), removed after.
+_INHERITED: dict[int, Callable[[int], object]] = {}
 
 
-def _fly_across(k: int) -> dict:
-    design, autopilot, scenarios = _ACROSS
-    return fly(design, autopilot, scenarios[k])
+def _call_inherited(task: tuple[int, int]):
+    token, k = task
+    return _INHERITED[token](k)
+
+
+def can_fork() -> bool:
+    """True where this process may fork workers: ``fork`` exists and this is not a pool's (daemonic) worker."""
+    import multiprocessing as mp
+
+    return "fork" in mp.get_all_start_methods() and not mp.current_process().daemon
+
+
+@contextmanager
+def forked_map(func: Callable[[int], object], n: int, jobs: int = 1):
+    """Start ``func(0)``, ..., ``func(n - 1)`` on up to ``jobs`` forked workers; yields a function that waits
+    for their results, in order.
+
+    The workers inherit ``func`` through ``fork``: it may be a closure over anything this
+    process holds (a report's autopilot, its figures' data); only ``k`` and the results are
+    pickled. Each worker takes the next ``k`` as it is free, so a long call does not hold
+    up the rest. This process goes on with other work until it calls the function
+    yielded; leaving the block stops what is still running. With ``jobs`` 1, ``n`` at most
+    1 or no ``fork`` (see :func:`can_fork`), the calls run in this process, in order, when
+    that function is called.
+    """
+    if jobs <= 1 or n <= 1 or not can_fork():
+        yield functools.cache(lambda: [func(k) for k in range(n)])
+        return
+    token = max(_INHERITED, default=0) + 1
+    _INHERITED[token] = func
+    try:
+        pool = process_pool(min(jobs, n))
+        try:
+            running = pool.imap(_call_inherited, [(token, k) for k in range(n)])  # dispatched at once
+            done: list = []
+
+            def results() -> list:
+                if not done:
+                    done.extend(running)
+                return list(done)
+
+            yield results
+            pool.close()
+        finally:
+            pool.terminate()
+            pool.join()
+    finally:
+        del _INHERITED[token]
+
+
+@contextmanager
+def flights_across(design, autopilot, scenarios, jobs: int = 1):
+    """Start :func:`fly_many_across`'s flights now; yields a function that waits for their results, in order.
+
+    The workers (:func:`forked_map`) fly while this process goes on with other work (a
+    report's margins and its own manoeuvres) until it calls the function yielded. Where the
+    scenarios fly in this process (see :func:`fly_many_across`), they fly when that
+    function is called. Leaving the block stops whatever is still flying.
+    """
+    from .closedloop import prepare, solver_in_loop
+
+    scenarios = list(scenarios)
+    if jobs <= 1 or len(scenarios) <= 1 or not can_fork() or not solver_in_loop(autopilot):
+        yield functools.cache(lambda: fly_many(design, autopilot, scenarios))
+        return
+    prepare(autopilot)  # compiled (or loaded) once, here: the workers inherit the loop
+    with forked_map(lambda k: fly(design, autopilot, scenarios[k]), len(scenarios), jobs) as results:
+        yield results
 
 
 def fly_many_across(design, autopilot, scenarios, jobs: int = 1) -> list[dict]:
@@ -247,30 +322,11 @@ def fly_many_across(design, autopilot, scenarios, jobs: int = 1) -> list[dict]:
     SIMD lanes (:mod:`~remus_control.lanes`), and a report's whole steps set of them costs a
     few tenths of a second, about what forking would (measured: no gain). Flown in this
     process also when ``jobs`` is 1, for one scenario, inside a pool's worker (which may not
-    fork its own) and where ``fork`` is not available.
+    fork its own) and where ``fork`` is not available. :func:`flights_across` starts them
+    and lets this process work while they fly.
     """
-    import multiprocessing as mp
-
-    from .closedloop import prepare, solver_in_loop
-
-    global _ACROSS
-    scenarios = list(scenarios)
-    forks = "fork" in mp.get_all_start_methods() and not mp.current_process().daemon
-    if jobs <= 1 or len(scenarios) <= 1 or not forks or not solver_in_loop(autopilot):
-        return fly_many(design, autopilot, scenarios)
-    prepare(autopilot)  # compiled (or loaded) once, here: the workers inherit the loop
-    _ACROSS = (design, autopilot, scenarios)
-    try:
-        pool = process_pool(min(jobs, len(scenarios)))
-        try:
-            out = list(pool.imap(_fly_across, range(len(scenarios))))
-            pool.close()
-        finally:
-            pool.terminate()
-            pool.join()
-    finally:
-        _ACROSS = None
-    return out
+    with flights_across(design, autopilot, scenarios, jobs) as results:
+        return results()
 
 
 def process_pool(workers: int):

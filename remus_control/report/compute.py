@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import casadi
 import control
 import numpy as np
@@ -10,7 +12,7 @@ import scipy
 from ..analysis import closed_loop_linear, frequency_response, margins_from_response, minimal_poles, transmission_zeros
 from ..designs import Design
 from ..errors import DesignError, TrimError
-from ..executors import fly_many_across
+from ..executors import flights_across
 from ..fileio import json_ready
 from ..linear_quality import coupling_report
 from ..linearize import decouple, linearize
@@ -51,11 +53,27 @@ def compute_report(design: Design, jobs: int = 1) -> dict:
     """
     vehicle = design.vehicle()
     ap = design.build(vehicle)
+    # as it flies: with its companion holding the other axis (a design without one flies the autopilot it builds)
+    flown = ap if design.companion_design() is None else design.build_flown(vehicle)
+    envelope = EnvelopePlan.of(design, vehicle, ap, flown)
+    steps = scenario_set(design, "steps")
+    # the two sets fly on workers (an autopilot with a solver in its step) while this process computes the rest
+    with flights_across(design, flown, envelope.scenarios + steps, jobs) as flights:
+        metrics, data = analyse(design, vehicle, ap, flown)
+        envelope_margins = envelope.margins()
+        runs = flights()
+    n = len(envelope.scenarios)
+    metrics["envelope"] = envelope.rows(runs[:n], envelope_margins)
+    metrics["verification"] = steps_verdict(steps, runs[n:])
+    data.update(design=design, autopilot=ap, vehicle=vehicle)
+    return {"metrics": json_ready(metrics), "data": data}
+
+
+def analyse(design: Design, vehicle, ap, flown) -> tuple[dict, dict]:
+    """All of a report but its envelope and steps set: the metrics (in the page's order) and the figures' arrays."""
     tp = ap.trim
     full = linearize(vehicle, tp)
     pitch, yaw = decouple(full)
-    # as it flies: with its companion holding the other axis (a design without one flies the autopilot it builds)
-    flown = ap if design.companion_design() is None else design.build_flown(vehicle)
     margins = design_margins(design, flown, vehicle)  # the loops it flies: on the full model, the other loop closed
     unstable = [lp for lp, a in margins.loops.items() if not a.closed_loop_stable]
     if unstable:
@@ -178,8 +196,6 @@ def compute_report(design: Design, jobs: int = 1) -> dict:
         time_dom[loop] = entry
         data["loops"][loop] = {"analysis": a, "outer": outer, "curves": curves, "cl": cl}
 
-    envelope = envelope_figures(design, vehicle, ap, flown, jobs)
-    verification = steps_verdict(design, flown, jobs)
     tr = run.trajectory
     fins = {
         "fin_limit_deg": design.actuator["fin_limit_deg"],
@@ -231,11 +247,9 @@ def compute_report(design: Design, jobs: int = 1) -> dict:
         "closed_loop": cl_poles,
         "requirements": requirements,
         "passed": all(r["passed"] for r in requirements),
-        "envelope": envelope,
-        "verification": verification,
     }
-    data.update(run=run, big=big, design=design, autopilot=ap, vehicle=vehicle)
-    return {"metrics": json_ready(metrics), "data": data}
+    data.update(run=run, big=big)
+    return metrics, data
 
 
 def small_signal_step(cl, spec, step: float, h: float, trim_fin: float, limit: float) -> tuple[float, float]:
@@ -257,48 +271,72 @@ def small_signal_step(cl, spec, step: float, h: float, trim_fin: float, limit: f
     return float(np.copysign(shown / spec.scale, step if step else 1.0)), demand
 
 
-def envelope_figures(design: Design, vehicle, ap, flown, jobs: int = 1) -> list[dict]:
-    """Per speed of the design's envelope: the linear margins at that speed's own trim (design gains)
-    and the nonlinear manoeuvre's figures, or INFEASIBLE with the fin that trim would need."""
-    own = flown if len(design.loops) == 1 else ap  # the loops it flies: a single-loop design's with its companion
-    z = own.trim.x[LOOPS["depth"].tracked_index]
-    speeds = design.envelope_speeds()
-    out, trims = [None] * len(speeds), {}
-    for i, speed in enumerate(speeds):
-        try:
-            trims[i] = trim(vehicle, speed, depth=z)
-        except TrimError as exc:
-            out[i] = {"speed_m_s": speed, "status": "INFEASIBLE", "error": f"no admissible trim: {exc.detail}"}
-    runs = fly_many_across(
-        design, flown, [Scenario(f"speed {speeds[i]:g} m/s", "envelope", speed=speeds[i]) for i in trims], jobs
-    )
-    for (i, tp), run in zip(trims.items(), runs):
-        speed = speeds[i]
-        margins = design_margins(design, own, plant_trim=tp).worst
-        margin_failed = [
-            r["requirement"] for r in check_requirements(margin_requirements(design.requirements), margins) if not r["passed"]
-        ]
-        status = "FAIL" if margin_failed and run["status"] == "PASS" else run["status"]
-        out[i] = {
-            "speed_m_s": speed,
-            "status": status,
-            "error": run["error"],
-            "delta_s_trim_deg": float(np.degrees(tp.u[0])),
-            "margins": {k: margins[k] for k in ("gain_margin_db", "phase_margin_deg", "delay_margin_s") if k in margins},
-            "metrics": run["metrics"],
-            "failed": [r["requirement"] for r in run["rows"] if not r["passed"]] + margin_failed,
-        }
-    return out
+@dataclass
+class EnvelopePlan:
+    """The speeds of a design's envelope, each with its trim at the design depth or why none is admissible.
+
+    ``scenarios`` are the manoeuvres to fly, one per trimmed speed; :meth:`margins` gives
+    the linear margins of the design's gains at each of those trims, and :meth:`rows` the
+    envelope's table from both.
+    """
+
+    design: Design
+    own: object
+    speeds: list[float]
+    trims: dict
+    infeasible: dict
+
+    @classmethod
+    def of(cls, design: Design, vehicle, ap, flown) -> EnvelopePlan:
+        """Trim the vehicle at every envelope speed, at the design trim's depth."""
+        own = flown if len(design.loops) == 1 else ap  # the loops it flies: a single-loop design's with its companion
+        z = own.trim.x[LOOPS["depth"].tracked_index]
+        speeds = design.envelope_speeds()
+        trims, infeasible = {}, {}
+        for i, speed in enumerate(speeds):
+            try:
+                trims[i] = trim(vehicle, speed, depth=z)
+            except TrimError as exc:
+                infeasible[i] = {"speed_m_s": speed, "status": "INFEASIBLE", "error": f"no admissible trim: {exc.detail}"}
+        return cls(design, own, speeds, trims, infeasible)
+
+    @property
+    def scenarios(self) -> list[Scenario]:
+        return [Scenario(f"speed {self.speeds[i]:g} m/s", "envelope", speed=self.speeds[i]) for i in self.trims]
+
+    def margins(self) -> list[dict]:
+        """The worst margins of the design's gains at each trimmed speed's plant (in the order of :attr:`scenarios`)."""
+        return [design_margins(self.design, self.own, plant_trim=tp).worst for tp in self.trims.values()]
+
+    def rows(self, runs: list[dict], margins: list[dict]) -> list[dict]:
+        """Per speed: the linear margins at that speed's own trim (design gains) and the nonlinear manoeuvre's
+        figures (``runs``, flown from :attr:`scenarios`), or INFEASIBLE with the fin that trim would need."""
+        out = [self.infeasible.get(i) for i in range(len(self.speeds))]
+        for (i, tp), run, worst in zip(self.trims.items(), runs, margins):
+            margin_failed = [
+                r["requirement"]
+                for r in check_requirements(margin_requirements(self.design.requirements), worst)
+                if not r["passed"]
+            ]
+            out[i] = {
+                "speed_m_s": self.speeds[i],
+                "status": "FAIL" if margin_failed and run["status"] == "PASS" else run["status"],
+                "error": run["error"],
+                "delta_s_trim_deg": float(np.degrees(tp.u[0])),
+                "margins": {k: worst[k] for k in ("gain_margin_db", "phase_margin_deg", "delay_margin_s") if k in worst},
+                "metrics": run["metrics"],
+                "failed": [r["requirement"] for r in run["rows"] if not r["passed"]] + margin_failed,
+            }
+        return out
 
 
-def steps_verdict(design: Design, flown, jobs: int = 1) -> dict:
-    """The ``steps`` scenario set flown as ``verify`` flies it: per step, its status and what failed."""
-    rows = []
-    scenarios = scenario_set(design, "steps")
-    for sc, r in zip(scenarios, fly_many_across(design, flown, scenarios, jobs)):
-        rows.append(
-            {"scenario": sc.name, "status": r["status"], "failed": [x["requirement"] for x in r["rows"] if not x["passed"]]}
-        )
+def steps_verdict(scenarios: list[Scenario], runs: list[dict]) -> dict:
+    """The ``steps`` scenario set as ``verify`` flies it (``runs``, flown from ``scenarios``): per step,
+    its status and what failed."""
+    rows = [
+        {"scenario": sc.name, "status": r["status"], "failed": [x["requirement"] for x in r["rows"] if not x["passed"]]}
+        for sc, r in zip(scenarios, runs)
+    ]
     return {"set": "steps", "runs": len(rows), "passed": sum(r["status"] == "PASS" for r in rows), "rows": rows}
 
 
