@@ -1,6 +1,6 @@
 """Wall time of `remus-control report designs/` for the shipped designs (figures, not a test).
 
-Run: python benchmarks/bench_report.py [--before REV [--pairs N]] [--only-before] [--phases]
+Run: python benchmarks/bench_report.py [--before REV [--pairs N]] [--only-before] [--phases] [--single NAME ...]
 Target (issue 14): <= 8 s on a 2-core machine.
 In one run, on a copy of ``designs/``: a cold build with 1 worker and with one per core
 (the script checks that every metrics.json and PNG is the same bytes whatever the number
@@ -13,7 +13,9 @@ revision REV, in turn with this tree's (REV, now, REV, now ... for ``--pairs`` p
 ratio is taken pair by pair, so a shared machine's drift moves both), and the script says
 whether every PNG, metrics.json and report.md the two trees wrote is the same bytes.
 ``--only-before`` runs that comparison alone. ``--phases`` alone prints where each design's cold
-report spends its time (flights, margins, figures), built in this process.
+report spends its time (flights, margins, figures), built in this process. ``--single NAME ...`` alone
+times those designs' own reports, cold, with 1 worker and with one per core (its sets of flights and
+its figures on workers), in turn for ``--pairs`` rounds, and REV's at one per core with ``--before``.
 CPU is the whole process tree's (its workers included), from ``getrusage``.
 """
 
@@ -154,12 +156,49 @@ def phases(designs: Path, root: Path, cores: int) -> None:
     )
 
 
+def single(names: list[str], designs: Path, root: Path, cores: int, pairs: int, rev: str | None) -> None:
+    """One design's cold report (``report designs/NAME.toml --rebuild``) with 1 worker and with one per core in turn,
+    and with REV's tree at one per core when given: the medians, the per-pair ratios, and whether the bytes agree."""
+    import contextlib
+
+    with worktree(rev) if rev else contextlib.nullcontext() as tree:
+        for name in names:
+            design = designs / f"{name}.toml"
+            kinds = [("1 worker", 1, ROOT), (f"{cores} workers", cores, ROOT)] + (
+                [(f"{rev}, {cores}", cores, tree)] if rev else []
+            )
+            runs = {label: [] for label, _, _ in kinds}
+            for _ in range(pairs):
+                for label, jobs, src in kinds:
+                    out = root / f"single-{name}-{jobs}-{'rev' if src != ROOT else 'now'}"
+                    wall, cpu, rc, _ = build(design, str(out), jobs, "--rebuild", src=src)
+                    if rc not in (0, 1):
+                        print(f"{name}: report exited {rc} ({label}); no comparison")
+                        return
+                    runs[label].append((wall, cpu, out / name))
+            first = runs[kinds[0][0]][-1][2]
+            files = [f for f in report_files(str(first)) if f.suffix == ".png" or f.name == "metrics.json"]
+            print(f"report designs/{name}.toml --rebuild, {pairs} round(s) in turn, median:")
+            for label, _, _ in kinds:
+                rs = runs[label]
+                same = all((rs[-1][2] / f).read_bytes() == (first / f).read_bytes() for f in files)
+                ratio = statistics.median(r[0] / o[0] for r, o in zip(rs, runs[kinds[0][0]]))
+                print(
+                    f"    {label:<14} {statistics.median(r[0] for r in rs):6.2f} s wall, "
+                    f"{statistics.median(r[1] for r in rs):6.2f} s CPU   /1 worker: {ratio:.3f} wall   "
+                    f"{len(files)} PNG and metrics.json the same bytes: {same}"
+                )
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--before", default=None, metavar="REV", help="also build cold with a worktree of this git revision")
     ap.add_argument("--pairs", type=int, default=1, help="REV/now pairs of cold builds (default 1)")
     ap.add_argument("--only-before", action="store_true", help="run the REV/now comparison alone")
     ap.add_argument("--phases", action="store_true", help="only where each design's cold report spends its time, in process")
+    ap.add_argument(
+        "--single", nargs="+", metavar="NAME", help="only these designs' single reports, 1 worker and one per core (and REV's)"
+    )
     args = ap.parse_args(argv)
     if args.only_before and not args.before:
         ap.error("--only-before needs --before REV")
@@ -171,6 +210,9 @@ def main(argv=None):
         n = len(list(designs.glob("*.toml")))
         if args.phases:
             phases(designs, root, cores)
+            return
+        if args.single:
+            single(args.single, designs, root, cores, max(1, args.pairs), args.before)
             return
         if args.before:
             versus(args.before, designs, root, cores, max(1, args.pairs))

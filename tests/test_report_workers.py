@@ -1,4 +1,4 @@
-"""A single report's work on forked workers: an MPC's flights while it computes the rest.
+"""A single report's work on forked workers: its figures, and an MPC's flights while it computes the rest.
 
 The same bytes as the report built in one process; the workers are counted where the
 report makes them (``executors.process_pool``).
@@ -11,7 +11,7 @@ import pytest
 
 import remus_control.executors as ex
 from remus_control.designs import load_design
-from remus_control.report import compute
+from remus_control.report import build_report, compute
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -23,6 +23,23 @@ def pools(monkeypatch):
     real = ex.process_pool
     monkeypatch.setattr(ex, "process_pool", lambda workers: made.append(workers) or real(workers))
     return made
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    """A report's figures and metrics (its pages carry the generation time)."""
+    return {p.name: p.read_bytes() for p in folder.iterdir() if p.suffix == ".png" or p.name == "metrics.json"}
+
+
+def test_a_reports_figures_drawn_on_workers_are_the_same_bytes(tmp_path, pools):
+    """report --jobs 2 of one design draws its figures on two forked workers: every PNG and metrics.json
+    is the bytes of the report drawn in this process; a linear design's flights make no pool."""
+    one = build_report(ROOT / "designs/heading_pid.toml", tmp_path / "one", jobs=1)
+    assert pools == []
+    two = build_report(ROOT / "designs/heading_pid.toml", tmp_path / "two", jobs=2)
+    assert pools == [2]  # the figures' only
+    a, b = _files(one.path), _files(two.path)
+    assert len(a) == 10 and sorted(a) == sorted(b)
+    assert all(a[k] == b[k] for k in a), [k for k in a if a[k] != b[k]]
 
 
 def test_forked_map_gives_the_calls_results_in_order_and_stops_on_an_error(pools):

@@ -14,6 +14,7 @@ import math
 import re
 import sys
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 from ..designs import Design, load_design
@@ -55,62 +56,80 @@ class ReportResult:
     reused: bool = False
 
 
-def _figures(result: dict) -> dict[str, list[dict]]:
-    """Every figure of a report, drawn and encoded; a failure closes the figures it had opened (no leak in a notebook)."""
+def _figures(result: dict, jobs: int = 1) -> dict[str, list[dict]]:
+    """Every figure of a report, drawn and encoded, on up to ``jobs`` forked workers (the same bytes with any number).
+
+    A failure closes the figures it had opened (no leak in a notebook).
+    """
+    from ..executors import forked_map
     from . import figures  # matplotlib: only when a report is drawn
 
+    planned = _planned(result, figures)
     before = figures.open_figures()
     try:
-        return _drawn(result, figures)
+        with forked_map(lambda k: figures.png_bytes(planned[k][3]()), len(planned), jobs) as drawn:
+            pngs = drawn()
     except BaseException:
         figures.close_opened_since(before)
         raise
+    out: dict[str, list[dict]] = {"fins": [], "poles": []}  # the sections in the order the pages had them
+    for (key, stem, alt, _), png in zip(planned, pngs):
+        out.setdefault(key, []).append({"file": f"{stem}.png", "alt": alt, "png": png, "b64": base64.b64encode(png).decode()})
+    return out
 
 
-def _drawn(result: dict, figures) -> dict[str, list[dict]]:
+def _planned(result: dict, figures) -> list[tuple]:
+    """The report's figures in the order they are drawn, each as ``(section, file stem, alt text, function drawing it)``."""
     m, data = result["metrics"], result["data"]
     name = m["design"]["name"]
-    figs: dict[str, list] = {"fins": [], "poles": []}
+    plan = []
     for loop, ld in data["loops"].items():
         a, outer, curves = ld["analysis"], ld["outer"], ld["curves"]
         fin, out = m["frequency"][loop]["break_points"]["input"], m["frequency"][loop]["break_points"]["output"]
         unit = "m" if loop == "depth" else "deg"
-        figs[f"freq_{loop}"] = [
-            (f"bode_{loop}", f"Bode of the {loop} loop transfer with margins", figures.bode(name, loop, a, outer, fin, out)),
-            (f"sensitivity_{loop}", f"Sensitivity S and complementary sensitivity T, {loop}", figures.sensitivity(name, loop, a)),
-            (f"nyquist_{loop}", f"Nyquist plot, {loop} loop", figures.nyquist(name, loop, a)),
-            (f"nichols_{loop}", f"Nichols chart, {loop} loop", figures.nichols(name, loop, a, fin)),
-        ]
-        figs[f"time_{loop}"] = [
-            (f"step_{loop}", f"{loop} steps: nonlinear vs linear, with the fin demand", figures.steps(name, loop, curves, unit))
-        ]
         c = m["closed_loop"][loop]
-        figs["poles"].append(
-            (f"poles_{loop}", f"closed-loop poles and zeros, {loop}", figures.pole_zero(name, loop, c["poles"], c["zeros"]))
-        )
+        freq = f"freq_{loop}"
+        plan += [
+            (
+                freq,
+                f"bode_{loop}",
+                f"Bode of the {loop} loop transfer with margins",
+                partial(figures.bode, name, loop, a, outer, fin, out),
+            ),
+            (
+                freq,
+                f"sensitivity_{loop}",
+                f"Sensitivity S and complementary sensitivity T, {loop}",
+                partial(figures.sensitivity, name, loop, a),
+            ),
+            (freq, f"nyquist_{loop}", f"Nyquist plot, {loop} loop", partial(figures.nyquist, name, loop, a)),
+            (freq, f"nichols_{loop}", f"Nichols chart, {loop} loop", partial(figures.nichols, name, loop, a, fin)),
+            (
+                f"time_{loop}",
+                f"step_{loop}",
+                f"{loop} steps: nonlinear vs linear, with the fin demand",
+                partial(figures.steps, name, loop, curves, unit),
+            ),
+            (
+                "poles",
+                f"poles_{loop}",
+                f"closed-loop poles and zeros, {loop}",
+                partial(figures.pole_zero, name, loop, c["poles"], c["zeros"]),
+            ),
+        ]
     tr = data["run"].trajectory
-    figs["fins"] = [
-        (
-            "fins",
-            "fin angles and rates vs limits",
-            figures.fins(name, tr, m["fins"]["fin_limit_deg"], _num(m["fins"]["fin_rate_limit_deg_s"])),
-        ),
-        ("off_axis", "all axes during the manoeuvre", figures.off_axis(name, tr, data["design"].loops)),
-    ]
-    figs["envelope"] = [
+    limit, rate = m["fins"]["fin_limit_deg"], _num(m["fins"]["fin_rate_limit_deg_s"])
+    requirements = {k: _num(v) for k, v in data["design"].requirements.items()}
+    return plan + [
+        ("fins", "fins", "fin angles and rates vs limits", partial(figures.fins, name, tr, limit, rate)),
+        ("fins", "off_axis", "all axes during the manoeuvre", partial(figures.off_axis, name, tr, data["design"].loops)),
         (
             "envelope",
+            "envelope",
             "margins and step figures vs speed",
-            figures.envelope(name, m["envelope"], {k: _num(v) for k, v in data["design"].requirements.items()}),
-        )
+            partial(figures.envelope, name, m["envelope"], requirements),
+        ),
     ]
-    out = {}
-    for key, items in figs.items():
-        out[key] = []
-        for stem, alt, fig in items:
-            png = figures.png_bytes(fig)
-            out[key].append({"file": f"{stem}.png", "alt": alt, "png": png, "b64": base64.b64encode(png).decode()})
-    return out
 
 
 def _num(v):
@@ -127,7 +146,7 @@ def build_report(
     report whose inputs are unchanged (:mod:`~remus_control.report.freshness`: design,
     vehicle, companion, package source, library versions, compiler) and whose files are
     the bytes it wrote is reused as it is, unless ``rebuild``. ``jobs``: worker processes
-    for the report's sets of flights (the same bytes with any number).
+    for the report's sets of flights and its figures (the same bytes with any number).
 
     Raises
     ------
@@ -147,7 +166,7 @@ def build_report(
     with folder.replace_dir(design.name, "report") as tmp:
         result = compute_report(design, jobs)
         m = result["metrics"]
-        figs = _figures(result)
+        figs = _figures(result, jobs)
         env = environment()
         generated = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
         params = _flatten(m["summary"]["parameters"])
