@@ -291,22 +291,36 @@ def forked_map(func: Callable[[int], object], n: int, jobs: int = 1):
 
 
 @contextmanager
-def flights_across(design, autopilot, scenarios, jobs: int = 1):
-    """Start :func:`fly_many_across`'s flights now; yields a function that waits for their results, in order.
+def flights_across(design, autopilot, scenarios, jobs: int = 1, along: list[Callable[[], object]] = ()):
+    """Start :func:`fly_many_across`'s flights now, or the calls ``along`` if the flights stay here; yields a
+    function that waits for both and returns ``(runs, the calls' results)``, each in order.
 
-    The workers (:func:`forked_map`) fly while this process goes on with other work (a
-    report's margins and its own manoeuvres) until it calls the function yielded. Where the
-    scenarios fly in this process (see :func:`fly_many_across`), they fly when that
-    function is called. Leaving the block stops whatever is still flying.
+    The workers (:func:`forked_map`) run while this process goes on with other work (a
+    report's own margins and manoeuvres) until it calls the function yielded. An autopilot
+    whose step calls a solver has its scenarios flown on the workers, and the calls made
+    here, when that function is called, before it waits: analysing such an autopilot can
+    need set-up each process would repeat (an NMPC's KKT functions: 2.4 s), and the
+    workers have the flights. Otherwise (see :func:`fly_many_across`: a linear autopilot's
+    runs, in SIMD lanes) the scenarios fly here, when that function is called, while the
+    workers make the calls. With ``jobs`` 1 everything runs here, then. Leaving the block
+    stops whatever is still running.
     """
     from .closedloop import prepare, solver_in_loop
 
-    scenarios = list(scenarios)
-    if jobs <= 1 or len(scenarios) <= 1 or not can_fork() or not solver_in_loop(autopilot):
-        yield functools.cache(lambda: fly_many(design, autopilot, scenarios))
-        return
-    prepare(autopilot)  # compiled (or loaded) once, here: the workers inherit the loop
-    with forked_map(lambda k: fly(design, autopilot, scenarios[k]), len(scenarios), jobs) as results:
+    scenarios, along = list(scenarios), list(along)
+    here = jobs <= 1 or len(scenarios) <= 1 or not can_fork() or not solver_in_loop(autopilot)
+    if not here:
+        prepare(autopilot)  # compiled (or loaded) once, here: the workers inherit the loop
+    tasks = along if here else [functools.partial(fly, design, autopilot, sc) for sc in scenarios]
+    with forked_map(lambda k: tasks[k](), len(tasks), jobs) as done:
+
+        @functools.cache
+        def results() -> tuple[list[dict], list]:
+            if here:
+                return fly_many(design, autopilot, scenarios), done()
+            made = [call() for call in along]  # first: made while the workers fly
+            return done(), made
+
         yield results
 
 
@@ -326,7 +340,7 @@ def fly_many_across(design, autopilot, scenarios, jobs: int = 1) -> list[dict]:
     and lets this process work while they fly.
     """
     with flights_across(design, autopilot, scenarios, jobs) as results:
-        return results()
+        return results()[0]
 
 
 def process_pool(workers: int):

@@ -31,12 +31,13 @@ def _files(folder: Path) -> dict[str, bytes]:
 
 
 def test_a_reports_figures_drawn_on_workers_are_the_same_bytes(tmp_path, pools):
-    """report --jobs 2 of one design draws its figures on two forked workers: every PNG and metrics.json
-    is the bytes of the report drawn in this process; a linear design's flights make no pool."""
+    """report --jobs 2 of one design computes its envelope margins and draws its figures on two forked
+    workers: every PNG and metrics.json is the bytes of the report made in this process (a linear
+    design's flights stay here, in SIMD lanes)."""
     one = build_report(ROOT / "designs/heading_pid.toml", tmp_path / "one", jobs=1)
     assert pools == []
     two = build_report(ROOT / "designs/heading_pid.toml", tmp_path / "two", jobs=2)
-    assert pools == [2]  # the figures' only
+    assert pools == [2, 2]  # the envelope margins', the figures'
     a, b = _files(one.path), _files(two.path)
     assert len(a) == 10 and sorted(a) == sorted(b)
     assert all(a[k] == b[k] for k in a), [k for k in a if a[k] != b[k]]
@@ -72,22 +73,36 @@ def test_an_mpc_reports_flights_go_while_it_computes_the_rest(pools, monkeypatch
 
     design = load_design(ROOT / "designs/depth_mpc.toml")
     events = []
-    real_margins, real_across = compute.design_margins, compute.flights_across
+    real_margins, real_map = compute.design_margins, ex.forked_map
 
     @contextmanager
-    def across(*a, **kw):
-        with real_across(*a, **kw) as results:
-            events.append(f"{len(pools)} pool")
-            yield lambda: events.append("wait") or results()
+    def forked_map(func, n, jobs=1):
+        with real_map(func, n, jobs) as done:
+            events.append(f"{len(pools)} pool, {n} tasks")
+            yield lambda: events.append("waited") or done()
 
     monkeypatch.setattr(compute, "design_margins", lambda *a, **kw: events.append("margins") or real_margins(*a, **kw))
-    monkeypatch.setattr(compute, "flights_across", across)
+    monkeypatch.setattr(ex, "forked_map", forked_map)
     two = compute.compute_report(design, jobs=2)
-    assert pools == [2]
-    margins = 1 + len(two["metrics"]["envelope"])  # the design trim's, then each speed's
-    assert events == ["1 pool"] + ["margins"] * margins + ["wait"], events
+    speeds, runs = len(two["metrics"]["envelope"]), two["metrics"]["verification"]["runs"]
+    assert (speeds, runs) == (3, 15) and pools == [2]
+    assert events == [f"1 pool, {speeds + runs} tasks"] + ["margins"] * (1 + speeds) + ["waited"], events
     one = compute.compute_report(design, jobs=1)
     assert pools == [2]
     text = lambda r: json.dumps(r["metrics"], sort_keys=True)  # noqa: E731
     assert text(two) == text(one)
-    assert two["metrics"]["verification"]["runs"] == 15 and len(two["metrics"]["envelope"]) == 3
+
+
+def test_a_linear_reports_envelope_margins_go_to_workers_as_its_runs_fly_here(pools, monkeypatch):
+    """A linear autopilot's runs fly here (in SIMD lanes) while the workers compute the margins at the envelope
+    speeds: this process computes the design trim's margins only."""
+    design = load_design(ROOT / "designs/depth_lqr.toml")
+    here = []
+    real_margins = compute.design_margins
+    monkeypatch.setattr(compute, "design_margins", lambda *a, **kw: here.append(ex.can_fork()) or real_margins(*a, **kw))
+    two = compute.compute_report(design, jobs=2)
+    assert pools == [2] and here == [True], (pools, here)  # a pool's worker may not fork: those calls were not here
+    one = compute.compute_report(design, jobs=1)
+    assert pools == [2] and len(here) == 2 + len(one["metrics"]["envelope"])
+    text = lambda r: json.dumps(r["metrics"], sort_keys=True)  # noqa: E731
+    assert text(two) == text(one)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import casadi
 import control
@@ -57,11 +58,11 @@ def compute_report(design: Design, jobs: int = 1) -> dict:
     flown = ap if design.companion_design() is None else design.build_flown(vehicle)
     envelope = EnvelopePlan.of(design, vehicle, ap, flown)
     steps = scenario_set(design, "steps")
-    # the two sets fly on workers (an autopilot with a solver in its step) while this process computes the rest
-    with flights_across(design, flown, envelope.scenarios + steps, jobs) as flights:
+    # on workers, while this process computes the rest: the margins at the envelope speeds, and the two sets'
+    # flights when a solver is in the autopilot's step (else they fly here, in SIMD lanes, as the margins go on)
+    with flights_across(design, flown, envelope.scenarios + steps, jobs, along=envelope.margin_calls()) as flights:
         metrics, data = analyse(design, vehicle, ap, flown)
-        envelope_margins = envelope.margins()
-        runs = flights()
+        runs, envelope_margins = flights()
     n = len(envelope.scenarios)
     metrics["envelope"] = envelope.rows(runs[:n], envelope_margins)
     metrics["verification"] = steps_verdict(steps, runs[n:])
@@ -275,9 +276,9 @@ def small_signal_step(cl, spec, step: float, h: float, trim_fin: float, limit: f
 class EnvelopePlan:
     """The speeds of a design's envelope, each with its trim at the design depth or why none is admissible.
 
-    ``scenarios`` are the manoeuvres to fly, one per trimmed speed; :meth:`margins` gives
-    the linear margins of the design's gains at each of those trims, and :meth:`rows` the
-    envelope's table from both.
+    ``scenarios`` are the manoeuvres to fly, one per trimmed speed; :meth:`margin_calls`
+    give the linear margins of the design's gains at each of those trims, and :meth:`rows`
+    the envelope's table from both.
     """
 
     design: Design
@@ -304,9 +305,10 @@ class EnvelopePlan:
     def scenarios(self) -> list[Scenario]:
         return [Scenario(f"speed {self.speeds[i]:g} m/s", "envelope", speed=self.speeds[i]) for i in self.trims]
 
-    def margins(self) -> list[dict]:
-        """The worst margins of the design's gains at each trimmed speed's plant (in the order of :attr:`scenarios`)."""
-        return [design_margins(self.design, self.own, plant_trim=tp).worst for tp in self.trims.values()]
+    def margin_calls(self) -> list:
+        """Per trimmed speed (in the order of :attr:`scenarios`), a call giving the worst margins of the design's
+        gains on that speed's plant."""
+        return [partial(worst_margins, self.design, self.own, tp) for tp in self.trims.values()]
 
     def rows(self, runs: list[dict], margins: list[dict]) -> list[dict]:
         """Per speed: the linear margins at that speed's own trim (design gains) and the nonlinear manoeuvre's
@@ -328,6 +330,11 @@ class EnvelopePlan:
                 "failed": [r["requirement"] for r in run["rows"] if not r["passed"]] + margin_failed,
             }
         return out
+
+
+def worst_margins(design: Design, autopilot, plant_trim) -> dict:
+    """The worst of the linear margins of ``autopilot``'s loops on the plant trimmed at ``plant_trim``."""
+    return design_margins(design, autopilot, plant_trim=plant_trim).worst
 
 
 def steps_verdict(scenarios: list[Scenario], runs: list[dict]) -> dict:
