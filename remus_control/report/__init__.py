@@ -146,7 +146,8 @@ def build_report(
     report whose inputs are unchanged (:mod:`~remus_control.report.freshness`: design,
     vehicle, companion, package source, library versions, compiler) and whose files are
     the bytes it wrote is reused as it is, unless ``rebuild``. ``jobs``: worker processes
-    for the report's sets of flights and its figures (the same bytes with any number).
+    for the report's sets of flights, its envelope margins and its figures (the same bytes
+    with any number; :func:`~remus_control.executors.flights_across`).
 
     Raises
     ------
@@ -269,8 +270,8 @@ def build_all(
     Progress is shown on a terminal only. ``jobs`` worker processes build the reports
     side by side (default: one per core, at most one per design); the pages are the
     same bytes whatever the number (each report is computed and drawn whole in one process;
-    a report built in this process, when one is stale, flies its sets of flights on that
-    many workers, default one per core).
+    a report built in this process, when one is stale, puts its sets of flights, its envelope
+    margins or its figures on that many workers, default one per core).
     ``verdicts``: a file of ``scripts/verdicts.py --json``; the comparison page then carries
     each design's verification verdicts (steps, default, envelope, worst case, Monte Carlo),
     marked stale where the design file changed since they were computed.

@@ -49,8 +49,9 @@ def output_loop(L_parts: dict, out: str, w: np.ndarray, h: float) -> dict:
 def compute_report(design: Design, jobs: int = 1) -> dict:
     """Run everything a report shows; returns ``{"metrics": JSON-ready numbers, "data": arrays for figures}``.
 
-    ``jobs``: worker processes for its sets of flights (the steps set and the envelope:
-    :func:`~remus_control.executors.fly_many_across`, the same results with any number).
+    ``jobs``: worker processes for its sets of flights (the steps set and the envelope) or the
+    margins at the envelope speeds (:func:`~remus_control.executors.flights_across`), the
+    same results with any number.
     """
     vehicle = design.vehicle()
     ap = design.build(vehicle)
