@@ -118,7 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=_int_in(1, 256),
         default=None,
         help="worker processes (default: one per core): a folder's reports side by side, "
-        "or one report's sets of flights and its figures",
+        "or one report's flights, margins and figures",
     )
     s.add_argument("--verdicts", default=None, help="verdicts file of scripts/verdicts.py --json: the comparison page shows them")
     s.add_argument(

@@ -35,6 +35,8 @@ __all__ = [
     "available_cores",
     "fly_many_across",
     "flights_across",
+    "forked_map",
+    "can_fork",
 ]
 
 
@@ -278,7 +280,7 @@ def forked_map(func: Callable[[int], object], n: int, jobs: int = 1):
 
             def results() -> list:
                 if not done:
-                    done.extend(running)
+                    done.extend(list(running))  # whole or not at all: a worker's error raises here
                 return list(done)
 
             yield results

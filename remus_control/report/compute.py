@@ -304,6 +304,7 @@ class EnvelopePlan:
 
     @property
     def scenarios(self) -> list[Scenario]:
+        """The design manoeuvre at each trimmed speed, in the envelope's order."""
         return [Scenario(f"speed {self.speeds[i]:g} m/s", "envelope", speed=self.speeds[i]) for i in self.trims]
 
     def margin_calls(self) -> list:
