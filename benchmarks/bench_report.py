@@ -14,8 +14,8 @@ ratio is taken pair by pair, so a shared machine's drift moves both), and the sc
 whether every PNG, metrics.json and report.md the two trees wrote is the same bytes.
 ``--only-before`` runs that comparison alone. ``--phases`` alone prints where each design's cold
 report spends its time (flights, margins, figures), built in this process. ``--single NAME ...`` alone
-times those designs' own reports, cold, with 1 worker and with one per core (its sets of flights and
-its figures on workers), in turn for ``--pairs`` rounds, and REV's at one per core with ``--before``.
+times those designs' own reports, cold, with 1 worker and with one per core (its sets of flights or
+envelope margins, and its figures, on workers), in turn for ``--pairs`` rounds, and REV's at one per core with ``--before``.
 CPU is the whole process tree's (its workers included), from ``getrusage``.
 """
 

@@ -276,14 +276,7 @@ def forked_map(func: Callable[[int], object], n: int, jobs: int = 1):
         pool = process_pool(min(jobs, n))
         try:
             running = pool.imap(_call_inherited, [(token, k) for k in range(n)])  # dispatched at once
-            done: list = []
-
-            def results() -> list:
-                if not done:
-                    done.extend(list(running))  # whole or not at all: a worker's error raises here
-                return list(done)
-
-            yield results
+            yield functools.cache(lambda: list(running))  # a worker's error raises here
             pool.close()
         finally:
             pool.terminate()
