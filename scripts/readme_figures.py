@@ -1,4 +1,4 @@
-"""The figures the README's "What the table says" and designs/README.md quote beside the verdict table.
+"""The figures docs/designs.md (the account behind the README's verdict table) and designs/README.md quote.
 
 Run: python scripts/readme_figures.py    (about thirteen minutes on two cores)
 
@@ -399,7 +399,7 @@ def nmpc_flight_search(evaluations: int = 70, start: Path | None = None) -> None
     flight_search(base, keys, evaluations, "nmpc flight search", ("depth.fin_weight_exponent", "heading.fin_weight_exponent"))
 
 
-#: The point the README's margin-only search of depth_heading_hinf's sampled depth law reached (worst margin 1.077).
+#: The point docs/designs.md's margin-only search of depth_heading_hinf's sampled depth law reached (worst margin 1.077).
 HINF_MARGIN_POINT = {
     "depth.synthesis_delay_s": 0.0216, "depth.s_peak": 1.06, "depth.s_bandwidth_rad_s": 0.271, "depth.ks_gain": 0.00694,
     "depth.ks_bandwidth_rad_s": 13.3, "depth.inner_weight": 0.182, "depth.integral_gain_per_s": 0.1,
@@ -414,10 +414,10 @@ def hinf_sampled_search(
     bias: float | None = None,
     depth_bandwidth: float | None = None,
 ) -> list:
-    """The README: :func:`flight_search` over depth_heading_hinf's weights of ``loop`` from the shipped file with
+    """docs/designs.md: :func:`flight_search` over depth_heading_hinf's weights of ``loop`` from the shipped file with
     ``start`` (Design.with_params changes) applied, its filter's depth-rate bias at ``bias`` and its depth reference
     model's bandwidth at ``depth_bandwidth`` (None: the file's) (about 4 s an evaluation; not run by main()). The
-    README's two stages, made before the bias and the 0.2 rad/s reference:
+    docs/designs.md's two stages, made before the bias and the 0.2 rad/s reference:
     ``hinf_sampled_search(70, HINF_MARGIN_POINT, ("steps",), bias=0.0, depth_bandwidth=0.3)``, then from its best with
     both sets."""
     names = ("synthesis_delay_s", "s_peak", "s_bandwidth_rad_s", "ks_gain", "ks_bandwidth_rad_s", "inner_weight")
@@ -432,7 +432,7 @@ def hinf_sampled_search(
 
 
 def offset_free() -> None:
-    """docs/nmpc.md and the README: the nonlinear MPC with and without its disturbance estimate and the filter's
+    """docs/nmpc.md and docs/designs.md: the nonlinear MPC with and without its disturbance estimate and the filter's
     default depth-rate noise, on the DVL's sway or the filter's, at heading integral 0.2 or 0.3; the linear MPC's
     filter at 0 or the default depth-rate noise."""
     name = "depth_heading_nmpc"
@@ -474,7 +474,7 @@ def offset_free() -> None:
 
 
 def mpc_pitch_limit() -> None:
-    """designs/depth_heading_mpc.toml's comments and the README: the LQR's law inside the fin limits, and with a soft
+    """designs/depth_heading_mpc.toml's comments and docs/designs.md: the LQR's law inside the fin limits, and with a soft
     pitch limit or the dive rate by the square root of the fin left instead."""
     name = "depth_heading_mpc"
     variants = (
@@ -553,7 +553,7 @@ def fin_reserve() -> None:
                 print(f"    default set: {sc.name} flown at {r['metrics'][FLOWN_SPEED_METRIC]:.3f} m/s ({r['status']})")
 
 
-#: The draws the README names for the runs whose trim leaves the fin under a degree.
+#: The draws docs/designs.md names for the runs whose trim leaves the fin under a degree.
 DRAWN_AT_THE_LIMIT = ("speed_m_s", "net_buoyancy_N", "fin_offset_delta_s_deg")
 
 
@@ -612,7 +612,7 @@ def _in_section(section: str, key: str, value) -> callable:
 
 
 def this_release() -> None:
-    """The README's and design files' figures for this release's PID depth integral band, H-infinity heading and depth
+    """docs/designs.md's and the design files' figures for this release's PID depth integral band, H-infinity heading and depth
     shaping and the nonlinear MPC's dive thrust (each variant as it was measured: the H-infinity ones with the depth
     law of its continuous synthesis)."""
     pid = "depth_heading_pid"
@@ -740,7 +740,7 @@ def main() -> int:
     no_delay = _sub("synthesis_delay_s = 0.197", "synthesis_delay_s = 0.0")  # the heading law synthesised without it
     margins(variant("depth_heading_hinf", no_delay), "depth_heading_hinf, heading without the synthesis delay", midpoints=False)
     hinf_depth_binding()
-    before = " (continuous synthesis)"  # the README's figures of the error limit and the bias are of that depth law
+    before = " (continuous synthesis)"  # docs/designs.md's figures of the error limit and the bias are of that depth law
     hinf_error_limit(continuous_hinf_depth, before)
     hinf_depth_rate_bias(continuous_hinf_depth, before)
     at_03 = _in_section("reference", "depth_bandwidth_rad_s", 0.3)  # the sampled law as it was when its bias was chosen

@@ -511,7 +511,7 @@ def test_hinf_sampled_synthesis_buys_the_depth_margins_at_every_envelope_speed(t
     """``synthesis = "sampled"``: ``depth_heading_hinf``'s depth law is synthesised for the plant sampled with its hold
     (w-plane). It meets GM 6 dB, PM 45 deg and DM 0.2 s at every envelope speed on the full 12-state model (lowest
     6.60 dB, 48.0 deg, 0.216 s at 2.5 m/s); the same weights synthesised for the continuous plant lose the gain and
-    delay margins at 2.5 m/s (5.30 dB, 0.165 s), as every continuous synthesis tried did (README)."""
+    delay margins at 2.5 m/s (5.30 dB, 0.165 s), as every continuous synthesis tried did (docs/designs.md)."""
     from remus_control.manoeuvre import design_margins
     from remus_control.trim import trim
 
@@ -586,7 +586,7 @@ def test_hinf_depth_error_limit_leaves_its_conditionally_stable_loop_stable_in_t
     before) neutral buoyancy's 5 m dive swings the pitch past 45 deg; limited to 2 m it stays within 15 deg. It then
     ends within the 5 cm its requirement allows because its filter estimates a constant depth rate
     (``estimator_depth_rate_bias_m_s``): without that the filter's depth-rate model, which assumes the design's
-    buoyancy, holds it more than 10 cm off (README)."""
+    buoyancy, holds it more than 10 cm off (docs/designs.md)."""
     from remus_control.campaign import fly_run
     from remus_control.scenarios import scenario_set
 
@@ -615,7 +615,7 @@ def test_hinf_depth_error_limit_leaves_its_conditionally_stable_loop_stable_in_t
 def test_hinf_gentler_depth_reference_keeps_its_conditionally_stable_loop_on_the_unadjusted_coefficients(tmp_path):
     """``depth_heading_hinf``'s depth loop is conditionally stable: on Prestero's unadjusted coefficients the 5 m dive
     behind a 0.3 rad/s depth reference model saturates the stern plane and the loop runs away (pitch past 60 deg, metres
-    off at the end); behind the shipped 0.2 rad/s the dive starts gentler and the run ends within its 5 cm (README)."""
+    off at the end); behind the shipped 0.2 rad/s the dive starts gentler and the run ends within its 5 cm (docs/designs.md)."""
     from remus_control.campaign import fly
     from remus_control.scenarios import scenario_set
 

@@ -167,9 +167,9 @@ def test_design_manoeuvre_holds_the_hard_limits_and_its_requirements():
 
     said = re.search(
         r"\(depth: GM ([\d.]+) dB, PM (\d+) deg, delay margin ([\d.]+) s; heading: ([\d.]+) dB, (\d+) deg, ([\d.]+) s",
-        (ROOT / "README.md").read_text(),
+        (ROOT / "docs" / "designs.md").read_text(),
     )
-    assert said, "the README's NMPC margins changed: update this test with it"
+    assert said, "docs/designs.md's NMPC margins changed: update this test with it"
     figures = [float(g) for g in said.groups()]
     for loop, (gm, pm, dm), places in (("depth", figures[:3], 2), ("heading", figures[3:], 3)):
         a = m.loops[loop]

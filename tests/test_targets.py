@@ -1,7 +1,7 @@
 """The envelope issue's targets for the shipped combined designs, in a form CI can afford.
 
 Where a design meets a target the test asserts it; where none does yet the test is a strict
-xfail that states what binds (README, "What the table says"): it fails the day the target is
+xfail that states what binds (docs/designs.md, behind the README's "What the table says"): it fails the day the target is
 met, so the README and this file are updated with it, and it can never pass by accident.
 """
 

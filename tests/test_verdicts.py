@@ -80,3 +80,38 @@ def test_the_shipped_verdicts_file_is_the_readme_table_of_the_design_files_as_th
     for name, rec in records.items():
         line = next(ln for ln in table.splitlines() if ln.startswith(f"| {name} |"))
         assert [c.strip() for c in line.strip("|").split("|")][1:] == [rec[k] for k in CELLS], name
+
+
+def test_the_readme_summary_under_the_verdict_table_says_what_the_records_say():
+    """The README's "What the table says" restates the table in words: each claim it makes of the shipped records,
+    checked against docs/verdicts.json, so the words cannot outlive the table they sum up."""
+    records = read_verdicts(SHIPPED)
+    text = (ROOT / "README.md").read_text()
+    summary = text.split("**What the table says**")[1].split("The single-loop designs are the teaching examples")[0]
+    combined = [n for n in records if n.startswith("depth_heading_")]
+    assert len(combined) == 5 and all(f"`{n}`" in summary for n in combined)
+    for name in combined:  # steps, default and envelope sets all pass, margins too; nothing fails within +-20 %
+        rec = records[name]
+        assert (rec["steps"], rec["default"], rec["envelope"]) == ("PASS 29/29", "PASS 54/54", "PASS 6/6"), name
+        assert rec["worst_case_coefficients"].startswith("PASS"), name
+    box = {n: records[n]["worst_case"].split()[0] for n in combined}  # the whole box: who passes the search
+    assert box == {
+        "depth_heading_pid": "PASS",
+        "depth_heading_mpc": "PASS",
+        "depth_heading_nmpc": "PASS",
+        "depth_heading_lqr": "FAIL",
+        "depth_heading_hinf": "FAIL",
+    }
+    for name in ("depth_heading_lqr", "depth_heading_hinf"):  # they fail it on a fin limit cycle
+        assert "fin_limit_cycle" in records[name]["worst_case"], name
+    assert records["depth_heading_mpc"]["monte_carlo"].startswith("1/200 failed")  # the search is not a proof
+    heading = [n for n in records if n.startswith("heading_")]
+    assert len(heading) == 3
+    for name in heading:  # steps and envelope pass; the box finds the companion's depth wandering off
+        rec = records[name]
+        assert rec["steps"].startswith("PASS") and rec["envelope"].startswith("PASS"), name
+        assert rec["worst_case"].startswith("FAIL") and "depth_excursion_m_max" in rec["worst_case"], name
+    assert [n for n in heading if not records[n]["default"].startswith("PASS")] == ["heading_lqr", "heading_pid"]
+    assert all(records[n]["default"].endswith("36/37") for n in ("heading_lqr", "heading_pid"))  # one run of the set
+    single = [n for n in records if n.startswith("depth_") and not n.startswith("depth_heading_")] + ["prestero_ch9_pd"]
+    assert all(not records[n]["steps"].startswith("PASS") or not records[n]["default"].startswith("PASS") for n in single)
