@@ -41,10 +41,13 @@ _WHERE = {
     "decouple": "linearize",
     "linearize": "linearize",
     "run_manoeuvre": "manoeuvre",
+    "CampaignResult": "campaign",
     "INPUT_NAMES": "model",
     "STATE_NAMES": "model",
     "forces": "model",
     "state_derivative": "model",
+    "MonteCarlo": "scenarios",
+    "Scenario": "scenarios",
     "OpenLoopScenario": "scenario",
     "load_scenario": "scenario",
     "run_scenario": "scenario",
@@ -57,6 +60,7 @@ _WHERE = {
     "Vehicle": "vehicle",
     "available_vehicles": "vehicle",
     "load_vehicle": "vehicle",
+    "verify": "verification",
     "__version__": "version",
 }
 
@@ -130,4 +134,8 @@ __all__ = [
     "Design",
     "load_design",
     "run_manoeuvre",
+    "Scenario",
+    "MonteCarlo",
+    "verify",
+    "CampaignResult",
 ]

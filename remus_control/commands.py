@@ -6,6 +6,7 @@ prints what a person reads; it returns the exit code (0 done, 1 a requirement fa
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -302,11 +303,11 @@ def _ranges(items) -> dict:
 
 
 def cmd_verify(args) -> int:
-    from .campaign import MARGIN_SETS, CampaignResult, margin_rows
     from .designs import load_design
-    from .executors import available_cores, flown_autopilot, iter_campaign
+    from .executors import available_cores
     from .fileio import OutputFolder, atomic_write, output_file
-    from .scenarios import MonteCarlo, Scenario, at_speeds, coefficients_only, sample_scenario, scenario_set
+    from .scenarios import SCENARIO_SETS, MonteCarlo, coefficients_only, sample_scenario
+    from .verification import verify
 
     d = load_design(args.design)
     ranges = {**(coefficients_only(d) if args.coefficients_only else {}), **_ranges(args.range)}
@@ -325,62 +326,39 @@ def cmd_verify(args) -> int:
         raise UsageError("goes with a scenario set, not --monte-carlo, --replay or --point", where="--speeds")
     if speeds is not None and args.scenarios not in ("steps", "envelope", "default", "seed"):
         raise UsageError("goes with --scenarios steps, envelope or default", where="--speeds")
-    margin_speeds = None
+    label = replay = None
     if args.point:
         scenarios = [_stored_point(d, args.point)]
-        label = f"replay of the worst case in {args.point}"
+        label, replay = f"replay of the worst case in {args.point}", "point"
     elif args.replay is not None:
         scenarios = [sample_scenario(d, args.seed, args.replay)]
-        label = f"replay of monte carlo run {args.replay}, seed {args.seed}"
+        label, replay = f"replay of monte carlo run {args.replay}, seed {args.seed}", args.replay
     elif args.monte_carlo:
-        scenarios = MonteCarlo(args.monte_carlo, args.seed, tuple((k, tuple(v)) for k, v in ranges.items()))
-        label = f"monte carlo, {len(scenarios)} runs, seed {args.seed}"
+        scenarios = MonteCarlo(args.monte_carlo, args.seed)  # verify() draws it from the changed box
+    elif args.scenarios not in SCENARIO_SETS:
+        raise UsageError(f"unknown scenario set {args.scenarios!r} (sets: {', '.join(SCENARIO_SETS)})", where="--scenarios")
     else:
-        scenarios = scenario_set(d, args.scenarios)
-        label = f"scenario set {args.scenarios}"
-        if args.scenarios in MARGIN_SETS:
-            margin_speeds = speeds or d.envelope_speeds()
-        if speeds is not None and args.scenarios == "steps":  # every step at each of these speeds, margins there
-            scenarios = at_speeds(scenarios, speeds)
-            margin_speeds = speeds
-            label += f" at {', '.join(f'{s:g}' for s in speeds)} m/s"
-        elif speeds is not None:  # the envelope at these speeds instead of the design's grid
-            scenarios = [sc for sc in scenarios if sc.group != "envelope"]
-            scenarios += [Scenario(f"speed {s:g} m/s", "envelope", speed=s) for s in speeds]
+        scenarios = args.scenarios
     # every output is checked (and its folder made) before the campaign starts
     json_path = output_file(args.json, "--json") if args.json else None
     out = OutputFolder(args.out) if args.out else None
     if out is not None:
         stem = f"{d.name}_run{args.replay}" if args.replay is not None else f"{d.name}_point" if args.point else None
         out.check(*((f"{stem}.csv", f"{stem}.png") if stem else (f"{d.name}_histograms.png", f"{d.name}_verify.html")))
-    progress = sys.stderr.isatty() and not args.quiet
-    flights = iter_campaign(
+    result = verify(
         args.design,
         scenarios,
+        speeds=speeds,
+        ranges=ranges,
+        strict=args.strict,
+        label=label,
         jobs=args.jobs if args.jobs is not None else available_cores(),  # the same results with any number
         executor=args.executor,
         scheduler=args.scheduler,
         scheduler_timeout=args.scheduler_timeout,
-        progress=progress,
+        progress=sys.stderr.isatty() and not args.quiet,
     )
-    try:
-        # the first result sets the workers going on the first chunks; the linear margins are computed meanwhile
-        runs = [first] if (first := next(flights, None)) is not None else []
-        margins = margin_rows(d, flown_autopilot(d), margin_speeds)  # the autopilot the runs flew
-        runs.extend(flights)
-    finally:
-        flights.close()
-    result = CampaignResult(
-        design=d,
-        label=label,
-        runs=runs,
-        margins=margins,
-        monte_carlo=bool(args.monte_carlo),
-        seed=args.seed,
-        scenario_set=None if args.monte_carlo or args.replay is not None or args.point else args.scenarios,
-        replay="point" if args.point else args.replay,
-        strict=args.strict,
-    )
+    result = dataclasses.replace(result, seed=args.seed, replay=replay)  # the record names the seed given, and what was replayed
     print(result.table())
     if json_path is not None:
         text = result.to_json()

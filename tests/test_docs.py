@@ -25,6 +25,8 @@ def test_readme_python_example_runs(monkeypatch):
     exec(compile(code, "README.md", "exec"), namespace)
     assert namespace["result"].metrics["depth_error_m"] < 0.05
     assert namespace["tp"].residual < 1e-9
+    check = namespace["check"]  # the nominal run of depth_lqr passes, as `verify --scenarios nominal` says
+    assert check.passed and [r["status"] for r in check.runs] == ["PASS"] and check.margins
 
 
 def test_thesis_figures_that_the_model_reproduces():

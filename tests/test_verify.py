@@ -112,12 +112,13 @@ def test_verify_campaigns_default_to_one_worker_per_core_and_the_worst_case_to_o
     """The command line's default: a campaign's results are the same with any number of workers, so it uses the
     cores; the worst-case search's are not (its updating depends on it), so it keeps one unless asked."""
     import remus_control.executors as ex
+    import remus_control.verification as verification
     import remus_control.worst_case as wc
 
     asked = []
     real = ex.iter_campaign
     monkeypatch.setattr(ex, "available_cores", lambda: 3)
-    monkeypatch.setattr(ex, "iter_campaign", lambda *a, **kw: asked.append(kw["jobs"]) or real(*a, **{**kw, "jobs": 1}))
+    monkeypatch.setattr(verification, "iter_campaign", lambda *a, **kw: asked.append(kw["jobs"]) or real(*a, **{**kw, "jobs": 1}))
     assert main(["verify", HEADING_LQR, "--scenarios", "nominal", "--quiet"]) == 0
     assert main(["verify", HEADING_LQR, "--scenarios", "nominal", "--quiet", "--jobs", "2"]) == 0
     assert asked == [3, 2]
@@ -139,6 +140,7 @@ def test_verify_computes_the_margins_while_the_campaign_flies(monkeypatch):
     they overlap the flights (the results and the table are unchanged, other tests hold those)."""
     import remus_control.campaign as campaign
     import remus_control.executors as ex
+    import remus_control.verification as verification
 
     flown, seen = [], []
     real_fly, real_margins = campaign.fly_flight, campaign.margin_rows
@@ -153,7 +155,7 @@ def test_verify_computes_the_margins_while_the_campaign_flies(monkeypatch):
 
     monkeypatch.setattr(ex, "available_cores", lambda: 1)  # in this process, so the flights are counted here
     monkeypatch.setattr(campaign, "fly_flight", counted)
-    monkeypatch.setattr(campaign, "margin_rows", margins)
+    monkeypatch.setattr(verification, "margin_rows", margins)
     assert main(["verify", HEADING_LQR, "--scenarios", "steps", "--quiet"]) == 0
     total = len(scenario_set(load_design(HEADING_LQR), "steps"))
     assert len(flown) == total and len(seen) == 1 and 0 < seen[0] < total, (seen, total)

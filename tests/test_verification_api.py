@@ -1,0 +1,78 @@
+"""``remus_control.verify``: the campaign ``remus-control verify`` runs, in one call from Python."""
+
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+
+import remus_control as rc
+from remus_control.cli import main
+from remus_control.errors import ArgumentError
+from remus_control.scenarios import MonteCarlo, Scenario, scenario_set
+
+ROOT = Path(__file__).resolve().parents[1]
+DEPTH_LQR = str(ROOT / "designs" / "depth_lqr.toml")
+HEADING_PID = str(ROOT / "designs" / "heading_pid.toml")
+
+
+def test_the_command_is_verify_and_its_record(tmp_path, capsys):
+    """``verify --json`` writes what ``rc.verify`` returns: the command adds only the seed it was given."""
+    out = tmp_path / "v.json"
+    assert main(["verify", HEADING_PID, "--scenarios", "envelope", "--speeds", "1.25:2:0.75", "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    r = rc.verify(HEADING_PID, "envelope", speeds=[1.25, 2.0])
+    assert isinstance(r, rc.CampaignResult) and r.scenario_set == "envelope" and r.seed is None
+    assert out.read_text() == dataclasses.replace(r, seed=0).to_json()
+    assert r.table() in printed
+    assert sorted({m["speed"] for m in r.margins}) == [1.25, 2.0]  # the margins are checked there
+    flown = [x["scenario"] for x in r.runs]
+    assert "speed 1.25 m/s" in flown and "speed 2 m/s" in flown
+    assert len(flown) == len([s for s in scenario_set(r.design, "envelope") if s.group != "envelope"]) + 2
+
+
+def test_a_monte_carlo_draws_from_the_changed_box_and_records_it():
+    ranges = {"speed_m_s": (1.3, 1.4)}
+    r = rc.verify(DEPTH_LQR, MonteCarlo(6, seed=4), ranges=ranges)
+    assert r.monte_carlo and r.seed == 4 and r.label == "monte carlo, 6 runs, seed 4"
+    assert r.design.uncertainty["speed_m_s"] == [1.3, 1.4]
+    assert all(1.3 <= x["draws"]["speed_m_s"] <= 1.4 for x in r.runs)
+    same = rc.verify(DEPTH_LQR, MonteCarlo(6, seed=4, ranges=tuple(ranges.items())))
+    assert same.to_json() == r.to_json()  # the box in the campaign or beside it: one campaign
+    assert {m["speed"] for m in r.margins} == {r.design.speed}  # a campaign's margins: at the design trim
+    wider = rc.verify(DEPTH_LQR, MonteCarlo(6, seed=4))
+    assert [x["draws"]["speed_m_s"] for x in wider.runs] != [x["draws"]["speed_m_s"] for x in r.runs]
+
+
+def test_scenarios_of_your_own_are_flown_as_given():
+    one = rc.verify(DEPTH_LQR, Scenario("half metre", depth_step=0.5), strict=True)
+    assert one.label == "1 scenario" and [x["scenario"] for x in one.runs] == ["half metre"] and one.strict
+    assert not one.passed  # depth_lqr overshoots a 0.5 m step (the README's teaching example)
+    assert "depth_overshoot_pct_max" in [r["requirement"] for r in one.runs[0]["rows"] if not r["passed"]]
+    two = rc.verify(DEPTH_LQR, [Scenario("a", depth_step=1.0), Scenario("b", depth_step=-1.0)], label="my pair")
+    assert two.label == "my pair" and [x["scenario"] for x in two.runs] == ["a", "b"]
+
+
+@pytest.mark.parametrize(
+    "scenarios, kw, where",
+    [
+        ("nominal", {"speeds": [1.5]}, "speeds"),
+        (MonteCarlo(2), {"speeds": [1.5]}, "speeds"),
+        (["not a scenario"], {}, "scenarios"),
+        ("no such set", {}, "scenarios"),
+    ],
+)
+def test_bad_arguments_name_the_argument(scenarios, kw, where):
+    with pytest.raises(ArgumentError) as info:
+        rc.verify(DEPTH_LQR, scenarios, **kw)
+    assert info.value.where == where
+
+
+def test_the_json_of_a_replay_names_the_run(tmp_path, capsys):
+    """The command's replay record is verify's of that one scenario, with the seed and run it replayed."""
+    out = tmp_path / "r.json"
+    assert main(["verify", DEPTH_LQR, "--replay", "3", "--seed", "2", "--json", str(out)]) in (0, 1)
+    capsys.readouterr()
+    data = json.loads(out.read_text())
+    assert data["replay"] == 3 and data["seed"] == 2 and data["monte_carlo"] == 0
+    assert [r["scenario"] for r in data["results"]] == ["monte carlo 3"]
