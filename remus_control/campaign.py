@@ -352,6 +352,16 @@ class CampaignResult:
                 lines.append(f"  K={w['index']}  slack {w['slack']:.3g}  {w['error'] or ', '.join(w['failed']) or 'all met'}")
         return "\n".join(lines)
 
+    def plot(self):
+        """Histograms of the key figures over the runs, with the requirement bounds (a matplotlib figure).
+
+        What ``verify --out`` writes as ``<design>_histograms.png``
+        (:func:`~remus_control.campaign_figures.histograms`).
+        """
+        from .campaign_figures import histograms
+
+        return histograms(self.design, self.runs)
+
     def _repr_html_(self) -> str:
         s = self.summary()
         rows = "".join(

@@ -325,7 +325,7 @@ def test_gain_margin_label_says_which_way():
 
 
 def test_histogram_range_keeps_the_bulk_readable():
-    from remus_control.report.campaign_page import robust_range
+    from remus_control.campaign_figures import robust_range
 
     rng = np.random.default_rng(0)
     vals = np.concatenate([rng.normal(20.0, 1.0, 500), [900.0, 1200.0]])  # two runs that never came back

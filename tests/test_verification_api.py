@@ -76,3 +76,15 @@ def test_the_json_of_a_replay_names_the_run(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert data["replay"] == 3 and data["seed"] == 2 and data["monte_carlo"] == 0
     assert [r["scenario"] for r in data["results"]] == ["monte carlo 3"]
+
+
+def test_a_campaigns_plot_is_the_histograms_verify_writes(tmp_path, capsys):
+    """``CampaignResult.plot()``: the figure ``verify --out`` writes as ``<design>_histograms.png``, the same PNG."""
+    from remus_control.report.figures import png_bytes
+
+    assert main(["verify", HEADING_PID, "--monte-carlo", "8", "--seed", "1", "--out", str(tmp_path), "--quiet"]) in (0, 1)
+    capsys.readouterr()
+    fig = rc.verify(HEADING_PID, MonteCarlo(8, seed=1)).plot()
+    titles = [ax.get_xlabel() for ax in fig.axes if ax.get_visible()]
+    assert "heading settling time (s)" in titles and "fin angle (deg)" in titles
+    assert png_bytes(fig) == (tmp_path / "heading_pid_histograms.png").read_bytes()

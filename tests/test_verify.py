@@ -477,7 +477,7 @@ def test_histogram_axes_name_each_figure_with_its_unit():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from remus_control.report.campaign_page import KEY_FIGURES, axis_label, histograms
+    from remus_control.campaign_figures import KEY_FIGURES, axis_label, histograms
     from remus_control.requirements import REQUIREMENTS
 
     for key in KEY_FIGURES:
