@@ -73,6 +73,8 @@ HEAVY = ("control", "scipy.signal", "scipy.stats", "matplotlib", "matplotlib.pyp
         ("import remus_control.cli", ()),
         ("from remus_control import load_vehicle", ("casadi",)),
         ("from remus_control.trim import trim", ("casadi",)),
+        # the campaign API's names: a campaign pays for python-control when it builds its autopilot, not before
+        ("from remus_control import verify, MonteCarlo, Scenario, CampaignResult", ("casadi",)),
         # reading a design (what a reused report needs) builds no model: no python-control
         *[
             (f"from remus_control.designs import load_design; load_design({str(f)!r})", ("casadi",))
@@ -104,3 +106,22 @@ def test_imports_load_only_what_they_use(statement, allowed):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
     loaded = set(filter(None, out.splitlines()[-1].split(",") if out else ()))  # the last line: a command prints before it
     assert loaded <= set(allowed), (statement, loaded - set(allowed))
+
+
+def test_every_public_name_is_its_modules_own():
+    """Each name in ``remus_control.__all__`` resolves (imported on first use) to the object its module defines,
+    also once that module has been imported and set itself as the package's attribute."""
+    import subprocess
+    import sys
+
+    code = (
+        "import importlib, remus_control as rc\n"
+        "from remus_control import _WHERE\n"
+        "for name in rc.__all__:\n"
+        "    mod = importlib.import_module('remus_control.' + _WHERE[name])\n"
+        "    assert getattr(rc, name) is getattr(mod, name), name\n"
+        "assert sorted(rc.__all__) == sorted(_WHERE), set(rc.__all__) ^ set(_WHERE)\n"
+        "print('ok')"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.stdout.strip() == "ok", out.stderr[-2000:]
