@@ -44,7 +44,9 @@ def verify(
     Parameters
     ----------
     design_file : path
-        The design file (workers load it by path; it must not change during the campaign).
+        The design file (workers load it by path; it must not change during the campaign). A design
+        changed in Python (``Design.with_params``) is flown by :func:`~remus_control.campaign.fly_many`
+        with its own ``build_flown()``, its margins by :func:`~remus_control.campaign.margin_rows`.
     scenarios : str, MonteCarlo, Scenario or list of Scenario
         A scenario set's name (``nominal``, ``steps``, ``envelope``, ``default``, ``seed``;
         :func:`~remus_control.scenarios.scenario_set`), a :class:`~remus_control.scenarios.MonteCarlo`
