@@ -61,8 +61,6 @@ _WHERE = {
     "available_vehicles": "vehicle",
     "load_vehicle": "vehicle",
     "verify": "verification",
-    "worst_case": "worst_case",
-    "tune": "tune",
     "build_report": "report",
     "__version__": "version",
 }
@@ -82,7 +80,7 @@ def __dir__():
 
 
 class _Package(types.ModuleType):
-    """``trim``, ``simulate``, ``linearize``, ``sweep``, ``worst_case``, ``tune`` name a function and the module that holds it.
+    """``trim``, ``simulate``, ``linearize``, ``sweep`` name a function and the module that holds it.
 
     Importing the module sets the package attribute to the module; the public name is the
     function, so a same-named submodule attribute resolves to its function (use
@@ -141,7 +139,5 @@ __all__ = [
     "MonteCarlo",
     "verify",
     "CampaignResult",
-    "worst_case",
-    "tune",
     "build_report",
 ]

@@ -110,7 +110,9 @@ def test_imports_load_only_what_they_use(statement, allowed):
 
 def test_every_public_name_is_its_modules_own():
     """Each name in ``remus_control.__all__`` resolves (imported on first use) to the object its module defines,
-    also once that module has been imported and set itself as the package's attribute."""
+    also once that module has been imported and set itself as the package's attribute; ``import remus_control.X as m``
+    binds the module X but for the four the package documents as naming their function (a public name equal to
+    a module's would bind the function: ``import remus_control.worst_case as wc`` did, briefly)."""
     import subprocess
     import sys
 
@@ -121,6 +123,11 @@ def test_every_public_name_is_its_modules_own():
         "    mod = importlib.import_module('remus_control.' + _WHERE[name])\n"
         "    assert getattr(rc, name) is getattr(mod, name), name\n"
         "assert sorted(rc.__all__) == sorted(_WHERE), set(rc.__all__) ^ set(_WHERE)\n"
+        "import pkgutil, types\n"
+        "for info in pkgutil.iter_modules(rc.__path__):\n"  # `import remus_control.X as m` binds the module
+        "    exec(f'import remus_control.{info.name} as m')\n"
+        "    want = types.FunctionType if info.name in ('trim', 'simulate', 'linearize', 'sweep') else types.ModuleType\n"
+        "    assert isinstance(m, want), (info.name, m)\n"
         "print('ok')"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
