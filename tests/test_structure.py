@@ -10,7 +10,7 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "remus_control"
 #: Modules that present results (figures, pages, the command line); computation must not import them.
-PRESENTATION = ("remus_control.report", "remus_control.cli", "remus_control.commands")
+PRESENTATION = ("remus_control.report", "remus_control.cli", "remus_control.commands", "remus_control.__main__")
 
 
 def _modules():

@@ -88,3 +88,18 @@ def test_a_campaigns_plot_is_the_histograms_verify_writes(tmp_path, capsys):
     titles = [ax.get_xlabel() for ax in fig.axes if ax.get_visible()]
     assert "heading settling time (s)" in titles and "fin angle (deg)" in titles
     assert png_bytes(fig) == (tmp_path / "heading_pid_histograms.png").read_bytes()
+
+
+def test_python_dash_m_is_the_command():
+    """``python -m remus_control`` runs the ``remus-control`` command: its output, and its exit code on bad input."""
+    import subprocess
+    import sys
+
+    ran = subprocess.run([sys.executable, "-m", "remus_control", "trim", "--speed", "1.5", "--json"], capture_output=True)
+    assert ran.returncode == 0 and json.loads(ran.stdout)["x"]["u"] == pytest.approx(1.5)
+    main_ran = subprocess.run(["remus-control", "trim", "--speed", "1.5", "--json"], capture_output=True)
+    assert ran.stdout == main_ran.stdout
+    bad = subprocess.run([sys.executable, "-m", "remus_control", "verify", "no_such.toml"], capture_output=True, text=True)
+    assert bad.returncode == 2 and bad.stderr.strip().splitlines() == [
+        "remus-control: bad design (no_such.toml): no such design file"
+    ]
