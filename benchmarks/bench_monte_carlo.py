@@ -1,7 +1,7 @@
 """Wall time of a 1000-run Monte Carlo of a 60 s depth step with a linear autopilot (figures, not a test).
 
 Run: python benchmarks/bench_monte_carlo.py [--runs 1000] [--jobs 2] [--design designs/depth_lqr.toml] [--profile]
-     [--lane-rounds N] [--before REV [--pairs N] [--rounds N [--round-runs K]]] [--only-before]
+     [--lane-rounds N] [--ceiling-rounds N] [--before REV [--pairs N] [--rounds N [--round-runs K]]] [--only-before]
 Targets (issue 14): <= 2 ms per run all-in, the whole ``verify --monte-carlo 1000`` <= 3 s on
 2 cores. Prints the campaign alone (in-process, warm) and the whole CLI command (process
 start, imports, design build, margins) for 1 and 2 jobs, and what the compiled closed loop
@@ -9,6 +9,8 @@ alone costs per run (6000 plant steps with sensors, filter and companion: the fl
 run's cost on one core, whatever the Python around it). Before those, the in-process
 campaign with its runs side by side in SIMD lanes against one at a time
 (``REMUS_CONTROL_NO_LANES=1``), ``--lane-rounds`` rounds in turn, and whether the results agree.
+After them, ``--ceiling-rounds`` rounds of the pool's speed-up against the machine's own: the
+throughput of ``--jobs`` independent processes flying at once against one alone, in turn.
 
 With ``--before REV`` the whole command (``--jobs`` workers) and its one-run form (the fixed
 cost: start-up, imports, design build, margins) also run on a git worktree of revision REV,
@@ -201,6 +203,67 @@ def lanes_in_turn(design: str, rounds: int, runs: int = 100) -> None:
     )
 
 
+#: A process that flies ``runs`` Monte Carlo runs on ``jobs`` workers once told to (a line on stdin), and prints its wall time.
+CEILING_CHILD = """
+import sys, time
+from remus_control.executors import run_campaign
+from remus_control.reproducibility import one_blas_thread
+from remus_control.scenarios import MonteCarlo
+one_blas_thread()
+design, runs, jobs = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+run_campaign(design, MonteCarlo(8, 0))
+print("ready", flush=True)
+sys.stdin.readline()
+t0 = time.perf_counter()
+run_campaign(design, MonteCarlo(runs, 0), jobs=jobs)
+print(time.perf_counter() - t0, flush=True)
+"""
+
+
+def _together(design: str, runs: int, jobs: int, copies: int) -> list[float]:
+    """Wall times of ``copies`` processes flying their campaigns at once (started together once all are warm)."""
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", CEILING_CHILD, design, str(runs), str(jobs)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(copies)
+    ]
+    for p in procs:
+        assert p.stdout.readline().strip() == "ready"
+    for p in procs:
+        p.stdin.write("go\n")
+        p.stdin.flush()
+    walls = [float(p.stdout.readline()) for p in procs]
+    for p in procs:
+        p.wait()
+    return walls
+
+
+def ceiling(design: str, jobs: int, rounds: int, runs: int = 300) -> None:
+    """The pool's speed-up against what this machine gives ``jobs`` independent processes, in turn (throughput).
+
+    Each round: one process flying ``runs`` runs alone; ``jobs`` processes each flying their
+    own ``runs`` at once (no pool: the machine's ceiling, its cores shared with whatever else
+    runs on it); one process flying ``jobs x runs`` on a pool of ``jobs`` workers.
+    """
+    if rounds <= 0 or jobs <= 1:
+        return
+    apart, pooled = [], []
+    for _ in range(rounds):
+        alone = _together(design, runs, 1, 1)[0]
+        apart.append(alone / max(_together(design, runs, 1, jobs)) * jobs)
+        pooled.append(alone / _together(design, jobs * runs, jobs, 1)[0] * jobs)
+    print(
+        f"{jobs} processes at once, each its own {runs} runs, against one alone: {statistics.median(apart):.2f}x the "
+        f"throughput (the machine's ceiling for {jobs} jobs; rounds {', '.join(f'{x:.2f}' for x in apart)}); "
+        f"the pool of {jobs} workers, {jobs * runs} runs: {statistics.median(pooled):.2f}x "
+        f"({', '.join(f'{x:.2f}' for x in pooled)}); pool / ceiling {statistics.median(p / a for p, a in zip(pooled, apart)):.2f}"
+    )
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=1000)
@@ -215,6 +278,9 @@ def main():
     )
     ap.add_argument("--round-runs", type=int, default=20, help="runs a round with --rounds (default 20)")
     ap.add_argument("--lane-rounds", type=int, default=9, help="rounds of the lanes / one-at-a-time comparison (0: none)")
+    ap.add_argument(
+        "--ceiling-rounds", type=int, default=3, help="rounds of the pool against independent processes at once (0: none)"
+    )
     args = ap.parse_args()
     one_blas_thread()  # as the command line runs (its workers inherit it)
     if args.only_before and not args.before:
@@ -283,6 +349,7 @@ def main():
             capture_output=True,
         )
         print(f"whole CLI command, jobs={jobs}: {time.perf_counter() - t0:.2f} s")
+    ceiling(args.design, args.jobs, args.ceiling_rounds)
     print(f"target: <= 3 s for the whole command, {args.runs} runs on 2 cores")
 
 
