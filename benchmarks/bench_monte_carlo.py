@@ -1,7 +1,8 @@
 """Wall time of a 1000-run Monte Carlo of a 60 s depth step with a linear autopilot (figures, not a test).
 
 Run: python benchmarks/bench_monte_carlo.py [--runs 1000] [--jobs 2] [--design designs/depth_lqr.toml] [--profile]
-     [--lane-rounds N] [--ceiling-rounds N] [--before REV [--pairs N] [--rounds N [--round-runs K]]] [--only-before]
+     [--lane-rounds N] [--ceiling-rounds N] [--tail DESIGN RUNS]
+     [--before REV [--pairs N] [--rounds N [--round-runs K]]] [--only-before]
 Targets (issue 14): <= 2 ms per run all-in, the whole ``verify --monte-carlo 1000`` <= 3 s on
 2 cores. Prints the campaign alone (in-process, warm) and the whole CLI command (process
 start, imports, design build, margins) for 1 and 2 jobs, and what the compiled closed loop
@@ -11,6 +12,8 @@ campaign with its runs side by side in SIMD lanes against one at a time
 (``REMUS_CONTROL_NO_LANES=1``), ``--lane-rounds`` rounds in turn, and whether the results agree.
 After them, ``--ceiling-rounds`` rounds of the pool's speed-up against the machine's own: the
 throughput of ``--jobs`` independent processes flying at once against one alone, in turn.
+``--tail DESIGN RUNS`` instead compares a pool's chunks shrinking over the last runs with chunks of
+one size (``--lane-rounds``/2 rounds in turn): how long a worker sat idle at the end.
 
 With ``--before REV`` the whole command (``--jobs`` workers) and its one-run form (the fixed
 cost: start-up, imports, design build, margins) also run on a git worktree of revision REV,
@@ -264,6 +267,53 @@ def ceiling(design: str, jobs: int, rounds: int, runs: int = 300) -> None:
     )
 
 
+def tail_idle(design: str, runs: int, jobs: int, rounds: int) -> None:
+    """A pool's chunks shrinking over the campaign's last runs against all of one size, in turn (``--tail``).
+
+    Prints the wall time, how long one worker sat idle at the end while the other flew its
+    last chunk, and the share of the workers' time spent flying; the results compared.
+    """
+    import math
+    import os
+
+    import remus_control.executors as ex
+    from remus_control.lanes import lane_width
+    from remus_control.scenarios import MonteCarlo
+
+    fixed = math.ceil(min(64, math.ceil(runs / (jobs * 4))) / lane_width()) * lane_width()  # the size before guided chunks
+    real = ex.fly_many
+
+    def spans(design, autopilot, scenarios):  # forked workers inherit this: each chunk's span rides with its results
+        t0 = time.time()
+        out = real(design, autopilot, scenarios)
+        return [{"span": (os.getpid(), t0, time.time())}, *out]
+
+    ex.fly_many = spans
+    run_campaign(design, MonteCarlo(8, 0))
+    got: dict[str, list] = {"shrinking": [], f"all {fixed}": []}
+    results = {}
+    try:
+        for k in range(rounds):
+            for label in list(got) if k % 2 == 0 else list(got)[::-1]:
+                t0 = time.time()
+                out = run_campaign(design, MonteCarlo(runs, 0), jobs=jobs, **({} if label == "shrinking" else {"chunk": fixed}))
+                wall = time.time() - t0
+                marks = [r["span"] for r in out if "span" in r]
+                last: dict[int, float] = {}
+                for pid, _, b in marks:
+                    last[pid] = max(last.get(pid, 0.0), b)
+                busy = sum(b - a for _, a, b in marks) / (jobs * wall)
+                got[label].append((wall, max(last.values()) - min(last.values()), busy))
+                results[label] = repr([r for r in out if "span" not in r])
+    finally:
+        ex.fly_many = real
+    print(f"{Path(design).stem}, {runs} runs on {jobs} workers, {rounds} rounds in turn (medians):")
+    for label, v in got.items():
+        wall, idle, busy = (statistics.median(x[i] for x in v) for i in range(3))
+        print(f"    chunks {label:<10} {wall:6.2f} s wall, a worker idle {idle:.3f} s at the end, flying {busy:.3f} of the time")
+    print(f"    the same results: {len(set(results.values())) == 1}")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=1000)
@@ -281,8 +331,18 @@ def main():
     ap.add_argument(
         "--ceiling-rounds", type=int, default=3, help="rounds of the pool against independent processes at once (0: none)"
     )
+    ap.add_argument(
+        "--tail",
+        nargs=2,
+        metavar=("DESIGN", "RUNS"),
+        default=None,
+        help="only compare a pool's shrinking last chunks with chunks of one size on DESIGN's campaign of RUNS runs",
+    )
     args = ap.parse_args()
     one_blas_thread()  # as the command line runs (its workers inherit it)
+    if args.tail:
+        tail_idle(str(Path(args.tail[0]).resolve()), int(args.tail[1]), args.jobs, max(1, args.lane_rounds // 2))
+        return
     if args.only_before and not args.before:
         ap.error("--only-before needs --before REV")
     if args.before:

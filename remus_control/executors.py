@@ -37,6 +37,7 @@ __all__ = [
     "flights_across",
     "forked_map",
     "can_fork",
+    "chunk_bounds",
 ]
 
 
@@ -77,11 +78,28 @@ def _run_chunk(path: str, digest: str, source, start: int, stop: int) -> list[di
     return fly_many(design, ap, scenarios)
 
 
-def _tasks(path: str, digest: str, source, size: int):
+def chunk_bounds(n: int, size: int, workers: int = 1, step: int = 1) -> Iterator[tuple[int, int]]:
+    """``(start, stop)`` of a campaign's chunks: ``size`` runs each, smaller over the last runs when on workers.
+
+    With ``workers`` > 1 no chunk is more than the runs left over twice the workers (in whole
+    multiples of ``step``, the lane width): the chunks shrink as the campaign ends, so the
+    workers finish together rather than one flying the last full chunk alone (guided
+    self-scheduling). Where a run flies does not change its result.
+    """
+    a = 0
+    while a < n:
+        k = size
+        if workers > 1:
+            share = math.ceil(math.ceil((n - a) / (2 * workers)) / step) * step
+            k = min(size, max(step, share))
+        b = min(n, a + k)
+        yield a, b
+        a = b
+
+
+def _tasks(path: str, digest: str, source, bounds):
     """The chunks of a campaign, made one at a time as they are submitted."""
-    n = len(source)
-    for a in range(0, n, size):
-        b = min(n, a + size)
+    for a, b in bounds:
         yield (path, digest, source if isinstance(source, MonteCarlo) else list(source[a:b]), a, b)
 
 
@@ -184,11 +202,13 @@ def iter_campaign(
     n = len(scenarios)
     workers = jobs
     size = chunk or max(1, min(64, math.ceil(n / (workers * 4))))
-    if chunk is None and (width := lane_width()) > 1:
+    width = lane_width() if chunk is None else 1
+    if width > 1:
         size = math.ceil(size / width) * width  # whole lane calls (remus_control.lanes)
     if executor == "process":
         workers = min(workers, math.ceil(n / size)) if n else 1  # no idle workers: a few chunks fly in fewer processes
-    tasks = _tasks(path, digest, scenarios, size)
+    guided = workers if executor == "process" and chunk is None else 1  # a pool's last chunks shrink
+    tasks = _tasks(path, digest, scenarios, chunk_bounds(n, size, guided, width))
     window = 2 * workers + 2
     bar = tqdm(total=n, desc=f"verify {design.name}", unit="run", disable=not progress)
     try:

@@ -7,6 +7,8 @@ import shutil
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from shipped import scenario_campaign, shares_campaigns
 
 from remus_control.cli import main
@@ -492,3 +494,43 @@ def test_histogram_axes_name_each_figure_with_its_unit():
     shown = [ax.get_xlabel() for ax in fig.axes if ax.get_visible()]
     plt.close(fig)
     assert shown == ["depth settling time (s)", "depth overshoot (%)"]
+
+
+def test_a_pools_last_chunks_shrink_and_the_runs_are_the_same(monkeypatch):
+    """On workers the chunks shrink as the campaign ends, so the workers finish together (``bench_monte_carlo.py
+    --tail``: depth_heading_mpc's 120 runs left a worker idle 0.45 s at the end, 0.15 s since; depth_lqr's 1000 runs
+    0.19 and 0.02 s); the runs are those flown in one process."""
+    from remus_control.executors import chunk_bounds
+    from remus_control.scenarios import MonteCarlo
+
+    assert [b - a for a, b in chunk_bounds(40, 8, 2, 4)] == [8, 8, 8, 4, 4, 4, 4]
+    assert [b - a for a, b in chunk_bounds(40, 8, 1, 4)] == [8] * 5  # in one process: whole lane-width chunks
+    import remus_control.executors as ex
+
+    real, sizes = ex._tasks, {}
+
+    def recorded(path, digest, source, bounds):  # the chunks the campaign submits, by its number of workers
+        bounds = list(bounds)
+        sizes[len(sizes)] = [b - a for a, b in bounds]
+        return real(path, digest, source, bounds)
+
+    monkeypatch.setattr(ex, "_tasks", recorded)
+    here, there = (run_campaign(HEADING_LQR, MonteCarlo(40, 1), jobs=j) for j in (1, 2))
+    assert sizes == {0: [12, 12, 12, 4], 1: [8, 8, 8, 4, 4, 4, 4]}
+    assert _key(here) == _key(there)
+
+
+@settings(max_examples=300, deadline=None)
+@given(n=st.integers(0, 5000), size=st.integers(1, 64), workers=st.integers(1, 8), step=st.sampled_from([1, 2, 4, 8]))
+def test_chunk_bounds_cover_every_run_once(n, size, workers, step):
+    from remus_control.executors import chunk_bounds
+
+    bounds = list(chunk_bounds(n, size, workers, step))
+    assert [a for a, _ in bounds] == [0, *(b for _, b in bounds[:-1])][: len(bounds)] and (bounds[-1][1] if bounds else 0) == n
+    sizes = [b - a for a, b in bounds]
+    assert all(0 < k <= max(size, step) for k in sizes)
+    if workers > 1:  # no chunk is more than the runs left over twice the workers, in whole steps
+        for a, b in bounds:
+            assert b - a <= max(step, math.ceil(math.ceil((n - a) / (2 * workers)) / step) * step)
+    else:
+        assert all(k == size for k in sizes[:-1])
