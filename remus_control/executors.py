@@ -38,6 +38,8 @@ __all__ = [
     "forked_map",
     "can_fork",
     "chunk_bounds",
+    "chunk_plan",
+    "forked_stream",
 ]
 
 
@@ -95,6 +97,21 @@ def chunk_bounds(n: int, size: int, workers: int = 1, step: int = 1) -> Iterator
         b = min(n, a + k)
         yield a, b
         a = b
+
+
+def chunk_plan(n: int, jobs: int, chunk: int | None = None, pool: bool = True) -> tuple[Iterator[tuple[int, int]], int]:
+    """A campaign of ``n`` runs in chunks: their ``(start, stop)`` (:func:`chunk_bounds`) and the workers they keep busy.
+
+    By default about four chunks a worker, at most 64 runs each, in whole lane widths
+    (:mod:`~remus_control.lanes`); ``chunk`` fixes their size. On a ``pool`` of this machine's
+    processes no worker is left without a chunk, and the last chunks shrink.
+    """
+    size = chunk or max(1, min(64, math.ceil(n / (jobs * 4))))
+    width = lane_width() if chunk is None else 1
+    if width > 1:
+        size = math.ceil(size / width) * width  # whole lane calls (remus_control.lanes)
+    workers = (min(jobs, math.ceil(n / size)) if n else 1) if pool else jobs  # a few chunks fly in fewer processes
+    return chunk_bounds(n, size, workers if pool and chunk is None else 1, width), workers
 
 
 def _tasks(path: str, digest: str, source, bounds):
@@ -200,15 +217,8 @@ def iter_campaign(
     design = load_design(design_file)
     path, digest = str(Path(design_file).resolve()), design.digest
     n = len(scenarios)
-    workers = jobs
-    size = chunk or max(1, min(64, math.ceil(n / (workers * 4))))
-    width = lane_width() if chunk is None else 1
-    if width > 1:
-        size = math.ceil(size / width) * width  # whole lane calls (remus_control.lanes)
-    if executor == "process":
-        workers = min(workers, math.ceil(n / size)) if n else 1  # no idle workers: a few chunks fly in fewer processes
-    guided = workers if executor == "process" and chunk is None else 1  # a pool's last chunks shrink
-    tasks = _tasks(path, digest, scenarios, chunk_bounds(n, size, guided, width))
+    bounds, workers = chunk_plan(n, jobs, chunk, pool=executor == "process")
+    tasks = _tasks(path, digest, scenarios, bounds)
     window = 2 * workers + 2
     bar = tqdm(total=n, desc=f"verify {design.name}", unit="run", disable=not progress)
     try:
@@ -290,13 +300,40 @@ def forked_map(func: Callable[[int], object], n: int, jobs: int = 1):
     if jobs <= 1 or n <= 1 or not can_fork():
         yield functools.cache(lambda: [func(k) for k in range(n)])
         return
+    with _inheriting_pool(func, min(jobs, n)) as (token, pool):
+        running = pool.imap(_call_inherited, [(token, k) for k in range(n)])  # dispatched at once
+        yield functools.cache(lambda: list(running))  # a worker's error raises here
+
+
+def forked_stream(func: Callable[[int], object], n: int, jobs: int = 1) -> Iterator:
+    """``func(0)``, ..., ``func(n - 1)`` on up to ``jobs`` forked workers, yielded in order as they are done.
+
+    :func:`forked_map` as a stream: at most a few calls ahead of the one yielded are in
+    flight, so the results of a long campaign are never all held. The workers inherit
+    ``func`` through ``fork``; stopping the iteration (or an error) stops them. With ``jobs``
+    1, ``n`` at most 1 or no ``fork``, the calls run in this process, one as each is asked for.
+    """
+    if jobs <= 1 or n <= 1 or not can_fork():
+        yield from (func(k) for k in range(n))
+        return
+    workers = min(jobs, n)
+    with _inheriting_pool(func, workers) as (token, pool):
+        submit = lambda k: pool.apply_async(_call_inherited, ((token, k),))  # noqa: E731
+        yield from _in_order(submit, range(n), 2 * workers + 2, lambda _: pool.terminate())
+
+
+@contextmanager
+def _inheriting_pool(func: Callable[[int], object], workers: int):
+    """A pool of ``workers`` forked once ``func`` is registered: yields its token and the pool; stops the pool after.
+
+    Left normally the pool is closed, then (as on an error or Ctrl-C) terminated and joined.
+    """
     token = max(_INHERITED, default=0) + 1
     _INHERITED[token] = func
     try:
-        pool = process_pool(min(jobs, n))
+        pool = process_pool(workers)
         try:
-            running = pool.imap(_call_inherited, [(token, k) for k in range(n)])  # dispatched at once
-            yield functools.cache(lambda: list(running))  # a worker's error raises here
+            yield token, pool
             pool.close()
         finally:
             pool.terminate()

@@ -103,3 +103,29 @@ def test_python_dash_m_is_the_command():
     assert bad.returncode == 2 and bad.stderr.strip().splitlines() == [
         "remus-control: bad design (no_such.toml): no such design file"
     ]
+
+
+def test_a_design_you_hold_is_verified_as_its_file_would_be(tmp_path):
+    """A Design as its file is: the file's campaign, the same bytes. One changed in Python (``with_params``) flies
+    with its own autopilot, on forked workers as in this process, and gives what a file of that design gives."""
+    from remus_control.designs import load_design
+
+    held = load_design(HEADING_PID)
+    assert rc.verify(held, "envelope").to_json() == rc.verify(HEADING_PID, "envelope").to_json()
+
+    changed = held.with_params({"heading.kp": 1.5})
+    copy = tmp_path / "heading_pid.toml"  # the same design as a file
+    copy.write_text((ROOT / "designs" / "heading_pid.toml").read_text().replace("kp = 2.04", "kp = 1.5"))
+    campaign = MonteCarlo(10, seed=2)
+    here, there = (rc.verify(changed, campaign, jobs=j) for j in (1, 2))
+    assert here.to_json() == there.to_json()  # forked workers inherit the design and its autopilot
+    assert here.to_dict()["design_changed_in_python"] is True
+    filed = rc.verify(str(copy), campaign)
+    assert "design_changed_in_python" not in filed.to_dict()
+    assert [r["metrics"] for r in here.runs] == [r["metrics"] for r in filed.runs]
+    assert here.margins == filed.margins
+    shipped = rc.verify(HEADING_PID, campaign)
+    assert [r["metrics"] for r in shipped.runs] != [r["metrics"] for r in here.runs]  # the gain did change the runs
+    with pytest.raises(ArgumentError) as info:
+        rc.verify(changed, campaign, executor="dask", scheduler="tcp://127.0.0.1:1")
+    assert info.value.where == "executor"

@@ -2,6 +2,7 @@
 
 import json
 import math
+import os
 import re
 import shutil
 from pathlib import Path
@@ -534,3 +535,18 @@ def test_chunk_bounds_cover_every_run_once(n, size, workers, step):
             assert b - a <= max(step, math.ceil(math.ceil((n - a) / (2 * workers)) / step) * step)
     else:
         assert all(k == size for k in sizes[:-1])
+
+
+def test_forked_stream_yields_in_order_and_stops_its_workers():
+    import multiprocessing as mp
+
+    from remus_control.executors import forked_stream
+
+    pid = os.getpid()
+    where = list(forked_stream(lambda k: (k * k, os.getpid() != pid), 30, 2))
+    assert [v for v, _ in where] == [k * k for k in range(30)] and all(away for _, away in where)  # on the workers
+    assert [v for v, away in forked_stream(lambda k: (k, os.getpid() != pid), 5, 1)] == list(range(5))
+    stream = forked_stream(lambda k: k, 10_000, 2)
+    assert [next(stream) for _ in range(3)] == [0, 1, 2]
+    stream.close()  # stopping early stops the workers: none is left
+    assert not mp.active_children()
