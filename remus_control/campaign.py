@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 from .actuators import Actuator, Environment
 from .designs import Design
-from .errors import RemusControlError, TrimError
+from .errors import ArgumentError, RemusControlError, TrimError
 from .fileio import json_ready
 from .flights import drive, drive_many
 from .formatting import format_value
@@ -351,6 +351,21 @@ class CampaignResult:
             for w in s["worst"][:5]:
                 lines.append(f"  K={w['index']}  slack {w['slack']:.3g}  {w['error'] or ', '.join(w['failed']) or 'all met'}")
         return "\n".join(lines)
+
+    def replay_run(self, k: int):
+        """Fly Monte Carlo run ``k`` of this campaign again, alone: its :class:`~remus_control.manoeuvre.RunResult`.
+
+        The trajectory behind a run's figures (``.trajectory``, ``.plot()``), as ``verify --replay K
+        --seed S`` flies it: the same draws, noise and metrics. A draw with no admissible trim
+        raises its :class:`~remus_control.errors.TrimError`.
+        """
+        from .scenarios import sample_scenario
+
+        if not self.monte_carlo or self.seed is None:
+            raise ArgumentError("replays a Monte Carlo campaign's run (this one flew scenarios)", where="replay_run")
+        if not (isinstance(k, int) and 0 <= k < len(self.runs)):
+            raise ArgumentError(f"must be a run of this campaign, 0 to {len(self.runs) - 1}, got {k!r}", where="replay_run")
+        return fly_run(self.design, self.design.build_flown(), sample_scenario(self.design, self.seed, k))
 
     def plot(self):
         """Histograms of the key figures over the runs, with the requirement bounds (a matplotlib figure).

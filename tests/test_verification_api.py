@@ -129,3 +129,17 @@ def test_a_design_you_hold_is_verified_as_its_file_would_be(tmp_path):
     with pytest.raises(ArgumentError) as info:
         rc.verify(changed, campaign, executor="dask", scheduler="tcp://127.0.0.1:1")
     assert info.value.where == "executor"
+
+
+def test_a_monte_carlo_run_replays_alone_to_its_figures():
+    """``CampaignResult.replay_run(k)``: the run flown again alone (its trajectory), the figures the campaign recorded."""
+    r = rc.verify(HEADING_PID, MonteCarlo(9, seed=5), jobs=2)
+    flown = [k for k, x in enumerate(r.runs) if x["status"] != "INFEASIBLE"]
+    for k in flown[-2:]:
+        run = r.replay_run(k)
+        assert run.metrics == r.runs[k]["metrics"]  # bit for bit: a run in a lane is the run alone
+        assert len(run.trajectory.t) > 1000
+    with pytest.raises(ArgumentError):
+        r.replay_run(9)
+    with pytest.raises(ArgumentError):
+        rc.verify(HEADING_PID, "nominal").replay_run(0)
