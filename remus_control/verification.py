@@ -47,7 +47,7 @@ def verify(
         The design file (workers load it by path; it must not change during the campaign), or a
         :class:`~remus_control.designs.Design` you hold: one changed in Python
         (``Design.with_params``) is built here once and flown on forked workers that inherit it
-        (``executor="process"`` only). Its record keeps the file's SHA-256 and says
+        (``executor="process"`` only: Dask's workers could not). Its record keeps the file's SHA-256 and says
         ``design_changed_in_python``; one as its file is, is the file's campaign, the same bytes.
     scenarios : str, MonteCarlo, Scenario or list of Scenario
         A scenario set's name (``nominal``, ``steps``, ``envelope``, ``default``, ``seed``;
@@ -80,10 +80,10 @@ def verify(
     >>> r.summary()["pass_rate"], r.passed  # doctest: +SKIP
     """
     held = isinstance(design_file, Design)
-    if held and executor != "process":
-        raise ArgumentError("a Design object flies on this machine's processes: give another executor its file", where="executor")
     d = design_file if held else load_design(design_file)
     changed = held and (not Path(d.path).is_file() or load_design(d.path).raw != d.raw)
+    if changed and executor != "process":
+        raise ArgumentError("a design changed in Python flies on this machine's processes: give others a file", where="executor")
     if isinstance(scenarios, Scenario):
         scenarios = [scenarios]
     if isinstance(scenarios, str) and scenarios not in SCENARIO_SETS:
@@ -124,7 +124,7 @@ def verify(
         what = f"{len(flown)} scenario{'s' if len(flown) != 1 else ''}"
     if changed:
         autopilot = d.build_flown()
-        runs_of = held_flights(d, autopilot, flown, jobs)
+        runs_of = _held_flights(d, autopilot, flown, jobs, progress)
     else:
         autopilot = None  # the campaign's own (executors.flown_autopilot), built for its workers
         runs_of = iter_campaign(
@@ -156,13 +156,15 @@ def verify(
     )
 
 
-def held_flights(design: Design, autopilot, scenarios, jobs: int = 1):
+def _held_flights(design: Design, autopilot, scenarios, jobs: int, progress: bool):
     """Each run's result of ``scenarios`` (a list or a MonteCarlo) flown by an autopilot built here, in order.
 
     The chunks of :func:`~remus_control.executors.iter_campaign`'s pool, on forked workers that
     inherit the design and its autopilot (:func:`~remus_control.executors.forked_stream`):
     the same results as a campaign of the design's file would give for the same design.
     """
+    from tqdm import tqdm
+
     from .closedloop import prepare
 
     bounds, workers = chunk_plan(len(scenarios), jobs)
@@ -174,5 +176,7 @@ def held_flights(design: Design, autopilot, scenarios, jobs: int = 1):
         flown = scenarios.draw(design, a, b) if isinstance(scenarios, MonteCarlo) else list(scenarios[a:b])
         return fly_many(design, autopilot, flown)
 
-    for results in forked_stream(chunk, len(bounds), workers):
-        yield from results
+    with tqdm(total=len(scenarios), desc=f"verify {design.name}", unit="run", disable=not progress) as bar:
+        for results in forked_stream(chunk, len(bounds), workers):
+            bar.update(len(results))
+            yield from results
