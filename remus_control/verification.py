@@ -72,6 +72,8 @@ def verify(
     CampaignResult
         Every run in scenario order, and the linear-margin rows: at the design trim, or for the
         ``default``, ``envelope`` and ``seed`` sets (and with ``speeds``) at each speed's own trim.
+        It holds every run's figures (a few kB each): for millions of runs, fold them as
+        :func:`~remus_control.executors.iter_campaign` yields them (docs/scale.md).
 
     Examples
     --------
