@@ -29,6 +29,33 @@ def test_readme_python_example_runs(monkeypatch):
     assert check.passed and [r["status"] for r in check.runs] == ["PASS"] and check.margins
 
 
+def test_the_python_guide_runs_as_printed(monkeypatch):
+    """docs/python.md's blocks, in order, in one namespace, from the repository root."""
+    import re
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "docs" / "python.md").read_text(), re.S)
+    assert len(blocks) == 5
+    monkeypatch.chdir(ROOT)
+    namespace: dict = {}
+    for k, code in enumerate(blocks):
+        exec(compile(code, f"docs/python.md block {k + 1}", "exec"), namespace)
+    assert namespace["pitch"].sys.state_labels == ["w", "q", "z", "theta"]
+    steps = namespace["steps"]
+    assert namespace["failed"] and not steps.passed  # the guide's words: the small steps overshoot
+    for r in steps.runs:
+        if not r["passed"]:
+            assert {x["requirement"] for x in r["rows"] if not x["passed"]} <= {
+                "depth_overshoot_pct_max",
+                "depth_overshoot_m_max",
+            }
+            assert abs(float(r["scenario"].split()[2])) <= 1.0, r["scenario"]  # "depth step +0.5 m"
+    assert namespace["again"].to_dict()["design_changed_in_python"] is True
+    assert len(namespace["mc"].runs) == 40 and namespace["histograms"].axes
+
+
 def test_thesis_figures_that_the_model_reproduces():
     """Published numbers where thesis and model agree (docs/model.md): +-4 deg of rudder at W = B
     turns at 8.9 deg/s (thesis: about 10); the pitch-down pulse read at the thesis figure's 4 s,

@@ -137,7 +137,7 @@ def test_a_monte_carlo_run_replays_alone_to_its_figures():
     flown = [k for k, x in enumerate(r.runs) if x["status"] != "INFEASIBLE"]
     for k in flown[-2:]:
         run = r.replay_run(k)
-        assert run.metrics == r.runs[k]["metrics"]  # bit for bit: a run in a lane is the run alone
+        assert repr(run.metrics) == repr(r.runs[k]["metrics"])  # bit for bit (repr: NaN figures too): a lane run is the run alone
         assert len(run.trajectory.t) > 1000
     with pytest.raises(ArgumentError):
         r.replay_run(9)
