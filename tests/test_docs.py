@@ -98,3 +98,29 @@ def test_every_design_file_key_and_requirement_is_in_the_design_readme():
     for metric, _, _ in REQUIREMENTS.values():
         base = re.sub(r"^(depth|heading)_(?=(overshoot|settling|rise|error))", "", metric)
         assert f"`{base}`" in text or f"`{metric}`" in text, metric
+
+
+def test_every_relative_link_in_the_docs_reaches_its_file_and_heading():
+    """README.md, docs/*.md and designs/README.md: each relative link names a file that exists and, with ``#anchor``,
+    one of its headings (GitHub's anchors: lower case, punctuation dropped, spaces as hyphens)."""
+    import re
+
+    def anchor(heading: str) -> str:
+        return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+
+    broken = []
+    for doc in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")), ROOT / "designs" / "README.md"]:
+        for link in re.findall(r"\]\(([^)\s]+)\)", doc.read_text()):
+            if link.startswith(("http://", "https://", "mailto:")):
+                continue
+            path, _, tag = link.partition("#")
+            target = (doc.parent / path).resolve() if path else doc.resolve()
+            if not target.exists():
+                broken.append(f"{doc.relative_to(ROOT)}: {link} (no such file)")
+            elif (
+                tag
+                and target.suffix == ".md"
+                and tag not in {anchor(h) for h in re.findall(r"^#+ (.*)$", target.read_text(), re.M)}
+            ):
+                broken.append(f"{doc.relative_to(ROOT)}: {link} (no such heading)")
+    assert not broken, broken
