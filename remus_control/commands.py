@@ -306,8 +306,8 @@ def cmd_verify(args) -> int:
     from .designs import load_design
     from .executors import available_cores
     from .fileio import OutputFolder, atomic_write, output_file
-    from .scenarios import SCENARIO_SETS, MonteCarlo, coefficients_only, sample_scenario
-    from .verification import verify
+    from .scenarios import MonteCarlo, check_set_name, coefficients_only, sample_scenario
+    from .verification import SPEED_SETS, verify
 
     d = load_design(args.design)
     ranges = {**(coefficients_only(d) if args.coefficients_only else {}), **_ranges(args.range)}
@@ -324,7 +324,7 @@ def cmd_verify(args) -> int:
     speeds = [float(v) for v in _parse_speeds(args.speeds)] if args.speeds else None
     if speeds is not None and (args.monte_carlo or args.replay is not None or args.point):
         raise UsageError("goes with a scenario set, not --monte-carlo, --replay or --point", where="--speeds")
-    if speeds is not None and args.scenarios not in ("steps", "envelope", "default", "seed"):
+    if speeds is not None and args.scenarios not in SPEED_SETS:
         raise UsageError("goes with --scenarios steps, envelope or default", where="--speeds")
     label = replay = None
     if args.point:
@@ -335,9 +335,8 @@ def cmd_verify(args) -> int:
         label, replay = f"replay of monte carlo run {args.replay}, seed {args.seed}", args.replay
     elif args.monte_carlo:
         scenarios = MonteCarlo(args.monte_carlo, args.seed)  # verify() draws it from the changed box
-    elif args.scenarios not in SCENARIO_SETS:
-        raise UsageError(f"unknown scenario set {args.scenarios!r} (sets: {', '.join(SCENARIO_SETS)})", where="--scenarios")
     else:
+        check_set_name(args.scenarios)  # the flag's own line, before any output is made
         scenarios = args.scenarios
     # every output is checked (and its folder made) before the campaign starts
     json_path = output_file(args.json, "--json") if args.json else None

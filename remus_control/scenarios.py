@@ -34,6 +34,7 @@ __all__ = [
     "scenario_at",
     "sample_scenario",
     "SCENARIO_SETS",
+    "check_set_name",
     "MAX_MONTE_CARLO",
     "DEPTH_STEPS_M",
     "HEADING_STEPS_DEG",
@@ -130,6 +131,12 @@ def at_speeds(scenarios: list[Scenario], speeds) -> list[Scenario]:
     return [replace(sc, name=f"{sc.name} at {s:g} m/s", speed=float(s)) for s in speeds for sc in scenarios]
 
 
+def check_set_name(name: str, error: type[Exception] = UsageError, where: str = "--scenarios") -> None:
+    """Raise ``error`` naming the scenario sets unless ``name`` is one (the command line's flag by default)."""
+    if name not in SCENARIO_SETS:
+        raise error(f"unknown scenario set {name!r} (sets: {', '.join(SCENARIO_SETS)})", where=where)
+
+
 def scenario_set(design: Design, name: str = "default") -> list[Scenario]:
     """The named deterministic scenario set.
 
@@ -144,8 +151,7 @@ def scenario_set(design: Design, name: str = "default") -> list[Scenario]:
     0.1 s servo lag, sensor noise. ``seed``: ``default`` plus the seed paper's worst
     misalignment, +-5 deg on each fin.
     """
-    if name not in SCENARIO_SETS:
-        raise UsageError(f"unknown scenario set {name!r} (sets: {', '.join(SCENARIO_SETS)})", where="--scenarios")
+    check_set_name(name)
     if name == "envelope":
         return _envelope_scenarios(design, include_design_speed=True)
     out = [Scenario("nominal")]

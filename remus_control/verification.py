@@ -17,11 +17,11 @@ from .campaign import MARGIN_SETS, CampaignResult, fly_many, margin_rows
 from .designs import Design, load_design
 from .errors import ArgumentError
 from .executors import chunk_plan, flown_autopilot, forked_stream, iter_campaign
-from .scenarios import SCENARIO_SETS, MonteCarlo, Scenario, at_speeds, scenario_set
+from .scenarios import MonteCarlo, Scenario, at_speeds, check_set_name, scenario_set
 
-__all__ = ["verify"]
+__all__ = ["verify", "SPEED_SETS"]
 
-#: The scenario sets :func:`verify` flies at other speeds (``speeds``).
+#: The scenario sets :func:`verify` flies at other speeds (``speeds``; the command line's ``--speeds``).
 SPEED_SETS = ("steps", "envelope", "default", "seed")
 
 
@@ -88,8 +88,8 @@ def verify(
         raise ArgumentError("a design changed in Python flies on this machine's processes: give others a file", where="executor")
     if isinstance(scenarios, Scenario):
         scenarios = [scenarios]
-    if isinstance(scenarios, str) and scenarios not in SCENARIO_SETS:
-        raise ArgumentError(f"unknown scenario set {scenarios!r} (sets: {', '.join(SCENARIO_SETS)})", where="scenarios")
+    if isinstance(scenarios, str):
+        check_set_name(scenarios, ArgumentError, "scenarios")
     if speeds is not None and not (isinstance(scenarios, str) and scenarios in SPEED_SETS):
         raise ArgumentError(f"go with the scenario sets {', '.join(SPEED_SETS)}, got {scenarios!r}", where="speeds")
     box = {**dict(scenarios.ranges if isinstance(scenarios, MonteCarlo) else ()), **(ranges or {})}
