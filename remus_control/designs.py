@@ -10,6 +10,7 @@ key and the allowed range.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import math
@@ -32,7 +33,7 @@ DEG = math.pi / 180
 #: Where the shipped companion designs live (they hold the axis a single-loop design leaves free).
 COMPANIONS = Path(__file__).resolve().parent / "companions"
 
-__all__ = ["Design", "load_design", "schema", "method_names", "COMPANIONS"]
+__all__ = ["Design", "load_design", "design_from_table", "schema", "method_names", "COMPANIONS"]
 
 
 def _methods() -> dict:
@@ -146,11 +147,9 @@ class Design:
 
     def with_uncertainty(self, ranges: dict) -> Design:
         """A copy whose ``[uncertainty]`` ranges are changed (file units, e.g. ``{"speed_m_s": [1.0, 2.5]}``), validated."""
-        import copy
-
         raw = copy.deepcopy(self.raw)
         raw.setdefault("uncertainty", {}).update({k: list(v) if isinstance(v, (list, tuple)) else v for k, v in ranges.items()})
-        return _from_dict(raw, self.path, self.digest)
+        return design_from_table(raw, self.path, self.digest)
 
     def companion_design(self):
         """The design that holds the axis this one leaves free (None for a both-loop design or ``"none"``)."""
@@ -334,8 +333,6 @@ class Design:
 
     def with_params(self, changes: dict[str, float]) -> Design:
         """A copy with method parameters changed: keys ``"depth.kp_theta"``, ``"heading.Q[2]"`` ..."""
-        import copy
-
         raw = copy.deepcopy(self.raw)
         for key, value in changes.items():
             loop, _, name = key.partition(".")
@@ -345,7 +342,7 @@ class Design:
                 raw[loop][base][int(idx)] = value
             else:
                 raw[loop][name] = value
-        return _from_dict(raw, self.path, self.digest)
+        return design_from_table(raw, self.path, self.digest)
 
 
 def load_design(path: str | Path) -> Design:
@@ -360,10 +357,12 @@ def load_design(path: str | Path) -> Design:
     """
     data, blob = read_toml(Path(path), DesignError, "design")
     where = str(path)
-    return _from_dict(data, where, hashlib.sha256(blob).hexdigest())
+    return design_from_table(data, where, hashlib.sha256(blob).hexdigest())
 
 
-def _from_dict(data: dict[str, Any], where: str, digest: str) -> Design:
+def design_from_table(data: dict[str, Any], where: str, digest: str) -> Design:
+    """A design file's table as read (``Design.raw``), validated as :func:`load_design` does; ``where`` names it in
+    messages (and is the folder relative references start from), ``digest`` is its file's SHA-256."""
     top = check_table(where, data, TOP, "")
     why = check_name(top["name"])
     if why:

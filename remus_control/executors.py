@@ -11,6 +11,8 @@ dask and user-given executors have their pending work cancelled.
 from __future__ import annotations
 
 import functools
+import hashlib
+import json
 import math
 import os
 import signal
@@ -22,9 +24,10 @@ from functools import lru_cache
 from pathlib import Path
 
 from .campaign import fly, fly_many
-from .designs import load_design
+from .designs import Design, design_from_table, load_design
 from .errors import ArgumentError, DesignError, UsageError
 from .lanes import lane_width
+from .memo import DigestMemo
 from .scenarios import MonteCarlo
 
 __all__ = [
@@ -39,7 +42,6 @@ __all__ = [
     "can_fork",
     "chunk_bounds",
     "chunk_plan",
-    "forked_stream",
 ]
 
 
@@ -49,6 +51,24 @@ def _worker_design(path: str, digest: str):
     if d.digest != digest:
         raise DesignError("the design file changed during the campaign", where=path)
     return d, d.build_flown()
+
+
+#: Designs held in Python (``Design.with_params``), built once per process by the digest of their table.
+_HELD: DigestMemo = DigestMemo(4)
+
+
+def _design_of(path: str, digest: str, table: dict | None = None):
+    """The design and its autopilot as it flies: of the file at ``path`` (``digest`` its SHA-256), or, given
+    ``table`` (``Design.raw``), of that table as held in Python; forked workers inherit what this process built."""
+    if table is None:
+        return _worker_design(path, digest)
+
+    def build():
+        d = design_from_table(table, path, digest)
+        return d, d.build_flown()
+
+    key = hashlib.sha256(json.dumps([path, digest, table], sort_keys=True, default=repr).encode()).hexdigest()
+    return _HELD.get(key, build)
 
 
 def available_cores() -> int:
@@ -62,20 +82,22 @@ def available_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def flown_autopilot(design):
+def flown_autopilot(design, held: bool = False):
     """A loaded design's autopilot as it flies (``Design.build_flown``), built once per process and file content.
 
     The one this process's campaign runs of that file fly (forked workers inherit it): a
     campaign's margins are read from it rather than from a second build (an H-infinity
     schedule's twelve syntheses). A file that changed since ``design`` was read raises
-    :class:`~remus_control.errors.DesignError`, as a campaign's workers do.
+    :class:`~remus_control.errors.DesignError`, as a campaign's workers do. ``held=True``:
+    the design as held in Python (its ``raw`` table), the one :func:`iter_campaign` flies given the design.
     """
-    return _worker_design(str(Path(design.path).resolve()), design.digest)[1]
+    return _design_of(str(Path(design.path).resolve()), design.digest, design.raw if held else None)[1]
 
 
-def _run_chunk(path: str, digest: str, source, start: int, stop: int) -> list[dict]:
-    """Fly runs ``start..stop-1`` of ``source`` (a :class:`MonteCarlo` or the chunk's own scenarios)."""
-    design, ap = _worker_design(path, digest)
+def _run_chunk(path: str, digest: str, source, start: int, stop: int, table: dict | None = None) -> list[dict]:
+    """Fly runs ``start..stop-1`` of ``source`` (a :class:`MonteCarlo` or the chunk's own scenarios), of the file
+    at ``path`` or of the design ``table`` held in Python."""
+    design, ap = _design_of(path, digest, table)
     scenarios = source.draw(design, start, stop) if isinstance(source, MonteCarlo) else source
     return fly_many(design, ap, scenarios)
 
@@ -114,10 +136,10 @@ def chunk_plan(n: int, jobs: int, chunk: int | None = None, pool: bool = True) -
     return chunk_bounds(n, size, workers if pool and chunk is None else 1, width), workers
 
 
-def _tasks(path: str, digest: str, source, bounds):
+def _tasks(path: str, digest: str, source, bounds, table: dict | None):
     """The chunks of a campaign, made one at a time as they are submitted."""
     for a, b in bounds:
-        yield (path, digest, source if isinstance(source, MonteCarlo) else list(source[a:b]), a, b)
+        yield (path, digest, source if isinstance(source, MonteCarlo) else list(source[a:b]), a, b, table)
 
 
 def _ignore_sigint() -> None:
@@ -176,7 +198,7 @@ class _DaskExecutor:
 
 
 def iter_campaign(
-    design_file: str | Path,
+    design_file: str | Path | Design,
     scenarios,
     *,
     jobs: int = 1,
@@ -193,7 +215,10 @@ def iter_campaign(
 
     Parameters
     ----------
-    design_file : path
+    design_file : path or Design
+        Workers load a file by its path (it must not change during the campaign); a
+        :class:`~remus_control.designs.Design` flies as held in Python (``Design.with_params``):
+        its table goes to the workers, and forked ones inherit the autopilot built here.
     scenarios : list of Scenario, or MonteCarlo
         A list is shipped to the workers chunk by chunk; a :class:`MonteCarlo` is
         drawn inside the workers, so nothing per run exists up front.
@@ -214,11 +239,12 @@ def iter_campaign(
 
     if not (isinstance(jobs, int) and jobs >= 1):
         raise ArgumentError(f"must be an integer >= 1, got {jobs!r}", where="jobs")
-    design = load_design(design_file)
-    path, digest = str(Path(design_file).resolve()), design.digest
+    held = isinstance(design_file, Design)
+    design = design_file if held else load_design(design_file)
+    path, digest, table = str(Path(design.path).resolve()), design.digest, design.raw if held else None
     n = len(scenarios)
     bounds, workers = chunk_plan(n, jobs, chunk, pool=executor == "process")
-    tasks = _tasks(path, digest, scenarios, bounds)
+    tasks = _tasks(path, digest, scenarios, bounds, table)
     window = 2 * workers + 2
     bar = tqdm(total=n, desc=f"verify {design.name}", unit="run", disable=not progress)
     try:
@@ -243,7 +269,7 @@ def iter_campaign(
         elif workers > 1:
             from .closedloop import prepare
 
-            prepare(_worker_design(path, digest)[1], lanes=True)  # forked workers inherit the compiled loops
+            prepare(_design_of(path, digest, table)[1], lanes=True)  # forked workers inherit the compiled loops
             pool = process_pool(workers)
             try:
                 submit = lambda task: pool.apply_async(_run_chunk, task)  # noqa: E731
@@ -263,7 +289,7 @@ def iter_campaign(
         bar.close()
 
 
-def run_campaign(design_file: str | Path, scenarios, **kw) -> list[dict]:
+def run_campaign(design_file: str | Path | Design, scenarios, **kw) -> list[dict]:
     """Every run's result of :func:`iter_campaign`, in scenario order, as a list (same arguments)."""
     return list(iter_campaign(design_file, scenarios, **kw))
 
@@ -303,23 +329,6 @@ def forked_map(func: Callable[[int], object], n: int, jobs: int = 1):
     with _inheriting_pool(func, min(jobs, n)) as (token, pool):
         running = pool.imap(_call_inherited, [(token, k) for k in range(n)])  # dispatched at once
         yield functools.cache(lambda: list(running))  # a worker's error raises here
-
-
-def forked_stream(func: Callable[[int], object], n: int, jobs: int = 1) -> Iterator:
-    """``func(0)``, ..., ``func(n - 1)`` on up to ``jobs`` forked workers, yielded in order as they are done.
-
-    :func:`forked_map` as a stream: at most a few calls ahead of the one yielded are in
-    flight, so the results of a long campaign are never all held. The workers inherit
-    ``func`` through ``fork``; stopping the iteration (or an error) stops them. With ``jobs``
-    1, ``n`` at most 1 or no ``fork``, the calls run in this process, one as each is asked for.
-    """
-    if jobs <= 1 or n <= 1 or not can_fork():
-        yield from (func(k) for k in range(n))
-        return
-    workers = min(jobs, n)
-    with _inheriting_pool(func, workers) as (token, pool):
-        submit = lambda k: pool.apply_async(_call_inherited, ((token, k),))  # noqa: E731
-        yield from _in_order(submit, range(n), 2 * workers + 2, lambda _: pool.terminate())
 
 
 @contextmanager

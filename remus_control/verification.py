@@ -13,10 +13,10 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from .campaign import MARGIN_SETS, CampaignResult, fly_many, margin_rows
+from .campaign import MARGIN_SETS, CampaignResult, margin_rows
 from .designs import Design, load_design
 from .errors import ArgumentError
-from .executors import chunk_plan, flown_autopilot, forked_stream, iter_campaign
+from .executors import flown_autopilot, iter_campaign
 from .scenarios import MonteCarlo, Scenario, at_speeds, check_set_name, scenario_set
 
 __all__ = ["verify", "SPEED_SETS"]
@@ -46,9 +46,9 @@ def verify(
     design_file : path or Design
         The design file (workers load it by path; it must not change during the campaign), or a
         :class:`~remus_control.designs.Design` you hold: one changed in Python
-        (``Design.with_params``) is built here once and flown on forked workers that inherit it
-        (``executor="process"`` only: Dask's workers could not). Its record keeps the file's SHA-256 and says
-        ``design_changed_in_python``; one as its file is, is the file's campaign, the same bytes.
+        (``Design.with_params``) flies as held, on any executor: its table goes to the workers
+        (forked ones inherit the autopilot built here, Dask's build it once each). Its record keeps the
+        file's SHA-256 and says ``design_changed_in_python``; one as its file is, is the file's campaign, the same bytes.
     scenarios : str, MonteCarlo, Scenario or list of Scenario
         A scenario set's name (``nominal``, ``steps``, ``envelope``, ``default``, ``seed``;
         :func:`~remus_control.scenarios.scenario_set`), a :class:`~remus_control.scenarios.MonteCarlo`
@@ -84,8 +84,6 @@ def verify(
     held = isinstance(design_file, Design)
     d = design_file if held else load_design(design_file)
     changed = held and (not Path(d.path).is_file() or load_design(d.path).raw != d.raw)
-    if changed and executor != "process":
-        raise ArgumentError("a design changed in Python flies on this machine's processes: give others a file", where="executor")
     if isinstance(scenarios, Scenario):
         scenarios = [scenarios]
     if isinstance(scenarios, str):
@@ -124,24 +122,19 @@ def verify(
         if not all(isinstance(sc, Scenario) for sc in flown):
             raise ArgumentError("must be a scenario set's name, a MonteCarlo, or Scenario objects", where="scenarios")
         what = f"{len(flown)} scenario{'s' if len(flown) != 1 else ''}"
-    if changed:
-        autopilot = d.build_flown()
-        runs_of = _held_flights(d, autopilot, flown, jobs, progress)
-    else:
-        autopilot = None  # the campaign's own (executors.flown_autopilot), built for its workers
-        runs_of = iter_campaign(
-            d.path if held else design_file,
-            flown,
-            jobs=jobs,
-            executor=executor,
-            scheduler=scheduler,
-            scheduler_timeout=scheduler_timeout,
-            progress=progress,
-        )
+    runs_of = iter_campaign(
+        d if changed else d.path if held else design_file,  # a changed design's table goes to the workers
+        flown,
+        jobs=jobs,
+        executor=executor,
+        scheduler=scheduler,
+        scheduler_timeout=scheduler_timeout,
+        progress=progress,
+    )
     try:
         # the first result sets the workers going on the first chunks; the linear margins are computed meanwhile
         runs = [first] if (first := next(runs_of, None)) is not None else []
-        margins = margin_rows(d, autopilot or flown_autopilot(d), margin_speeds)  # the autopilot the runs flew
+        margins = margin_rows(d, flown_autopilot(d, held=changed), margin_speeds)  # the autopilot the runs flew
         runs.extend(runs_of)
     finally:
         runs_of.close()
@@ -156,29 +149,3 @@ def verify(
         strict=strict,
         extra={"design_changed_in_python": True} if changed else {},
     )
-
-
-def _held_flights(design: Design, autopilot, scenarios, jobs: int, progress: bool):
-    """Each run's result of ``scenarios`` (a list or a MonteCarlo) flown by an autopilot built here, in order.
-
-    The chunks of :func:`~remus_control.executors.iter_campaign`'s pool, on forked workers that
-    inherit the design and its autopilot (:func:`~remus_control.executors.forked_stream`):
-    the same results as a campaign of the design's file would give for the same design.
-    """
-    from tqdm import tqdm
-
-    from .closedloop import prepare
-
-    bounds, workers = chunk_plan(len(scenarios), jobs)
-    bounds = list(bounds)
-    prepare(autopilot, lanes=True)  # forked workers inherit the compiled loops
-
-    def chunk(k: int) -> list[dict]:
-        a, b = bounds[k]
-        flown = scenarios.draw(design, a, b) if isinstance(scenarios, MonteCarlo) else list(scenarios[a:b])
-        return fly_many(design, autopilot, flown)
-
-    with tqdm(total=len(scenarios), desc=f"verify {design.name}", unit="run", disable=not progress) as bar:
-        for results in forked_stream(chunk, len(bounds), workers):
-            bar.update(len(results))
-            yield from results

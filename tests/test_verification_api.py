@@ -126,9 +126,27 @@ def test_a_design_you_hold_is_verified_as_its_file_would_be(tmp_path):
     assert here.margins == filed.margins
     shipped = rc.verify(HEADING_PID, campaign)
     assert [r["metrics"] for r in shipped.runs] != [r["metrics"] for r in here.runs]  # the gain did change the runs
-    with pytest.raises(ArgumentError) as info:
-        rc.verify(changed, campaign, executor="dask", scheduler="tcp://127.0.0.1:1")
-    assert info.value.where == "executor"
+
+
+def test_a_design_changed_in_python_flies_on_workers_that_inherit_nothing(tmp_path):
+    """Its table goes to the workers: spawned processes (a ``concurrent.futures`` executor) and a Dask cluster's
+    build it themselves and give the forked pool's bytes, with the record saying so."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from remus_control.designs import load_design
+
+    changed = load_design(HEADING_PID).with_params({"heading.kp": 1.5})
+    campaign = MonteCarlo(6, seed=4)
+    forked = rc.verify(changed, campaign, jobs=2)
+    with ProcessPoolExecutor(2, mp_context=mp.get_context("spawn")) as spawned:
+        assert rc.verify(changed, campaign, executor=spawned).to_json() == forked.to_json()
+    assert forked.to_dict()["design_changed_in_python"] is True
+    assert [r["metrics"] for r in forked.runs] != [r["metrics"] for r in rc.verify(HEADING_PID, campaign).runs]
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        on_dask = rc.verify(changed, campaign, executor="dask", scheduler=cluster.scheduler_address)
+    assert on_dask.to_json() == forked.to_json()
 
 
 def test_a_monte_carlo_run_replays_alone_to_its_figures():

@@ -2,7 +2,6 @@
 
 import json
 import math
-import os
 import re
 import shutil
 from pathlib import Path
@@ -510,10 +509,10 @@ def test_a_pools_last_chunks_shrink_and_the_runs_are_the_same(monkeypatch):
 
     real, sizes = ex._tasks, {}
 
-    def recorded(path, digest, source, bounds):  # the chunks the campaign submits, by its number of workers
+    def recorded(path, digest, source, bounds, table):  # the chunks the campaign submits, by its number of workers
         bounds = list(bounds)
         sizes[len(sizes)] = [b - a for a, b in bounds]
-        return real(path, digest, source, bounds)
+        return real(path, digest, source, bounds, table)
 
     monkeypatch.setattr(ex, "_tasks", recorded)
     here, there = (run_campaign(HEADING_LQR, MonteCarlo(40, 1), jobs=j) for j in (1, 2))
@@ -535,18 +534,3 @@ def test_chunk_bounds_cover_every_run_once(n, size, workers, step):
             assert b - a <= max(step, math.ceil(math.ceil((n - a) / (2 * workers)) / step) * step)
     else:
         assert all(k == size for k in sizes[:-1])
-
-
-def test_forked_stream_yields_in_order_and_stops_its_workers():
-    import multiprocessing as mp
-
-    from remus_control.executors import forked_stream
-
-    pid = os.getpid()
-    where = list(forked_stream(lambda k: (k * k, os.getpid() != pid), 30, 2))
-    assert [v for v, _ in where] == [k * k for k in range(30)] and all(away for _, away in where)  # on the workers
-    assert [v for v, away in forked_stream(lambda k: (k, os.getpid() != pid), 5, 1)] == list(range(5))
-    stream = forked_stream(lambda k: k, 10_000, 2)
-    assert [next(stream) for _ in range(3)] == [0, 1, 2]
-    stream.close()  # stopping early stops the workers: none is left
-    assert not mp.active_children()
