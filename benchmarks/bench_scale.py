@@ -50,7 +50,7 @@ def main(argv=None):
     one_blas_thread()  # as the command line runs (its workers inherit it; Dask's set it themselves)
     from dask.distributed import LocalCluster
 
-    with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
         addr = cluster.scheduler_address
         if args.check:
             a = stream_digest(iter_campaign(args.design, MonteCarlo(args.check, args.seed), executor="dask", scheduler=addr))

@@ -144,7 +144,7 @@ def test_a_design_changed_in_python_flies_on_workers_that_inherit_nothing(tmp_pa
     assert forked.to_dict()["design_changed_in_python"] is True
     assert [r["metrics"] for r in forked.runs] != [r["metrics"] for r in rc.verify(HEADING_PID, campaign).runs]
     distributed = pytest.importorskip("dask.distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
         on_dask = rc.verify(changed, campaign, executor="dask", scheduler=cluster.scheduler_address)
     assert on_dask.to_json() == forked.to_json()
 

@@ -236,7 +236,7 @@ def test_replay_flies_the_same_run(tmp_path, capsys):
 
 def test_dask_local_cluster_equals_process_pool():
     distributed = pytest.importorskip("dask.distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
         dask_res = _mc(4, seed=11, executor="dask", scheduler=cluster.scheduler_address)
     pool_res = _mc(4, seed=11, jobs=2, chunk=2)  # two chunks: the pool's two workers (one chunk flies in process)
     assert _key(dask_res) == _key(pool_res)
