@@ -22,6 +22,7 @@ __all__ = [
     "margin_requirements",
     "time_requirements",
     "scale_requirements",
+    "scales_with_run",
     "slack",
     "row_margin",
     "wilson",
@@ -167,6 +168,12 @@ def check_requirements(
     return rows
 
 
+def scales_with_run(metric: str) -> bool:
+    """True for a metric whose bound :func:`scale_requirements` lengthens for a larger step or a slower run: a
+    time (``*_time_s``) but the fins' saturated time."""
+    return metric.endswith("_time_s") and metric != "fin_saturated_time_s"
+
+
 def scale_requirements(
     requirements: dict, design_steps: dict, steps: dict, design_speed: float | None = None, speed: float | None = None
 ) -> tuple[dict, float]:
@@ -191,7 +198,7 @@ def scale_requirements(
     out = {}
     for key, bound in time_requirements(requirements).items():
         metric = REQUIREMENTS[key][0]
-        if metric.endswith("_time_s") and metric != "fin_saturated_time_s":
+        if scales_with_run(metric):
             loop = metric.split("_")[0]
             bound *= factors.get(loop, 1.0)
         out[key] = bound

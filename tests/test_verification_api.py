@@ -90,6 +90,24 @@ def test_a_campaigns_plot_is_the_histograms_verify_writes(tmp_path, capsys):
     assert png_bytes(fig) == (tmp_path / "heading_pid_histograms.png").read_bytes()
 
 
+def test_a_histograms_line_says_what_else_lets_a_run_pass(tmp_path, capsys):
+    """The dashed line is the design's bound; its legend names an overshoot's other bound and that a time bound is
+    longer for slower runs, and the page says a run beyond a line may have passed. In this campaign some runs
+    overshoot the heading past 1 deg and pass, by the 10 % bound."""
+    r = rc.verify(HEADING_PID, MonteCarlo(12, seed=1))
+    fig = r.plot()
+    legends = {ax.get_xlabel(): [t.get_text() for t in ax.get_legend().get_texts()] for ax in fig.axes if ax.get_legend()}
+    assert legends["heading overshoot (deg)"] == ["requirement 1, or 10 %"]
+    assert legends["heading overshoot (%)"] == ["requirement 10, or 1 deg"]
+    assert legends["heading settling time (s)"] == ["requirement 30 at 1.5 m/s, longer when slower"]
+    assert legends["fin angle (deg)"] == ["requirement 13.6"]
+    past = [x for x in r.runs if x["passed"] and x["metrics"]["heading_overshoot_deg"] > 1.0]
+    assert past and all(x["metrics"]["heading_overshoot_pct"] <= 10.0 for x in past)
+    assert main(["verify", HEADING_PID, "--monte-carlo", "12", "--seed", "1", "--out", str(tmp_path), "--quiet"]) in (0, 1)
+    capsys.readouterr()
+    assert "a run beyond a line may have passed" in (tmp_path / "heading_pid_verify.html").read_text()
+
+
 def test_python_dash_m_is_the_command():
     """``python -m remus_control`` runs the ``remus-control`` command: its output, and its exit code on bad input."""
     import subprocess
