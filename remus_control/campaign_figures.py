@@ -134,5 +134,5 @@ def histograms(design: Design, results: list[dict]):
     for ax in list(axs.flat)[len(keys) :]:
         ax.set_visible(False)
     fig.suptitle(f"{design.name}: {len(results)} runs on the nonlinear 6-DOF model")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.3 / fig.get_figheight()))  # 0.3 in above the panels for the title
     return fig
