@@ -12,12 +12,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .manoeuvre import RESERVE_METRIC
-from .requirements import EITHER, REQUIREMENTS, scales_with_run
+from .requirements import bound_label
 
 if TYPE_CHECKING:
     from .designs import Design
 
-__all__ = ["KEY_FIGURES", "axis_label", "bound_label", "robust_range", "histograms"]
+__all__ = ["KEY_FIGURES", "axis_label", "robust_range", "histograms"]
 
 #: The run figures the histograms show, in order (those the runs have).
 KEY_FIGURES = (
@@ -54,24 +54,6 @@ def axis_label(metric: str) -> str:
             words = metric[: -len(suffix)].replace("_", " ")
             return f"{words.replace(' 2pct', ' to 2 %').replace(' 5pct', ' to 5 %')} ({unit})"
     return metric.replace("_", " ")
-
-
-def bound_label(design: Design, metric: str) -> str | None:
-    """The legend of a histogram's dashed line: the design's bound on ``metric`` (None: none), and what else lets a
-    run pass: an overshoot's other bound (either passes it), and for a time, that slower runs and larger steps get longer.
-
-    A run beyond the line may so have passed: each run is judged against its own bounds.
-    """
-    key = f"{metric}_max"
-    if key not in design.requirements:
-        return None
-    words = f"requirement {design.requirements[key]:g}"
-    other = EITHER.get(key)
-    if other in design.requirements:
-        words += f", or {design.requirements[other]:g} {REQUIREMENTS[other][2]}"
-    if scales_with_run(metric):
-        words += f" at {design.speed:g} m/s, longer when slower"
-    return words
 
 
 def robust_range(vals: np.ndarray, bound: float | None) -> tuple[float, float, int]:
@@ -125,7 +107,7 @@ def histograms(design: Design, results: list[dict]):
         if never:
             notes.append(f"{never} never reached")
         if bound is not None:
-            ax.axvline(bound, color="r", ls="--", label=bound_label(design, k))
+            ax.axvline(bound, color="r", ls="--", label=bound_label(design.requirements, k, design.speed))
             ax.legend(fontsize=7, loc="upper right")
         ax.set_title("; ".join(notes), fontsize=7)
         ax.set_xlabel(axis_label(k))

@@ -23,6 +23,7 @@ __all__ = [
     "time_requirements",
     "scale_requirements",
     "scales_with_run",
+    "bound_label",
     "slack",
     "row_margin",
     "wilson",
@@ -172,6 +173,22 @@ def scales_with_run(metric: str) -> bool:
     """True for a metric whose bound :func:`scale_requirements` lengthens for a larger step or a slower run: a
     time (``*_time_s``) but the fins' saturated time."""
     return metric.endswith("_time_s") and metric != "fin_saturated_time_s"
+
+
+def bound_label(requirements: dict, metric: str, design_speed: float, sep: str = ", ") -> str | None:
+    """A figure's legend for the design's bound on ``metric`` (None: it has none), with what else lets a run pass:
+    an overshoot's other bound (:data:`EITHER`), and for a time (:func:`scales_with_run`), that it is the bound at
+    ``design_speed`` (m/s), longer for slower runs; ``sep`` joins the parts. A run beyond the line may so have passed."""
+    key = f"{metric}_max"
+    if key not in requirements:
+        return None
+    parts = [f"requirement {requirements[key]:g}"]
+    other = EITHER.get(key)
+    if other in requirements:
+        parts.append(f"or {requirements[other]:g} {REQUIREMENTS[other][2]}")
+    if scales_with_run(metric):
+        parts = [f"{parts[0]} at {design_speed:g} m/s", "longer when slower"]
+    return sep.join(parts)
 
 
 def scale_requirements(

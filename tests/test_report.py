@@ -293,6 +293,29 @@ def test_envelope_and_steps_sections_agree_with_verify(report):
     assert m["summary"]["companion"].startswith("none needed")
 
 
+def test_the_envelopes_dashed_line_is_the_bound_each_speed_was_judged_by(report):
+    """Below the design speed a time bound is longer (the run is judged by it): the envelope's rows carry the bounds
+    their runs were judged by, and its figure's dashed line follows them; an overshoot's legend names its other bound."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from remus_control.report import figures
+
+    m = json.loads((report.path / "metrics.json").read_text())
+    d = load_design(ROOT / "designs/depth_heading_lqr.toml")
+    bound = d.requirements["depth_settling_time_s_max"]
+    judged = {r["speed_m_s"]: r["bounds"]["depth_settling_time_s_max"] for r in m["envelope"] if r["status"] != "INFEASIBLE"}
+    assert judged[1.25] == pytest.approx(bound * 1.5 / 1.25) and judged[2.0] == bound  # slower: longer; faster: the design's
+    fig = figures.envelope(d.name, m["envelope"], d.requirements, d.speed)
+    panel = next(ax for ax in fig.axes if ax.get_ylabel() == "depth settling time (s)")
+    line = next(ln for ln in panel.get_lines() if ln.get_label().startswith("requirement"))
+    assert dict(zip(line.get_xdata(), line.get_ydata())) == pytest.approx(judged)
+    assert line.get_label() == f"requirement {bound:g} at 1.5 m/s,\nlonger when slower"
+    over = next(ax for ax in fig.axes if ax.get_ylabel() == "depth overshoot (m)")
+    assert [t.get_text() for t in over.get_legend().get_texts()] == ["requirement 0.05,\nor 10 %"]
+    figures.plt.close(fig)
+
+
 def test_single_loop_report_is_flown_with_its_companion(tmp_path):
     r = build_report(ROOT / "designs/depth_lqr.toml", tmp_path)
     m = r.metrics
@@ -412,7 +435,7 @@ def test_a_speed_that_never_settles_is_marked_across_the_axes_not_under_a_requir
         }
         for s in (1.25, 1.5, 1.75)
     ]
-    fig = figures.envelope("depth_x", rows, {"depth_settling_time_s_max": 40.0, "delay_margin_s_min": 0.1})
+    fig = figures.envelope("depth_x", rows, {"depth_settling_time_s_max": 40.0, "delay_margin_s_min": 0.1}, 1.5)
     marks = {t.get_text(): t for ax in fig.axes for t in ax.texts}
     assert set(marks) == {"never settles", "infinite"}
     for text, speed in (("never settles", 1.25), ("infinite", 1.75)):

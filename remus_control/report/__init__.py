@@ -127,7 +127,7 @@ def _planned(result: dict, figures) -> list[tuple]:
             "envelope",
             "envelope",
             "margins and step figures vs speed",
-            partial(figures.envelope, name, m["envelope"], requirements),
+            partial(figures.envelope, name, m["envelope"], requirements, data["design"].speed),
         ),
     ]
 

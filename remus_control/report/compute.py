@@ -330,6 +330,7 @@ class EnvelopePlan:
                 "margins": {k: worst[k] for k in ("gain_margin_db", "phase_margin_deg", "delay_margin_s") if k in worst},
                 "metrics": run["metrics"],
                 "failed": [r["requirement"] for r in run["rows"] if not r["passed"]] + margin_failed,
+                "bounds": {r["requirement"]: r["bound"] for r in run["rows"]},  # scaled to the speed: what it was judged by
             }
         return out
 

@@ -15,6 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..requirements import bound_label  # noqa: E402
 from .palette import colour  # noqa: E402
 
 __all__ = [
@@ -314,8 +315,11 @@ def pole_zero(name, loop, poles, zeros):
     return fig
 
 
-def envelope(name, rows, requirements):
+def envelope(name, rows, requirements, design_speed: float):
     """Margins at each speed's own trim (design gains) and the nonlinear manoeuvre's figures vs speed.
+
+    A requirement's dashed line is the bound each speed's run was judged by: a time bound is longer below
+    ``design_speed`` (m/s), and the legend names an overshoot's other bound (either passes it).
 
     A speed with no admissible trim is marked INFEASIBLE on the speed axis and no line is
     drawn across it (NaN breaks the line); a flown speed whose figure has no point (a step
@@ -369,7 +373,12 @@ def envelope(name, rows, requirements):
             )  # fmt: skip
         bound = requirements.get(f"{key}_min", requirements.get(f"{key}_max"))
         if bound is not None:
-            ax.axhline(bound, color="r", ls="--", lw=0.8, label=f"requirement {bound:g}")
+            words = bound_label(requirements, key, design_speed, sep=",\n") or f"requirement {bound:g}"  # narrow panels
+            judged = series(lambda r, k=f"{key}_max": r.get("bounds", {}).get(k, np.nan))
+            if np.any(np.isfinite(judged) & (judged != bound)):  # scaled at some speed: the bound there
+                ax.plot(speeds, judged, color="r", ls="--", lw=0.8, label=words)
+            else:
+                ax.axhline(bound, color="r", ls="--", lw=0.8, label=words)
             ax.legend(fontsize=7, loc="best")
         for s in speeds[~feasible]:
             ax.axvline(s, color="0.5", lw=0.8, ls=":")
