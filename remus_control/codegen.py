@@ -268,13 +268,9 @@ def generate_c(functions, rewrites: tuple = ()) -> str:
         cg = ca.CodeGenerator("remus_loop.c", {"with_header": False, "casadi_int": "long long int"})
         for f in functions:
             cg.add(f)
-        cwd = os.getcwd()
-        try:
-            os.chdir(tmp)
-            cg.generate()
-        finally:
-            os.chdir(cwd)
-        source = (Path(tmp) / "remus_loop.c").read_text()
+        # written under the prefix: a chdir there would move every thread of the process (and a crash left the file
+        # in the caller's folder)
+        source = Path(cg.generate(tmp + os.sep)).read_text()
     for rewrite in rewrites:
         source = rewrite(source)
     return source

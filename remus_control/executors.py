@@ -16,6 +16,7 @@ import json
 import math
 import os
 import signal
+import threading
 from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import Executor
@@ -94,12 +95,18 @@ def flown_autopilot(design, held: bool = False):
     return _design_of(str(Path(design.path).resolve()), design.digest, design.raw if held else None)[1]
 
 
+#: One chunk flies at a time in a process: casadi's solvers (the trim's Newton method) and the compiled loops' work
+#: arrays are not safe to share between threads (a thread pool or a Dask worker's threads crashed in the trim).
+_FLYING = threading.Lock()
+
+
 def _run_chunk(path: str, digest: str, source, start: int, stop: int, table: dict | None = None) -> list[dict]:
     """Fly runs ``start..stop-1`` of ``source`` (a :class:`MonteCarlo` or the chunk's own scenarios), of the file
-    at ``path`` or of the design ``table`` held in Python."""
-    design, ap = _design_of(path, digest, table)
-    scenarios = source.draw(design, start, stop) if isinstance(source, MonteCarlo) else source
-    return fly_many(design, ap, scenarios)
+    at ``path`` or of the design ``table`` held in Python; one chunk at a time in a process (:data:`_FLYING`)."""
+    with _FLYING:
+        design, ap = _design_of(path, digest, table)
+        scenarios = source.draw(design, start, stop) if isinstance(source, MonteCarlo) else source
+        return fly_many(design, ap, scenarios)
 
 
 def chunk_bounds(n: int, size: int, workers: int = 1, step: int = 1) -> Iterator[tuple[int, int]]:
@@ -225,6 +232,8 @@ def iter_campaign(
     jobs : int
         Worker processes (``executor="process"``); 1 runs in this process.
     executor : ``"process"``, ``"dask"`` or a ``concurrent.futures.Executor``
+        A process flies one chunk at a time, whatever its threads (casadi's solvers and the compiled
+        loops are not shared between threads): a thread pool or a Dask worker's extra threads add no speed.
     scheduler : str
         Address of the dask scheduler (``executor="dask"``).
     scheduler_timeout : float

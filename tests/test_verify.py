@@ -242,6 +242,36 @@ def test_dask_local_cluster_equals_process_pool():
     assert _key(dask_res) == _key(pool_res)
 
 
+def test_a_thread_pool_flies_the_campaign_one_chunk_at_a_time():
+    """``iter_campaign`` takes any ``concurrent.futures`` executor: threads share casadi's solvers and the compiled
+    loops' work arrays, so a process flies one chunk at a time (before, four threads crashed the process in the
+    trim's Newton method) and gives the bytes of one process."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from remus_control.scenarios import MonteCarlo
+
+    alone = run_campaign(HEADING_LQR, MonteCarlo(32, 3))
+    with ThreadPoolExecutor(4) as threads:
+        assert _key(run_campaign(HEADING_LQR, MonteCarlo(32, 3), executor=threads, chunk=4)) == _key(alone)
+
+
+def test_c_generation_never_moves_the_process(monkeypatch, tmp_path):
+    """casadi's code generator writes under a prefix: a ``chdir`` would move every thread (and a crash once left
+    ``remus_loop.c`` in the caller's folder)."""
+    import casadi as ca
+
+    from remus_control import codegen
+
+    def refuse(where):
+        raise AssertionError(f"chdir({where!r})")
+
+    monkeypatch.chdir(tmp_path)  # first: the patch below is undone before it, at the end
+    monkeypatch.setattr(codegen.os, "chdir", refuse)
+    x = ca.SX.sym("x", 2)
+    source = codegen.generate_c([ca.Function("remus_probe", [x], [ca.sin(x) * x])])
+    assert "remus_probe" in source and list(tmp_path.iterdir()) == []
+
+
 def test_diverging_scenario_is_reported_and_campaign_continues():
     d = load_design(HEADING_LQR)
     absurd = Scenario("absurd Muw x40", "coefficients", scales=(("Muw", 40.0),))
