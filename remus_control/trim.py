@@ -19,6 +19,7 @@ from __future__ import annotations
 import html
 import json
 import math
+import threading
 from dataclasses import dataclass
 from functools import cache
 
@@ -168,6 +169,10 @@ def _problem(mode: str) -> dict:
     }
 
 
+#: casadi's Newton and IPOPT solvers keep one memory each: a second thread calling one mid-solve crashed the process.
+_SOLVING = threading.Lock()
+
+
 @cache
 def _ipopt(mode: str):
     return ca.nlpsol(
@@ -250,7 +255,8 @@ def trim(
     u_guess = given if mode == "speed" else math.sqrt(max(given, 1e-3) / max(-vehicle.Xuu, 1e-6))
     first = -vehicle.Xuu * given**2 if mode == "speed" else u_guess
     z0 = np.array([first, 0.0, 0.0, phi0, 0.0, 0.0, 0.0])
-    z = np.array(prob["newton"](z0, par)).ravel()
+    with _SOLVING:
+        z = np.array(prob["newton"](z0, par)).ravel()
     res = _residual(prob, z, par)
     ok_newton = np.all(np.isfinite(z)) and res < TOL
     limit = vehicle.delta_max
@@ -316,6 +322,7 @@ def _closest(vehicle, mode, z0, par, prob, depth_rate, yaw_rate) -> TrimPoint:
     else:
         lb[0] = 0.0
     z0 = np.clip(np.nan_to_num(z0), lb, ub)
-    sol = _ipopt(mode)(x0=z0, p=par, lbx=lb, ubx=ub)
+    with _SOLVING:
+        sol = _ipopt(mode)(x0=z0, p=par, lbx=lb, ubx=ub)
     z = np.array(sol["x"]).ravel()
     return _point(vehicle, prob, z, par, depth_rate, yaw_rate, _residual(prob, z, par))

@@ -31,6 +31,21 @@ def test_trim_residual(vehicle, speed):
     assert tp.speed == pytest.approx(speed)
 
 
+def test_trims_from_threads_are_the_trims_made_alone(vehicle):
+    """casadi's Newton solver keeps one memory: four threads trimming at once crashed the process before the trim
+    held it one solve at a time; now they give the bits of the same trims made one after another."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    speeds = [1.3 + k % 100 / 100 for k in range(400)]
+
+    def trims(part):
+        return [trim(vehicle, s).x.tobytes() for s in speeds[part::4]]
+
+    with ThreadPoolExecutor(4) as threads:
+        together = list(threads.map(trims, range(4)))
+    assert together == [trims(part) for part in range(4)]
+
+
 def test_trim_finds_buoyancy_angle_of_attack(vehicle, tp15):
     """7 N positive buoyancy: level flight needs nose-down attitude, negative w and stern plane."""
     assert vehicle.B - vehicle.W == pytest.approx(7.0)
