@@ -428,7 +428,6 @@ def process_pool(workers: int):
     4-25 such runs; none in 30 since).
     """
     import multiprocessing as mp
-    import threading
 
     method = "fork" if "fork" in mp.get_all_start_methods() and os.name == "posix" else "spawn"
     context = mp.get_context(method)
