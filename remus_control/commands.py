@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ParameterError, UsageError
+from .errors import DesignError, ParameterError, UsageError
 from .formatting import format_value
 
 __all__ = ["cmd_simulate", "cmd_trim", "cmd_linearize", "cmd_sweep", "cmd_run", "cmd_report", "cmd_verify"]
@@ -312,7 +312,10 @@ def cmd_verify(args) -> int:
     d = load_design(args.design)
     ranges = {**(coefficients_only(d) if args.coefficients_only else {}), **_ranges(args.range)}
     if ranges:
-        d = d.with_uncertainty(ranges)
+        try:
+            d = d.with_uncertainty(ranges)
+        except DesignError as exc:  # a --range beyond what the schema allows is the command line's fault, not the file's
+            raise UsageError(exc.why, where="--range") from None
     if args.executor == "dask" and not args.scheduler:
         raise UsageError("needs --scheduler ADDRESS", where="--executor dask")
     if args.monte_carlo and args.replay is not None:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from .campaign import MARGIN_SETS, CampaignResult, margin_rows
 from .designs import Design, load_design
-from .errors import ArgumentError
+from .errors import ArgumentError, DesignError
 from .executors import flown_autopilot, iter_campaign
 from .scenarios import MonteCarlo, Scenario, at_speeds, check_set_name, scenario_set
 
@@ -92,7 +92,10 @@ def verify(
         raise ArgumentError(f"go with the scenario sets {', '.join(SPEED_SETS)}, got {scenarios!r}", where="speeds")
     box = {**dict(scenarios.ranges if isinstance(scenarios, MonteCarlo) else ()), **(ranges or {})}
     if box:
-        d = d.with_uncertainty(box)  # validated here, before anything flies
+        try:
+            d = d.with_uncertainty(box)  # validated here, before anything flies
+        except DesignError as exc:  # the ranges given here, not the file's
+            raise ArgumentError(exc.why, where="ranges") from None
         if isinstance(scenarios, MonteCarlo):  # its draws follow the changed box
             scenarios = replace(
                 scenarios, ranges=tuple((k, tuple(v) if isinstance(v, (list, tuple)) else v) for k, v in box.items())

@@ -363,6 +363,20 @@ CASES = [
     ),
     Case("verify-mc-not-int", ["verify", "d.toml", "--monte-carlo", "1e3"], {"d.toml": HEADING_PID}, r"must be an integer"),
     Case(
+        "verify-range-beyond-schema",  # the flag's fault, not the file's: named as the command line's
+        ["verify", "d.toml", "--monte-carlo", "5", "--range", "speed_m_s=0.05:0.1"],
+        {"d.toml": HEADING_PID},
+        r"bad command line \(--range\): key 'uncertainty.speed_m_s' = \[0.05, 0.1\] is outside \[0.3, 3.0\]",
+        forbid=("remus_control.executors:iter_campaign",),
+    ),
+    Case(
+        "worst-case-range-beyond-schema",
+        ["verify", "d.toml", "--worst-case", "--budget", "10", "--range", "current_m_s=0:3"],
+        {"d.toml": HEADING_PID},
+        r"bad command line \(--range\): key 'uncertainty.current_m_s'",
+        forbid=("remus_control.worst_case:worst_case",),
+    ),
+    Case(
         "verify-mc-and-replay", ["verify", "d.toml", "--monte-carlo", "5", "--replay", "1"], {"d.toml": HEADING_PID}, r"not both"
     ),
     Case(
