@@ -266,7 +266,10 @@ class CampaignResult:
         lo, hi = wilson(k, judged)
         feasible = [r for r in self.runs if r["status"] != "INFEASIBLE"]
         worst = sorted(feasible, key=slack)[:10]
-        margins_ok = all(r["passed"] or (r["status"] == "INFEASIBLE" and not self.strict) for r in self.margins)
+        # nothing judged is nothing verified: a campaign whose every run, or every margin speed, has no admissible
+        # trim does not pass (it did, vacuously, with --speeds below the envelope)
+        checked = not self.margins or any(r["status"] != "INFEASIBLE" for r in self.margins)
+        margins_ok = checked and all(r["passed"] or (r["status"] == "INFEASIBLE" and not self.strict) for r in self.margins)
         return {
             "runs": n,
             "passed": k,
@@ -275,7 +278,7 @@ class CampaignResult:
             "pass_rate": k / judged if judged else 0.0,
             "pass_rate_ci95": [lo, hi],
             "margins_passed": margins_ok,
-            "all_passed": k == judged and margins_ok,
+            "all_passed": judged > 0 and k == judged and margins_ok,
             "fin_reserve_bins": reserve_bins(feasible),
             "flown_faster": flown_faster(feasible),
             "worst": [
@@ -335,9 +338,12 @@ class CampaignResult:
             lines.append(f"  {r['status']:<10} linear margin {r['metric']}{at} = {value}")
         lo, hi = s["pass_rate_ci95"]
         infeasible = f", {s['infeasible']} infeasible{' (counted as failures: --strict)' if self.strict else ''}"
+        judged = s["runs"] - (0 if self.strict else s["infeasible"])
+        unchecked = self.margins and all(r["status"] == "INFEASIBLE" for r in self.margins)
         lines.append(
             f"{s['passed']}/{s['runs']} runs passed{infeasible if s['infeasible'] else ''} (pass rate {s['pass_rate']:.3f}, "
-            f"95 % CI {lo:.3f}-{hi:.3f}); margins {'PASS' if s['margins_passed'] else 'FAIL'}"
+            f"95 % CI {lo:.3f}-{hi:.3f}){'; no run judged, nothing verified' if not judged else ''}; "
+            f"margins {'PASS' if s['margins_passed'] else 'FAIL'}{' (none checked: no admissible trim)' if unchecked else ''}"
         )
         if self.monte_carlo and s["failed"]:
             bins = ", ".join(f"{label} deg {b['failed']} of {b['runs']}" for label, b in s["fin_reserve_bins"].items())

@@ -272,6 +272,22 @@ def test_c_generation_never_moves_the_process(monkeypatch, tmp_path):
     assert "remus_probe" in source and list(tmp_path.iterdir()) == []
 
 
+def test_a_campaign_that_judged_nothing_does_not_pass(capsys):
+    """Below the envelope every step and both margin speeds have no admissible trim: nothing was judged, so
+    nothing was verified, and the command exits 1 (it passed, vacuously, before)."""
+    assert main(["verify", HEADING_LQR, "--scenarios", "steps", "--speeds", "0.1:0.2:0.1"]) == 1
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert "no run judged, nothing verified" in last and "margins FAIL (none checked: no admissible trim)" in last
+    from remus_control.campaign import CampaignResult
+
+    d = load_design(HEADING_LQR)
+    infeasible = {"status": "INFEASIBLE", "passed": False, "scenario": "x", "error": "no trim", "metrics": {}, "rows": []}
+    assert not CampaignResult(d, "two infeasible", [infeasible, infeasible]).passed
+    assert CampaignResult(d, "strict", [infeasible], strict=True).summary()["pass_rate"] == 0.0
+    flown = run_campaign(HEADING_LQR, [Scenario("nominal")])
+    assert CampaignResult(d, "one flown", [*flown, infeasible]).passed  # an infeasible run beside a judged one: not judged
+
+
 def test_diverging_scenario_is_reported_and_campaign_continues():
     d = load_design(HEADING_LQR)
     absurd = Scenario("absurd Muw x40", "coefficients", scales=(("Muw", 40.0),))
