@@ -422,4 +422,4 @@ def _worst_case(args, d, ranges: dict) -> int:
         fig.suptitle(replay_title(d.name, f"worst case found, margin {w.margin:+.3g} ({w.binding})", w.point), fontsize=8)
         print(f"wrote {out.write(f'{d.name}_worst_case.csv', run.trajectory.csv_text())}")
         print(f"wrote {out.write(f'{d.name}_worst_case.png', png_bytes(fig))}")
-    return 1 if w.found_failure else 0
+    return 0 if w.passed else 1

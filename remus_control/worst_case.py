@@ -100,6 +100,17 @@ class WorstCase:
     def found_failure(self) -> bool:
         return self.margin < 0
 
+    @property
+    def judged(self) -> bool:
+        """False when the worst point found has no admissible trim: no point the search flew could be judged (an
+        INFEASIBLE one scores :data:`INFEASIBLE_SCORE`, above any judged run's margin), so nothing was verified."""
+        return self.run.get("status") != "INFEASIBLE"
+
+    @property
+    def passed(self) -> bool:
+        """No violating point found, among points that were judged."""
+        return self.judged and not self.found_failure
+
     def to_dict(self) -> dict:
         return {
             "worst_case": {
@@ -117,7 +128,13 @@ class WorstCase:
 
     def table(self) -> str:
         mc = self.monte_carlo
-        verdict = "FAIL: a violating point exists" if self.found_failure else "no violating point found"
+        verdict = (
+            "FAIL: a violating point exists"
+            if self.found_failure
+            else "no violating point found"
+            if self.judged
+            else "FAIL: nothing judged, no point the search flew had an admissible trim"
+        )
         lines = [
             f"worst-case search of {self.design.name}: differential evolution, {self.evaluations} runs, seed {self.seed}",
             f"  worst point: margin {self.margin:+.4g} ({self.binding}) -> {verdict}",

@@ -87,11 +87,11 @@ def main(argv=None) -> int:
         envelope = campaign(path, "envelope", args.jobs)
         w = worst_case(path, budget=args.budget, seed=0, jobs=args.jobs)
         mc = w.monte_carlo
-        wc = f"{'FAIL' if w.found_failure else 'PASS'} {w.margin:+.2g} ({w.binding})"
+        wc = f"{'PASS' if w.passed else 'FAIL'} {w.margin:+.2g} ({w.binding})"
         mcc = f"{mc['failed']}/{mc['runs']} failed, worst {mc['margin']:+.2g}"
         d = load_design(path)
         c = worst_case(path, budget=args.budget, seed=0, jobs=args.jobs, ranges=coefficients_only(d), compare_monte_carlo=False)
-        wcc = f"{'FAIL' if c.found_failure else 'PASS'} {c.margin:+.2g} ({c.binding})"
+        wcc = f"{'PASS' if c.passed else 'FAIL'} {c.margin:+.2g} ({c.binding})"
         print(f"| {path.stem} | {cell(steps)} | {cell(default)} | {cell(envelope)} | {binding(default)} | {wc} | {mcc} | {wcc} |")
         sys.stdout.flush()
         records[d.name] = {

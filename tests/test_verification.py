@@ -357,6 +357,20 @@ def test_worst_case_is_reproducible_and_budgeted():
     assert a.margin == slack(a.run)  # the reported margin is that of the run it returns
 
 
+def test_a_search_that_judged_no_point_does_not_pass():
+    """At 0.3-0.35 m/s no point has an admissible trim: the worst point is INFEASIBLE (margin +inf). That verified
+    nothing, so the search does not pass (it read "no violating point found", exit 0, before)."""
+    from remus_control.cli import main
+
+    slow = DESIGNS / "heading_pid.toml"
+    w = worst_case(slow, budget=10, seed=0, ranges={"speed_m_s": [0.3, 0.35]}, compare_monte_carlo=False)
+    assert w.run["status"] == "INFEASIBLE" and w.margin == math.inf
+    assert not w.judged and not w.found_failure and not w.passed
+    assert "FAIL: nothing judged" in w.table()
+    assert main(["verify", str(slow), "--worst-case", "--budget", "10", "--range", "speed_m_s=0.3:0.35", "--quiet"]) == 1
+    assert worst_case(DESIGNS / "heading_pid.toml", budget=10, seed=4, compare_monte_carlo=False).judged
+
+
 def test_the_readme_figures_about_the_verdicts_come_from_the_code():
     """The numbers the README quotes under its verdict table, measured again."""
     import re
