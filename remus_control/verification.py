@@ -110,6 +110,8 @@ def verify(
             margin_speeds = d.envelope_speeds()
         if speeds is not None:
             speeds = [float(s) for s in speeds]
+            if not speeds:
+                raise ArgumentError("give at least one speed (m/s)", where="speeds")
             margin_speeds = speeds
             if scenarios == "steps":  # every step at each of these speeds, margins there
                 flown = at_speeds(flown, speeds)

@@ -60,6 +60,7 @@ def test_scenarios_of_your_own_are_flown_as_given():
         (MonteCarlo(2), {"speeds": [1.5]}, "speeds"),
         (["not a scenario"], {}, "scenarios"),
         ("no such set", {}, "scenarios"),
+        ("steps", {"speeds": []}, "speeds"),  # nothing to fly
         (MonteCarlo(2), {"ranges": {"speed_m_s": (5.0, 9.0)}}, "ranges"),  # beyond the schema: the argument's fault
         (MonteCarlo(2, ranges=(("current_m_s", (0.0, 3.0)),)), {}, "ranges"),
     ],
