@@ -192,6 +192,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--scenarios", default="steps", help="scenario set of the nonlinear confirmation (steps, default, ...)")
     s.add_argument("--monte-carlo", type=_int_in(1, 10_000), default=0, metavar="N", help="judge on N Monte Carlo runs instead")
     s.add_argument("--force", action="store_true", help="replace an existing output file")
+    s.add_argument(
+        "--jobs",
+        type=_int_in(1, 256),
+        default=None,
+        help="worker processes for each candidate's runs (default: one per core; the result is the same)",
+    )
     s.set_defaults(func=cmd_tune)
 
     s = sub.add_parser("export", help="the design's autopilot as self-contained C99 (header, source, README)")

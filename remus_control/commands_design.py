@@ -12,6 +12,7 @@ __all__ = ["cmd_tune", "cmd_export"]
 
 
 def cmd_tune(args) -> int:
+    from .executors import available_cores
     from .tune import tune
 
     res = tune(
@@ -22,6 +23,7 @@ def cmd_tune(args) -> int:
         scenarios=args.scenarios,
         monte_carlo=args.monte_carlo,
         force=args.force,
+        jobs=args.jobs if args.jobs is not None else available_cores(),  # the same result with any number
     )
     d = res.design
     print(

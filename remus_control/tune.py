@@ -146,6 +146,13 @@ def _space(free: dict):
     return keys, bounds, to_values
 
 
+#: The fewest runs a candidate's campaign flies on worker processes (a pool is forked for each candidate). Measured
+#: with 2 workers against 1 (``farm-bench``, ``tune tests/data/heading_pid_poor.toml``, 2026-12-25): its 15-run
+#: steps set 1.11x the wall time (1.63x the CPU); its 37-run default set 0.85x (1.33x); 41 Monte Carlo runs 0.93x
+#: (1.44x); 121 runs 0.69x (1.19x).
+POOLED_RUNS = 32
+
+
 def tune(
     design_file: str | Path,
     out: str | Path | None = None,
@@ -157,6 +164,7 @@ def tune(
     confirm: int = 6,
     refine: int = 30,
     force: bool = False,
+    jobs: int = 1,
 ) -> TuneResult:
     """Tune the free parameters of a design (``[tune]`` section of its file).
 
@@ -179,9 +187,12 @@ def tune(
         Best distinct linear candidates flown on the nonlinear model.
     refine : int
         Nonlinear evaluations of the Nelder-Mead refinement from the best of them.
+    jobs : int
+        Worker processes for each candidate's runs (:func:`~remus_control.verification.verify`: its margins
+        are computed here meanwhile) when it flies at least :data:`POOLED_RUNS`; the result is the same for any number.
     """
-    from .campaign import MARGIN_SETS, fly_many, margin_rows
     from .scenarios import MonteCarlo, scenario_set
+    from .verification import verify
 
     design = load_design(design_file)
     if not design.tune:
@@ -250,10 +261,15 @@ def tune(
 
     def nonlinear(d: Design):
         """Nominal figures, failed requirements, and a cost: objective + weighted violations."""
-        ap = d.build_flown()  # judged as it flies: with its companion holding the other axis
-        judged = MonteCarlo(monte_carlo, seed).draw(d, 0, monte_carlo) if monte_carlo else scenario_set(d, scenarios)
-        results = fly_many(d, ap, [*([] if not monte_carlo else scenario_set(d, "nominal")), *judged])
-        margins = margin_rows(d, ap, d.envelope_speeds() if scenarios in MARGIN_SETS and not monte_carlo else None)
+        # judged as it flies (with its companion holding the other axis), as `verify` judges it: a set's margins at
+        # its speeds, a Monte Carlo's (after the nominal run) at the design trim
+        if monte_carlo:
+            flown = [*scenario_set(d, "nominal"), *MonteCarlo(monte_carlo, seed).draw(d, 0, monte_carlo)]
+        else:
+            flown = scenarios
+        runs = len(flown) if monte_carlo else len(scenario_set(d, scenarios))
+        campaign = verify(d, flown, jobs=jobs if runs >= POOLED_RUNS else 1)
+        results, margins = campaign.runs, campaign.margins
         nominal = results[0]["metrics"]
         failed = [r["requirement"] for res in results for r in res["rows"] if not r["passed"]]
         failed += [f"{res['scenario']}: {res['error']}" for res in results if res["error"] and res["status"] != "INFEASIBLE"]

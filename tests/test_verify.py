@@ -343,6 +343,19 @@ def test_tune_improves_a_poor_design_and_it_passes_verify(tmp_path, capsys):
     assert "exists" in capsys.readouterr().err
 
 
+def test_tune_on_workers_finds_what_it_finds_alone(tmp_path):
+    """A candidate's campaign of at least ``POOLED_RUNS`` runs flies on worker processes, its margins computed here
+    meanwhile (``verify``): the search, its figures and its verdict are those of one process."""
+    from remus_control.tune import POOLED_RUNS, tune
+
+    poor = tmp_path / "poor.toml"
+    shutil.copy(ROOT / "tests/data/heading_pid_poor.toml", poor)
+    kw = {"max_evaluations": 5, "monte_carlo": POOLED_RUNS, "confirm": 2, "refine": 2, "force": True}
+    alone, pooled = (tune(poor, tmp_path / f"j{j}.toml", jobs=j, **kw) for j in (1, 2))
+    for field in ("values", "before", "after", "passed", "binding", "start_failed", "nonlinear_evaluations"):
+        assert repr(getattr(pooled, field)) == repr(getattr(alone, field)), field
+
+
 def test_tune_says_which_requirement_binds(tmp_path, capsys):
     text = (ROOT / "tests/data/heading_pid_poor.toml").read_text()
     text = text.replace("heading_settling_time_s_max = 30.0", "heading_settling_time_s_max = 0.5")
