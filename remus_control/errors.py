@@ -151,3 +151,7 @@ class NotEquilibriumWarning(RemusControlWarning):
 
 class SlowFallbackWarning(RemusControlWarning):
     """Compiled code is unavailable (no compiler, unusable cache): casadi's virtual machine runs instead."""
+
+
+class ThreadedWorkersWarning(RemusControlWarning):
+    """A cluster's workers run several threads, which fly one campaign chunk at a time: their other threads idle."""

@@ -25,6 +25,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from .campaign import fly, fly_many
+from .dask_executor import DaskExecutor
 from .designs import Design, design_from_table, load_design
 from .errors import ArgumentError, DesignError, UsageError
 from .lanes import lane_width
@@ -178,32 +179,6 @@ def _result(handle):
     return handle.result() if hasattr(handle, "result") else handle.get()
 
 
-class _DaskExecutor:
-    """The campaign's executor interface over a dask.distributed cluster."""
-
-    def __init__(self, address: str, timeout: float = 10.0):
-        try:
-            from dask.distributed import Client
-        except ImportError:
-            raise UsageError(
-                "the dask executor needs dask.distributed: pip install 'remus-control[dask]'", where="--executor dask"
-            ) from None
-        try:
-            self.client = Client(address, timeout=timeout)
-        except (OSError, ValueError, TypeError) as exc:
-            raise UsageError(f"cannot reach a dask scheduler there: {exc}", where=f"--scheduler {address}") from None
-
-    def submit(self, task):
-        return self.client.submit(_run_chunk, *task, pure=False)
-
-    def cancel(self, futures) -> None:
-        if futures:
-            self.client.cancel(futures)
-
-    def close(self) -> None:
-        self.client.close()
-
-
 def iter_campaign(
     design_file: str | Path | Design,
     scenarios,
@@ -260,7 +235,7 @@ def iter_campaign(
         if executor == "dask":
             if not scheduler:
                 raise UsageError("needs --scheduler ADDRESS", where="--executor dask")
-            ex = _DaskExecutor(scheduler, scheduler_timeout)
+            ex = DaskExecutor(scheduler, _run_chunk, scheduler_timeout)
             try:
                 for res in _in_order(ex.submit, tasks, max(window, 16), ex.cancel):
                     bar.update(len(res))

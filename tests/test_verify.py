@@ -242,6 +242,18 @@ def test_dask_local_cluster_equals_process_pool():
     assert _key(dask_res) == _key(pool_res)
 
 
+def test_dask_workers_with_threads_give_the_same_runs_and_say_to_start_them_with_one():
+    """A worker process flies one chunk at a time: two threads a worker give the process pool's runs, and a warning
+    names the fix (a worker with three threads crashed and was restarted before the lock)."""
+    distributed = pytest.importorskip("dask.distributed")
+    from remus_control.errors import ThreadedWorkersWarning
+
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=True, dashboard_address=":0") as cluster:
+        with pytest.warns(ThreadedWorkersWarning, match="threads_per_worker=1"):
+            dask_res = _mc(8, seed=11, executor="dask", scheduler=cluster.scheduler_address, chunk=2)
+    assert _key(dask_res) == _key(_mc(8, seed=11))
+
+
 def test_a_thread_pool_flies_the_campaign_one_chunk_at_a_time():
     """``iter_campaign`` takes any ``concurrent.futures`` executor: threads share casadi's solvers and the compiled
     loops' work arrays, so a process flies one chunk at a time (before, four threads crashed the process in the
