@@ -25,6 +25,7 @@ __all__ = [
     "scales_with_run",
     "bound_label",
     "slack",
+    "binding_row",
     "row_margin",
     "wilson",
     "violation",
@@ -246,6 +247,14 @@ def slack(result: dict) -> float:
     if result["error"]:
         return -math.inf
     return min((row_margin(r) for r in result["rows"]), default=math.inf)
+
+
+def binding_row(result: dict) -> dict | None:
+    """The requirement row of a run closest to (or furthest past) its bound, with the bound the run was judged by
+    (scaled to its step and speed); None for a run that did not fly through or has no rows."""
+    if result["error"] or not result["rows"]:
+        return None
+    return min(result["rows"], key=row_margin)
 
 
 def violation(rows) -> float:

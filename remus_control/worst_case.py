@@ -27,7 +27,7 @@ from .campaign import fly
 from .designs import Design, load_design
 from .errors import ArgumentError, DesignError
 from .fileio import Exact
-from .requirements import row_margin, slack
+from .requirements import binding_row, slack
 from .scenarios import scenario_at, uncertainty_box
 
 __all__ = ["WorstCase", "worst_case", "INFEASIBLE_SCORE", "MAX_BUDGET"]
@@ -151,9 +151,8 @@ class WorstCase:
 def _binding(run: dict) -> str:
     if run["status"] == "INFEASIBLE" or run["error"]:
         return run["error"] or run["status"]
-    if not run["rows"]:
-        return "none"
-    return min(run["rows"], key=row_margin)["requirement"]
+    row = binding_row(run)
+    return row["requirement"] if row is not None else "none"
 
 
 def _map(jobs: int):

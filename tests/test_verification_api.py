@@ -108,7 +108,17 @@ def test_a_histograms_line_says_what_else_lets_a_run_pass(tmp_path, capsys):
     assert past and all(x["metrics"]["heading_overshoot_pct"] <= 10.0 for x in past)
     assert main(["verify", HEADING_PID, "--monte-carlo", "12", "--seed", "1", "--out", str(tmp_path), "--quiet"]) in (0, 1)
     capsys.readouterr()
-    assert "a run beyond a line may have passed" in (tmp_path / "heading_pid_verify.html").read_text()
+    page = (tmp_path / "heading_pid_verify.html").read_text()
+    assert "a run beyond a line may have passed" in page
+    # the worst runs' table gives each its closest requirement with the bound it was judged by
+    from remus_control.formatting import format_value
+    from remus_control.requirements import binding_row, slack
+
+    worst = min((x for x in r.runs if x["status"] != "INFEASIBLE"), key=slack)
+    row = binding_row(worst)
+    assert (
+        f"{row['requirement']}: {format_value(row['value'], symbols=True)} / {format_value(row['bound'], symbols=True)}" in page
+    )
 
 
 def test_python_dash_m_is_the_command():

@@ -15,7 +15,7 @@ from pathlib import Path
 from ..campaign import CampaignResult, failed_requirements, fly_run
 from ..campaign_figures import KEY_FIGURES, histograms
 from ..fileio import OutputFolder
-from ..requirements import slack
+from ..requirements import binding_row, slack
 from ..version import __version__
 from . import figures
 from .environment import environment
@@ -76,7 +76,7 @@ def campaign_page(result: CampaignResult, out: OutputFolder, histograms_png: byt
         rows.sort(key=slack)
     else:
         rows = results
-    rows = [{**r, "failed": failed_requirements(r)} for r in rows]
+    rows = [{**r, "failed": failed_requirements(r), "slack": slack(r), "binding": binding_row(r)} for r in rows]
     axes = list(rows[0]["draws"]) if monte_carlo and rows else []
     keys = [k for k in KEY_FIGURES if any(k in r["metrics"] for r in results)]
     generated = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
