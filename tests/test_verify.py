@@ -465,7 +465,11 @@ def test_monte_carlo_summary_counts_failures_by_the_fin_left_at_trim(tmp_path):
 
     def run(status, reserve=None):
         metrics = {} if reserve is None else {"trim_fin_reserve_deg": reserve, "fin_angle_deg": 13.6}
-        rows = [] if status != "FAIL" else [{"requirement": "depth_error_m_max", "passed": False, "margin": -1.0}]
+        rows = (
+            []
+            if status != "FAIL"
+            else [{"requirement": "depth_error_m_max", "passed": False, "margin": -1.0, "value": 0.1, "bound": 0.05, "unit": "m"}]
+        )
         return {
             "scenario": "mc",
             "group": "mc",
