@@ -31,7 +31,7 @@ from .flights import drive, drive_many
 from .formatting import format_value
 from .loops import LOOPS
 from .manoeuvre import FLOWN_SPEED_METRIC, RESERVE_METRIC, design_margins, flies_both_loops, manoeuvre_flight
-from .requirements import check_requirements, margin_requirements, scale_requirements, slack, wilson
+from .requirements import binding_row, check_requirements, margin_requirements, scale_requirements, slack, wilson
 from .scenarios import Scenario
 from .vehicle import load_vehicle
 
@@ -354,8 +354,17 @@ class CampaignResult:
             )
         if self.monte_carlo:
             lines.append("worst runs (replay with --replay K --seed S):")
+            by_index = {r["index"]: r for r in self.runs}
             for w in s["worst"][:5]:
-                lines.append(f"  K={w['index']}  slack {w['slack']:.3g}  {w['error'] or ', '.join(w['failed']) or 'all met'}")
+                row = binding_row(by_index[w["index"]])
+                closest = (
+                    f"; closest {row['requirement']} {format_value(row['value'])} / {format_value(row['bound'])} {row['unit']}"
+                    if row is not None and not w["error"]
+                    else ""
+                )
+                lines.append(
+                    f"  K={w['index']}  slack {w['slack']:.3g}  {w['error'] or ', '.join(w['failed']) or 'all met'}{closest}"
+                )
         return "\n".join(lines)
 
     def replay_run(self, k: int):
