@@ -119,6 +119,8 @@ def test_a_histograms_line_says_what_else_lets_a_run_pass(tmp_path, capsys):
     assert (
         f"{row['requirement']}: {format_value(row['value'], symbols=True)} / {format_value(row['bound'], symbols=True)}" in page
     )
+    closest = f"closest {row['requirement']} {format_value(row['value'])} / {format_value(row['bound'])} {row['unit']}"
+    assert f"K={worst['index']}  slack" in r.table() and closest in r.table()  # and the command's worst-runs lines
 
 
 def test_python_dash_m_is_the_command():
