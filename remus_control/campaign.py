@@ -393,15 +393,18 @@ class CampaignResult:
         return histograms(self.design, self.runs)
 
     def _repr_html_(self) -> str:
+        """A notebook's view: the verdict, the counts, and the runs as :meth:`table` lists them (a Monte Carlo's failures)."""
         s = self.summary()
+        shown = self.runs if not self.monte_carlo else [r for r in self.runs if not r["passed"]]
         rows = "".join(
             f"<tr><td>{html.escape(r['scenario'])}</td><td>{r['status']}</td>"
             f"<td>{html.escape(r['error'] or ', '.join(failed_requirements(r)))}</td></tr>"
-            for r in self.runs[:50]
+            for r in shown[:50]
         )
         return (
-            f"<p><b>{html.escape(self.design.name)}</b>: {html.escape(self.label)}: {s['passed']}/{s['runs']} passed, "
-            f"{s['infeasible']} infeasible, margins {'PASS' if s['margins_passed'] else 'FAIL'}</p>"
+            f"<p><b>{html.escape(self.design.name)} {'PASS' if s['all_passed'] else 'FAIL'}</b>: {html.escape(self.label)}: "
+            f"{s['passed']}/{s['runs']} passed, {s['infeasible']} infeasible, margins {'PASS' if s['margins_passed'] else 'FAIL'}"
+            f"{'' if len(shown) <= 50 else f' (the first 50 of {len(shown)} listed)'}</p>"
             f"<table><tr><th>scenario</th><th>result</th><th>failed</th></tr>{rows}</table>"
         )
 

@@ -123,6 +123,17 @@ def test_a_histograms_line_says_what_else_lets_a_run_pass(tmp_path, capsys):
     assert f"K={worst['index']}  slack" in r.table() and closest in r.table()  # and the command's worst-runs lines
 
 
+def test_a_notebook_shows_the_verdict_and_a_monte_carlos_failures():
+    """``_repr_html_``: the verdict first; a Monte Carlo lists its failed runs (as the command does), not its first 50."""
+    mc = rc.verify(HEADING_PID, MonteCarlo(30, seed=1))
+    page = mc._repr_html_()
+    assert f"heading_pid {'PASS' if mc.passed else 'FAIL'}</b>" in page
+    failed = [x["scenario"] for x in mc.runs if not x["passed"]]
+    assert failed and page.count("<tr><td>") == len(failed) and all(f"<td>{name}</td>" in page for name in failed)
+    steps = rc.verify(DEPTH_LQR, "nominal", label="<b>mine</b>")._repr_html_()
+    assert "&lt;b&gt;mine&lt;/b&gt;" in steps and "<b>mine</b>" not in steps  # user text escaped
+
+
 def test_python_dash_m_is_the_command():
     """``python -m remus_control`` runs the ``remus-control`` command: its output, and its exit code on bad input."""
     import subprocess
