@@ -98,7 +98,7 @@ def flown_autopilot(design, held: bool = False):
 
 #: One chunk flies at a time in a process: casadi's solvers (the trim's Newton method) and the compiled loops' work
 #: arrays are not safe to share between threads (a thread pool or a Dask worker's threads crashed in the trim).
-_FLYING = threading.Lock()
+_FLYING = threading.RLock()  # re-entrant: a chunk that started a campaign of its own would not deadlock
 
 
 def _run_chunk(path: str, digest: str, source, start: int, stop: int, table: dict | None = None) -> list[dict]:
