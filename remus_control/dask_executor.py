@@ -32,9 +32,10 @@ class DaskExecutor:
         self.run = run
         threaded = [n for n in self.client.nthreads().values() if n > 1]
         if threaded:
+            who = "1 of the cluster's workers runs" if len(threaded) == 1 else f"{len(threaded)} of the cluster's workers run"
             warnings.warn(
-                f"{len(threaded)} of the cluster's workers run up to {max(threaded)} threads, and a worker process flies "
-                "one chunk at a time: start them with one thread each (threads_per_worker=1; dask worker --nthreads 1)",
+                f"{who} up to {max(threaded)} threads, and a worker process flies one chunk at a time: "
+                "start them with one thread each (threads_per_worker=1; dask worker --nthreads 1)",
                 ThreadedWorkersWarning,
                 stacklevel=3,
             )
