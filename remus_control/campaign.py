@@ -256,19 +256,27 @@ class CampaignResult:
         """How many runs ended in each status."""
         return {s: sum(r["status"] == s for r in self.runs) for s in STATUSES}
 
+    def judged(self) -> tuple[int, bool]:
+        """The runs judged (all when strict, else those with an admissible trim), and whether a margin speed was
+        (True without margin rows). Nothing judged is nothing verified: such a campaign does not pass."""
+        infeasible = sum(r["status"] == "INFEASIBLE" for r in self.runs)
+        checked = not self.margins or any(r["status"] != "INFEASIBLE" for r in self.margins)
+        return len(self.runs) - (0 if self.strict else infeasible), checked
+
+    def listed(self, most: int | None = None) -> list:
+        """The runs :meth:`table` lists: every run of a scenario set; a Monte Carlo's failed ones, the first ``most``."""
+        return self.runs if not self.monte_carlo else [r for r in self.runs if not r["passed"]][:most]
+
     def summary(self) -> dict:
         """Counts by status, pass rate (of the feasible runs; of all when strict) with its 95 % Wilson
         interval, the margin verdict and the ten worst runs."""
         c = self.counts()
         n = len(self.runs)
         k = c["PASS"]
-        judged = n if self.strict else n - c["INFEASIBLE"]
+        judged, checked = self.judged()
         lo, hi = wilson(k, judged)
         feasible = [r for r in self.runs if r["status"] != "INFEASIBLE"]
         worst = sorted(feasible, key=slack)[:10]
-        # nothing judged is nothing verified: a campaign whose every run, or every margin speed, has no admissible
-        # trim does not pass (it did, vacuously, with --speeds below the envelope)
-        checked = not self.margins or any(r["status"] != "INFEASIBLE" for r in self.margins)
         margins_ok = checked and all(r["passed"] or (r["status"] == "INFEASIBLE" and not self.strict) for r in self.margins)
         return {
             "runs": n,
@@ -324,8 +332,7 @@ class CampaignResult:
         d = self.design
         s = self.summary()
         lines = [f"verify {d.name} ({d.method} {d.loop}) on the nonlinear 6-DOF model: {self.label}"]
-        show = self.runs if not self.monte_carlo else [r for r in self.runs if not r["passed"]][:max_failed]
-        for r in show:
+        for r in self.listed(max_failed):
             why = r["error"] or ", ".join(failed_requirements(r))
             lines.append(f"  {r['status']:<10} {r['scenario']:<44} {_figures_line(r, d.loops)}{'  <- ' + why if why else ''}")
         for r in self.margins:
@@ -338,12 +345,11 @@ class CampaignResult:
             lines.append(f"  {r['status']:<10} linear margin {r['metric']}{at} = {value}")
         lo, hi = s["pass_rate_ci95"]
         infeasible = f", {s['infeasible']} infeasible{' (counted as failures: --strict)' if self.strict else ''}"
-        judged = s["runs"] - (0 if self.strict else s["infeasible"])
-        unchecked = self.margins and all(r["status"] == "INFEASIBLE" for r in self.margins)
+        judged, checked = self.judged()
         lines.append(
             f"{s['passed']}/{s['runs']} runs passed{infeasible if s['infeasible'] else ''} (pass rate {s['pass_rate']:.3f}, "
             f"95 % CI {lo:.3f}-{hi:.3f}){'; no run judged, nothing verified' if not judged else ''}; "
-            f"margins {'PASS' if s['margins_passed'] else 'FAIL'}{' (none checked: no admissible trim)' if unchecked else ''}"
+            f"margins {'PASS' if s['margins_passed'] else 'FAIL'}{'' if checked else ' (none checked: no admissible trim)'}"
         )
         if self.monte_carlo and s["failed"]:
             bins = ", ".join(f"{label} deg {b['failed']} of {b['runs']}" for label, b in s["fin_reserve_bins"].items())
@@ -395,7 +401,7 @@ class CampaignResult:
     def _repr_html_(self) -> str:
         """A notebook's view: the verdict, the counts, and the runs as :meth:`table` lists them (a Monte Carlo's failures)."""
         s = self.summary()
-        shown = self.runs if not self.monte_carlo else [r for r in self.runs if not r["passed"]]
+        shown = self.listed()
         rows = "".join(
             f"<tr><td>{html.escape(r['scenario'])}</td><td>{r['status']}</td>"
             f"<td>{html.escape(r['error'] or ', '.join(failed_requirements(r)))}</td></tr>"
