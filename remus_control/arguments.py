@@ -8,13 +8,15 @@ as a numpy or casadi error deep inside.
 from __future__ import annotations
 
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 
 from .errors import ArgumentError
 from .parameters import is_number
 
-__all__ = ["vector", "number"]
+__all__ = ["vector", "number", "file_path", "instance"]
 
 
 def vector(value, name: str, shape: tuple, *, finite: bool = True, allow_inf: bool = False) -> np.ndarray:
@@ -48,6 +50,21 @@ def number(value, name: str, low: float = -math.inf, high: float = math.inf, *, 
         lo = "(" if open_low else "["
         raise ArgumentError(f"must be in {lo}{low:g}, {high:g}], got {v:g}", where=name)
     return v
+
+
+def file_path(value, name: str, what: str = "a file's path") -> Path:
+    """``value`` as a :class:`~pathlib.Path`: a ``str`` or an ``os.PathLike``; else an ArgumentError saying ``what`` it
+    must be."""
+    if isinstance(value, (str, os.PathLike)):
+        return Path(value)
+    raise ArgumentError(f"must be {what} (str or os.PathLike), got {type(value).__name__}", where=name)
+
+
+def instance(value, cls: type, name: str, made_by: str):
+    """``value`` if it is a ``cls``; else an ArgumentError naming ``name``, the type it needs and what ``made_by`` it."""
+    if isinstance(value, cls):
+        return value
+    raise ArgumentError(f"must be a {cls.__name__} ({made_by}), got {type(value).__name__}", where=name)
 
 
 def _shape(shape: tuple) -> str:

@@ -369,8 +369,11 @@ def cmd_verify(args) -> int:
     if out is not None:
         from .report.campaign_page import write_campaign_outputs
 
-        for path in write_campaign_outputs(result, scenarios, out):
+        written = write_campaign_outputs(result, scenarios, out)
+        for path in written:
             print(f"wrote {path}")
+        if not written:
+            print(f"wrote nothing in {out.path}: the replayed run has no admissible trim, so it was not flown")
     return 0 if result.passed else 1
 
 

@@ -18,7 +18,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .design_checks import check_envelope, check_reference, check_schedule, check_tune, check_uncertainty, design_requirements
+from . import design_checks as checks
+from .arguments import file_path
 from .errors import DesignError, ParameterError, TrimError
 from .fileio import check_name, read_toml
 from .loops import LOOPS
@@ -28,12 +29,11 @@ from .schema import ACTUATOR, MANOEUVRE, TOP, check_table
 from .sensors import GROUND_REFERENCED, REMUS_SUITE, SensorSuite, suite_from_table
 from .vehicle import Vehicle, load_vehicle
 
-INF = math.inf
 DEG = math.pi / 180
 #: Where the shipped companion designs live (they hold the axis a single-loop design leaves free).
 COMPANIONS = Path(__file__).resolve().parent / "companions"
 
-__all__ = ["Design", "load_design", "design_from_table", "schema", "method_names", "COMPANIONS"]
+__all__ = ["Design", "load_design", "as_design", "design_from_table", "schema", "method_names", "COMPANIONS"]
 
 
 def _methods() -> dict:
@@ -355,9 +355,13 @@ def load_design(path: str | Path) -> Design:
         non-positive weights, a fin limit above the vehicle's); the message names
         the file and the key.
     """
-    data, blob = read_toml(Path(path), DesignError, "design")
-    where = str(path)
-    return design_from_table(data, where, hashlib.sha256(blob).hexdigest())
+    data, blob = read_toml(file_path(path, "path"), DesignError, "design")
+    return design_from_table(data, str(path), hashlib.sha256(blob).hexdigest())
+
+
+def as_design(source, name: str = "design") -> Design:
+    """``source`` if a :class:`Design`, else the design file it names; else an ArgumentError naming ``name``."""
+    return source if isinstance(source, Design) else load_design(file_path(source, name, "a Design or a design file's path"))
 
 
 def design_from_table(data: dict[str, Any], where: str, digest: str) -> Design:
@@ -431,18 +435,16 @@ def design_from_table(data: dict[str, Any], where: str, digest: str) -> Design:
             where=where,
         )
     given = {k: float(v) for k, v in req.items()}
-    d.requirements, d.default_requirements = design_requirements(where, d.loops, d.sample_time, d.computation_delay, given)
+    d.requirements, d.default_requirements = checks.design_requirements(where, d.loops, d.sample_time, d.computation_delay, given)
     d.companion = top["companion"]
     if d.companion and len(d.loops) == len(LOOPS) and d.companion != "none":
         raise DesignError("key 'companion' is for a single-loop design; this one closes both loops", where=where)
-    d.envelope = check_envelope(where, data.get("envelope", {}), d.speed)
+    d.envelope = checks.check_envelope(where, data.get("envelope", {}), d.speed)
     d.sensors = suite_from_table(where, data.get("sensors"), d.sample_time)
     d.estimator = method.estimator if top["estimator"] == "auto" else top["estimator"]
-    d.schedule, d.authority_exponent, d.fin_weight_exponent = check_schedule(where, data.get("schedule"), d.speed)
-    from .design_checks import estimator_options
-
-    d.estimator_options = estimator_options(where, top, d.envelope_speeds(), bool(d.schedule), GROUND_REFERENCED)
-    d.uncertainty = check_uncertainty(where, data.get("uncertainty", {}), d.envelope, d.sample_time, vehicle.B - vehicle.W)
-    d.tune = check_tune(where, data.get("tune", {}), d.params)
-    d.reference = check_reference(where, data.get("reference"), d.loops)
+    d.schedule, d.authority_exponent, d.fin_weight_exponent = checks.check_schedule(where, data.get("schedule"), d.speed)
+    d.estimator_options = checks.estimator_options(where, top, d.envelope_speeds(), bool(d.schedule), GROUND_REFERENCED)
+    d.uncertainty = checks.check_uncertainty(where, data.get("uncertainty", {}), d.envelope, d.sample_time, vehicle.B - vehicle.W)
+    d.tune = checks.check_tune(where, data.get("tune", {}), d.params)
+    d.reference = checks.check_reference(where, data.get("reference"), d.loops)
     return d

@@ -26,7 +26,7 @@ from pathlib import Path
 
 from .campaign import fly, fly_many
 from .dask_executor import DaskExecutor
-from .designs import Design, design_from_table, load_design
+from .designs import Design, as_design, design_from_table, load_design
 from .errors import ArgumentError, DesignError, UsageError
 from .lanes import lane_width
 from .memo import DigestMemo
@@ -224,7 +224,7 @@ def iter_campaign(
     if not (isinstance(jobs, int) and jobs >= 1):
         raise ArgumentError(f"must be an integer >= 1, got {jobs!r}", where="jobs")
     held = isinstance(design_file, Design)
-    design = design_file if held else load_design(design_file)
+    design = as_design(design_file, "design_file")
     path, digest, table = str(Path(design.path).resolve()), design.digest, design.raw if held else None
     n = len(scenarios)
     bounds, workers = chunk_plan(n, jobs, chunk, pool=executor == "process")

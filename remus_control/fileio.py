@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .arguments import file_path
 from .errors import OutputError
 
 try:  # Python >= 3.11
@@ -224,8 +225,7 @@ class OutputFolder:
     """
 
     def __init__(self, path, flag: str = "--out"):
-        self.path = Path(path)
-        self.flag = flag
+        self.path, self.flag = file_path(path, flag, "a folder's path"), flag
         if "\0" in str(path):
             raise OutputError("a folder name cannot contain a NUL character", where=f"{flag} {path!r}")
         try:

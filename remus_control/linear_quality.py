@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .arguments import instance
 from .errors import RemusControlError
 from .linearize import LinearModel, decouple, linearize
 from .loops import FIN_NAMES, LOOPS
@@ -68,6 +69,7 @@ def coupling_report(
     -------
     CouplingReport
     """
+    instance(model, LinearModel, "model", "rc.linearize(vehicle, trim_point)")
     import control
 
     pitch, yaw = decouple(model, pitch_states, yaw_states)

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
+from .arguments import instance
 from .errors import NotEquilibriumWarning
 from .loops import LOOPS, LoopSpec, loop_spec
 from .model import INPUT_NAMES, STATE_INDEX, STATE_NAMES, model_parameters, state_derivative, symbolic
@@ -174,6 +175,8 @@ def linearize(vehicle: Vehicle, trim_point: TrimPoint) -> LinearModel:
         derivatives that must vanish above :data:`EQUILIBRIUM_TOL`), e.g. a trim of
         another parameter set: the linear model is then not a deviation model.
     """
+    instance(vehicle, Vehicle, "vehicle", "rc.load_vehicle()")
+    instance(trim_point, TrimPoint, "trim_point", "rc.trim(vehicle, speed)")
     import control
 
     A, B = linear_matrices(vehicle, trim_point, stacklevel=2)
@@ -232,4 +235,5 @@ def decouple(model: LinearModel, pitch_states=None, yaw_states=None) -> tuple[Li
     pitch, yaw : LinearModel
         Inputs ``delta_s`` and ``delta_r``; outputs equal the states; the trim point of ``model``.
     """
+    instance(model, LinearModel, "model", "rc.linearize(vehicle, trim_point)")
     return decouple_loop(model, LOOPS["depth"], pitch_states), decouple_loop(model, LOOPS["heading"], yaw_states)

@@ -10,12 +10,13 @@ from __future__ import annotations
 import html
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from .actuators import Actuator, Environment
 from .closedloop import Reference, closed_loop_flight
-from .designs import Design
+from .designs import Design, as_design
 from .errors import TrimError
 from .flights import driven
 from .formatting import format_value
@@ -80,7 +81,7 @@ FLOWN_SPEED_METRIC = "flown_speed_m_s"
 
 
 def manoeuvre_flight(
-    design: Design,
+    design: Design | str | Path,
     *,
     autopilot=None,
     vehicle: Vehicle | None = None,
@@ -105,7 +106,8 @@ def manoeuvre_flight(
 
     Parameters
     ----------
-    design : Design
+    design : Design or path
+        The design, or its file.
     autopilot : Autopilot, optional
         Default: the design's autopilot as it flies (``Design.build_flown``: with its
         companion holding the axis it leaves free), designed on the design's vehicle.
@@ -150,6 +152,7 @@ def manoeuvre_flight(
         less, the faster one it flies instead (its thrust from t = 0; the start is still the
         trim at the commanded speed).
     """
+    design = as_design(design)
     plant = vehicle or design.vehicle()
     ap = autopilot or design.build_flown()
     m = design.manoeuvre
@@ -165,7 +168,7 @@ def manoeuvre_flight(
         start = trim(plant, fly_speed, depth=ap.trim.x[z], closest=closest_trim)
     except TrimError as exc:
         raise TrimError(
-            f"the plant has no trim at {fly_speed} m/s: {exc}", exc.condition, exc.closest, detail=exc.detail
+            f"the plant has no trim at {fly_speed:.4g} m/s: {exc}", exc.condition, exc.closest, detail=exc.detail
         ) from None
     x0 = start.x.copy()
     x0[psi] = psi0
@@ -185,7 +188,7 @@ def manoeuvre_flight(
                 f"misalignment, limit +-{math.degrees(act.limit):.1f} deg"
             )
             raise TrimError(
-                f"no admissible steady condition at {fly_speed} m/s: {detail}", f"{fin} beyond fin limit", start, detail=detail
+                f"no admissible steady condition at {fly_speed:.4g} m/s: {detail}", f"{fin} beyond fin limit", start, detail=detail
             )
     floor = reserve_speed(design, fly_speed, math.degrees(reserve), start.x[z])  # fin kept in hand: propulsion.py
     if floor > fly_speed:

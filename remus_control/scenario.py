@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .arguments import file_path
 from .errors import ParameterError, ScenarioError
 from .fileio import check_name, read_toml
 from .model import STATE_INDEX, STATE_NAMES
@@ -95,7 +96,7 @@ def load_scenario(path: str | Path) -> OpenLoopScenario:
     ------
     ScenarioError
     """
-    path = Path(path)
+    path = file_path(path, "path")
     where = str(path)
     data, _ = read_toml(path, ScenarioError, "scenario")
     allowed = {"name", "description", "duration", "dt", "vehicle", "vehicle_overrides", "initial", "propeller", "fins"}

@@ -25,7 +25,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .arguments import vector
+from .arguments import file_path, instance, vector
 from .codegen import Loop
 from .errors import ArgumentError, SimulationError
 from .layout import Layout
@@ -151,6 +151,7 @@ def simulate(vehicle: Vehicle, x0, t, u, current=None, theta_limit: float = THET
     ArgumentError
         An argument of the wrong shape, or not finite.
     """
+    instance(vehicle, Vehicle, "vehicle", "rc.load_vehicle()")
     dt = _time_step(t)
     t = np.asarray(t, dtype=float)
     n = len(t)
@@ -220,7 +221,10 @@ class Trajectory:
 
     def deg(self, name: str) -> np.ndarray:
         """A signal in degrees (or deg/s for rates)."""
-        return np.degrees(self.signals[name])
+        signals = self.signals
+        if name not in signals:
+            raise ArgumentError(f"no signal {name!r} (signals: {', '.join(signals)})", where="name")
+        return np.degrees(signals[name])
 
     def __len__(self) -> int:
         return len(self.t)
@@ -241,7 +245,7 @@ class Trajectory:
         from .fileio import atomic_write
 
         text = self.csv_text()
-        return atomic_write(Path(path), lambda fh: fh.write(text), mode="w")
+        return atomic_write(file_path(path, "path"), lambda fh: fh.write(text), mode="w")
 
     def plot(self, fig=None):
         """Matplotlib figure of depth, attitude, rates and fins (degrees)."""

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .arguments import vector
+from .arguments import instance, vector
 from .errors import ArgumentError, TrimError
 from .formatting import format_value
 from .linear_quality import complex_list
@@ -126,6 +126,7 @@ def sweep(vehicle: Vehicle, speeds, **trim_kwargs) -> SweepTable:
     ArgumentError
         No speeds, more than :data:`MAX_SWEEP_POINTS`, or a speed that is not a finite number > 0.
     """
+    instance(vehicle, Vehicle, "vehicle", "rc.load_vehicle()")
     speeds = vector(speeds, "speeds", (-1,))
     if not 1 <= len(speeds) <= MAX_SWEEP_POINTS:
         raise ArgumentError(f"needs 1 to {MAX_SWEEP_POINTS} speeds, got {len(speeds)}", where="speeds")

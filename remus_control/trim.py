@@ -26,7 +26,7 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
-from .arguments import number
+from .arguments import instance, number
 from .errors import ArgumentError, TrimError
 from .model import INPUT_NAMES, NPARAM, STATE_NAMES, model_parameters, symbolic
 from .parameters import PARAMETER_INDEX
@@ -237,6 +237,7 @@ def trim(
         propeller gives, or no solution at all; ``.condition`` says which and
         ``.closest`` holds the closest admissible point found.
     """
+    instance(vehicle, Vehicle, "vehicle", "rc.load_vehicle()")
     if speed is not None and thrust is not None:
         raise ArgumentError("give speed or thrust, not both", where="speed, thrust")
     mode = "speed" if speed is not None else "thrust"

@@ -28,6 +28,7 @@ from .analysis import (
     loop_transfer,
     margins_from_response,
 )
+from .arguments import file_path
 from .designs import Design, load_design
 from .errors import ArgumentError, DesignError, OutputError, RemusControlError
 from .fileio import output_file
@@ -194,7 +195,7 @@ def tune(
     from .scenarios import MonteCarlo, scenario_set
     from .verification import verify
 
-    design = load_design(design_file)
+    design = load_design(file_path(design_file, "design_file", "a design file's path"))
     if not design.tune:
         raise DesignError("no [tune] section: say which parameters are free and their ranges", where=design.path)
     path_out = Path(out) if out else Path(design.path).with_name(f"{Path(design.path).stem}_tuned.toml")

@@ -13,8 +13,9 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
+from .arguments import vector
 from .campaign import MARGIN_SETS, CampaignResult, margin_rows
-from .designs import Design, load_design
+from .designs import Design, as_design, load_design
 from .errors import ArgumentError, DesignError
 from .executors import flown_autopilot, iter_campaign
 from .scenarios import MonteCarlo, Scenario, at_speeds, check_set_name, scenario_set
@@ -82,7 +83,7 @@ def verify(
     >>> r.summary()["pass_rate"], r.passed  # doctest: +SKIP
     """
     held = isinstance(design_file, Design)
-    d = design_file if held else load_design(design_file)
+    d = as_design(design_file, "design_file")
     changed = held and (not Path(d.path).is_file() or load_design(d.path).raw != d.raw)
     if isinstance(scenarios, Scenario):
         scenarios = [scenarios]
@@ -90,6 +91,8 @@ def verify(
         check_set_name(scenarios, ArgumentError, "scenarios")
     if speeds is not None and not (isinstance(scenarios, str) and scenarios in SPEED_SETS):
         raise ArgumentError(f"go with the scenario sets {', '.join(SPEED_SETS)}, got {scenarios!r}", where="speeds")
+    if ranges is not None and not isinstance(ranges, dict):
+        raise ArgumentError(f"must be a dict of [uncertainty] key -> [low, high], got {type(ranges).__name__}", where="ranges")
     box = {**dict(scenarios.ranges if isinstance(scenarios, MonteCarlo) else ()), **(ranges or {})}
     if box:
         try:
@@ -109,7 +112,7 @@ def verify(
         if scenarios in MARGIN_SETS:
             margin_speeds = d.envelope_speeds()
         if speeds is not None:
-            speeds = [float(s) for s in speeds]
+            speeds = [float(s) for s in vector(speeds, "speeds", (-1,))]
             if not speeds:
                 raise ArgumentError("give at least one speed (m/s)", where="speeds")
             margin_speeds = speeds
@@ -123,9 +126,15 @@ def verify(
         flown = scenarios
         what = f"monte carlo, {len(scenarios)} runs, seed {scenarios.seed}"
     else:
-        flown = list(scenarios)
-        if not all(isinstance(sc, Scenario) for sc in flown):
-            raise ArgumentError("must be a scenario set's name, a MonteCarlo, or Scenario objects", where="scenarios")
+        try:
+            flown = list(scenarios)
+        except TypeError:  # not iterable
+            flown = []
+        if not flown or not all(isinstance(sc, Scenario) for sc in flown):
+            raise ArgumentError(
+                f"must be a scenario set's name, a MonteCarlo, or a non-empty list of Scenario objects, got {scenarios!r:.80}",
+                where="scenarios",
+            )
         what = f"{len(flown)} scenario{'s' if len(flown) != 1 else ''}"
     runs_of = iter_campaign(
         d if changed else d.path if held else design_file,  # a changed design's table goes to the workers

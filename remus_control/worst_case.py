@@ -23,6 +23,7 @@ import numpy as np
 from scipy.optimize import differential_evolution
 from scipy.stats.qmc import LatinHypercube
 
+from .arguments import file_path
 from .campaign import fly
 from .designs import Design, load_design
 from .errors import ArgumentError, DesignError
@@ -191,7 +192,7 @@ def worst_case(
     """
     if not (isinstance(budget, int) and 10 <= budget <= MAX_BUDGET):
         raise ArgumentError(f"must be an integer in [10, {MAX_BUDGET:,}], got {budget!r}", where="budget")
-    design = load_design(design_file)
+    design = load_design(file_path(design_file, "design_file", "a design file's path"))
     path, digest = str(Path(design_file).resolve()), design.digest
     rng = tuple(sorted((k, tuple(v)) for k, v in (ranges or {}).items()))
     d, ap, box = _context(path, digest, rng)

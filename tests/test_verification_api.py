@@ -63,6 +63,11 @@ def test_scenarios_of_your_own_are_flown_as_given():
         ("steps", {"speeds": []}, "speeds"),  # nothing to fly
         (MonteCarlo(2), {"ranges": {"speed_m_s": (5.0, 9.0)}}, "ranges"),  # beyond the schema: the argument's fault
         (MonteCarlo(2, ranges=(("current_m_s", (0.0, 3.0)),)), {}, "ranges"),
+        (123, {}, "scenarios"),  # neither a set's name, a MonteCarlo nor scenarios
+        ([], {}, "scenarios"),  # nothing to fly
+        ("envelope", {"speeds": "fast"}, "speeds"),
+        ("envelope", {"speeds": [float("nan")]}, "speeds"),
+        (MonteCarlo(2), {"ranges": 3}, "ranges"),
     ],
 )
 def test_bad_arguments_name_the_argument(scenarios, kw, where):

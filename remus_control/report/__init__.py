@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
+from ..arguments import file_path
 from ..designs import Design, load_design
 from ..errors import ArgumentError, DesignError, RemusControlError
 from ..fileio import OutputFolder
@@ -156,7 +157,7 @@ def build_report(
     OutputError
         ``out/<name>`` exists and was not made by remus-control, or cannot be written.
     """
-    design = load_design(design_file)
+    design = load_design(file_path(design_file, "design_file", "a design file's path"))
     folder = out if isinstance(out, OutputFolder) else OutputFolder(out)
     if not rebuild:
         current = reused_report(design, folder)

@@ -28,10 +28,13 @@ def write_campaign_outputs(result: CampaignResult, scenarios, out: OutputFolder)
 
     ``out`` is checked (and made) before the campaign; files are written through it,
     so nothing lands outside it and nothing there that another program wrote is replaced.
+    A replayed run with no admissible trim was not flown: nothing is written for it (an empty list).
     """
     design = result.design
     if not isinstance(out, OutputFolder):
         out = OutputFolder(out)
+    if result.replay is not None and result.runs[0]["status"] == "INFEASIBLE":
+        return []
     if result.replay is not None:
         sc = scenarios[0]
         run = fly_run(design, design.build_flown(), sc)
