@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import DesignError, ParameterError, UsageError
+from .errors import ArgumentError, ParameterError, UsageError
 from .formatting import format_value
 
 __all__ = ["cmd_simulate", "cmd_trim", "cmd_linearize", "cmd_sweep", "cmd_run", "cmd_report", "cmd_verify"]
@@ -314,7 +314,7 @@ def cmd_verify(args) -> int:
     if ranges:
         try:
             d = d.with_uncertainty(ranges)
-        except DesignError as exc:  # a --range beyond what the schema allows is the command line's fault, not the file's
+        except ArgumentError as exc:  # a --range beyond what the schema allows is the command line's fault, not the file's
             raise UsageError(exc.why, where="--range") from None
     if args.executor == "dask" and not args.scheduler:
         raise UsageError("needs --scheduler ADDRESS", where="--executor dask")

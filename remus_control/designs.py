@@ -14,13 +14,14 @@ import copy
 import dataclasses
 import hashlib
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from . import design_checks as checks
 from .arguments import file_path
-from .errors import DesignError, ParameterError, TrimError
+from .errors import ArgumentError, DesignError, ParameterError, TrimError
 from .fileio import check_name, read_toml
 from .loops import LOOPS
 from .parameters import is_number
@@ -33,7 +34,7 @@ DEG = math.pi / 180
 #: Where the shipped companion designs live (they hold the axis a single-loop design leaves free).
 COMPANIONS = Path(__file__).resolve().parent / "companions"
 
-__all__ = ["Design", "load_design", "as_design", "design_from_table", "schema", "method_names", "COMPANIONS"]
+__all__ = ["Design", "load_design", "as_design", "design_from_table", "method_names", "COMPANIONS"]
 
 
 def _methods() -> dict:
@@ -45,11 +46,6 @@ def _methods() -> dict:
 def method_names() -> list[str]:
     """The design methods a file may name (the registry's keys)."""
     return sorted(_methods())
-
-
-def schema(method: str, loop: str) -> dict:
-    """The validator's schema of a method's loop table: key -> (kind, low, high, default)."""
-    return _methods()[method].schema(loop)
 
 
 @dataclass
@@ -148,8 +144,12 @@ class Design:
     def with_uncertainty(self, ranges: dict) -> Design:
         """A copy whose ``[uncertainty]`` ranges are changed (file units, e.g. ``{"speed_m_s": [1.0, 2.5]}``), validated."""
         raw = copy.deepcopy(self.raw)
+        if not isinstance(ranges, dict):
+            raise ArgumentError(
+                f"must be a dict of [uncertainty] key -> [low, high], got {type(ranges).__name__}", where="ranges"
+            )
         raw.setdefault("uncertainty", {}).update({k: list(v) if isinstance(v, (list, tuple)) else v for k, v in ranges.items()})
-        return design_from_table(raw, self.path, self.digest)
+        return self._changed(raw, "ranges")
 
     def companion_design(self):
         """The design that holds the axis this one leaves free (None for a both-loop design or ``"none"``)."""
@@ -219,45 +219,11 @@ class Design:
             raise DesignError(f"key 'speed' = {self.speed} m/s: {exc}", where=self.path) from None
 
     def scheduled(self, vehicle: Vehicle, make):
-        """The gain schedule: ``make(design, trim)`` at the trim of every scheduled speed, interpolated on the measured speed.
+        """The gain schedule: ``make(design, trim)`` at the trim of every scheduled speed, interpolated on the measured
+        speed (:func:`~remus_control.autopilots.schedule.schedule_of`)."""
+        from .autopilots.schedule import schedule_of
 
-        With ``[schedule] authority_aware = true`` each member's depth command limit (the
-        method's ``authority_keys``: the depth error or pitch command a dive is flown at)
-        (and the ``[reference]`` depth rate) is scaled by the stern-plane authority left at its trim, ``fin limit - |trim
-        delta_s|``, over the design speed's, at most 1, to the power ``[schedule] authority_exponent``
-        (default 1): where less fin is left, the vehicle dives more gently and can still level off.
-        """
-        from .autopilots.schedule import Scheduled
-        from .model import STATE_INDEX
-        from .trim import trim
-
-        design_trim = self.trim_point(vehicle)
-        depth = design_trim.x[STATE_INDEX["z"]]
-        members = []
-        for s in self.schedule:
-            try:
-                tp = trim(vehicle, s, depth=depth)
-            except TrimError as exc:
-                why = exc.detail or str(exc)
-                raise DesignError(f"key 'schedule.speeds_m_s': no trim at {s} m/s: {why}", where=self.path) from None
-            members.append(make(self._authority_scaled(tp, design_trim), tp))
-        return Scheduled(self.schedule, members, self.speed, lambda s: trim(vehicle, s, depth=depth))
-
-    def _authority_scaled(self, tp, design_trim) -> Design:
-        key = _methods()[self.method].authority_keys.get("depth")
-        if not self.authority_exponent or "depth" not in self.loops:
-            return self
-        limit = self.actuator["fin_limit_deg"] * DEG
-        ratio = min(1.0, max(0.05, (limit - abs(tp.u[0])) / (limit - abs(design_trim.u[0])))) ** self.authority_exponent
-        changes = {}
-        if key is not None:
-            base = self.param(f"depth.{key}")
-            if base is None:
-                base = next(p.default for p in _methods()[self.method].parameters["depth"] if p.key == key)
-            changes[f"depth.{key}"] = base * ratio
-        if self.reference:  # the depth command's rate limit too
-            changes["reference.depth_rate_m_s"] = self.reference["depth_rate_m_s"] * ratio
-        return self.with_params(changes) if changes else self
+        return schedule_of(self, _methods()[self.method], vehicle, make)
 
     def actuator_model(self, offset=(0.0, 0.0)):
         """The design's fin servos (limit, rate limit, lag) with a misalignment ``offset`` (rad)."""
@@ -323,26 +289,45 @@ class Design:
 
     def param(self, key: str) -> float | None:
         """The file's value of a method parameter by the key ``with_params`` takes (None: not in the file)."""
-        loop, _, name = key.partition(".")
-        table = self.raw.get(loop, {})
-        if name.endswith("]"):
-            base, idx = name[:-1].split("[")
-            values = table.get(base)
-            return float(values[int(idx)]) if values is not None and int(idx) < len(values) else None
-        return float(table[name]) if name in table else None
+        loop, name, i = _parameter_key(key, "key")
+        value = self.raw[loop].get(name) if isinstance(self.raw.get(loop), dict) else None
+        if i is not None:
+            value = value[i] if isinstance(value, list) and i < len(value) else None
+        return None if value is None else float(value)
 
     def with_params(self, changes: dict[str, float]) -> Design:
-        """A copy with method parameters changed: keys ``"depth.kp_theta"``, ``"heading.Q[2]"`` ..."""
+        """A copy with method parameters changed: keys ``"depth.kp_theta"``, ``"heading.Q[2]"`` ... (an ArgumentError
+        names ``changes`` when a key or a value is not one the design can take)."""
+        if not isinstance(changes, dict):
+            raise ArgumentError(f"must be a dict of parameter key -> value, got {type(changes).__name__}", where="changes")
         raw = copy.deepcopy(self.raw)
         for key, value in changes.items():
-            loop, _, name = key.partition(".")
-            raw.setdefault(loop, {})
-            if name.endswith("]"):
-                base, idx = name[:-1].split("[")
-                raw[loop][base][int(idx)] = value
+            loop, name, i = _parameter_key(key, "changes")
+            table = raw.setdefault(loop, {})
+            if not isinstance(table, dict) or (
+                i is not None and not (isinstance(table.get(name), list) and i < len(table[name]))
+            ):
+                raise ArgumentError(f"key {key!r}: the design has no such {'table' if i is None else 'entry'}", where="changes")
+            if i is None:
+                table[name] = value
             else:
-                raw[loop][name] = value
-        return design_from_table(raw, self.path, self.digest)
+                table[name][i] = value
+        return self._changed(raw, "changes")
+
+    def _changed(self, raw: dict, where: str) -> Design:
+        """The design of this one's table changed to ``raw``: what the change made invalid names the argument ``where``."""
+        try:
+            return design_from_table(raw, self.path, self.digest)
+        except DesignError as exc:  # the argument's fault: the file itself is valid
+            raise ArgumentError(exc.why, where=where) from None
+
+
+def _parameter_key(key, where: str) -> tuple[str, str, int | None]:
+    """``"heading.Q[2]"`` -> ``("heading", "Q", 2)``, ``"depth.kp"`` -> ``("depth", "kp", None)``."""
+    m = re.fullmatch(r"(\w+)\.(\w+)(?:\[(\d+)\])?", key) if isinstance(key, str) else None
+    if m is None:
+        raise ArgumentError(f"a key is 'loop.name' or 'loop.name[i]', got {key!r}", where=where)
+    return m[1], m[2], None if m[3] is None else int(m[3])
 
 
 def load_design(path: str | Path) -> Design:

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .actuators import Actuator, Environment
+from .arguments import number, vector
 from .closedloop import Reference, closed_loop_flight
 from .designs import Design, as_design
 from .errors import TrimError
@@ -153,6 +154,14 @@ def manoeuvre_flight(
         trim at the commanded speed).
     """
     design = as_design(design)
+    for name, value in (("depth_step", depth_step), ("heading_step", heading_step), ("initial_heading", initial_heading)):
+        if value is not None:
+            number(value, name)  # m, rad, rad
+    if duration is not None:
+        number(duration, "duration", 0.0, 1e6, open_low=True)
+    for name, value, shape in (("x0_offset", x0_offset, (12,)), ("fin_offset", fin_offset, (2,))):
+        if value is not None:
+            vector(value, name, shape)
     plant = vehicle or design.vehicle()
     ap = autopilot or design.build_flown()
     m = design.manoeuvre
@@ -188,7 +197,10 @@ def manoeuvre_flight(
                 f"misalignment, limit +-{math.degrees(act.limit):.1f} deg"
             )
             raise TrimError(
-                f"no admissible steady condition at {fly_speed:.4g} m/s: {detail}", f"{fin} beyond fin limit", start, detail=detail
+                f"no admissible steady condition at {fly_speed:.4g} m/s: {detail}",
+                f"{fin} beyond fin limit",
+                start,
+                detail=detail,
             )
     floor = reserve_speed(design, fly_speed, math.degrees(reserve), start.x[z])  # fin kept in hand: propulsion.py
     if floor > fly_speed:

@@ -16,7 +16,7 @@ from pathlib import Path
 from .arguments import vector
 from .campaign import MARGIN_SETS, CampaignResult, margin_rows
 from .designs import Design, as_design, load_design
-from .errors import ArgumentError, DesignError
+from .errors import ArgumentError
 from .executors import flown_autopilot, iter_campaign
 from .scenarios import MonteCarlo, Scenario, at_speeds, check_set_name, scenario_set
 
@@ -95,10 +95,7 @@ def verify(
         raise ArgumentError(f"must be a dict of [uncertainty] key -> [low, high], got {type(ranges).__name__}", where="ranges")
     box = {**dict(scenarios.ranges if isinstance(scenarios, MonteCarlo) else ()), **(ranges or {})}
     if box:
-        try:
-            d = d.with_uncertainty(box)  # validated here, before anything flies
-        except DesignError as exc:  # the ranges given here, not the file's
-            raise ArgumentError(exc.why, where="ranges") from None
+        d = d.with_uncertainty(box)  # validated here, before anything flies (ArgumentError naming the ranges)
         if isinstance(scenarios, MonteCarlo):  # its draws follow the changed box
             scenarios = replace(
                 scenarios, ranges=tuple((k, tuple(v) if isinstance(v, (list, tuple)) else v) for k, v in box.items())

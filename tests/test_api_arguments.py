@@ -53,6 +53,17 @@ CASES = [
     (lambda m: tune(m["design"]), "design_file", "got Design"),
     (lambda m: worst_case(m["design"]), "design_file", "got Design"),
     (lambda m: OutputFolder(3), "--out", "must be a folder's path"),
+    # a changed design: the change is at fault, not the file (which holds no such key)
+    (lambda m: m["design"].with_params([("depth.R", 2.0)]), "changes", "must be a dict of parameter key -> value, got list"),
+    (lambda m: m["design"].with_params({"depthR": 2.0}), "changes", "a key is 'loop.name' or 'loop.name[i]', got 'depthR'"),
+    (lambda m: m["design"].with_params({"depth.nope": 2.0}), "changes", "unknown key 'depth.nope' (allowed: Q, R, error_max_m)"),
+    (lambda m: m["design"].with_params({"depth.Q[9]": 2.0}), "changes", "key 'depth.Q[9]': the design has no such entry"),
+    (lambda m: m["design"].with_params({"depth.R": float("nan")}), "changes", "must be a finite number, got nan"),
+    (lambda m: m["design"].with_uncertainty(3), "ranges", "must be a dict of [uncertainty] key -> [low, high], got int"),
+    (lambda m: rc.run_manoeuvre(m["design"], depth_step=float("nan")), "depth_step", "must be a finite number, got nan"),
+    (lambda m: rc.run_manoeuvre(m["design"], heading_step="10"), "heading_step", "must be a finite number"),
+    (lambda m: rc.run_manoeuvre(m["design"], duration=0), "duration", "must be in (0, 1e+06], got 0"),
+    (lambda m: rc.run_manoeuvre(m["design"], x0_offset=[0.1, 0]), "x0_offset", "must have shape (12,), got (2,)"),
 ]
 
 
@@ -63,6 +74,15 @@ def test_a_wrong_kind_of_argument_is_named(made, call, where, words, tmp_path, m
         call(made)
     assert info.value.where == where and words in info.value.why
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_changed_design_is_still_validated_and_flies(made):
+    """``with_params`` keeps its keys' grammar: a scalar, a vector's entry, the reference model's rate."""
+    d = made["design"]
+    changed = d.with_params({"depth.R": 2.0, "depth.Q[1]": 5.0})
+    assert changed.params["depth"]["R"] == 2.0 and changed.params["depth"]["Q"][1] == 5.0
+    assert changed.param("depth.Q[1]") == 5.0 and changed.param("depth.nope") is None and d.param("depth.Q[1]") == 4.89
+    assert d.raw["depth"]["Q"][1] == 4.89  # the original is untouched
 
 
 def test_a_design_file_flies_as_its_design(made):

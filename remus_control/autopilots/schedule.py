@@ -28,12 +28,15 @@ at the same speed, the standard frozen-gain check of a gain schedule.
 from __future__ import annotations
 
 import copy
+import math
 
 import casadi as ca
 import numpy as np
 
+from ..errors import DesignError, TrimError
 from ..loops import REFERENCE_NAMES
-from ..model import STATE_INDEX, STATE_NAMES
+from ..model import INPUT_INDEX, STATE_INDEX, STATE_NAMES
+from ..trim import trim
 from .base import Autopilot, Wrapper, on_measured_speed, step_function, symbol_kind
 
 __all__ = ["Scheduled", "interpolation_weights", "blend", "REACHABLE_TOL"]
@@ -276,3 +279,56 @@ class _Blend(Autopilot):
             Ar, Br, Cr, nr = slycot.tb01pd(n, m, p, A.copy(), Bw, Cw, job="C", equil="N", tol=REACHABLE_TOL)
             A, B, C = Ar[:nr, :nr], Br[:nr, :m], Cr[:p, :nr]
         return control.ss(A, B, C, out.D, first.dt, inputs=first.input_labels, outputs=first.output_labels)
+
+
+def schedule_of(design, method, vehicle, make) -> Scheduled:
+    """A design's gain schedule: ``make(member design, trim)`` at the trim of every ``[schedule]`` speed, interpolated on
+    the measured speed.
+
+    With ``[schedule] authority_aware = true`` each member's depth command limit (the
+    method's ``authority_keys``: the depth error or pitch command a dive is flown at)
+    (and the ``[reference]`` depth rate) is scaled by the stern-plane authority left at its trim, ``fin limit - |trim
+    delta_s|``, over the design speed's, at most 1, to the power ``[schedule] authority_exponent``
+    (default 1): where less fin is left, the vehicle dives more gently and can still level off.
+
+    Parameters
+    ----------
+    design : Design
+    method : Method
+        Its method (the registry's class: its ``authority_keys`` and parameter defaults).
+    vehicle : Vehicle
+        The design vehicle.
+    make : callable
+        ``make(design, trim_point)``: a member autopilot.
+    """
+    design_trim = design.trim_point(vehicle)
+    depth = design_trim.x[STATE_INDEX["z"]]
+    members = []
+    for s in design.schedule:
+        try:
+            tp = trim(vehicle, s, depth=depth)
+        except TrimError as exc:
+            why = exc.detail or str(exc)
+            raise DesignError(f"key 'schedule.speeds_m_s': no trim at {s} m/s: {why}", where=design.path) from None
+        members.append(make(_authority_scaled(design, method, tp, design_trim), tp))
+    return Scheduled(design.schedule, members, design.speed, lambda s: trim(vehicle, s, depth=depth))
+
+
+def _authority_scaled(design, method, tp, design_trim):
+    """The member design at trim ``tp``: its depth command limit (and reference depth rate) scaled by the stern-plane
+    authority left there against the design trim's (the design itself when not authority-aware)."""
+    key = method.authority_keys.get("depth")
+    if not design.authority_exponent or "depth" not in design.loops:
+        return design
+    limit = math.radians(design.actuator["fin_limit_deg"])
+    ds = INPUT_INDEX["delta_s"]
+    ratio = min(1.0, max(0.05, (limit - abs(tp.u[ds])) / (limit - abs(design_trim.u[ds])))) ** design.authority_exponent
+    changes = {}
+    if key is not None:
+        base = design.param(f"depth.{key}")
+        if base is None:
+            base = next(p.default for p in method.parameters["depth"] if p.key == key)
+        changes[f"depth.{key}"] = base * ratio
+    if design.reference:  # the depth command's rate limit too
+        changes["reference.depth_rate_m_s"] = design.reference["depth_rate_m_s"] * ratio
+    return design.with_params(changes) if changes else design
