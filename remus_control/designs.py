@@ -341,6 +341,10 @@ def load_design(path: str | Path) -> Design:
         the file and the key.
     """
     data, blob = read_toml(file_path(path, "path"), DesignError, "design")
+    if "method" not in data and {"duration", "fins"} <= set(data):  # the other kind of file a user holds
+        raise DesignError(
+            "is an open-loop scenario file, not an autopilot design: remus-control simulate flies it", where=str(path)
+        )
     return design_from_table(data, str(path), hashlib.sha256(blob).hexdigest())
 
 

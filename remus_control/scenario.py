@@ -99,6 +99,11 @@ def load_scenario(path: str | Path) -> OpenLoopScenario:
     path = file_path(path, "path")
     where = str(path)
     data, _ = read_toml(path, ScenarioError, "scenario")
+    if "method" in data and "fins" not in data:  # the other kind of file a user holds
+        raise ScenarioError(
+            "is an autopilot design file, not an open-loop scenario: remus-control run, verify, report, tune and export take it",
+            where=where,
+        )
     allowed = {"name", "description", "duration", "dt", "vehicle", "vehicle_overrides", "initial", "propeller", "fins"}
     for key in data:
         if key not in allowed:

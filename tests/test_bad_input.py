@@ -561,6 +561,12 @@ CASES = [
         r"'g' = 1\.62 m/s\^2 is outside",
     ),
     # --- scenario validation -------------------------------------------------------------------------------------
+    # the two kinds of TOML file, each given to the other's command: which file it is, and which command takes it
+    Case(
+        "design-to-simulate", ["simulate", "d.toml"], {"d.toml": HEADING_PID}, r"is an autopilot design file, .*remus-control run"
+    ),
+    Case("scenario-to-run", ["run", "s.toml"], {"s.toml": SCENARIO}, r"is an open-loop scenario file, .*remus-control simulate"),
+    Case("scenario-to-verify", ["verify", "s.toml"], {"s.toml": SCENARIO}, r"is an open-loop scenario file"),
     Case(
         "scenario-dt-zero",
         ["simulate", "s.toml"],
