@@ -379,7 +379,7 @@ def cmd_verify(args) -> int:
 
 def _stored_point(d, path: str):
     """The scenario at the worst point a ``verify --worst-case --json`` file holds (``--point``)."""
-    from .fileio import read_json
+    from .inputs import read_json
     from .scenarios import scenario_at, uncertainty_box
 
     data = read_json(path, UsageError, "worst-case JSON")

@@ -22,7 +22,8 @@ from typing import Any
 from . import design_checks as checks
 from .arguments import file_path
 from .errors import ArgumentError, DesignError, ParameterError, TrimError
-from .fileio import check_name, read_toml
+from .fileio import check_name
+from .inputs import read_toml
 from .loops import LOOPS
 from .parameters import is_number
 from .requirements import REQUIREMENTS

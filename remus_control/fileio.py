@@ -36,11 +36,7 @@ import numpy as np
 
 from .arguments import file_path
 from .errors import OutputError
-
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
+from .inputs import read_regular
 
 try:
     import fcntl
@@ -48,11 +44,8 @@ except ImportError:  # pragma: no cover - Windows: no advisory locks; writers ar
     fcntl = None
 
 __all__ = [
-    "read_toml",
-    "read_json",
     "Exact",
     "sha256_file",
-    "tomllib",
     "NAME_RULE",
     "check_name",
     "atomic_write",
@@ -85,53 +78,6 @@ def check_name(name) -> str | None:
 def _os_error(exc: OSError, what: str, path) -> OutputError:
     why = exc.strerror or str(exc)
     return OutputError(f"cannot {what}: {why}", where=str(path))
-
-
-def read_toml(path: Path, error: type, kind: str) -> tuple[dict, bytes]:
-    """Parse a TOML file; every way reading can fail becomes one ``error`` naming the file.
-
-    Parameters
-    ----------
-    path : Path
-    error : type
-        The package error to raise (``DesignError``, ``ParameterError``, ...).
-    kind : str
-        What the file is, for messages (``"design"``, ``"vehicle"``, ``"scenario"``).
-
-    Returns
-    -------
-    data : dict
-    blob : bytes
-        The file's bytes (for a digest).
-    """
-    return _read(path, error, kind, tomllib.loads, tomllib.TOMLDecodeError, "TOML")
-
-
-def read_json(path: Path, error: type, kind: str) -> dict:
-    """Parse a JSON file (one the workbench wrote, e.g. ``verify --json``); failures as :func:`read_toml`."""
-    data, _ = _read(path, error, kind, json.loads, json.JSONDecodeError, "JSON")
-    if not isinstance(data, dict):
-        raise error(f"not a {kind} file: the JSON is not an object", where=str(path))
-    return data
-
-
-def _read(path, error: type, kind: str, parse, parse_error: type, language: str):
-    where = str(path)
-    if "\0" in where:
-        raise error("a file name cannot contain a NUL character", where=repr(where))
-    try:
-        blob = Path(path).read_bytes()
-        return parse(blob.decode("utf-8")), blob
-    except FileNotFoundError:
-        raise error(f"no such {kind} file", where=where) from None
-    except IsADirectoryError:
-        raise error(f"is a folder, not a {kind} file", where=where) from None
-    except OSError as exc:
-        raise error(f"cannot read the {kind} file: {exc.strerror or exc}", where=where) from None
-    except UnicodeDecodeError as exc:
-        raise error(f"not a UTF-8 text file (byte {exc.start})", where=where) from None
-    except parse_error as exc:
-        raise error(f"not valid {language}: {exc}", where=where) from None
 
 
 def is_entry_name(name) -> bool:
@@ -268,7 +214,7 @@ class OutputFolder:
     def _read_manifest(self) -> dict:
         p = self.path / MANIFEST
         try:
-            data = json.loads(p.read_text(encoding="utf-8"))
+            data = json.loads(read_regular(p).decode("utf-8"))
         except (OSError, ValueError):
             data = {}
         if not isinstance(data, dict):
@@ -401,7 +347,7 @@ class OutputFolder:
 def _legacy_report(folder: Path) -> bool:
     """A report folder of an earlier version (before manifests): its metrics.json says remus-control wrote it."""
     try:
-        m = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
+        m = json.loads(read_regular(folder / "metrics.json").decode("utf-8"))
         return isinstance(m, dict) and "remus_control" in m.get("versions", {}) and m["design"]["name"] == folder.name
     except (OSError, ValueError, KeyError, TypeError):
         return False

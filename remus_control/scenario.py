@@ -28,7 +28,8 @@ import numpy as np
 
 from .arguments import file_path
 from .errors import ParameterError, ScenarioError
-from .fileio import check_name, read_toml
+from .fileio import check_name
+from .inputs import read_toml
 from .model import STATE_INDEX, STATE_NAMES
 from .parameters import PARAMETERS, is_number
 from .simulate import Trajectory, simulate

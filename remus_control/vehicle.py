@@ -28,7 +28,7 @@ from types import MappingProxyType
 import numpy as np
 
 from .errors import ParameterError
-from .fileio import read_toml
+from .inputs import read_toml
 from .parameters import PARAMETERS, POSITIVE, SANITY, is_number
 
 __all__ = ["Vehicle", "load_vehicle", "available_vehicles", "validate"]

@@ -13,7 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .errors import ArgumentError
-from .fileio import read_json
+from .inputs import read_json
 
 __all__ = ["CELLS", "FORMAT", "read_verdicts", "verdict_rows"]
 

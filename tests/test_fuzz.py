@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from remus_control.designs import load_design
 from remus_control.errors import RemusControlError
-from remus_control.fileio import tomllib
+from remus_control.inputs import tomllib
 from remus_control.scenario import load_scenario
 from remus_control.vehicle import load_vehicle
 
