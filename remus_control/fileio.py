@@ -28,6 +28,7 @@ import math
 import os
 import re
 import shutil
+import stat
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -98,21 +99,32 @@ def atomic_write(path: Path, writer: Callable, mode: str = "w") -> Path:
     """Write ``path`` through ``writer(fh)`` into a temporary sibling, then rename it into place.
 
     The caller decides whether ``path`` may be replaced (an explicit output file the
-    user named, e.g. ``--json PATH``, may; see :class:`OutputFolder` for folders).
+    user named, e.g. ``--json PATH``, may; see :class:`OutputFolder` for folders). A
+    symbolic link is kept: the file it points to is replaced. A device, FIFO or socket
+    (``--json /dev/stdout``) is written through, as the shell's ``>`` does: renaming onto it
+    would replace the device node itself.
     """
     path = Path(path)
+    newline = "" if "b" not in mode else None
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        if path.is_dir():
+        if _special(path):
+            with open(path, mode, newline=newline) as fh:
+                writer(fh)
+            return path
+        target = Path(os.path.realpath(path)) if path.is_symlink() else path
+        target.parent.mkdir(parents=True, exist_ok=True)
+        if target.is_dir():
             raise OutputError("is a folder; give a file name", where=str(path))
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
+    except OutputError:
+        raise
     except OSError as exc:
         raise _os_error(exc, "write the file", path) from None
     try:
-        with os.fdopen(fd, mode, newline="" if "b" not in mode else None) as fh:
+        with os.fdopen(fd, mode, newline=newline) as fh:
             writer(fh)
         os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
+        os.replace(tmp, target)
     except BaseException as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
@@ -130,15 +142,29 @@ def output_file(path, flag: str) -> Path:
     try:
         if p.is_dir():
             raise OutputError("is a folder; give a file name", where=f"{flag} {p}")
-        p.parent.mkdir(parents=True, exist_ok=True)
-        if not p.parent.is_dir():
+        if _special(p):  # written through (atomic_write): nothing is made beside it
+            if not os.access(p, os.W_OK):
+                raise OutputError("cannot be written (permission denied)", where=f"{flag} {p}")
+            return p
+        parent = (Path(os.path.realpath(p)) if p.is_symlink() else p).parent  # a link is kept: its file is written
+        parent.mkdir(parents=True, exist_ok=True)
+        if not parent.is_dir():
             raise OutputError("its parent is not a folder", where=f"{flag} {p}")
-        _probe(p.parent)
+        _probe(parent)
     except OutputError:
         raise
     except OSError as exc:
         raise _os_error(exc, "write there", f"{flag} {p}") from None
     return p
+
+
+def _special(path: Path) -> bool:
+    """Whether ``path`` (a link followed) exists and is a device, FIFO or socket: something to write through, never replace."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return False
+    return not stat.S_ISREG(mode) and not stat.S_ISDIR(mode)
 
 
 def _probe(folder: Path) -> None:

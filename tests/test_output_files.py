@@ -1,0 +1,72 @@
+"""An output file the user names (``--json PATH``, ``linearize --out FILE``) is written where they meant.
+
+``--json /dev/stdout`` renamed a temporary file onto ``/dev/stdout``: the device node's
+symlink itself was replaced by a regular file in ``/dev`` (as root), and a FIFO or a link
+the user named was replaced the same way. Now a symlink is kept and its file replaced
+(atomically, as before), and a device, FIFO or socket is written through, as ``>`` does.
+"""
+
+import json
+import os
+import threading
+from pathlib import Path
+
+import pytest
+
+from remus_control.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+DEPTH_LQR = str(ROOT / "designs" / "depth_lqr.toml")
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="FIFOs and /dev are POSIX")
+
+
+def _linearize(out) -> int:
+    return main(["linearize", "--speed", "1.5", "--format", "json", "--out", str(out)])
+
+
+def test_a_symlink_is_kept_and_its_file_replaced(tmp_path, capsys):
+    (tmp_path / "real.json").write_text("old\n")
+    (tmp_path / "link.json").symlink_to("real.json")
+    assert main(["verify", DEPTH_LQR, "--scenarios", "nominal", "--json", str(tmp_path / "link.json")]) == 0
+    assert f"wrote {tmp_path / 'link.json'}" in capsys.readouterr().out
+    assert (tmp_path / "link.json").is_symlink() and os.readlink(tmp_path / "link.json") == "real.json"
+    assert json.loads((tmp_path / "real.json").read_text())["design"] == "depth_lqr"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.json", "real.json"]  # no temporary file left
+
+
+def test_a_dangling_symlink_makes_its_file(tmp_path, capsys):
+    (tmp_path / "link.json").symlink_to("sub/new.json")
+    assert _linearize(tmp_path / "link.json") == 0
+    assert (tmp_path / "link.json").is_symlink() and "A" in json.loads((tmp_path / "sub" / "new.json").read_text())
+
+
+def test_a_device_behind_a_link_is_written_through(tmp_path, capsys):
+    """``/dev/null`` reached through a link in the user's folder: the link and the device stay what they were.
+
+    (The link keeps the test's writes in its folder: the old code replaced the link, never /dev.)
+    """
+    (tmp_path / "null.json").symlink_to(os.devnull)
+    assert _linearize(tmp_path / "null.json") == 0
+    assert (tmp_path / "null.json").is_symlink() and not Path(os.devnull).is_file()
+    assert [p.name for p in tmp_path.iterdir()] == ["null.json"]
+
+
+def test_a_fifo_is_written_through_to_its_reader(tmp_path, capsys):
+    fifo = tmp_path / "pipe.json"
+    os.mkfifo(fifo)
+    got = {}
+    reader = threading.Thread(target=lambda: got.update(text=fifo.read_text()), daemon=True)
+    reader.start()
+    assert _linearize(fifo) == 0
+    reader.join(60)
+    assert "A" in json.loads(got["text"]) and fifo.is_fifo()
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="Linux's /dev/full")
+def test_a_full_device_is_one_line(tmp_path, capsys):
+    (tmp_path / "full.json").symlink_to("/dev/full")
+    assert _linearize(tmp_path / "full.json") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot write the file: No space left on device" in err[0]
+    assert (tmp_path / "full.json").is_symlink()
