@@ -137,7 +137,11 @@ def _warn(message: str) -> None:
 
 
 def _usable_cache() -> tuple[Path | None, str]:
-    """The cache folder if it is a private, writable folder of this user; else None and why not."""
+    """The cache folder if it is a writable folder of this user that no one else can write; else None and why not.
+
+    A missing folder is made private (mode 700). An existing one is never changed: pointing
+    ``$REMUS_CONTROL_CACHE`` at ``/tmp`` or a home folder once made it mode 700 (as root, ``/proc`` too).
+    """
     root = cache_dir()
     try:
         root.mkdir(parents=True, mode=0o700, exist_ok=True)
@@ -146,8 +150,8 @@ def _usable_cache() -> tuple[Path | None, str]:
             return None, "it is not a folder"
         if hasattr(os, "getuid") and st.st_uid != os.getuid():
             return None, "it belongs to another user"
-        if st.st_mode & 0o077:
-            os.chmod(root, 0o700)  # the user's own cache: make it private
+        if st.st_mode & 0o022:  # another user could swap a library for their own code
+            return None, f"others can write in it (mode {stat.S_IMODE(st.st_mode):o}); give it mode 700 or choose another"
         fd, probe = tempfile.mkstemp(prefix=".probe.", dir=root)
         os.close(fd)
         os.unlink(probe)

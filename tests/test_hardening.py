@@ -7,6 +7,7 @@ import json
 import os
 import shutil
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -112,9 +113,18 @@ def test_library_without_the_loop_symbols_is_rebuilt(fresh_cache, tmp_path):
     assert "lacks the loop symbols; rebuilding" in r.stderr
 
 
-@pytest.mark.parametrize("where", ["a-file", "not-creatable", "others-write"])
+@pytest.mark.parametrize("where", ["a-file", "not-creatable", "others-write", "group-writable", "world-writable"])
 def test_unusable_cache_compiles_into_a_temporary_folder_and_says_so(tmp_path, where):
-    if where == "a-file":
+    """An unusable cache is left exactly as it was: no folder the user already had is made private.
+
+    (``REMUS_CONTROL_CACHE=/tmp`` chmod-ed /tmp to 700, and as root ``/proc`` too.)
+    """
+    mode = {"group-writable": 0o775, "world-writable": 0o1777}.get(where)
+    if mode is not None:
+        cache = tmp_path / "shared"
+        cache.mkdir()
+        os.chmod(cache, mode)
+    elif where == "a-file":
         cache = tmp_path / "cache-file"
         cache.write_text("not a folder")
     elif where == "not-creatable":
@@ -129,6 +139,19 @@ def test_unusable_cache_compiles_into_a_temporary_folder_and_says_so(tmp_path, w
     assert r.returncode == 0, r.stderr[-2000:]
     warned = [ln for ln in r.stderr.splitlines() if "SlowFallbackWarning" in ln]
     assert len(warned) == 1 and "cannot be used" in warned[0] and "temporary folder" in warned[0]
+    if mode is not None:
+        assert "others can write in it" in warned[0] and stat.S_IMODE(cache.stat().st_mode) == mode  # not changed
+        assert list(cache.iterdir()) == []  # nothing written there
+
+
+def test_an_existing_readable_cache_is_used_as_it_is(tmp_path):
+    """A folder of the user's that others may read but not write is used, and its mode is not changed."""
+    cache = tmp_path / "mine"
+    cache.mkdir()
+    os.chmod(cache, 0o755)
+    r = _python(SIMULATE, cache)
+    assert r.returncode == 0 and "SlowFallbackWarning" not in r.stderr, r.stderr[-2000:]
+    assert stat.S_IMODE(cache.stat().st_mode) == 0o755 and _libraries(cache)
 
 
 def test_no_compiler_says_what_it_costs(tmp_path):
