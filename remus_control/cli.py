@@ -11,6 +11,7 @@ Warnings are one line each, ``remus-control: warning: ...``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 import traceback
@@ -226,8 +227,10 @@ def error_line(exc: BaseException) -> str:
         what = "cannot use a file"
         where = exc.filename if exc.filename is not None else None
         why = exc.strerror or str(exc)
-    elif isinstance(exc, UnicodeError):
+    elif isinstance(exc, UnicodeDecodeError):
         what, where, why = "not UTF-8 text", None, str(exc)
+    elif isinstance(exc, UnicodeError):
+        what, where, why = "cannot encode text", None, str(exc)
     else:
         what, where, why = "error", None, str(exc)
     where = f" ({_one_line(where)})" if where else ""
@@ -242,6 +245,7 @@ def main(argv: list[str] | None = None) -> int:
     """
     previous = warnings.showwarning
     warnings.showwarning = _show_warning
+    shown = _printable(sys.stdout)
     try:
         args = build_parser().parse_args(argv)
         one_blas_thread()  # this process is the command's: no BLAS threads spinning beside its workers
@@ -264,6 +268,26 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BUG
     finally:
         warnings.showwarning = previous
+        shown()
+
+
+def _printable(stream):
+    """Let ``stream`` print what its encoding cannot show as backslash escapes, as Python's stderr does; returns the undo.
+
+    A design path or name with a letter an ASCII terminal cannot show stopped the command after its
+    work was done (``report`` wrote the report, then printing its folder failed: exit 2).
+    """
+    errors = getattr(stream, "errors", None)
+    try:
+        stream.reconfigure(errors="backslashreplace")
+    except (AttributeError, ValueError, OSError):  # not a text stream we may change
+        return lambda: None
+
+    def undo():
+        with contextlib.suppress(AttributeError, ValueError, OSError):
+            stream.reconfigure(errors=errors)
+
+    return undo
 
 
 if __name__ == "__main__":  # pragma: no cover

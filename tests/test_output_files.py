@@ -8,6 +8,8 @@ the user named was replaced the same way. Now a symlink is kept and its file rep
 
 import json
 import os
+import subprocess
+import sys
 import threading
 from pathlib import Path
 
@@ -70,3 +72,16 @@ def test_a_full_device_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "cannot write the file: No space left on device" in err[0]
     assert (tmp_path / "full.json").is_symlink()
+
+
+def test_a_terminal_that_cannot_show_a_name_gets_escapes_not_a_failure(tmp_path):
+    """An ASCII terminal and a folder named ``out_ä``: the run is written and said, with the letter escaped (exit 0).
+
+    The command printed its work's line last, and the encoding error made it exit 2 after the files were written.
+    """
+    env = {**os.environ, "PYTHONIOENCODING": "ascii"}
+    cmd = [sys.executable, "-m", "remus_control", "run", str(ROOT / "designs" / "heading_pid.toml"), "--out", "out_\u00e4"]
+    r = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, encoding="ascii", timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "wrote out_\\xe4/heading_pid/heading_pid.csv" in r.stdout
+    assert (tmp_path / "out_\u00e4" / "heading_pid" / "heading_pid.csv").is_file()
