@@ -3,7 +3,8 @@
 Exit codes: 0 done (every requirement met); 1 ran, and a requirement failed (or a
 design of a report batch could not be built; it is listed); 2 any expected failure
 (bad input, a file that cannot be read or written, no trim, a diverged run), as one
-line ``remus-control: <what> (<where>): <why>`` on stderr; 130 interrupted (Ctrl-C);
+line ``remus-control: <what> (<where>): <why>`` on stderr; 130 interrupted (Ctrl-C); 143 terminated (SIGTERM,
+its workers stopped as for Ctrl-C);
 3 an unexpected exception, which is a bug: the one case that prints a traceback.
 Warnings are one line each, ``remus-control: warning: ...``.
 """
@@ -13,7 +14,9 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import signal
 import sys
+import threading
 import traceback
 import warnings
 
@@ -22,7 +25,11 @@ from .commands_design import cmd_export, cmd_tune
 from .errors import RemusControlError, UsageError
 from .reproducibility import one_blas_thread
 
-EXIT_OK, EXIT_FAILED, EXIT_ERROR, EXIT_BUG, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_OK, EXIT_FAILED, EXIT_ERROR, EXIT_BUG, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 3, 130, 143
+
+
+class Terminated(KeyboardInterrupt):
+    """A SIGTERM (a batch scheduler's stop, ``kill``) during a command: stopped as Ctrl-C stops it, workers included."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -246,10 +253,14 @@ def main(argv: list[str] | None = None) -> int:
     previous = warnings.showwarning
     warnings.showwarning = _show_warning
     shown = _printable(sys.stdout)
+    restore = _terminate_cleanly()
     try:
         args = build_parser().parse_args(argv)
         one_blas_thread()  # this process is the command's: no BLAS threads spinning beside its workers
         return int(args.func(args) or 0)
+    except Terminated:
+        print("remus-control: terminated (SIGTERM)", file=sys.stderr)
+        return EXIT_TERMINATED
     except KeyboardInterrupt:
         print("remus-control: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -269,6 +280,21 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         warnings.showwarning = previous
         shown()
+        restore()
+
+
+def _terminate_cleanly():
+    """Make a SIGTERM raise :class:`Terminated` in this (main) thread, so a campaign's workers are stopped and the
+    command ends with one line; returns the undo. Before, the command died at once and its pool workers flew on,
+    orphaned, until their chunk was done, then each printed a traceback of a broken pipe."""
+    if not hasattr(signal, "SIGTERM") or threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def stop(signum, frame):
+        raise Terminated
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    return lambda: signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
 
 
 def _printable(stream):

@@ -151,8 +151,14 @@ def _tasks(path: str, digest: str, source, bounds, table: dict | None):
 
 
 def _ignore_sigint() -> None:
-    """Workers leave Ctrl-C to the parent, which stops them."""
+    """Workers leave Ctrl-C to the parent, which stops them; a SIGTERM (``Pool.terminate``) ends them at once.
+
+    (Forked from the command line, a worker would otherwise inherit its SIGTERM handler, which
+    stops a command cleanly: in a worker it would raise inside the run instead of ending it.)
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "SIGTERM"):
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _in_order(submit, tasks, window: int, cancel):
@@ -409,13 +415,19 @@ def process_pool(workers: int):
     if threading.current_thread() is not threading.main_thread():  # only the main thread sees signals
         return context.Pool(workers, initializer=_ignore_sigint)
     held: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
+    stops = [s for s in (signal.SIGINT, getattr(signal, "SIGTERM", None)) if s is not None]
+    previous = {s: signal.signal(s, lambda signum, frame: held.append(signum)) for s in stops}
     try:
         pool = context.Pool(workers, initializer=_ignore_sigint)
     finally:
-        signal.signal(signal.SIGINT, previous if previous is not None else signal.default_int_handler)
+        for s, handler in previous.items():
+            signal.signal(
+                s, handler if handler is not None else signal.default_int_handler if s == signal.SIGINT else signal.SIG_DFL
+            )
     if held:
         pool.terminate()
         pool.join()
-        raise KeyboardInterrupt
+        if held[0] == signal.SIGINT:
+            raise KeyboardInterrupt
+        signal.raise_signal(held[0])  # the SIGTERM held, now the pool is gone: its own handler (or its default) acts
     return pool

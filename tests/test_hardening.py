@@ -231,10 +231,15 @@ POOL_INTERRUPTED = """
 import os, signal, sys, time
 import multiprocessing.pool as mpp
 from remus_control.executors import process_pool
+stop = getattr(signal, sys.argv[2])
+def raise_interrupt(signum, frame):  # as the command line's SIGTERM handler does
+    raise KeyboardInterrupt
+if stop != signal.SIGINT:
+    signal.signal(stop, raise_interrupt)
 register = mpp.util.Finalize
 def finalize(obj, *args, **kwargs):  # Ctrl-C as the pool's threads have started, before its finaliser exists
     if isinstance(obj, mpp.Pool):
-        os.kill(os.getpid(), signal.SIGINT)
+        os.kill(os.getpid(), stop)
         time.sleep(0.05)
     return register(obj, *args, **kwargs)
 mpp.util.Finalize = finalize
@@ -247,7 +252,8 @@ except KeyboardInterrupt:
 
 
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads processes from /proc")
-def test_ctrl_c_while_the_pool_is_made_stops_it_and_orphans_no_worker(tmp_path):
+@pytest.mark.parametrize("stop", ["SIGINT", "SIGTERM"])
+def test_ctrl_c_while_the_pool_is_made_stops_it_and_orphans_no_worker(tmp_path, stop):
     """A Ctrl-C that lands inside ``Pool.__init__`` (its worker threads started, its finaliser not yet made): before,
     the interpreter's exit stopped the first workers and the pool's worker-handler thread forked replacements, orphaned
     with the caller's pipes (``verify --jobs 2`` never ended for its caller). Now the interrupt waits for the pool,
@@ -255,7 +261,7 @@ def test_ctrl_c_while_the_pool_is_made_stops_it_and_orphans_no_worker(tmp_path):
     marker = f"pool-interrupted-{os.getpid()}"
     out = tmp_path / "out.txt"
     with out.open("w") as f:  # a file, not a pipe: an orphan holding a pipe would hang this test instead of failing it
-        p = subprocess.Popen([sys.executable, "-c", POOL_INTERRUPTED, marker], stdout=f, stderr=subprocess.STDOUT)
+        p = subprocess.Popen([sys.executable, "-c", POOL_INTERRUPTED, marker, stop], stdout=f, stderr=subprocess.STDOUT)
         p.wait(timeout=60)
     time.sleep(1.0)  # time for a worker handler left running to fork its replacements
 
@@ -277,7 +283,16 @@ def test_ctrl_c_while_the_pool_is_made_stops_it_and_orphans_no_worker(tmp_path):
 
 
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads child processes from /proc")
-def test_ctrl_c_during_a_two_job_campaign_stops_at_once_and_leaves_no_worker(tmp_path):
+@pytest.mark.parametrize(
+    "stop, code, line",
+    [
+        ("SIGINT", 130, "remus-control: interrupted"),
+        # a batch scheduler's stop (Slurm, kill): the command died at once and its workers flew on, orphaned,
+        # until their chunk ended, then each printed a broken pipe's traceback
+        ("SIGTERM", 143, "remus-control: terminated (SIGTERM)"),
+    ],
+)
+def test_ctrl_c_during_a_two_job_campaign_stops_at_once_and_leaves_no_worker(tmp_path, stop, code, line):
     # an MPC design: each chunk in flight takes many seconds, so only terminating the pool stops it at once
     cmd = [sys.executable, "-m", "remus_control.cli", "verify", str(ROOT / "designs/heading_mpc.toml")]
     cmd += ["--monte-carlo", "20000", "--jobs", "2", "--quiet", "--json", str(tmp_path / "r.json")]
@@ -292,12 +307,12 @@ def test_ctrl_c_during_a_two_job_campaign_stops_at_once_and_leaves_no_worker(tmp
         assert len(workers) >= 2, "the pool did not start"
         time.sleep(1.5)  # the campaign is under way
         t0 = time.monotonic()
-        p.send_signal(signal.SIGINT)
+        p.send_signal(getattr(signal, stop))
         out, err = p.communicate(timeout=30)
         waited = time.monotonic() - t0
-        assert p.returncode == 130, err.decode()[-2000:]
+        assert p.returncode == code, err.decode()[-2000:]
         assert waited < 5.0, waited
-        assert err.decode().strip().splitlines() == ["remus-control: interrupted"]
+        assert err.decode().strip().splitlines() == [line]
         time.sleep(0.5)
         assert not [w for w in workers if _alive(w)], "a worker outlived the campaign"
         assert not (tmp_path / "r.json").exists()  # nothing half-written
