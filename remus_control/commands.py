@@ -17,6 +17,10 @@ import numpy as np
 from .errors import ArgumentError, ParameterError, UsageError
 from .formatting import format_value
 
+#: What ``verify`` keeps of a Monte Carlo run, its JSON included while it is written (bytes): 6.8 kB held and 4.1 kB
+#: of JSON a run (``depth_lqr``, 1000 runs, tracemalloc, 2026-12-25), with room for the text being assembled.
+KEPT_PER_RUN = 16_000
+
 __all__ = ["cmd_simulate", "cmd_trim", "cmd_linearize", "cmd_sweep", "cmd_run", "cmd_report", "cmd_verify"]
 
 
@@ -304,7 +308,7 @@ def _ranges(items) -> dict:
 
 def cmd_verify(args) -> int:
     from .designs import load_design
-    from .executors import available_cores
+    from .executors import available_cores, available_memory
     from .fileio import OutputFolder, atomic_write, output_file
     from .scenarios import MonteCarlo, check_set_name, coefficients_only, sample_scenario
     from .verification import SPEED_SETS, verify
@@ -337,6 +341,14 @@ def cmd_verify(args) -> int:
         scenarios = [sample_scenario(d, args.seed, args.replay)]
         label, replay = f"replay of monte carlo run {args.replay}, seed {args.seed}", args.replay
     elif args.monte_carlo:
+        need, have = args.monte_carlo * KEPT_PER_RUN, available_memory()
+        if have is not None and need > have:  # refused now, not after hours of flying
+            raise UsageError(
+                f"keeping every run's result would take about {need / 1e9:.3g} GB, more than the {have / 1e9:.3g} GB "
+                "this machine has available; fold the runs as they come with remus_control.executors.iter_campaign "
+                "(docs/scale.md)",
+                where="--monte-carlo",
+            )
         scenarios = MonteCarlo(args.monte_carlo, args.seed)  # verify() draws it from the changed box
     else:
         check_set_name(args.scenarios)  # the flag's own line, before any output is made

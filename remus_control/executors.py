@@ -36,6 +36,7 @@ __all__ = [
     "run_campaign",
     "iter_campaign",
     "process_pool",
+    "available_memory",
     "flown_autopilot",
     "available_cores",
     "fly_many_across",
@@ -82,6 +83,15 @@ def available_cores() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # no sched_getaffinity (macOS, Windows)
         return max(1, os.cpu_count() or 1)
+
+
+def available_memory() -> int | None:
+    """Bytes of memory the machine can give without swapping (Linux's ``MemAvailable``); None where it does not say."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            return next(int(line.split()[1]) * 1024 for line in fh if line.startswith("MemAvailable:"))
+    except (OSError, ValueError, IndexError, StopIteration):
+        return None
 
 
 def flown_autopilot(design, held: bool = False):

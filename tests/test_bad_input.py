@@ -651,3 +651,30 @@ def test_the_corpus_covers_each_class_of_the_issue():
     for word in ("name-", "duplicate", "over-users", "not-utf8", "cycle", "symlink", "too-long", "is-a-file", "json-",
                  "sweep-", "seed", "replay", "dask", "argparse-", "inf", "nan", "buoyancy", "tune-evaluations"):  # fmt: skip
         assert word in ids, word
+
+
+@pytest.mark.parametrize("available, refused", [(10**9, True), (10**12, False), (None, False)])
+def test_a_monte_carlo_too_big_to_keep_is_refused_before_it_flies(available, refused, capsys, monkeypatch):
+    """``verify --monte-carlo N`` keeps every run (about 11 kB each, its JSON included): a campaign whose results
+    exceed the machine's available memory is one line before any run, not an out-of-memory kill hours later.
+    Where the machine does not say (None), nothing is refused."""
+    import remus_control.executors as executors
+    import remus_control.verification as verification
+
+    monkeypatch.setattr(executors, "available_memory", lambda: available)
+
+    class Started(BaseException):  # not an Exception: main() does not map it to a line
+        pass
+
+    def flown(*a, **k):
+        raise Started
+
+    monkeypatch.setattr(verification, "verify", flown)
+    if refused:
+        assert main(["verify", str(ROOT / "designs/depth_lqr.toml"), "--monte-carlo", "100000"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "bad command line (--monte-carlo): keeping every run's result would take about 1.6 GB" in err[0]
+        assert "more than the 1 GB this machine has available" in err[0] and "iter_campaign" in err[0]
+    else:
+        with pytest.raises(Started):
+            main(["verify", str(ROOT / "designs/depth_lqr.toml"), "--monte-carlo", "100000"])
