@@ -160,7 +160,7 @@ def _tasks(path: str, digest: str, source, bounds, table: dict | None):
         yield (path, digest, source if isinstance(source, MonteCarlo) else list(source[a:b]), a, b, table)
 
 
-def _ignore_sigint() -> None:
+def _worker_signals() -> None:
     """Workers leave Ctrl-C to the parent, which stops them; a SIGTERM (``Pool.terminate``) ends them at once.
 
     (Forked from the command line, a worker would otherwise inherit its SIGTERM handler, which
@@ -423,12 +423,12 @@ def process_pool(workers: int):
     method = "fork" if "fork" in mp.get_all_start_methods() and os.name == "posix" else "spawn"
     context = mp.get_context(method)
     if threading.current_thread() is not threading.main_thread():  # only the main thread sees signals
-        return context.Pool(workers, initializer=_ignore_sigint)
+        return context.Pool(workers, initializer=_worker_signals)
     held: list[int] = []
     stops = [s for s in (signal.SIGINT, getattr(signal, "SIGTERM", None)) if s is not None]
     previous = {s: signal.signal(s, lambda signum, frame: held.append(signum)) for s in stops}
     try:
-        pool = context.Pool(workers, initializer=_ignore_sigint)
+        pool = context.Pool(workers, initializer=_worker_signals)
     finally:
         for s, handler in previous.items():
             signal.signal(
