@@ -111,3 +111,5 @@ def _read(path, error: type, kind: str, parse, parse_error: type, language: str)
         raise error(f"not a UTF-8 text file (byte {exc.start})", where=where) from None
     except parse_error as exc:
         raise error(f"not valid {language}: {exc}", where=where) from None
+    except RecursionError:  # tomllib and json parse nested values recursively
+        raise error(f"not a {kind} file: its {language} is nested too deeply to parse", where=where) from None

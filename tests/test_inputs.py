@@ -71,3 +71,20 @@ def test_at_most_the_limit_is_read(tmp_path):
         with open(tmp_path / "huge.toml", "wb") as fh:
             fh.truncate(MAX_INPUT_BYTES + 1)  # sparse: no disk used
         read_toml(tmp_path / "huge.toml", DesignError, "design")
+
+
+@pytest.mark.parametrize("kind", ["toml", "json"])
+def test_values_nested_too_deeply_are_bad_input_not_a_bug(tmp_path, kind):
+    """100,000 nested arrays parse by recursion: a RecursionError was reported as a bug in remus-control (exit 3)."""
+    deep = "[" * 100_000 + "]" * 100_000
+    if kind == "toml":
+        (tmp_path / "d.toml").write_text(f"x = {deep}\n")
+        args, words = ["run", "d.toml"], "bad design (d.toml): not a design file: its TOML is nested too deeply to parse"
+    else:
+        (tmp_path / "p.json").write_text(f'{{"a": {deep}}}')
+        args = ["verify", str(ROOT / "designs" / "depth_lqr.toml"), "--point", "p.json"]
+        words = "(p.json): not a worst-case JSON file: its JSON is nested too deeply to parse"
+    proc = _cli(args, tmp_path)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], proc.stderr[-2000:]
