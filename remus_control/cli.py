@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import re
 import signal
 import sys
 import threading
@@ -216,8 +217,15 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: Characters a terminal acts on rather than shows (C0 and C1 controls: ESC starts a colour, a title, a cursor move)
+#: and the bidirectional overrides that reorder what follows: escaped in every line the command prints of its own.
+_UNSHOWN = re.compile("[\x00-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069]")
+
+
 def _one_line(text) -> str:
-    return " ".join(str(text).split())
+    """``text`` on one line, with what a terminal would act on (a design file's ``vehicle = "\\u001b[2J"``) escaped."""
+    line = " ".join(str(text).split())
+    return _UNSHOWN.sub(lambda m: m.group().encode("unicode_escape").decode("ascii"), line)
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:

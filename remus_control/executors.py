@@ -17,6 +17,7 @@ import math
 import os
 import signal
 import threading
+import time
 from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import Executor
@@ -160,15 +161,18 @@ def _tasks(path: str, digest: str, source, bounds, table: dict | None):
         yield (path, digest, source if isinstance(source, MonteCarlo) else list(source[a:b]), a, b, table)
 
 
-def _worker_signals() -> None:
-    """Workers leave Ctrl-C to the parent, which stops them; a SIGTERM (``Pool.terminate``) ends them at once.
+#: The signals that stop a command: Ctrl-C, and SIGTERM where there is one.
+_STOPS = frozenset(s for s in (signal.SIGINT, getattr(signal, "SIGTERM", None)) if s is not None)
 
-    (Forked from the command line, a worker would otherwise inherit its SIGTERM handler, which
-    stops a command cleanly: in a worker it would raise inside the run instead of ending it.)
-    """
+
+def _worker_signals() -> None:
+    """Workers leave Ctrl-C to the parent, which stops them; the SIGTERM of ``Pool.terminate`` ends them at once (not
+    the command line's handler, inherited: the stops were blocked while they were forked, :func:`process_pool`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if hasattr(signal, "SIGTERM"):
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOPS)
 
 
 def _in_order(submit, tasks, window: int, cancel):
@@ -411,7 +415,7 @@ def process_pool(workers: int):
     inherit the environment's), so a batch computes the same bytes with any number of them:
     the command line runs one thread (:func:`~remus_control.reproducibility.one_blas_thread`).
 
-    A Ctrl-C while the pool is being made is held until it is whole, then stops it and is
+    A Ctrl-C (or SIGTERM) while the pool is being made is held until it is whole, then stops it and is
     raised. Raised inside ``Pool.__init__``, it left a pool without its finaliser, whose
     worker-handler thread, as the interpreter exit stopped the first workers, forked
     replacements that were orphaned holding the caller's pipes: ``verify --jobs 2`` then
@@ -422,22 +426,22 @@ def process_pool(workers: int):
 
     method = "fork" if "fork" in mp.get_all_start_methods() and os.name == "posix" else "spawn"
     context = mp.get_context(method)
-    if threading.current_thread() is not threading.main_thread():  # only the main thread sees signals
-        return context.Pool(workers, initializer=_worker_signals)
-    held: list[int] = []
-    stops = [s for s in (signal.SIGINT, getattr(signal, "SIGTERM", None)) if s is not None]
-    previous = {s: signal.signal(s, lambda signum, frame: held.append(signum)) for s in stops}
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+        return context.Pool(workers, initializer=_worker_signals)  # only the main thread sees signals; Windows: no masks
+    # Ctrl-C and SIGTERM are blocked while the pool is made (its workers and threads inherit the mask; a worker
+    # unblocks them once it has set its own handlers), then delivered: a worker forked with the caller's handler
+    # for a SIGTERM that ``Pool.terminate`` sends at once would otherwise catch it and never end
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, _STOPS)
     try:
         pool = context.Pool(workers, initializer=_worker_signals)
-    finally:
-        for s, handler in previous.items():
-            signal.signal(
-                s, handler if handler is not None else signal.default_int_handler if s == signal.SIGINT else signal.SIG_DFL
-            )
-    if held:
+    except BaseException:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+        raise
+    try:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)  # a stop that came meanwhile is delivered now,
+        time.sleep(0)  # and its handler runs here: KeyboardInterrupt, or the command line's Terminated
+    except BaseException:
         pool.terminate()
         pool.join()
-        if held[0] == signal.SIGINT:
-            raise KeyboardInterrupt
-        signal.raise_signal(held[0])  # the SIGTERM held, now the pool is gone: its own handler (or its default) acts
+        raise
     return pool

@@ -678,3 +678,22 @@ def test_a_monte_carlo_too_big_to_keep_is_refused_before_it_flies(available, ref
     else:
         with pytest.raises(Started):
             main(["verify", str(ROOT / "designs/depth_lqr.toml"), "--monte-carlo", "100000"])
+
+
+@pytest.mark.parametrize(
+    "value, shown",
+    [
+        ("\\u001b[2J\\u001b]0;owned\\u0007/x.toml", r"\x1b[2J\x1b]0;owned\x07/x.toml"),  # clear screen, set the title
+        ("safe\\u202egnp.toml", r"safe\u202egnp.toml"),  # a right-to-left override: 'safe' then the rest reversed
+    ],
+)
+def test_a_design_files_text_cannot_drive_the_terminal(value, shown, tmp_path, capsys, monkeypatch):
+    """A path in a design file reaches the error line as it is: its escape sequences are printed escaped, not acted on."""
+    text = HEADING_PID.replace('vehicle = "prestero2001"', f'vehicle = "{value}"')
+    assert text != HEADING_PID
+    (tmp_path / "d.toml").write_text(text)
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "d.toml"]) == 2
+    err = capsys.readouterr().err
+    assert f"key 'vehicle': {shown}: no such vehicle file" in err, err
+    assert not re.search("[\x00-\x09\x0b-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069]", err), repr(err)
