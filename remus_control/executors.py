@@ -275,14 +275,17 @@ def iter_campaign(
 
             prepare(_design_of(path, digest, table)[1], lanes=True)  # forked workers inherit the compiled loops
             pool = process_pool(workers)
+            flown = False
             try:
                 submit = lambda task: pool.apply_async(_run_chunk, task)  # noqa: E731
                 for res in _in_order(submit, tasks, window, lambda _: pool.terminate()):
                     bar.update(len(res))
                     yield from res
-                pool.close()
+                pool.close()  # every result is in: the workers end on the pool's sentinels, none is killed
+                flown = True
             finally:
-                pool.terminate()
+                if not flown:  # stopped early (Ctrl-C, an error, the caller): kill them now
+                    pool.terminate()
                 pool.join()
         else:
             for task in tasks:
