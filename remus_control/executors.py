@@ -333,26 +333,24 @@ def forked_map(func: Callable[[int], object], n: int, jobs: int = 1):
     if jobs <= 1 or n <= 1 or not can_fork():
         yield functools.cache(lambda: [func(k) for k in range(n)])
         return
-    with _inheriting_pool(func, min(jobs, n)) as (token, pool):
+    with _inheriting_pool(func, min(jobs, n)) as (token, pool, done):
         running = pool.imap(_call_inherited, [(token, k) for k in range(n)])  # dispatched at once
-        yield functools.cache(lambda: list(running))  # a worker's error raises here
+        yield functools.cache(lambda: done.append(list(running)) or done[0])  # a worker's error raises here
 
 
 @contextmanager
 def _inheriting_pool(func: Callable[[int], object], workers: int):
-    """A pool of ``workers`` forked once ``func`` is registered: yields its token and the pool; stops the pool after.
-
-    Left normally the pool is closed, then (as on an error or Ctrl-C) terminated and joined.
-    """
+    """A pool of ``workers`` forked once ``func`` is registered: yields its token, the pool and a list the caller fills
+    once every result is in; then the pool is closed and joined (no worker killed mid-write), else terminated."""
     token = max(_INHERITED, default=0) + 1
     _INHERITED[token] = func
+    done: list = []
     try:
         pool = process_pool(workers)
         try:
-            yield token, pool
-            pool.close()
+            yield token, pool, done
         finally:
-            pool.terminate()
+            pool.close() if done else pool.terminate()
             pool.join()
     finally:
         del _INHERITED[token]
