@@ -208,6 +208,7 @@ def worst_case(
         from .closedloop import prepare
 
         prepare(ap)  # forked workers inherit the compiled loop (each flies one candidate at a time: no lanes)
+    res = None
     try:
         res = differential_evolution(
             _objective,
@@ -222,8 +223,8 @@ def worst_case(
             workers=workers,
         )
     finally:
-        if pool is not None:
-            pool.terminate()
+        if pool is not None:  # searched to its end, every map's results in: no worker is killed mid-write
+            pool.close() if res is not None else pool.terminate()
             pool.join()
     point = _point(box, res.x)
     run = fly(d, ap, scenario_at(d, point, "worst case", noise_seed=noise_seed))
