@@ -37,6 +37,7 @@ __all__ = [
     "run_campaign",
     "iter_campaign",
     "process_pool",
+    "stop_pool",
     "available_memory",
     "flown_autopilot",
     "available_cores",
@@ -281,12 +282,9 @@ def iter_campaign(
                 for res in _in_order(submit, tasks, window, lambda _: pool.terminate()):
                     bar.update(len(res))
                     yield from res
-                pool.close()  # every result is in: the workers end on the pool's sentinels, none is killed
                 flown = True
             finally:
-                if not flown:  # stopped early (Ctrl-C, an error, the caller): kill them now
-                    pool.terminate()
-                pool.join()
+                stop_pool(pool, flown)
         else:
             for task in tasks:
                 res = _run_chunk(*task)
@@ -350,8 +348,7 @@ def _inheriting_pool(func: Callable[[int], object], workers: int):
         try:
             yield token, pool, done
         finally:
-            pool.close() if done else pool.terminate()
-            pool.join()
+            stop_pool(pool, bool(done))
     finally:
         del _INHERITED[token]
 
@@ -409,6 +406,13 @@ def fly_many_across(design, autopilot, scenarios, jobs: int = 1) -> list[dict]:
         return results()[0]
 
 
+def stop_pool(pool, finished: bool) -> None:
+    """End a pool: closed and joined when every result is in, else (stopped early) terminated: ``Pool.terminate`` can
+    wait for ever on a result-queue lock a killed worker held (CPython; the README's known limitation)."""
+    pool.close() if finished else pool.terminate()
+    pool.join()
+
+
 def process_pool(workers: int):
     """A process pool of ``workers`` (forked where possible: the workers inherit compiled loops), Ctrl-C left to the parent.
 
@@ -429,9 +433,7 @@ def process_pool(workers: int):
     context = mp.get_context(method)
     if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
         return context.Pool(workers, initializer=_worker_signals)  # only the main thread sees signals; Windows: no masks
-    # Ctrl-C and SIGTERM are blocked while the pool is made (its workers and threads inherit the mask; a worker
-    # unblocks them once it has set its own handlers), then delivered: a worker forked with the caller's handler
-    # for a SIGTERM that ``Pool.terminate`` sends at once would otherwise catch it and never end
+    # the stops are blocked while it is made (its workers inherit the mask and unblock it once their handlers are set)
     before = signal.pthread_sigmask(signal.SIG_BLOCK, _STOPS)
     try:
         pool = context.Pool(workers, initializer=_worker_signals)

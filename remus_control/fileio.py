@@ -111,7 +111,7 @@ def atomic_write(path: Path, writer: Callable, mode: str = "w") -> Path:
             with open(path, mode, newline=newline) as fh:
                 writer(fh)
             return path
-        target = Path(os.path.realpath(path)) if path.is_symlink() else path
+        target = _landing(path)
         target.parent.mkdir(parents=True, exist_ok=True)
         if target.is_dir():
             raise OutputError("is a folder; give a file name", where=str(path))
@@ -146,7 +146,7 @@ def output_file(path, flag: str) -> Path:
             if not os.access(p, os.W_OK):
                 raise OutputError("cannot be written (permission denied)", where=f"{flag} {p}")
             return p
-        parent = (Path(os.path.realpath(p)) if p.is_symlink() else p).parent  # a link is kept: its file is written
+        parent = _landing(p).parent
         parent.mkdir(parents=True, exist_ok=True)
         if not parent.is_dir():
             raise OutputError("its parent is not a folder", where=f"{flag} {p}")
@@ -156,6 +156,11 @@ def output_file(path, flag: str) -> Path:
     except OSError as exc:
         raise _os_error(exc, "write there", f"{flag} {p}") from None
     return p
+
+
+def _landing(path: Path) -> Path:
+    """Where writing ``path`` lands: the file a symbolic link points to (the link is kept), else ``path``."""
+    return Path(os.path.realpath(path)) if path.is_symlink() else path
 
 
 def _special(path: Path) -> bool:
