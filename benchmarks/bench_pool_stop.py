@@ -1,49 +1,79 @@
 """How many worker pools end before one hangs, stopped at once on an error or left normally (figures, not a test).
 
-Run: python benchmarks/bench_pool_stop.py [--pools 400] [--rounds 3] [--timeout 40]
+Run: python benchmarks/bench_pool_stop.py [--pools 400] [--rounds 3] [--timeout 40] [--before REV]
 
-The README's known limitation: CPython's ``Pool.terminate``, killing a worker while it writes a
-result, can leave the result queue's lock held and wait for ever. Each round runs, in a child
-process (killed at ``--timeout`` s), ``--pools`` two-worker ``forked_map`` pools one after
-another, either each stopped on an error at once (terminated) or each left with every result in
-(closed and joined, :func:`~remus_control.executors.stop_pool`), and prints how many ended
-before the child was killed.
+Each round runs, in a child process (killed at ``--timeout`` s), ``--pools`` two-worker
+``forked_map`` pools one after another, and prints how many ended before the child was killed:
+
+- ``error``: each pool stopped at once on a worker's error (its workers terminated);
+- ``large``: the same, while the other worker writes a 4 MB result (a pipe holds 64 kB: the
+  stop lands in the middle of the write);
+- ``normal``: each pool left with every result in (its workers leave as told).
+
+``--before REV`` runs the same rounds on a git worktree of REV first (the tree of an older pool,
+``multiprocessing.Pool``, whose ``terminate`` could wait for ever on a result-queue lock that a
+worker killed mid-write held). Lines the children wrote to stderr (a traceback) are counted too.
 """
 
 import argparse
+import os
 import subprocess
 import sys
 
-from _timing import ROOT
+from _timing import ROOT, worktree
 
 LOOP = """
-import sys
+import sys, time
 import remus_control.executors as ex
+kind = sys.argv[1]
 def fails(k):
-    raise ValueError("a worker's error")
-stopped = sys.argv[1] == "error"
+    if k == 0 or kind == "error":
+        raise ValueError("a worker's error")
+    if kind == "large":
+        time.sleep(0.001)
+        return bytes(4 << 20)
+    return k * k
 for i in range(int(sys.argv[2])):
     try:
-        with ex.forked_map(fails if stopped else (lambda k: k * k), 4, jobs=2) as results:
+        with ex.forked_map(fails if kind != "normal" else (lambda k: k * k), 4, jobs=2) as results:
             results()
     except ValueError:
         pass
     print(i + 1, flush=True)
 """
 
+KINDS = {
+    "error": "stopped on an error at once",
+    "large": "stopped on an error while a 4 MB result is written",
+    "normal": "left with every result in",
+}
 
-def pools_ended(kind: str, pools: int, timeout: float) -> tuple[int, bool]:
-    """``(pools that ended, whether the child hung)`` for one round of ``kind`` ("error" or "normal")."""
+
+def pools_ended(kind: str, pools: int, timeout: float, src) -> tuple[int, bool, int]:
+    """``(pools that ended, whether the child hung, lines it wrote to stderr)`` for one round of ``kind``."""
+    env = dict(os.environ, PYTHONPATH=str(src))
     try:
-        out = subprocess.run(
-            [sys.executable, "-c", LOOP, kind, str(pools)], cwd=ROOT, capture_output=True, text=True, timeout=timeout
-        ).stdout
-        hung = False
+        done = subprocess.run(
+            [sys.executable, "-c", LOOP, kind, str(pools)], cwd=src, env=env, capture_output=True, text=True, timeout=timeout
+        )
+        out, err, hung = done.stdout, done.stderr, False
     except subprocess.TimeoutExpired as exc:  # run() kills the child
-        out = exc.stdout.decode() if isinstance(exc.stdout, bytes) else exc.stdout or ""
-        hung = True
+        text = lambda b: b.decode() if isinstance(b, bytes) else b or ""  # noqa: E731
+        out, err, hung = text(exc.stdout), text(exc.stderr), True
     lines = out.split()
-    return (int(lines[-1]) if lines else 0), hung
+    return (int(lines[-1]) if lines else 0), hung, len(err.splitlines())
+
+
+def rounds_of(label: str, src, args) -> None:
+    for kind, how in KINDS.items():
+        rounds = [pools_ended(kind, args.pools, args.timeout, src) for _ in range(args.rounds)]
+        said = ", ".join(f"{n} (hung)" if hung else f"{n}" for n, hung, _ in rounds)
+        err = sum(e for _, _, e in rounds)
+        print(
+            f"{label}: pools {how}: {said} of {args.pools} ended ({args.rounds} rounds of at most {args.timeout:g} s)"
+            + (f", {err} lines on stderr" if err else ""),
+            flush=True,
+        )
 
 
 def main():
@@ -51,11 +81,12 @@ def main():
     ap.add_argument("--pools", type=int, default=400)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--timeout", type=float, default=40.0)
+    ap.add_argument("--before", metavar="REV", help="also run the rounds on a worktree of this revision, first")
     args = ap.parse_args()
-    for kind, how in (("error", "stopped on an error at once (terminated)"), ("normal", "left with every result in")):
-        rounds = [pools_ended(kind, args.pools, args.timeout) for _ in range(args.rounds)]
-        said = ", ".join(f"{n} (hung)" if hung else f"{n}" for n, hung in rounds)
-        print(f"pools {how}: {said} of {args.pools} ended, {args.rounds} rounds of at most {args.timeout:g} s")
+    if args.before:
+        with worktree(args.before) as tree:
+            rounds_of(args.before, tree, args)
+    rounds_of("now", ROOT, args)
 
 
 if __name__ == "__main__":

@@ -4,8 +4,8 @@ Results come back in scenario order and are identical bit for bit whatever the
 executor or the number of workers (each run draws from its own seeded generator).
 A Monte Carlo campaign is drawn inside the workers (a chunk is a seed and a range of
 run indices), at most a few chunks are in flight, and Ctrl-C stops the workers at
-once: the process pool is terminated (workers ignore SIGINT, the parent decides),
-dask and user-given executors have their pending work cancelled.
+once: the process pool's workers are terminated (they ignore SIGINT, the parent decides:
+:mod:`~remus_control.pools`), dask and user-given executors have their pending work cancelled.
 """
 
 from __future__ import annotations
@@ -15,9 +15,7 @@ import hashlib
 import json
 import math
 import os
-import signal
 import threading
-import time
 from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import Executor
@@ -31,13 +29,13 @@ from .designs import Design, as_design, design_from_table, load_design
 from .errors import ArgumentError, DesignError, UsageError
 from .lanes import lane_width
 from .memo import DigestMemo
+from .pools import can_fork, process_pool
 from .scenarios import MonteCarlo
 
 __all__ = [
     "run_campaign",
     "iter_campaign",
     "process_pool",
-    "stop_pool",
     "available_memory",
     "flown_autopilot",
     "available_cores",
@@ -162,42 +160,23 @@ def _tasks(path: str, digest: str, source, bounds, table: dict | None):
         yield (path, digest, source if isinstance(source, MonteCarlo) else list(source[a:b]), a, b, table)
 
 
-#: The signals that stop a command: Ctrl-C, and SIGTERM where there is one.
-_STOPS = frozenset(s for s in (signal.SIGINT, getattr(signal, "SIGTERM", None)) if s is not None)
-
-
-def _worker_signals() -> None:
-    """Workers leave Ctrl-C to the parent, which stops them; the SIGTERM of ``Pool.terminate`` ends them at once (not
-    the command line's handler, inherited: the stops were blocked while they were forked, :func:`process_pool`)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if hasattr(signal, "SIGTERM"):
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOPS)
-
-
 def _in_order(submit, tasks, window: int, cancel):
     """Submit tasks keeping at most ``window`` in flight; yield their results in task order.
 
-    ``submit(task)`` returns a future (``.result()``) or a multiprocessing
-    ``AsyncResult`` (``.get()``); on any exception, Ctrl-C included, ``cancel(pending)``
-    stops the rest before the exception goes on.
+    ``submit(task)`` returns a future (``.result()``: concurrent.futures' or dask's); on any
+    exception, Ctrl-C included, ``cancel(pending)`` stops the rest before the exception goes on.
     """
     pending: deque = deque()
     try:
         for task in tasks:
             pending.append(submit(task))
             if len(pending) >= window:
-                yield _result(pending.popleft())
+                yield pending.popleft().result()
         while pending:
-            yield _result(pending.popleft())
+            yield pending.popleft().result()
     except BaseException:
         cancel(list(pending))
         raise
-
-
-def _result(handle):
-    return handle.result() if hasattr(handle, "result") else handle.get()
 
 
 def iter_campaign(
@@ -278,13 +257,13 @@ def iter_campaign(
             pool = process_pool(workers)
             flown = False
             try:
-                submit = lambda task: pool.apply_async(_run_chunk, task)  # noqa: E731
-                for res in _in_order(submit, tasks, window, lambda _: pool.terminate()):
+                submit = lambda task: pool.submit(_run_chunk, *task)  # noqa: E731
+                for res in _in_order(submit, tasks, window, lambda _: pool.stop(False)):
                     bar.update(len(res))
                     yield from res
                 flown = True
             finally:
-                stop_pool(pool, flown)
+                pool.stop(flown)
         else:
             for task in tasks:
                 res = _run_chunk(*task)
@@ -306,13 +285,6 @@ _INHERITED: dict[int, Callable[[int], object]] = {}
 def _call_inherited(task: tuple[int, int]):
     token, k = task
     return _INHERITED[token](k)
-
-
-def can_fork() -> bool:
-    """True where this process may fork workers: ``fork`` exists and this is not a pool's (daemonic) worker."""
-    import multiprocessing as mp
-
-    return "fork" in mp.get_all_start_methods() and not mp.current_process().daemon
 
 
 @contextmanager
@@ -339,7 +311,8 @@ def forked_map(func: Callable[[int], object], n: int, jobs: int = 1):
 @contextmanager
 def _inheriting_pool(func: Callable[[int], object], workers: int):
     """A pool of ``workers`` forked once ``func`` is registered: yields its token, the pool and a list the caller fills
-    once every result is in; then the pool is closed and joined (no worker killed mid-write), else terminated."""
+    once every result is in; then the pool's workers leave as told, else they are terminated
+    (:meth:`~remus_control.pools.WorkerPool.stop`)."""
     token = max(_INHERITED, default=0) + 1
     _INHERITED[token] = func
     done: list = []
@@ -348,7 +321,7 @@ def _inheriting_pool(func: Callable[[int], object], workers: int):
         try:
             yield token, pool, done
         finally:
-            stop_pool(pool, bool(done))
+            pool.stop(bool(done))
     finally:
         del _INHERITED[token]
 
@@ -404,47 +377,3 @@ def fly_many_across(design, autopilot, scenarios, jobs: int = 1) -> list[dict]:
     """
     with flights_across(design, autopilot, scenarios, jobs) as results:
         return results()[0]
-
-
-def stop_pool(pool, finished: bool) -> None:
-    """End a pool: closed and joined when every result is in, else (stopped early) terminated: ``Pool.terminate`` can
-    wait for ever on a result-queue lock a killed worker held (CPython; the README's known limitation)."""
-    pool.close() if finished else pool.terminate()
-    pool.join()
-
-
-def process_pool(workers: int):
-    """A process pool of ``workers`` (forked where possible: the workers inherit compiled loops), Ctrl-C left to the parent.
-
-    The workers run the caller's BLAS thread count (forked, they inherit it; spawned, they
-    inherit the environment's), so a batch computes the same bytes with any number of them:
-    the command line runs one thread (:func:`~remus_control.reproducibility.one_blas_thread`).
-
-    A Ctrl-C (or SIGTERM) while the pool is being made is held until it is whole, then stops it and is
-    raised. Raised inside ``Pool.__init__``, it left a pool without its finaliser, whose
-    worker-handler thread, as the interpreter exit stopped the first workers, forked
-    replacements that were orphaned holding the caller's pipes: ``verify --jobs 2`` then
-    never ended for whoever ran it (a Ctrl-C sent as the workers started: a hang in 5 of 6 batches of
-    4-25 such runs; none in 30 since).
-    """
-    import multiprocessing as mp
-
-    method = "fork" if "fork" in mp.get_all_start_methods() and os.name == "posix" else "spawn"
-    context = mp.get_context(method)
-    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
-        return context.Pool(workers, initializer=_worker_signals)  # only the main thread sees signals; Windows: no masks
-    # the stops are blocked while it is made (its workers inherit the mask and unblock it once their handlers are set)
-    before = signal.pthread_sigmask(signal.SIG_BLOCK, _STOPS)
-    try:
-        pool = context.Pool(workers, initializer=_worker_signals)
-    except BaseException:
-        signal.pthread_sigmask(signal.SIG_SETMASK, before)
-        raise
-    try:
-        signal.pthread_sigmask(signal.SIG_SETMASK, before)  # a stop that came meanwhile is delivered now,
-        time.sleep(0)  # and its handler runs here: KeyboardInterrupt, or the command line's Terminated
-    except BaseException:
-        pool.terminate()
-        pool.join()
-        raise
-    return pool

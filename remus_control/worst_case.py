@@ -224,9 +224,7 @@ def worst_case(
         )
     finally:
         if pool is not None:
-            from .executors import stop_pool
-
-            stop_pool(pool, res is not None)  # searched to its end: every map's results are in
+            pool.stop(res is not None)  # searched to its end: every map's results are in
     point = _point(box, res.x)
     run = fly(d, ap, scenario_at(d, point, "worst case", noise_seed=noise_seed))
     margin = slack(run) if run["status"] != "INFEASIBLE" else math.inf

@@ -229,20 +229,19 @@ def _alive(pid: int) -> bool:
 
 POOL_INTERRUPTED = """
 import os, signal, sys, time
-import multiprocessing.pool as mpp
+import multiprocessing.process as mpp
 from remus_control.executors import process_pool
 stop = getattr(signal, sys.argv[2])
 def raise_interrupt(signum, frame):  # as the command line's SIGTERM handler does
     raise KeyboardInterrupt
 if stop != signal.SIGINT:
     signal.signal(stop, raise_interrupt)
-register = mpp.util.Finalize
-def finalize(obj, *args, **kwargs):  # Ctrl-C as the pool's threads have started, before its finaliser exists
-    if isinstance(obj, mpp.Pool):
-        os.kill(os.getpid(), stop)
-        time.sleep(0.05)
-    return register(obj, *args, **kwargs)
-mpp.util.Finalize = finalize
+start = mpp.BaseProcess.start
+def started(self):  # Ctrl-C as the first worker has been forked, before the second
+    start(self)
+    os.kill(os.getpid(), stop)
+    time.sleep(0.05)
+mpp.BaseProcess.start = started
 try:
     process_pool(2)
     print("not interrupted")
@@ -254,15 +253,22 @@ except KeyboardInterrupt:
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads processes from /proc")
 @pytest.mark.parametrize("stop", ["SIGINT", "SIGTERM"])
 def test_ctrl_c_while_the_pool_is_made_stops_it_and_orphans_no_worker(tmp_path, stop):
-    """A Ctrl-C that lands inside ``Pool.__init__`` (its worker threads started, its finaliser not yet made): before,
-    the interpreter's exit stopped the first workers and the pool's worker-handler thread forked replacements, orphaned
-    with the caller's pipes (``verify --jobs 2`` never ended for its caller). Now the interrupt waits for the pool,
-    stops it and is raised, and no process of it is left."""
+    """A Ctrl-C that lands while the pool's workers are forked (the first started, the second not): it waits for the
+    pool, stops it and is raised, and no process of it is left. Raised between the forks, it would leave the first
+    worker waiting for work and the interpreter's exit waiting for it; with ``multiprocessing.Pool``, used before,
+    raised inside ``Pool.__init__``, its worker-handler thread forked replacements, orphaned with the caller's pipes
+    (``verify --jobs 2`` never ended for its caller)."""
     marker = f"pool-interrupted-{os.getpid()}"
     out = tmp_path / "out.txt"
     with out.open("w") as f:  # a file, not a pipe: an orphan holding a pipe would hang this test instead of failing it
         p = subprocess.Popen([sys.executable, "-c", POOL_INTERRUPTED, marker, stop], stdout=f, stderr=subprocess.STDOUT)
-        p.wait(timeout=60)
+        try:
+            p.wait(timeout=60)
+            hung = False
+        except subprocess.TimeoutExpired:  # its exit waited for a worker left behind
+            p.kill()
+            p.wait()
+            hung = True
     time.sleep(1.0)  # time for a worker handler left running to fork its replacements
 
     def ours() -> list[int]:
@@ -280,6 +286,7 @@ def test_ctrl_c_while_the_pool_is_made_stops_it_and_orphans_no_worker(tmp_path, 
         os.kill(pid, signal.SIGKILL)
     assert out.read_text().strip().endswith("interrupted") and "not interrupted" not in out.read_text(), out.read_text()
     assert not left, f"{len(left)} orphaned pool worker(s) left"
+    assert not hung and p.returncode == 0, p.returncode
 
 
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads child processes from /proc")

@@ -80,7 +80,8 @@ def test_pool_workers_run_their_callers_blas_thread_count():
         "    if limit:\n"
         "        one_blas_thread()\n"
         "    with process_pool(2) as pool:\n"
-        "        print(count(threadpoolctl.threadpool_info()), count(pool.apply(threadpoolctl.threadpool_info, ())), sep='|')\n"
+        "        theirs = pool.submit(threadpoolctl.threadpool_info).result()\n"
+        "        print(count(threadpoolctl.threadpool_info()), count(theirs), sep='|')\n"
     )
     (caller, worker), (caller_limited, worker_limited) = (
         line.split("|") for line in _python(code, NO_THREAD_CHOICE).splitlines()

@@ -332,7 +332,7 @@ def build_all(
             done[f] = res
     except BaseException as exc:
         if pool is not None:
-            pool.terminate()  # Ctrl-C or a bug: stop every worker now
+            pool.stop(False)  # Ctrl-C or a bug: stop every worker now
         why = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
         for f in files:
             done.setdefault(f, ReportResult(f.stem, None, error=f"not rebuilt: the batch stopped ({why})"))
@@ -340,8 +340,7 @@ def build_all(
         raise
     finally:
         if pool is not None:
-            pool.close()
-            pool.join()
+            pool.stop(True)  # every report is in (or the workers were stopped above)
     results = [done[f] for f in files]
     _write_index(target, results, checks)
     return results
