@@ -23,6 +23,7 @@ __all__ = [
     "ExportError",
     "TrimError",
     "SolverError",
+    "WorkerError",
     "RemusControlWarning",
     "NotEquilibriumWarning",
     "SlowFallbackWarning",
@@ -139,6 +140,22 @@ class SolverError(RemusControlError, RuntimeError):
     """An optimisation solver (e.g. the MPC's QP) failed or was infeasible."""
 
     what = "solver failed"
+
+
+class WorkerError(RemusControlError, RuntimeError):
+    """A worker process ended while it had work (killed, or a crash): the pool was stopped, and what needed it failed.
+
+    Attributes
+    ----------
+    exitcode : int or None
+        The worker's exit status (``-N``: ended by signal ``N``), where known.
+    """
+
+    what = "a worker process was lost"
+
+    def __init__(self, message: str, exitcode: int | None = None, *, where: str | None = None):
+        super().__init__(message, where=where)
+        self.exitcode = exitcode
 
 
 class RemusControlWarning(UserWarning):

@@ -18,6 +18,8 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 
+from .errors import WorkerError
+
 __all__ = ["WorkerPool", "process_pool", "can_fork"]
 
 #: The signals that stop a command: Ctrl-C, and SIGTERM where there is one.
@@ -106,20 +108,40 @@ class WorkerPool:
     def __exit__(self, kind, value, traceback) -> None:
         self.stop(kind is None)  # left on an exception (Ctrl-C included): terminated
 
-    def submit(self, func: Callable, *args):
-        """``func(*args)`` on the next free worker: a :class:`concurrent.futures.Future`."""
-        return self.executor.submit(func, *args)
+    def submit(self, func: Callable, *args) -> Job:
+        """``func(*args)`` on the next free worker: its :class:`Job`."""
+        return Job(self.executor.submit(func, *args), self)
 
     def imap(self, func: Callable, items: Iterable) -> Iterator:
         """``func(item)`` for every item, all submitted now; their results in order (a call's error raises there)."""
-        futures = [self.executor.submit(func, item) for item in items]
-        return (f.result() for f in futures)
+        jobs = [self.submit(func, item) for item in items]
+        return (job.result() for job in jobs)
 
     def map(self, func: Callable, items: Iterable) -> list:
         """The results of ``func(item)`` for every item, in order, in about four batches a worker (as ``Pool.map``)."""
+        from concurrent.futures.process import BrokenProcessPool
+
         items = list(items)
         size = max(1, math.ceil(len(items) / (4 * self.workers)))
-        return list(self.executor.map(func, items, chunksize=size))
+        try:
+            return list(self.executor.map(func, items, chunksize=size))
+        except BrokenProcessPool as exc:
+            raise self.lost() from exc
+
+    def lost(self) -> WorkerError:
+        """The error of a worker that ended while it had work (the pool is stopped first, so every exit status is known)."""
+        self.stop(False)
+        codes = [p.exitcode for p in self.processes]
+        code = next((c for c in codes if c not in (None, 0, -signal.SIGTERM)), next((c for c in codes if c), None))
+        if code is not None and code < 0:
+            name = signal.Signals(-code).name
+            why = {
+                "SIGKILL": f"killed by {name} (the system's out-of-memory killer sends it, as does kill -9)",
+                "SIGTERM": f"ended by {name} (a kill sent to the worker itself)",
+            }.get(name, f"crashed with {name}: a bug in compiled code; please report it with the command line")
+        else:
+            why = f"exited with status {code}" if code is not None else "ended abruptly"
+        return WorkerError(f"{why}; its pool was stopped and nothing more was computed", code)
 
     def stop(self, finished: bool) -> None:
         """End the pool: when every result is in (``finished``), its workers leave as they are told; otherwise they are
@@ -144,6 +166,23 @@ class WorkerPool:
         self.executor.shutdown(wait=True, cancel_futures=True)  # one call: a second would not wait for the first
 
 
+class Job:
+    """A call submitted to a :class:`WorkerPool`: :meth:`result` waits for it."""
+
+    def __init__(self, future, pool: WorkerPool):
+        self.future = future
+        self.pool = pool
+
+    def result(self):
+        """The call's result; its error raises here, and a lost worker raises :class:`~remus_control.errors.WorkerError`."""
+        from concurrent.futures.process import BrokenProcessPool
+
+        try:
+            return self.future.result()
+        except BrokenProcessPool as exc:
+            raise self.pool.lost() from exc
+
+
 def process_pool(workers: int) -> WorkerPool:
     """A pool of ``workers`` processes (forked where possible: the workers inherit compiled loops), started now.
 
@@ -165,8 +204,9 @@ def process_pool(workers: int) -> WorkerPool:
     try:
         known = set(mp.active_children())
         executor = ProcessPoolExecutor(workers, mp_context=mp.get_context(method), initializer=_worker_start)
-        try:
-            executor.submit(int).result()  # starts the workers (a forked pool starts them all at its first call)
+        try:  # starts the workers (a forked pool starts them all at its first call, a spawned one one a call)
+            for started in [executor.submit(int) for _ in range(workers)]:
+                started.result()
         except BaseException:
             executor.shutdown(wait=True, cancel_futures=True)
             raise

@@ -92,3 +92,29 @@ def test_a_worker_that_does_not_end_when_terminated_is_killed(monkeypatch):
     assert time.monotonic() - t0 < 10
     deaf, idle = sorted(pool.processes, key=lambda p: p.exitcode != -signal.SIGKILL)
     assert deaf.exitcode == -signal.SIGKILL and idle.exitcode in (0, -signal.SIGTERM), [p.exitcode for p in pool.processes]
+
+
+def _dies(k):
+    if k == 2:
+        os.kill(os.getpid(), signal.SIGKILL)  # as the out-of-memory killer would
+    time.sleep(0.05)
+    return k
+
+
+def test_a_worker_killed_while_it_has_work_is_one_clear_error():
+    """A worker killed from outside (the out-of-memory killer's SIGKILL): before, ``multiprocessing.Pool`` replaced it
+    and waited for ever for the call it lost (``verify --jobs 2`` hung); now the call's result, ``imap`` and ``map``
+    raise one :class:`WorkerError` naming the signal, and the pool is stopped."""
+    from remus_control.errors import RemusControlError, WorkerError
+
+    with pools.process_pool(2) as pool:
+        jobs = [pool.submit(_dies, k) for k in range(6)]
+        with pytest.raises(WorkerError, match="killed by SIGKILL") as lost:
+            [job.result() for job in jobs]
+    assert isinstance(lost.value, RemusControlError) and lost.value.exitcode == -signal.SIGKILL
+    assert not any(p.is_alive() for p in pool.processes)
+    with pools.process_pool(2) as pool, pytest.raises(WorkerError, match="SIGKILL"):
+        list(pool.imap(_dies, range(6)))
+    with pools.process_pool(2) as pool, pytest.raises(WorkerError, match="SIGKILL"):
+        pool.map(_dies, range(6))
+    assert not any(p.is_alive() for p in pool.processes)
