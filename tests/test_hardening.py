@@ -11,6 +11,7 @@ import stat
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -289,6 +290,35 @@ def test_ctrl_c_while_the_pool_is_made_stops_it_and_orphans_no_worker(tmp_path, 
     assert not hung and p.returncode == 0, p.returncode
 
 
+@contextmanager
+def _two_job_campaign(design: str, json_out: Path):
+    """A ``verify --monte-carlo 20000 --jobs 2`` under way: yields its process and its workers' pids; never leaves
+    the campaign running behind a failed test."""
+    cmd = [sys.executable, "-m", "remus_control.cli", "verify", str(ROOT / "designs" / design)]
+    cmd += ["--monte-carlo", "20000", "--jobs", "2", "--quiet", "--json", str(json_out)]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=dict(os.environ, MPLBACKEND="Agg"))
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and len(workers) < 2:
+            time.sleep(0.2)
+            workers = _children(p.pid)
+            assert p.poll() is None, p.communicate()
+        assert len(workers) >= 2, "the pool did not start"
+        time.sleep(1.5)  # the campaign is under way
+        yield p, workers
+        time.sleep(0.5)
+        assert not [w for w in workers if _alive(w)], "a worker outlived the campaign"
+        assert not json_out.exists()  # nothing half-written
+    finally:
+        for pid in [p.pid, *workers]:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        p.wait()
+
+
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads child processes from /proc")
 @pytest.mark.parametrize(
     "stop, code, line",
@@ -301,18 +331,7 @@ def test_ctrl_c_while_the_pool_is_made_stops_it_and_orphans_no_worker(tmp_path, 
 )
 def test_ctrl_c_during_a_two_job_campaign_stops_at_once_and_leaves_no_worker(tmp_path, stop, code, line):
     # an MPC design: each chunk in flight takes many seconds, so only terminating the pool stops it at once
-    cmd = [sys.executable, "-m", "remus_control.cli", "verify", str(ROOT / "designs/heading_mpc.toml")]
-    cmd += ["--monte-carlo", "20000", "--jobs", "2", "--quiet", "--json", str(tmp_path / "r.json")]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=dict(os.environ, MPLBACKEND="Agg"))
-    workers: list[int] = []
-    try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and len(workers) < 2:
-            time.sleep(0.2)
-            workers = _children(p.pid)
-            assert p.poll() is None, p.communicate()
-        assert len(workers) >= 2, "the pool did not start"
-        time.sleep(1.5)  # the campaign is under way
+    with _two_job_campaign("heading_mpc.toml", tmp_path / "r.json") as (p, _):
         t0 = time.monotonic()
         p.send_signal(getattr(signal, stop))
         out, err = p.communicate(timeout=30)
@@ -320,49 +339,18 @@ def test_ctrl_c_during_a_two_job_campaign_stops_at_once_and_leaves_no_worker(tmp
         assert p.returncode == code, err.decode()[-2000:]
         assert waited < 5.0, waited
         assert err.decode().strip().splitlines() == [line]
-        time.sleep(0.5)
-        assert not [w for w in workers if _alive(w)], "a worker outlived the campaign"
-        assert not (tmp_path / "r.json").exists()  # nothing half-written
-    finally:  # never leave a campaign running behind a failed test
-        for pid in [p.pid, *workers]:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        p.wait()
 
 
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads child processes from /proc")
 def test_a_campaign_whose_worker_is_killed_ends_with_one_line(tmp_path):
     """A worker killed during ``verify --jobs 2`` (the out-of-memory killer): before, the pool replaced it and the
     command waited for ever for the chunk it lost; now it ends at once, one line, exit 2, nothing written."""
-    cmd = [sys.executable, "-m", "remus_control.cli", "verify", str(ROOT / "designs/depth_lqr.toml")]
-    cmd += ["--monte-carlo", "20000", "--jobs", "2", "--quiet", "--json", str(tmp_path / "r.json")]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=dict(os.environ, MPLBACKEND="Agg"))
-    workers: list[int] = []
-    try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and len(workers) < 2:
-            time.sleep(0.2)
-            workers = _children(p.pid)
-            assert p.poll() is None, p.communicate()
-        assert len(workers) >= 2, "the pool did not start"
-        time.sleep(1.0)  # the campaign is under way
+    with _two_job_campaign("depth_lqr.toml", tmp_path / "r.json") as (p, workers):
         os.kill(workers[0], signal.SIGKILL)
         out, err = p.communicate(timeout=30)
         assert p.returncode == 2, err.decode()[-2000:]
         (line,) = err.decode().strip().splitlines()
         assert line.startswith("remus-control: a worker process was lost: killed by SIGKILL"), line
-        time.sleep(0.5)
-        assert not [w for w in workers if _alive(w)], "a worker outlived the campaign"
-        assert not (tmp_path / "r.json").exists()
-    finally:
-        for pid in [p.pid, *workers]:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        p.wait()
 
 
 def test_four_processes_writing_one_report_all_end_well(tmp_path):
