@@ -31,6 +31,9 @@ _WRITE_GRACE = 2.0
 #: Seconds a terminated worker may take to end (a long call into compiled code runs to its end first) before it is killed.
 _KILL_AFTER = 5.0
 
+#: Seconds between a worker's looks at whether the process that made it is still there.
+_WATCH_EVERY = 0.2
+
 #: Set in a pool's workers (:func:`_worker_start`): a worker does not fork workers of its own.
 _IN_WORKER = False
 
@@ -68,21 +71,32 @@ def _stop_worker(signum, frame) -> None:
     os.kill(os.getpid(), signal.SIGTERM)
 
 
-def _worker_start() -> None:
+def _watch_parent(parent: int) -> None:
+    """A worker's watch on the process that made it: once that is gone (killed, even by SIGKILL), the worker is told to
+    stop, as its pool would (its queue holds no end of file to wake it: it would wait for work for ever)."""
+    while os.getppid() == parent:
+        time.sleep(_WATCH_EVERY)
+    signal.pthread_kill(threading.main_thread().ident, signal.SIGTERM)
+
+
+def _worker_start(parent: int) -> None:
     """A worker's set-up: Ctrl-C is the parent's to handle, SIGTERM ends it (:func:`_stop_worker`), not the command line's
-    handler it inherited; the stops were blocked while it was forked (:func:`process_pool`) and are unblocked here."""
+    handler it inherited, and it ends when ``parent`` (pid) does (:func:`_watch_parent`). The stops were blocked while
+    it was forked (:func:`process_pool`); they stay blocked in the watching thread, so they reach the worker's own."""
     global _IN_WORKER, _write_code
     import multiprocessing.queues
 
     _IN_WORKER = True
     _write_code = multiprocessing.queues.SimpleQueue.put.__code__
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if hasattr(signal, "SIGTERM"):
-        signal.signal(signal.SIGTERM, _stop_worker if hasattr(signal, "setitimer") else signal.SIG_DFL)
-    if hasattr(signal, "setitimer"):
-        signal.signal(signal.SIGALRM, _stop_worker)
-    if hasattr(signal, "pthread_sigmask"):
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOPS)
+    if not hasattr(signal, "pthread_sigmask"):  # Windows: no signals to defer, no parent to watch this way
+        return
+    signal.signal(signal.SIGTERM, _stop_worker)
+    signal.signal(signal.SIGALRM, _stop_worker)
+    stops = _STOPS | {signal.SIGALRM}
+    signal.pthread_sigmask(signal.SIG_BLOCK, stops)
+    threading.Thread(target=_watch_parent, args=(parent,), name="remus-parent-watch", daemon=True).start()
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, stops)
 
 
 class WorkerPool:
@@ -203,7 +217,9 @@ def process_pool(workers: int) -> WorkerPool:
     before = signal.pthread_sigmask(signal.SIG_BLOCK, _STOPS) if masks else None
     try:
         known = set(mp.active_children())
-        executor = ProcessPoolExecutor(workers, mp_context=mp.get_context(method), initializer=_worker_start)
+        executor = ProcessPoolExecutor(
+            workers, mp_context=mp.get_context(method), initializer=_worker_start, initargs=(os.getpid(),)
+        )
         try:  # starts the workers (a forked pool starts them all at its first call, a spawned one one a call)
             for started in [executor.submit(int) for _ in range(workers)]:
                 started.result()

@@ -118,3 +118,41 @@ def test_a_worker_killed_while_it_has_work_is_one_clear_error():
     with pools.process_pool(2) as pool, pytest.raises(WorkerError, match="SIGKILL"):
         pool.map(_dies, range(6))
     assert not any(p.is_alive() for p in pool.processes)
+
+
+ORPHANED = """
+import sys, time
+from remus_control.pools import process_pool
+pool = process_pool(2)
+pool.submit(time.sleep, 60)  # one worker busy, the other waiting for work
+time.sleep(0.5)
+print(*[p.pid for p in pool.processes], flush=True)
+time.sleep(60)
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc")
+def test_workers_end_when_the_process_that_made_them_is_killed():
+    """The command killed with SIGKILL (by the out-of-memory killer, or a scheduler after its grace time): its workers
+    end within a second or so, the busy one and the idle one, rather than computing on, or waiting for work, for ever."""
+    p = subprocess.Popen([sys.executable, "-c", ORPHANED], stdout=subprocess.PIPE, text=True)
+    try:
+        workers = [int(w) for w in p.stdout.readline().split()]
+        assert len(workers) == 2
+    finally:
+        p.kill()
+        p.wait()
+
+    def running(pid: int) -> bool:
+        try:
+            return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
+        except OSError:
+            return False
+
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and any(running(w) for w in workers):
+        time.sleep(0.1)
+    left = [w for w in workers if running(w)]
+    for w in left:
+        os.kill(w, signal.SIGKILL)
+    assert not left, f"{len(left)} worker(s) outlived the process that made them"
