@@ -47,14 +47,16 @@ def timed_cli(args, src: Path = ROOT) -> tuple[float, float, subprocess.Complete
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), proc
 
 
-def interleaved(trees: dict, setup: str, step: str, rounds: int) -> dict[str, list[float]]:
+def interleaved(trees: dict, setup: str, step: str, rounds: int, clock: str = "process_time") -> dict[str, list[float]]:
     """CPU seconds of ``step`` in one long-lived process per tree, the processes taking turns, ``rounds`` times.
 
     ``trees`` maps a label to a source tree (its package first on ``PYTHONPATH``); ``setup``
     runs once in each process, ``step`` (Python, may read the round number ``k``) once a round
     in each, the order alternating from round to round. Turns of a fraction of a second put the
     trees side by side within the same few seconds of a shared machine, where separate
-    commands a minute apart see it at other speeds. Returns each round's seconds, by label.
+    commands a minute apart see it at other speeds. ``clock``: the :mod:`time` function read
+    (``"perf_counter"``: wall time, for a step whose work is on worker processes). Returns each
+    round's seconds, by label.
     """
     child = (
         "import sys, time\n"
@@ -62,9 +64,9 @@ def interleaved(trees: dict, setup: str, step: str, rounds: int) -> dict[str, li
         "print('ready', flush=True)\n"
         "for line in sys.stdin:\n"
         "    k = int(line)\n"
-        "    t0 = time.process_time()\n"
+        f"    t0 = time.{clock}()\n"
         + "".join(f"    {line}\n" for line in step.splitlines())
-        + "    print(time.process_time() - t0, flush=True)\n"
+        + f"    print(time.{clock}() - t0, flush=True)\n"
     )
     procs = {
         label: subprocess.Popen(

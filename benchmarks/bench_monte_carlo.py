@@ -2,7 +2,7 @@
 
 Run: python benchmarks/bench_monte_carlo.py [--runs 1000] [--jobs 2] [--design designs/depth_lqr.toml] [--profile]
      [--lane-rounds N] [--ceiling-rounds N] [--tail DESIGN RUNS]
-     [--before REV [--pairs N] [--rounds N [--round-runs K]]] [--only-before]
+     [--before REV [--pairs N] [--rounds N [--round-runs K] [--round-jobs J]]] [--only-before]
 Targets (issue 14): <= 2 ms per run all-in, the whole ``verify --monte-carlo 1000`` <= 3 s on
 2 cores. Prints the campaign alone (in-process, warm) and the whole CLI command (process
 start, imports, design build, margins) for 1 and 2 jobs, and what the compiled closed loop
@@ -158,22 +158,26 @@ def versus(rev: str, design: str, runs: int, jobs: int, pairs: int) -> None:
             )
 
 
-def versus_in_process(rev: str, design: str, rounds: int, runs: int) -> None:
+def versus_in_process(rev: str, design: str, rounds: int, runs: int, jobs: int = 1) -> None:
     """A campaign's CPU a run in process, REV's worktree against this tree, a long-lived process each taking turns.
 
     Also this tree against itself (a second process of the same code, the A/A figure): the
-    spread a ratio has on this machine when nothing differs.
+    spread a ratio has on this machine when nothing differs. With ``jobs`` > 1 each round's
+    campaign runs on that many workers and its wall time is taken (their pool made and stopped
+    within the round).
     """
     setup = (
         "from remus_control.executors import run_campaign\n"
         "from remus_control.scenarios import MonteCarlo\n"
         f"run_campaign({design!r}, MonteCarlo(8, 0))"
     )
-    step = f"run_campaign({design!r}, MonteCarlo({runs}, k))"
+    step = f"run_campaign({design!r}, MonteCarlo({runs}, k), jobs={jobs})"
+    clock = "process_time" if jobs == 1 else "perf_counter"
     with worktree(rev) as tree:
-        spent = interleaved({"before": tree, "now": ROOT, "now again": ROOT}, setup, step, rounds)
+        spent = interleaved({"before": tree, "now": ROOT, "now again": ROOT}, setup, step, rounds, clock)
     ms = {label: statistics.median(v) / runs * 1e3 for label, v in spent.items()}
-    print(f"campaign in process, {rounds} rounds of {runs} runs in turn ({Path(design).name}), CPU a run, median:")
+    how = "CPU a run" if jobs == 1 else f"wall time a run on {jobs} workers"
+    print(f"campaign in process, {rounds} rounds of {runs} runs in turn ({Path(design).name}), {how}, median:")
     print(f"    {rev}: {ms['before']:.3f} ms; now: {ms['now']:.3f} ms")
     print(f"    now/{rev}: {ratio_summary(spent['now'], spent['before'])}")
     print(f"    now/now (the same code, the noise): {ratio_summary(spent['now again'], spent['now'])}")
@@ -327,6 +331,7 @@ def main():
         "--rounds", type=int, default=0, help="with --before: also REV/now in process, this many interleaved rounds (e.g. 160)"
     )
     ap.add_argument("--round-runs", type=int, default=20, help="runs a round with --rounds (default 20)")
+    ap.add_argument("--round-jobs", type=int, default=1, help="workers of a round's campaign with --rounds (>1: wall time)")
     ap.add_argument("--lane-rounds", type=int, default=9, help="rounds of the lanes / one-at-a-time comparison (0: none)")
     ap.add_argument(
         "--ceiling-rounds", type=int, default=3, help="rounds of the pool against independent processes at once (0: none)"
@@ -348,7 +353,8 @@ def main():
     if args.before:
         versus(args.before, str(Path(args.design).resolve()), args.runs, args.jobs, max(1, args.pairs))
         if args.rounds > 0:
-            versus_in_process(args.before, str(Path(args.design).resolve()), args.rounds, max(1, args.round_runs))
+            rounds_of = (args.before, str(Path(args.design).resolve()), args.rounds, max(1, args.round_runs))
+            versus_in_process(*rounds_of, max(1, args.round_jobs))
     if args.only_before:
         return
     d = load_design(args.design)
