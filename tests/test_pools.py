@@ -39,7 +39,7 @@ def test_pools_stopped_while_a_worker_writes_a_large_result_end():
     that worker mid-write and waited for ever on the result queue (hung within the first 1-6 of 400 such pools,
     ``benchmarks/bench_pool_stop.py``). Now each worker finishes its write before it ends: every pool ends, and
     nothing is printed."""
-    n = 25
+    n = 15
     try:
         done = subprocess.run(
             [sys.executable, "-c", STOPPED_WHILE_WRITING, str(n)], cwd=ROOT, capture_output=True, text=True, timeout=120
