@@ -35,6 +35,7 @@ import shutil
 import stat
 import subprocess
 import tempfile
+import threading
 import warnings
 from functools import lru_cache
 from pathlib import Path
@@ -57,6 +58,7 @@ __all__ = [
     "REWRITES",
     "EXPRESSIONS",
     "Loop",
+    "NATIVE_CALLS",
     "cache_dir",
     "compiler_available",
     "generates_c",
@@ -65,6 +67,10 @@ __all__ = [
     "generate_c",
     "load_library",
 ]
+
+#: One compiled loop runs at a time in a process: its work arrays (an MPC's kept QP set-up) outlive a call, and ctypes
+#: lets threads in meanwhile (an MPC's manoeuvres from four threads at once failed "a QP inside the autopilot").
+NATIVE_CALLS = threading.RLock()
 
 _DRIVER = r"""
 #include <math.h>
@@ -407,7 +413,10 @@ class Loop:
         s0 = np.ascontiguousarray(s0, dtype=float).reshape(self.ns)
         seq = np.ascontiguousarray(seq, dtype=float).reshape(-1, self.nq)
         fixed = np.ascontiguousarray(fixed, dtype=float).reshape(self.nf)
-        n = seq.shape[0]
+        with NATIVE_CALLS:
+            return self._run(s0, seq, fixed, seq.shape[0])
+
+    def _run(self, s0, seq, fixed, n: int) -> tuple[np.ndarray, np.ndarray, int]:
         if self._lib is None:
             S, Y = _vm_loop(self.body, n)(s0, seq.T, fixed)
             S, Y = np.array(S).T.reshape(n, self.ns), np.array(Y).T.reshape(n, self.ny)

@@ -50,7 +50,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from .codegen import OPTIMISE, compiler_available, generate_c, load_library, named
+from .codegen import NATIVE_CALLS, OPTIMISE, compiler_available, generate_c, load_library, named
 from .errors import SolverError
 
 __all__ = ["lane_width", "step_library", "LaneLoop", "LaneParts", "lanes_enabled", "vector_lanes"]
@@ -340,17 +340,18 @@ class LaneLoop:
         S = [np.zeros((q.shape[0], self.ns)) for q in seq[:real]] + [np.zeros((n, self.ns)) for _ in range(self.width - real)]
         pointers = ctypes.c_void_p * self.width
         done = (ctypes.c_int * self.width)()
-        status = self._lib.remus_lanes(
-            self._step_address,
-            ctypes.c_int(n),
-            pointers(*(a.ctypes.data for a in s0)),
-            pointers(*(a.ctypes.data for a in seq)),
-            pointers(*(a.ctypes.data for a in fixed)),
-            pointers(*(a.ctypes.data for a in S)),
-            self._w.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
-            self._iw.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)),
-            done,
-        )
+        with NATIVE_CALLS:  # its work arrays are this object's (codegen.NATIVE_CALLS)
+            status = self._lib.remus_lanes(
+                self._step_address,
+                ctypes.c_int(n),
+                pointers(*(a.ctypes.data for a in s0)),
+                pointers(*(a.ctypes.data for a in seq)),
+                pointers(*(a.ctypes.data for a in fixed)),
+                pointers(*(a.ctypes.data for a in S)),
+                self._w.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+                self._iw.ctypes.data_as(ctypes.POINTER(ctypes.c_longlong)),
+                done,
+            )
         if status < 0:
             raise SolverError(f"an autopilot step failed at iteration {-1 - status}", where="compiled lane loop")
         out = []
