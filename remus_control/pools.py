@@ -37,6 +37,10 @@ _WATCH_EVERY = 0.2
 #: Set in a pool's workers (:func:`_worker_start`): a worker does not fork workers of its own.
 _IN_WORKER = False
 
+#: Held while a pool starts its workers: they are told from other processes by appearing then (another thread's pool
+#: starting at the same time would otherwise be taken for part of this one, and stopped with it).
+_STARTING = threading.Lock()
+
 #: In a worker: when it was told to stop (monotonic seconds), and the code of the queue write it must not leave half-done.
 _stop_asked: float | None = None
 _write_code = None
@@ -216,17 +220,18 @@ def process_pool(workers: int) -> WorkerPool:
     # the stops are blocked while it is made (its workers inherit the mask and unblock it once their handlers are set)
     before = signal.pthread_sigmask(signal.SIG_BLOCK, _STOPS) if masks else None
     try:
-        known = set(mp.active_children())
-        executor = ProcessPoolExecutor(
-            workers, mp_context=mp.get_context(method), initializer=_worker_start, initargs=(os.getpid(),)
-        )
-        try:  # starts the workers (a forked pool starts them all at its first call, a spawned one one a call)
-            for started in [executor.submit(int) for _ in range(workers)]:
-                started.result()
-        except BaseException:
-            executor.shutdown(wait=True, cancel_futures=True)
-            raise
-        pool = WorkerPool(executor, [p for p in mp.active_children() if p not in known])
+        with _STARTING:
+            known = set(mp.active_children())
+            executor = ProcessPoolExecutor(
+                workers, mp_context=mp.get_context(method), initializer=_worker_start, initargs=(os.getpid(),)
+            )
+            try:  # starts the workers (a forked pool starts them all at its first call, a spawned one one a call)
+                for started in [executor.submit(int) for _ in range(workers)]:
+                    started.result()
+            except BaseException:
+                executor.shutdown(wait=True, cancel_futures=True)
+                raise
+            pool = WorkerPool(executor, [p for p in mp.active_children() if p not in known])
     except BaseException:
         if masks:
             signal.pthread_sigmask(signal.SIG_SETMASK, before)

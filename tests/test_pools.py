@@ -156,3 +156,24 @@ def test_workers_end_when_the_process_that_made_them_is_killed():
     for w in left:
         os.kill(w, signal.SIGKILL)
     assert not left, f"{len(left)} worker(s) outlived the process that made them"
+
+
+def test_pools_started_from_threads_at_once_each_know_only_their_own_workers():
+    """Each pool's workers are the processes that appeared as it started: two threads starting pools at the same time
+    must not take each other's workers for their own (a stop would end the other pool's)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def start(_):
+        return pools.process_pool(2)
+
+    with ThreadPoolExecutor(4) as threads:
+        made = list(threads.map(start, range(8)))
+    try:
+        assert [len(pool.processes) for pool in made] == [2] * 8
+        pids = [p.pid for pool in made for p in pool.processes]
+        assert len(set(pids)) == 16
+        for pool in made:  # each runs its calls on its own workers
+            assert set(pool.map(_pid, range(8))) <= {p.pid for p in pool.processes}
+    finally:
+        for pool in made:
+            pool.stop(True)
