@@ -45,6 +45,9 @@ _STARTING = threading.Lock()
 _stop_asked: float | None = None
 _write_code = None
 
+#: In a worker: set once the process that made it is gone (no one will read a result it writes).
+_parent_gone = False
+
 
 def can_fork() -> bool:
     """True where this process may fork workers: ``fork`` exists and this is not a pool's worker."""
@@ -63,12 +66,12 @@ def _writing(frame) -> bool:
 
 
 def _stop_worker(signum, frame) -> None:
-    """A worker's SIGTERM (and the alarm it sets itself): end now, or, in the middle of writing a result, as soon as the
-    write is whole (looked at again every 2 ms, for at most :data:`_WRITE_GRACE` s)."""
+    """A worker's SIGTERM (and the alarm it sets itself): end now, or, in the middle of writing a result its parent will
+    read, as soon as the write is whole (looked at again every 2 ms, for at most :data:`_WRITE_GRACE` s)."""
     global _stop_asked
     if _stop_asked is None:
         _stop_asked = time.monotonic()
-    if _writing(frame) and time.monotonic() - _stop_asked < _WRITE_GRACE:
+    if not _parent_gone and _writing(frame) and time.monotonic() - _stop_asked < _WRITE_GRACE:
         signal.setitimer(signal.ITIMER_REAL, 0.002)
         return
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
@@ -78,8 +81,10 @@ def _stop_worker(signum, frame) -> None:
 def _watch_parent(parent: int) -> None:
     """A worker's watch on the process that made it: once that is gone (killed, even by SIGKILL), the worker is told to
     stop, as its pool would (its queue holds no end of file to wake it: it would wait for work for ever)."""
+    global _parent_gone
     while os.getppid() == parent:
         time.sleep(_WATCH_EVERY)
+    _parent_gone = True  # a result being written can never be read: end at once
     signal.pthread_kill(threading.main_thread().ident, signal.SIGTERM)
 
 
