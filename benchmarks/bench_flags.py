@@ -7,9 +7,9 @@ design's nominal manoeuvre (its longest loop; by default the linear designs, ``-
 adds e.g. ``depth_heading_mpc depth_heading_nmpc``), the same loop body is compiled
 twice, with the shipped flags and with ``--against`` (default ``-O2`` alone, the flags
 before the shipped ones), and the two libraries are run in turn ``N`` times on the same
-inputs (CPU time). Prints each library's compile time (gcc, a cold compile each: the
-script compiles into a temporary cache of its own, and the two variants carry a define of
-this run so that neither is found compiled), the minimum and median per plant step, the
+inputs (CPU time). Prints each library's compile time (casadi's C generation, gcc and
+loading; a cold compile each: the script compiles into a temporary cache of its own, and the
+two variants carry a define of this run so that neither is found compiled), the minimum and median per plant step, the
 ratio of medians, and whether the two give the same states bit for bit. The compile time
 is what a fresh machine's first ``report designs/`` pays once per loop before the cache holds it.
 """
@@ -23,15 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-# a cache of this run's own, set before anything is compiled: every library below is a cold compile, and the
-# user's cache is left as it was
-_CACHE = tempfile.mkdtemp(prefix="bench_flags_")
-os.environ["REMUS_CONTROL_CACHE"] = _CACHE
-
-import remus_control as rc  # noqa: E402
-from remus_control.codegen import OPTIMISE, Loop  # noqa: E402
-from remus_control.designs import load_design  # noqa: E402
-from remus_control.manoeuvre import run_manoeuvre  # noqa: E402
+import remus_control as rc
+from remus_control.codegen import OPTIMISE, Loop
+from remus_control.designs import load_design
+from remus_control.manoeuvre import run_manoeuvre
 
 ROOT = Path(__file__).resolve().parents[1]
 DESIGNS = ("depth_lqr", "heading_pid", "depth_heading_lqr", "depth_heading_hinf")
@@ -92,9 +87,14 @@ def main():
     args = ap.parse_args()
     against = tuple(args.against.split())
     print(
-        f"compile time (against / shipped), then CPU time per plant step, min / median of {args.runs} alternated runs;"
+        f"compile time (C generation, gcc, loading; against / shipped), then CPU time per plant step,"
+        f" min / median of {args.runs} alternated runs;"
         f" shipped flags {' '.join(OPTIMISE)}, against {' '.join(against)}:"
     )
+    # a cache of this run's own, set before anything is compiled (the cache folder is read at the first compile):
+    # every library below is a cold compile, and the user's cache is left as it was
+    cache = tempfile.mkdtemp(prefix="bench_flags_")
+    os.environ["REMUS_CONTROL_CACHE"] = cache
     try:
         sc = rc.load_scenario(ROOT / "designs/scenarios/horizontal_plane.toml")
         v = sc.make_vehicle()
@@ -105,7 +105,7 @@ def main():
             ap_ = d.build_flown()
             compare(name, longest_loop(lambda d=d, ap_=ap_: run_manoeuvre(d, autopilot=ap_)), args.runs, against)
     finally:
-        shutil.rmtree(_CACHE, ignore_errors=True)
+        shutil.rmtree(cache, ignore_errors=True)
 
 
 if __name__ == "__main__":
