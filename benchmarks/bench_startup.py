@@ -5,7 +5,9 @@ linearize (which need no python-control) stay light.
 
 With ``--before REV`` the same commands also run on a git worktree of revision REV (for
 example the commit before the lazy imports, e9ce2d8), so before and after print in one run.
-Each figure is the best of 5 fresh processes (wall time).
+Each figure is the best of 5 fresh processes (wall time). The last command, a one-run
+verification, is no start-up target: it shows what a command that imports python-control and
+builds a design pays, its exit included (:func:`remus_control.cli.console_main`).
 """
 
 import argparse
@@ -25,6 +27,15 @@ COMMANDS = {
     "remus-control trim --speed 1.5": ["-m", "remus_control.cli", "trim", "--speed", "1.5"],
     "remus-control sweep --speeds 0.5:2:0.25": ["-m", "remus_control.cli", "sweep", "--speeds", "0.5:2:0.25"],
     "remus-control linearize --speed 1.5": ["-m", "remus_control.cli", "linearize", "--speed", "1.5"],
+    # not a start-up target: python-control, a design and one run, then the exit over the ~128,000 objects left
+    "verify depth_lqr.toml --monte-carlo 1": [
+        "-m",
+        "remus_control.cli",
+        "verify",
+        "designs/depth_lqr.toml",
+        "--monte-carlo",
+        "1",
+    ],
 }
 
 
@@ -50,7 +61,7 @@ def main(argv=None):
         print(f"{'command':<42}" + "".join(f"{k:>14}" for k in trees) + ("   before/now" if args.before else ""))
         for name, cmd in COMMANDS.items():
             t = {k: best_wall(cmd, src) for k, src in trees.items()}
-            ratio = f"   {t[args.before] / t['now']:.1f}x" if args.before else ""
+            ratio = f"   {t[args.before] / t['now']:.2f}x" if args.before else ""
             print(f"{name:<42}" + "".join(f"{v:>12.3f} s" for v in t.values()) + ratio)
         print("target: import remus_control and --help <= 0.3 s; trim, sweep and linearize stay light (no python-control)")
 

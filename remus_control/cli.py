@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import math
 import re
 import signal
@@ -291,6 +292,25 @@ def main(argv: list[str] | None = None) -> int:
         restore()
 
 
+def console_main() -> int:
+    """The ``remus-control`` script's entry point (and ``python -m remus_control``): :func:`main`, then an exit
+    that does not sweep the heap.
+
+    On its way out the interpreter collects garbage several times over every object the command left (a
+    verification leaves about 128,000 of them, with python-control, scipy and casadi's models): 0.4-0.9 s of
+    ``verify designs/depth_lqr.toml --monte-carlo 1`` in a slow spell, up to a third of the command
+    (``benchmarks/bench_startup.py``). :func:`gc.freeze` moves them out of the collector's reach just
+    before. Everything the command wrote is closed by then (its writers use ``with``, and the interpreter
+    still flushes stdout and stderr and runs the ``atexit`` functions: temporary folders are removed); what the
+    freeze skips is only the freeing of garbage cycles, which the operating system takes back with the process.
+    For the process's exit only: from Python, call :func:`main`, which leaves the collector as it was.
+    """
+    try:
+        return main()
+    finally:
+        gc.freeze()
+
+
 def _terminate_cleanly():
     """Make a SIGTERM raise :class:`Terminated` in this (main) thread, so a campaign's workers are stopped and the
     command ends with one line; returns the undo. Before, the command died at once and its pool workers flew on,
@@ -325,4 +345,4 @@ def _printable(stream):
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    sys.exit(console_main())

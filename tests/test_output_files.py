@@ -85,3 +85,47 @@ def test_a_terminal_that_cannot_show_a_name_gets_escapes_not_a_failure(tmp_path)
     assert r.returncode == 0, r.stderr
     assert "wrote out_\\xe4/heading_pid/heading_pid.csv" in r.stdout
     assert (tmp_path / "out_\u00e4" / "heading_pid" / "heading_pid.csv").is_file()
+
+
+def test_the_command_line_leaves_its_files_whole_when_it_exits_without_sweeping_the_heap(tmp_path):
+    """``python -m remus_control`` (the script's :func:`~remus_control.cli.console_main`) freezes the collector before
+    the interpreter's exit: a run's files, written just before, are the bytes the same command writes called from
+    Python, and its JSON result on stdout is whole."""
+    design = str(ROOT / "designs" / "heading_pid.toml")
+    cmd = [sys.executable, "-m", "remus_control", "run", design, "--out", "cli"]
+    r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert main(["run", design, "--out", str(tmp_path / "api")]) == 0
+    for name in ("heading_pid.csv", "heading_pid.png"):
+        assert (tmp_path / "cli" / "heading_pid" / name).read_bytes() == (tmp_path / "api" / "heading_pid" / name).read_bytes()
+    out = subprocess.run(
+        [sys.executable, "-m", "remus_control", "trim", "--speed", "1.5", "--json"], capture_output=True, timeout=300
+    )
+    assert out.returncode == 0 and json.loads(out.stdout)["x"]
+
+
+FREEZE_ON_EXIT = """
+import gc, sys
+import remus_control.cli as cli
+assert cli.main(["trim", "--speed", "1.5"]) == 0
+print("main froze:", gc.get_freeze_count() > 0)
+sys.argv = ["remus-control", "--help"]
+try:
+    code = cli.console_main()
+except SystemExit as exc:  # argparse's --help
+    code = exc.code
+print("console_main froze:", gc.get_freeze_count() > 0, "exit", code)
+"""
+
+
+def test_only_the_scripts_entry_point_freezes_the_collector():
+    """:func:`~remus_control.cli.main` called from Python leaves the collector as it was; the script's entry point
+    (``console_main``, also on argparse's own exit) freezes it on the way out, and the installed script calls it."""
+    r = subprocess.run([sys.executable, "-c", FREEZE_ON_EXIT], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "main froze: False" in r.stdout
+    assert "console_main froze: True exit 0" in r.stdout
+    from importlib.metadata import entry_points
+
+    scripts = {e.name: e.value for e in entry_points(group="console_scripts")}
+    assert scripts["remus-control"] == "remus_control.cli:console_main"
