@@ -7,7 +7,8 @@ With ``--before REV`` the same commands also run on a git worktree of revision R
 example the commit before the lazy imports, e9ce2d8), so before and after print in one run.
 Each figure is the best of 5 fresh processes (wall time). The last command, a one-run
 verification, is no start-up target: it shows what a command that imports python-control and
-builds a design pays, its exit included (:func:`remus_control.cli.console_main`).
+builds a design pays, its exit included; the script then prints that command's exit alone (from
+its last line to its end, five times in turn per tree), which :func:`remus_control.cli.console_main` shortens.
 """
 
 import argparse
@@ -18,6 +19,7 @@ import time
 from contextlib import nullcontext
 from pathlib import Path
 
+import numpy as np
 from _timing import ROOT, worktree
 
 COMMANDS = {
@@ -49,6 +51,17 @@ def best_wall(args, src: Path, repeat: int = 5) -> float:
     return best
 
 
+def exit_after_output(args, src: Path) -> float:
+    """Seconds from the command's last line on stdout to its exit: the interpreter's exit, after :func:`main`."""
+    env = dict(os.environ, PYTHONPATH=str(src), PYTHONDONTWRITEBYTECODE="1", PYTHONUNBUFFERED="1")
+    p = subprocess.Popen([sys.executable, *args], env=env, cwd=src, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    last = time.perf_counter()
+    for _ in p.stdout:
+        last = time.perf_counter()
+    p.wait()
+    return time.perf_counter() - last
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--before", default=None, metavar="REV", help="also time a worktree of this git revision")
@@ -63,6 +76,15 @@ def main(argv=None):
             t = {k: best_wall(cmd, src) for k, src in trees.items()}
             ratio = f"   {t[args.before] / t['now']:.2f}x" if args.before else ""
             print(f"{name:<42}" + "".join(f"{v:>12.3f} s" for v in t.values()) + ratio)
+        heavy = "verify depth_lqr.toml --monte-carlo 1"
+        gone = {k: [] for k in trees}
+        for _ in range(5):  # in turn, so that the machine's drift falls on both
+            for k, src in trees.items():
+                gone[k].append(exit_after_output(COMMANDS[heavy], src))
+        print(
+            f"{heavy}: its exit after its last line, median of 5 in turn:"
+            + "".join(f"  {k} {np.median(v):.3f} s" for k, v in gone.items())
+        )
         print("target: import remus_control and --help <= 0.3 s; trim, sweep and linearize stay light (no python-control)")
 
 
