@@ -1,18 +1,21 @@
 """Start-up of `import remus_control` and of the light commands, against `python -c pass` (figures, not a test).
 
-Run: python benchmarks/bench_startup.py [--before REV]    Target: import and --help <= 0.3 s; trim, sweep and
+Run: python benchmarks/bench_startup.py [--before REV] [--exit-of ARGS]    Target: import and --help <= 0.3 s; trim, sweep and
 linearize (which need no python-control) stay light.
 
 With ``--before REV`` the same commands also run on a git worktree of revision REV (for
 example the commit before the lazy imports, e9ce2d8), so before and after print in one run.
 Each figure is the best of 5 fresh processes (wall time). The last command, a one-run
 verification, is no start-up target: it shows what a command that imports python-control and
-builds a design pays, its exit included; the script then prints that command's exit alone (from
-its last line to its end, five times in turn per tree), which :func:`remus_control.cli.console_main` shortens.
+builds a design pays, its exit included. Then the exit of ``--exit-of ARGS`` (default that
+verification; e.g. ``"report designs/depth_lqr.toml --rebuild --out /tmp/r"``) alone, from its
+last line to its end, and the whole command, six times per tree in turn (the order swapped each time): what
+:func:`remus_control.cli.console_main` shortens.
 """
 
 import argparse
 import os
+import shlex
 import subprocess
 import sys
 import time
@@ -51,21 +54,31 @@ def best_wall(args, src: Path, repeat: int = 5) -> float:
     return best
 
 
-def exit_after_output(args, src: Path) -> float:
-    """Seconds from the command's last line on stdout to its exit: the interpreter's exit, after :func:`main`."""
+def exit_after_output(args, src: Path) -> tuple[float, float]:
+    """``(exit, whole)``: seconds from the command's last line on stdout to its end (the interpreter's exit, after
+    :func:`main`), and from its start to its end."""
     env = dict(os.environ, PYTHONPATH=str(src), PYTHONDONTWRITEBYTECODE="1", PYTHONUNBUFFERED="1")
+    start = time.perf_counter()
     p = subprocess.Popen([sys.executable, *args], env=env, cwd=src, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    last = time.perf_counter()
+    last = start
     for _ in p.stdout:
         last = time.perf_counter()
     p.wait()
-    return time.perf_counter() - last
+    end = time.perf_counter()
+    return end - last, end - start
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--before", default=None, metavar="REV", help="also time a worktree of this git revision")
+    ap.add_argument(
+        "--exit-of",
+        default="verify designs/depth_lqr.toml --monte-carlo 1",
+        metavar="ARGS",
+        help="the command line whose exit is timed (run in each tree; paths relative to it, or absolute)",
+    )
     args = ap.parse_args(argv)
+    heavy = ["-m", "remus_control.cli", *shlex.split(args.exit_of)]
     with worktree(args.before) if args.before else nullcontext(None) as tmp:
         trees = {args.before: tmp, "now": ROOT} if tmp else {"now": ROOT}
         for name in COMMANDS:  # compile the loops once so the figures are start-up, not code generation
@@ -76,15 +89,13 @@ def main(argv=None):
             t = {k: best_wall(cmd, src) for k, src in trees.items()}
             ratio = f"   {t[args.before] / t['now']:.2f}x" if args.before else ""
             print(f"{name:<42}" + "".join(f"{v:>12.3f} s" for v in t.values()) + ratio)
-        heavy = "verify depth_lqr.toml --monte-carlo 1"
         gone = {k: [] for k in trees}
-        for _ in range(5):  # in turn, so that the machine's drift falls on both
-            for k, src in trees.items():
-                gone[k].append(exit_after_output(COMMANDS[heavy], src))
-        print(
-            f"{heavy}: its exit after its last line, median of 5 in turn:"
-            + "".join(f"  {k} {np.median(v):.3f} s" for k, v in gone.items())
-        )
+        for i in range(6):  # in turn, first one tree then the other, so that the machine's drift falls on both
+            for k, src in list(trees.items())[:: 1 if i % 2 == 0 else -1]:
+                gone[k].append(exit_after_output(heavy, src))
+        print(f"remus-control {args.exit_of}: medians of 6 in turn, its exit after its last line / the whole command:")
+        for k, v in gone.items():
+            print(f"  {k:>12}  {np.median([e for e, _ in v]):.3f} s / {np.median([w for _, w in v]):.2f} s")
         print("target: import remus_control and --help <= 0.3 s; trim, sweep and linearize stay light (no python-control)")
 
 
