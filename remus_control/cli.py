@@ -297,10 +297,10 @@ def console_main() -> int:
     that does not sweep the heap.
 
     On its way out the interpreter collects garbage several times over every object the command left (a
-    verification leaves about 128,000 of them, with python-control, scipy and casadi's models): 0.4-0.9 s of
-    ``verify designs/depth_lqr.toml --monte-carlo 1`` in a slow spell, up to a third of the command
-    (``benchmarks/bench_startup.py``). :func:`gc.freeze` moves them out of the collector's reach just
-    before. Everything the command wrote is closed by then (its writers use ``with``, and the interpreter
+    verification leaves about 128,000 of them, with python-control, scipy and casadi's models): 0.49 s after the
+    last line of ``verify designs/depth_lqr.toml --monte-carlo 1`` in a slow spell, 0.07 s with the freeze
+    (``benchmarks/bench_startup.py --before REV``). :func:`gc.freeze` moves them out of the collector's reach
+    just before. Everything the command wrote is closed by then (its writers use ``with``, and the interpreter
     still flushes stdout and stderr and runs the ``atexit`` functions: temporary folders are removed); what the
     freeze skips is only the freeing of garbage cycles, which the operating system takes back with the process.
     For the process's exit only: from Python, call :func:`main`, which leaves the collector as it was.
